@@ -1,0 +1,113 @@
+import numpy as np
+import pytest
+from pydantic import ValidationError
+
+import scenes
+from mss_client import geometry
+from mss_client.semantics import CLASSES, PALETTE_RGB, class_id, colorize
+from scenes.meshes import mesh_for
+from scenes.spec import Box, Cylinder, Plane, SceneCamera, SceneObject, SceneSpec, Sphere
+
+
+def _obj(name, **kw):
+    return SceneObject(name=name, shape=Box(size_m=(1, 1, 1)), class_name="other", **kw)
+
+
+def test_instance_ids_fill_around_explicit_ones():
+    spec = SceneSpec(name="s", description="d", objects=[_obj("a"), _obj("b", instance_id=2), _obj("c"), {"name": "d", "shape": {"shape": "box", "size_m": [1, 1, 1]}, "class_name": "car"}])
+    assert [o.instance_id for o in spec.objects] == [1, 2, 3, 4]
+
+
+def test_builtin_scene_is_deterministic_and_complete():
+    a, b = scenes.load("test"), scenes.load("test")
+    assert a == b
+    assert len(a.cameras) >= 3
+    assert len({o.instance_id for o in a.objects}) == len(a.objects)
+    assert {o.class_name for o in a.objects} | {a.background_class} == {c.name for c in CLASSES} - {"structure"}
+
+
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (dict(objects=[_obj("a"), _obj("a")]), "duplicate object names: a"),
+        (dict(objects=[_obj("a", instance_id=5), _obj("b", instance_id=5)]), "duplicate instance ids"),
+        (dict(objects=[], background_class="lava"), "unknown background_class"),
+        (dict(objects=[], cameras=[SceneCamera(name="c", position_m=(0, 0, 1))] * 2), "duplicate camera names: c"),
+        (dict(objects=[], colour="red"), "Extra inputs are not permitted"),
+    ],
+)
+def test_bad_specs_say_what_is_wrong(bad, message):
+    with pytest.raises(ValidationError, match=message):
+        SceneSpec(name="s", description="d", **bad)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(class_name="dragon"), "unknown class 'dragon'"),
+        (dict(class_name="car", instance_id=2**24), "less than or equal to 16777215"),
+        (dict(class_name="car", position_m=(0, float("nan"), 0)), "finite number"),
+    ],
+)
+def test_bad_objects_are_refused(kwargs, message):
+    with pytest.raises(ValidationError, match=message):
+        SceneObject(name="x", shape=Box(size_m=(1, 1, 1)), **kwargs)
+
+
+@pytest.mark.parametrize(
+    "kwargs, message",
+    [
+        (dict(width_px=15), "greater than or equal to 16"),
+        (dict(height_px=2161), "less than or equal to 2160"),
+        (dict(fov_deg=171), "less than or equal to 170"),
+        (dict(near_m=5, far_m=1), "must exceed near_m"),
+        (dict(look_at_m=(0, 0, 1)), "equals position_m"),
+    ],
+)
+def test_bad_cameras_are_refused(kwargs, message):
+    with pytest.raises(ValidationError, match=message):
+        SceneCamera(name="c", position_m=(0, 0, 1), **kwargs)
+
+
+def test_camera_pose_from_pan_tilt_and_look_at_agree():
+    by_angles = SceneCamera(name="a", position_m=(1, 2, 3), pan_deg=90, tilt_deg=-90)
+    by_target = SceneCamera(name="b", position_m=(1, 2, 3), look_at_m=(1, 2, 0))
+    np.testing.assert_allclose(by_angles.world_from_camera()[:3, 2], by_target.world_from_camera()[:3, 2], atol=1e-12)
+    np.testing.assert_allclose(by_angles.world_from_camera()[:3, 3], [1, 2, 3])
+
+
+@pytest.mark.parametrize(
+    "shape, extents",
+    [
+        (Box(size_m=(2, 3, 4)), (2, 3, 4)),
+        (Sphere(radius_m=1.5, subdivisions=2), (3, 3, 3)),
+        (Cylinder(radius_m=0.5, height_m=2), (1, 1, 2)),
+        (Plane(size_m=(4, 6)), (4, 6, 0)),
+    ],
+)
+def test_meshes_have_the_declared_size_and_are_shared(shape, extents):
+    mesh = mesh_for(shape)
+    np.testing.assert_allclose(mesh.extents, extents, atol=1e-6)
+    np.testing.assert_allclose(mesh.bounds.mean(axis=0), 0, atol=1e-6)
+    assert mesh_for(type(shape)(**shape.model_dump())) is mesh  # equal shapes → one mesh
+    if not isinstance(shape, Plane):
+        assert mesh.is_watertight
+
+
+def test_palette_and_colorize():
+    assert len(CLASSES) == 12 and [c.id for c in CLASSES] == list(range(12))
+    assert len({c.rgb for c in CLASSES}) == 12
+    ids = np.array([[0, 6], [11, 3]], dtype=np.uint8)
+    np.testing.assert_array_equal(colorize(ids)[0, 1], PALETTE_RGB[class_id("person")])
+    with pytest.raises(ValueError, match="not a class id"):
+        colorize(np.array([[12]], dtype=np.uint8))
+    with pytest.raises(ValueError, match="valid classes"):
+        class_id("unicorn")
+
+
+def test_docs_table_matches_the_taxonomy():
+    from pathlib import Path
+
+    doc = (Path(__file__).parent.parent / "docs" / "semantics.md").read_text()
+    for c in CLASSES:
+        assert f"| {c.id} | {c.name} | {c.rgb[0]}, {c.rgb[1]}, {c.rgb[2]} | {c.description} |" in doc
