@@ -1,0 +1,1 @@
+"""MSS server side. Only :mod:`mss_server.blender` imports bpy."""

@@ -1,0 +1,81 @@
+"""Engine settings for the two kinds of render: the RGB (beauty) pass and the label pass.
+
+The label pass is a Workbench render with flat, un-anti-aliased object colours in the Raw
+view transform: every pixel is exactly one object's 24-bit instance id (0 = background),
+from which semantic classes follow by lookup. Depth comes from the same render's Z pass.
+"""
+
+from __future__ import annotations
+
+import bpy
+
+from mss_server.renderer import RenderQuality
+
+_ENGINE_IDS = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES", "eevee": "BLENDER_EEVEE"}
+# Workbench offers these anti-aliasing sample counts; a request takes the nearest not below it.
+_WORKBENCH_AA = ((1, "OFF"), (5, "5"), (8, "8"), (11, "11"), (16, "16"), (32, "32"))
+
+
+def _color_management(scene: bpy.types.Scene, view_transform: str) -> None:
+    view = scene.view_settings
+    view.view_transform = view_transform
+    view.look = "None"
+    view.exposure = 0.0
+    view.gamma = 1.0
+    scene.render.dither_intensity = 0.0
+
+
+def workbench_aa(samples: int) -> str:
+    for count, identifier in _WORKBENCH_AA:
+        if samples <= count:
+            return identifier
+    return _WORKBENCH_AA[-1][1]
+
+
+def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality) -> None:
+    scene.render.engine = _ENGINE_IDS[quality.engine]
+    scene.render.film_transparent = False
+    if quality.engine == "workbench":
+        shading = scene.display.shading
+        shading.light = "STUDIO"
+        shading.color_type = "MATERIAL"
+        shading.show_shadows = True
+        shading.shadow_intensity = 0.5
+        shading.show_cavity = False
+        shading.show_specular_highlight = True
+        shading.show_object_outline = False
+        scene.display.render_aa = workbench_aa(quality.samples)
+        _color_management(scene, "Standard")
+    elif quality.engine == "cycles":
+        cycles = scene.cycles
+        cycles.device = "CPU"
+        cycles.samples = quality.samples
+        cycles.use_adaptive_sampling = False  # exactly the samples asked for
+        cycles.seed = 0
+        cycles.use_denoising = quality.denoise
+        if quality.denoise:
+            cycles.denoiser = "OPENIMAGEDENOISE"
+            # Measured: the prefilter is ~2 s of the 2.5 s OIDN costs at VGA on 2 cores.
+            cycles.denoising_input_passes = "RGB_ALBEDO_NORMAL"
+            cycles.denoising_prefilter = "NONE"
+            cycles.denoising_quality = "FAST"
+        scene.render.use_persistent_data = quality.persistent_data
+        _color_management(scene, "AgX")
+    else:
+        scene.eevee.taa_render_samples = quality.samples
+        _color_management(scene, "AgX")
+
+
+def configure_labels(scene: bpy.types.Scene) -> None:
+    scene.render.engine = _ENGINE_IDS["workbench"]
+    scene.render.film_transparent = False
+    shading = scene.display.shading
+    shading.light = "FLAT"
+    shading.color_type = "OBJECT"
+    shading.show_shadows = False
+    shading.show_cavity = False
+    shading.show_specular_highlight = False
+    shading.show_object_outline = False
+    shading.show_xray = False
+    scene.display.render_aa = "OFF"
+    _color_management(scene, "Raw")

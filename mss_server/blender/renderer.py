@@ -1,0 +1,172 @@
+"""BlenderRenderer: renders one camera view at a time to numpy arrays, passes on request."""
+
+from __future__ import annotations
+
+import logging
+import time
+
+import bpy
+import numpy as np
+
+from mss_client.semantics import CLASS_BY_NAME
+from mss_server.blender import camera_mapping, engines, readback, scene_build
+from mss_server.renderer import LABEL_PASSES, CameraView, RenderError, RenderOutput, RenderPass, RenderQuality
+from scenes.spec import SceneSpec
+
+log = logging.getLogger(__name__)
+
+
+def _render_still(scene: bpy.types.Scene, path: str) -> None:
+    scene.render.filepath = path
+    with readback.quiet_stdout():
+        result = bpy.ops.render.render(write_still=True, scene=scene.name)
+    if "FINISHED" not in result:
+        raise RenderError(f"Blender's render call returned {result} for {path}")
+
+
+class BlenderRenderer:
+    """Owns bpy for this process. Call from the main thread only."""
+
+    def __init__(self) -> None:
+        self._scratch = readback.ScratchDir()
+        self._spec: SceneSpec | None = None
+        self._bpy_cameras: dict[str, bpy.types.Object] = {}
+        self._semantic_lut = np.zeros(1, dtype=np.uint8)
+        self._depth_output = None  # the compositor's File Output node
+        self.render_calls = 0  # Blender render calls made (tests check that unasked passes cost none)
+
+    # -- scene -----------------------------------------------------------------------------
+    def load_scene(self, spec: SceneSpec) -> None:
+        t0 = time.perf_counter()
+        scene_build.build_scene(spec)
+        self._spec = spec
+        self._bpy_cameras = {}
+        # instance id → class id; index 0 (no object) is the background's class.
+        lut = np.zeros(max((o.instance_id for o in spec.objects), default=0) + 1, dtype=np.uint8)
+        lut[0] = CLASS_BY_NAME[spec.background_class].id
+        for obj in spec.objects:
+            lut[obj.instance_id] = CLASS_BY_NAME[obj.class_name].id
+        self._semantic_lut = lut
+        self._setup_outputs(bpy.context.scene)
+        log.info("built scene %r: %d objects in %.0f ms", spec.name, len(spec.objects), (time.perf_counter() - t0) * 1e3)
+
+    def _setup_outputs(self, scene: bpy.types.Scene) -> None:
+        settings = scene.render.image_settings
+        settings.file_format = "TARGA_RAW"
+        settings.color_mode = "RGB"
+        # Depth: the compositor writes the Z pass as an uncompressed float EXR. It only runs
+        # when depth is asked for (use_compositing is switched per render).
+        # The Render Layers node only grows a Depth output if the Z pass is on when it is made.
+        scene.render.engine = "BLENDER_WORKBENCH"
+        scene.view_layers[0].use_pass_z = True
+        tree = bpy.data.node_groups.new("mss_compositor", "CompositorNodeTree")
+        scene.compositing_node_group = tree
+        layers = tree.nodes.new("CompositorNodeRLayers")
+        output = tree.nodes.new("CompositorNodeOutputFile")
+        output.file_output_items.new("FLOAT", "depth")
+        output.format.media_type = "IMAGE"
+        output.format.file_format = "OPEN_EXR"
+        output.format.color_mode = "RGB"  # OpenCV reads R,G,B(,A,Y) channels, not the "V" of BW
+        output.format.color_depth = "32"
+        output.format.exr_codec = "NONE"
+        output.directory = str(self._scratch.path)
+        output.file_name = "label_"
+        tree.links.new(layers.outputs["Depth"], output.inputs["depth"])
+        self._depth_output = output
+        scene.render.use_compositing = False
+
+    # -- rendering -------------------------------------------------------------------------
+    def _camera_for(self, scene: bpy.types.Scene, view: CameraView) -> bpy.types.Object:
+        bpy_obj = self._bpy_cameras.get(view.name)
+        if bpy_obj is None:
+            bpy_obj = self._bpy_cameras[view.name] = camera_mapping.new_camera(scene, f"cam_{view.name}")
+        camera_mapping.place_camera(scene, bpy_obj, view)
+        return bpy_obj
+
+    def render(self, view: CameraView, passes: frozenset[RenderPass], quality: RenderQuality) -> RenderOutput:
+        if self._spec is None:
+            raise RenderError("no scene loaded: call load_scene(spec) first")
+        scene = bpy.context.scene
+        scene.camera = self._camera_for(scene, view)
+        out = RenderOutput(view=view)
+        if RenderPass.RGB in passes:
+            self._render_rgb(scene, quality, out)
+        if passes & LABEL_PASSES:
+            self._render_labels(scene, passes, out)
+        return out
+
+    def _render_rgb(self, scene, quality: RenderQuality, out: RenderOutput) -> None:
+        engines.configure_rgb(scene, quality)
+        scene.render.use_compositing = False
+        path = self._scratch.file("rgb.tga")
+        t0 = time.perf_counter()
+        _render_still(scene, path)
+        t1 = time.perf_counter()
+        out.rgb = readback.read_tga_rgb(path)
+        self.render_calls += 1
+        out.timings_ms["rgb_render"] = (t1 - t0) * 1e3
+        out.timings_ms["rgb_readback"] = (time.perf_counter() - t1) * 1e3
+
+    def _render_labels(self, scene, passes: frozenset[RenderPass], out: RenderOutput) -> None:
+        engines.configure_labels(scene)
+        want_depth = RenderPass.DEPTH in passes
+        scene.render.use_compositing = want_depth
+        bpy_world = scene.world
+        sky = tuple(bpy_world.color)
+        bpy_world.color = (0.0, 0.0, 0.0)  # background → id 0
+        path = self._scratch.file("label.tga")
+        t0 = time.perf_counter()
+        try:
+            _render_still(scene, path)
+        finally:
+            bpy_world.color = sky
+        t1 = time.perf_counter()
+        self.render_calls += 1
+        instance = readback.instance_ids_from_bgr(readback.read_tga_bgr(path))
+        if int(instance.max(initial=0)) >= len(self._semantic_lut):
+            raise RenderError(f"label render holds id {int(instance.max())}, which no object has")
+        if RenderPass.INSTANCE in passes:
+            out.instance = instance
+        if RenderPass.SEMANTIC in passes:
+            out.semantic = self._semantic_lut[instance]
+        if want_depth:
+            depth = readback.read_exr_gray(self._scratch.file("label_depth.exr"))
+            depth[instance == 0] = np.inf
+            out.depth = depth
+        out.timings_ms["label_render"] = (t1 - t0) * 1e3
+        out.timings_ms["label_readback"] = (time.perf_counter() - t1) * 1e3
+
+    # -- measurement -----------------------------------------------------------------------
+    def bare_render_ms(self, view: CameraView, quality: RenderQuality, file_format: str | None = None) -> tuple[float, str | None]:
+        """Time Blender's own render call for the RGB pass, as the baseline that our full
+        path is compared with. With ``file_format`` (a Blender format id such as "BMP") the
+        render also writes that file; returns (ms, path or None)."""
+        scene = bpy.context.scene
+        scene.camera = self._camera_for(scene, view)
+        engines.configure_rgb(scene, quality)
+        scene.render.use_compositing = False
+        settings = scene.render.image_settings
+        saved_format, saved_compression = settings.file_format, settings.compression
+        path = None
+        try:
+            if file_format is not None:
+                settings.file_format = file_format
+                settings.compression = 0  # PNG: store, the fairest case for a lossless file
+                path = self._scratch.file("bare" + scene.render.file_extension)
+                scene.render.filepath = path
+            t0 = time.perf_counter()
+            with readback.quiet_stdout():
+                bpy.ops.render.render(write_still=file_format is not None, scene=scene.name)
+            return (time.perf_counter() - t0) * 1e3, path
+        finally:
+            settings.file_format, settings.compression = saved_format, saved_compression
+
+    def close(self) -> None:
+        self._scratch.remove()
+        self._spec = None
+
+    def __enter__(self) -> "BlenderRenderer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

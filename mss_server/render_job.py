@@ -1,0 +1,90 @@
+"""`mss render`: render every camera of a scene once and write the passes to a folder.
+
+Files: ``CAMERA_rgb.png``; ``CAMERA_semantic.png`` (palette colours, see classes.json);
+``CAMERA_instance.png`` (24-bit ids packed as R·65536 + G·256 + B); ``CAMERA_depth.png``
+(uint16 millimetres, 0 = no surface or beyond 65.535 m) or ``CAMERA_depth.exr`` (float32
+metres, inf = no surface); and ``classes.json``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import statistics
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mss_client.semantics import classes_json, colorize
+from mss_server.renderer import CameraView, RenderOutput, RenderPass, RenderQuality
+import scenes
+
+log = logging.getLogger(__name__)
+
+
+@dataclass
+class RenderJob:
+    scene: str
+    out_dir: Path
+    passes: frozenset[RenderPass]
+    quality: RenderQuality
+    width_px: int | None = None
+    height_px: int | None = None
+    depth_format: str = "png"  # "png" (uint16 mm) or "exr" (float32 m)
+    cameras: list[str] | None = None
+
+
+def depth_to_png_mm(depth_m: np.ndarray) -> np.ndarray:
+    mm = np.where(np.isfinite(depth_m), np.round(depth_m * 1000.0), 0.0)
+    return np.where(mm > 65535, 0, mm).astype(np.uint16)
+
+
+def instance_to_rgb(instance: np.ndarray) -> np.ndarray:
+    return np.stack([(instance >> 16) & 255, (instance >> 8) & 255, instance & 255], axis=-1).astype(np.uint8)
+
+
+def write_passes(out: RenderOutput, out_dir: Path, depth_format: str) -> list[Path]:
+    import cv2
+
+    name = out.view.name
+    written: list[tuple[Path, np.ndarray]] = []
+    if out.rgb is not None:
+        written.append((out_dir / f"{name}_rgb.png", cv2.cvtColor(out.rgb, cv2.COLOR_RGB2BGR)))
+    if out.semantic is not None:
+        written.append((out_dir / f"{name}_semantic.png", cv2.cvtColor(colorize(out.semantic), cv2.COLOR_RGB2BGR)))
+    if out.instance is not None:
+        written.append((out_dir / f"{name}_instance.png", cv2.cvtColor(instance_to_rgb(out.instance), cv2.COLOR_RGB2BGR)))
+    if out.depth is not None:
+        if depth_format == "exr":
+            written.append((out_dir / f"{name}_depth.exr", out.depth))
+        else:
+            written.append((out_dir / f"{name}_depth.png", depth_to_png_mm(out.depth)))
+    for path, image in written:
+        if not cv2.imwrite(str(path), image):
+            raise OSError(f"could not write {path}")
+    return [p for p, _ in written]
+
+
+def run(job: RenderJob) -> list[RenderOutput]:
+    from mss_server.blender import BlenderRenderer  # bpy is loaded only for this command
+
+    spec = scenes.load(job.scene)
+    cameras = spec.cameras if job.cameras is None else [spec.camera(n) for n in job.cameras]
+    job.out_dir.mkdir(parents=True, exist_ok=True)
+    (job.out_dir / "classes.json").write_text(json.dumps(classes_json(), indent=2) + "\n")
+    outputs = []
+    with BlenderRenderer() as renderer:
+        renderer.load_scene(spec)
+        for cam in cameras:
+            view = CameraView.from_scene_camera(cam, job.width_px, job.height_px)
+            out = renderer.render(view, job.passes, job.quality)
+            paths = write_passes(out, job.out_dir, job.depth_format)
+            timings = "  ".join(f"{k} {v:7.1f} ms" for k, v in out.timings_ms.items())
+            print(f"{cam.name:>12}  {view.width_px}×{view.height_px}  {timings}  → {', '.join(p.name for p in paths)}")
+            outputs.append(out)
+    if len(outputs) > 1:
+        # The first render of a process pays for shader compilation and scene upload.
+        warm = [sum(o.timings_ms.values()) for o in outputs[1:]]
+        print(f"median per camera after the first: {statistics.median(warm):.1f} ms (first: {sum(outputs[0].timings_ms.values()):.1f} ms)")
+    return outputs

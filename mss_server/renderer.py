@@ -1,0 +1,131 @@
+"""The renderer seam: what the server asks of a renderer, with no Blender in sight.
+
+A renderer owns a built scene and renders one camera view at a time into numpy arrays.
+The Blender implementation lives in :mod:`mss_server.blender`; tests and the service can
+use any object with the same shape (:class:`Renderer`).
+"""
+
+from __future__ import annotations
+
+import enum
+from dataclasses import dataclass, field
+from typing import Literal, Protocol
+
+import numpy as np
+from pydantic import BaseModel, ConfigDict, Field, model_validator
+
+from mss_client import geometry
+from scenes.spec import SceneCamera, SceneSpec
+
+
+class RenderPass(str, enum.Enum):
+    RGB = "rgb"  # uint8 H×W×3
+    SEMANTIC = "semantic"  # uint8 H×W class ids (colour image via mss_client.semantics.colorize)
+    INSTANCE = "instance"  # uint32 H×W instance ids, 0 = no object
+    DEPTH = "depth"  # float32 H×W metres along the optical axis, +inf = no surface
+
+    @classmethod
+    def parse_list(cls, text: str) -> frozenset["RenderPass"]:
+        """Parse "rgb,semantic" with an error naming the valid passes."""
+        names = [t.strip() for t in text.split(",") if t.strip()]
+        valid = ", ".join(p.value for p in cls)
+        if not names:
+            raise ValueError(f"no passes given; choose from {valid}")
+        try:
+            return frozenset(cls(n) for n in names)
+        except ValueError:
+            bad = [n for n in names if n not in {p.value for p in cls}]
+            raise ValueError(f"unknown pass {', '.join(bad)}; choose from {valid}") from None
+
+
+LABEL_PASSES = frozenset({RenderPass.SEMANTIC, RenderPass.INSTANCE, RenderPass.DEPTH})
+
+Engine = Literal["workbench", "cycles", "eevee"]
+
+
+class RenderQuality(BaseModel):
+    """How the RGB pass is rendered. Labels and depth are exact whatever this says."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    engine: Engine = "workbench"
+    # Cycles: path samples per pixel; EEVEE: temporal AA samples; Workbench: AA samples,
+    # 1 meaning no anti-aliasing.
+    samples: int = Field(default=1, ge=1, le=4096)
+    denoise: bool = False  # Cycles only: OpenImageDenoise
+    persistent_data: bool = True  # Cycles only: keep the scene in memory between frames
+
+    @model_validator(mode="after")
+    def _denoise_needs_cycles(self) -> "RenderQuality":
+        if self.denoise and self.engine != "cycles":
+            raise ValueError(f"denoise applies to the cycles engine only, not {self.engine!r}")
+        return self
+
+
+PRESETS: dict[str, RenderQuality] = {
+    "preview": RenderQuality(engine="workbench", samples=1),
+    "workbench": RenderQuality(engine="workbench", samples=8),
+    "cycles_fast": RenderQuality(engine="cycles", samples=4, denoise=True),
+    "cycles": RenderQuality(engine="cycles", samples=64, denoise=True),
+    "eevee": RenderQuality(engine="eevee", samples=16),
+}
+
+
+@dataclass(frozen=True)
+class CameraView:
+    """One camera at one instant: everything a renderer needs to draw it."""
+
+    name: str
+    width_px: int
+    height_px: int
+    fov_deg: float  # horizontal
+    world_from_camera: np.ndarray  # 4×4, OpenCV camera axes
+    near_m: float = 0.05
+    far_m: float = 2000.0
+
+    @property
+    def K(self) -> np.ndarray:
+        return geometry.intrinsics_from_fov(self.width_px, self.height_px, self.fov_deg)
+
+    @classmethod
+    def from_scene_camera(cls, cam: SceneCamera, width_px: int | None = None, height_px: int | None = None) -> "CameraView":
+        return cls(
+            name=cam.name,
+            width_px=width_px or cam.width_px,
+            height_px=height_px or cam.height_px,
+            fov_deg=cam.fov_deg,
+            world_from_camera=cam.world_from_camera(),
+            near_m=cam.near_m,
+            far_m=cam.far_m,
+        )
+
+
+@dataclass
+class RenderOutput:
+    """The passes that were asked for (the others stay None) and where the time went."""
+
+    view: CameraView
+    rgb: np.ndarray | None = None
+    semantic: np.ndarray | None = None
+    instance: np.ndarray | None = None
+    depth: np.ndarray | None = None
+    # Milliseconds per stage, e.g. {"rgb_render": 12.1, "rgb_readback": 0.6, ...}.
+    timings_ms: dict[str, float] = field(default_factory=dict)
+
+    def passes(self) -> dict[RenderPass, np.ndarray]:
+        return {p: a for p in RenderPass if (a := getattr(self, p.value)) is not None}
+
+
+class Renderer(Protocol):
+    def load_scene(self, spec: SceneSpec) -> None:
+        """Reset to an empty state and build ``spec``."""
+
+    def render(self, view: CameraView, passes: frozenset[RenderPass], quality: RenderQuality) -> RenderOutput:
+        """Render ``view`` with exactly the passes asked for."""
+
+    def close(self) -> None:
+        """Release scratch files and scene data."""
+
+
+class RenderError(RuntimeError):
+    """A render failed; the message says which call and why."""
