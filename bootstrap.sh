@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# Set up everything MSS needs on a fresh machine with Python 3.11, then run one job:
+#   bash bootstrap.sh demo    # the main job: render the default scene, print timings
+#   bash bootstrap.sh test    # the whole test suite (unit, Blender render, slow)
+# Idempotent: a second run reuses the virtual environment and pip's wheel cache.
+set -euo pipefail
+cd "$(dirname "$0")"
+
+job="${1:-}"
+case "$job" in demo|test) ;; *) echo "usage: bash bootstrap.sh demo|test" >&2; exit 2 ;; esac
+
+# System libraries that the bpy wheel links against (X11 client libraries, EGL/Mesa for
+# Workbench and EEVEE without a display). Installed only where missing.
+system_packages=(libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libxxf86vm1 libsm6 libice6
+                 libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri)
+missing=()
+if command -v dpkg-query >/dev/null; then
+  for p in "${system_packages[@]}"; do
+    dpkg-query -W -f='${Status}' "$p" 2>/dev/null | grep -q "install ok installed" || missing+=("$p")
+  done
+fi
+if ((${#missing[@]})); then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "== installing system packages: ${missing[*]}"
+    export DEBIAN_FRONTEND=noninteractive
+    apt-get update -qq
+    apt-get install -y -qq --no-install-recommends "${missing[@]}" >/dev/null
+  else
+    echo "== warning: missing system packages (install them as root): ${missing[*]}" >&2
+  fi
+fi
+
+python=""
+for candidate in python3.11 python3 python; do
+  if command -v "$candidate" >/dev/null && "$candidate" -c 'import sys; sys.exit(sys.version_info[:2] != (3, 11))' 2>/dev/null; then
+    python="$candidate"; break
+  fi
+done
+[ -n "$python" ] || { echo "MSS needs Python 3.11 (the bpy 5.0.1 wheel is built for CPython 3.11 only)" >&2; exit 1; }
+
+if [ ! -x .venv/bin/python ]; then
+  echo "== creating .venv with $("$python" --version)"
+  "$python" -m venv .venv
+fi
+echo "== installing mss with the server and dev extras (bpy is ~400 MB the first time; pip caches it)"
+.venv/bin/python -m pip install -q --upgrade pip
+.venv/bin/python -m pip install -q -e ".[server,dev]"
+
+case "$job" in
+  demo)
+    out="out/demo"
+    echo "== mss render: every camera of the default scene, all passes, into $out/"
+    .venv/bin/mss render --scene test --out "$out" --width 640 --height 480
+    echo "== wrote $(ls "$out" | wc -l) files to $out/"
+    ;;
+  test)
+    # Every tier runs: unit tests, Blender render tests and the slow ones (EEVEE on CPU).
+    .venv/bin/python -m pytest
+    ;;
+esac
