@@ -36,8 +36,10 @@ def test_render_writes_every_pass_of_every_camera(tmp_path):
         instance = cv2.imread(str(tmp_path / f"{cam.name}_instance.png"))[..., ::-1].astype(np.uint32)
         ids = instance[..., 0] << 16 | instance[..., 1] << 8 | instance[..., 2]
         assert set(np.unique(ids).tolist()) <= {0} | {o.instance_id for o in spec.objects}
-        # Sky has no depth: 0 in the PNG exactly where the instance map says "no object".
-        np.testing.assert_array_equal(depth == 0, ids == 0)
+        # Sky has no depth: 0 in the PNG wherever the instance map says "no object" (and also
+        # beyond 65.535 m, which uint16 millimetres cannot hold).
+        assert np.all(depth[ids == 0] == 0)
+        assert np.count_nonzero(depth[ids != 0]) > 0.5 * np.count_nonzero(ids)
 
 
 def test_render_exr_depth_and_a_subset_of_passes(tmp_path):
