@@ -19,7 +19,9 @@ import numpy as np
 
 import scenes
 from mss_server.blender import BlenderRenderer, readback
-from mss_server.renderer import LABEL_PASSES, CameraView, RenderPass, RenderQuality
+from mss_server.cameras import scene_camera_view
+from mss_server.renderer import LABEL_PASSES, RenderPass, RenderQuality
+from mss_server.world import World
 
 SIZES = [(320, 240), (640, 480), (1280, 720), (1920, 1080)]
 ENGINES = {
@@ -47,12 +49,12 @@ def median_ms(samples: list[float]) -> float:
     return statistics.median(samples)
 
 
-def bench_engines(r: BlenderRenderer, cam, sizes, engines) -> None:
+def bench_engines(r: BlenderRenderer, spec, state, cam, sizes, engines) -> None:
     print("\n| engine | size | Blender render call (ms) | our render + readback (ms) | ratio |")
     print("|---|---|---:|---:|---:|")
     for label, (quality, reps) in engines.items():
         for w, h in sizes:
-            view = CameraView.from_scene_camera(cam, w, h)
+            view = scene_camera_view(spec, cam, state, w, h)
             r.render(view, RGB, quality)  # warm-up: shaders, scene upload
             bare, ours = [], []
             for _ in range(reps):
@@ -64,18 +66,18 @@ def bench_engines(r: BlenderRenderer, cam, sizes, engines) -> None:
             print(f"| {label} | {w}×{h} | {b:.1f} | {o:.1f} | {o / b:.2f} |", flush=True)
 
 
-def bench_labels(r: BlenderRenderer, cam, sizes) -> None:
+def bench_labels(r: BlenderRenderer, spec, state, cam, sizes) -> None:
     print("\n| label pass | size | render (ms) | readback (ms) |")
     print("|---|---|---:|---:|")
     for passes, label in ((frozenset({RenderPass.INSTANCE, RenderPass.SEMANTIC}), "instance + semantic"), (LABEL_PASSES, "instance + semantic + depth")):
         for w, h in sizes:
-            view = CameraView.from_scene_camera(cam, w, h)
+            view = scene_camera_view(spec, cam, state, w, h)
             r.render(view, passes, RenderQuality())
             outs = [r.render(view, passes, RenderQuality()).timings_ms for _ in range(9)]
             print(f"| {label} | {w}×{h} | {median_ms([o['label_render'] for o in outs]):.1f} | {median_ms([o['label_readback'] for o in outs]):.2f} |", flush=True)
 
 
-def bench_readback(r: BlenderRenderer, cam, sizes) -> None:
+def bench_readback(r: BlenderRenderer, spec, state, cam, sizes) -> None:
     """What each way of getting the pixels back costs: Blender's write on top of the bare
     render, plus our read into an RGB numpy array."""
     import cv2
@@ -91,7 +93,7 @@ def bench_readback(r: BlenderRenderer, cam, sizes) -> None:
     import bpy  # noqa: F401
 
     for w, h in sizes:
-        view = CameraView.from_scene_camera(cam, w, h)
+        view = scene_camera_view(spec, cam, state, w, h)
         for fmt, reader in readers.items():
             r.bare_render_ms(view, quality, fmt)
             write, read = [], []
@@ -116,10 +118,12 @@ def main() -> None:
     engines = {k: v for k, v in ENGINES.items() if k.startswith("workbench")} if args.quick else ENGINES
     with BlenderRenderer() as r:
         r.load_scene(spec)
+        state = World(spec).state_at(0, 0.0)
+        r.set_world_state(state)
         print(f"Machine: {machine()}. Scene `test` ({len(spec.objects)} objects), camera `corner`.")
-        bench_engines(r, cam, sizes, engines)
-        bench_labels(r, cam, sizes)
-        bench_readback(r, cam, sizes[:2] if args.quick else [(640, 480), (1920, 1080)])
+        bench_engines(r, spec, state, cam, sizes, engines)
+        bench_labels(r, spec, state, cam, sizes)
+        bench_readback(r, spec, state, cam, sizes[:2] if args.quick else [(640, 480), (1920, 1080)])
 
 
 if __name__ == "__main__":

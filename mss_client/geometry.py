@@ -104,6 +104,16 @@ def rotation_from_pan_tilt_roll(pan_deg: float, tilt_deg: float, roll_deg: float
     return _rot_z(pan) @ _WORLD_FROM_CAMERA_AT_REST @ _rot_x(tilt) @ _rot_z(roll)
 
 
+def body_rotation(yaw_deg: float, pitch_deg: float) -> np.ndarray:
+    """Rotation of a body frame (x forward, y left, z up) turned by ``yaw_deg`` about Z and
+    pitched up by ``pitch_deg``: a camera with pan/tilt 0 in that frame has the world
+    rotation ``body_rotation(yaw, pitch) @ rotation_from_pan_tilt_roll(0, 0)``."""
+    yaw, pitch = math.radians(yaw_deg), math.radians(pitch_deg)
+    c, s = math.cos(-pitch), math.sin(-pitch)
+    pitch_up = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])
+    return _rot_z(yaw) @ pitch_up
+
+
 def pan_tilt_roll_from_rotation(R: np.ndarray) -> tuple[float, float, float]:
     """Inverse of :func:`rotation_from_pan_tilt_roll`, in degrees; pan and roll in (-180, 180]."""
     forward = R[:, 2]

@@ -17,8 +17,10 @@ from pathlib import Path
 import numpy as np
 
 from mss_client.semantics import classes_json, colorize
-from mss_server.renderer import CameraView, RenderOutput, RenderPass, RenderQuality
 import scenes
+from mss_server.cameras import scene_camera_view
+from mss_server.renderer import RenderOutput, RenderPass, RenderQuality
+from mss_server.world import World
 
 log = logging.getLogger(__name__)
 
@@ -74,10 +76,12 @@ def run(job: RenderJob) -> list[RenderOutput]:
     job.out_dir.mkdir(parents=True, exist_ok=True)
     (job.out_dir / "classes.json").write_text(json.dumps(classes_json(), indent=2) + "\n")
     outputs = []
+    state = World(spec).state_at(0, 0.0)
     with BlenderRenderer() as renderer:
         renderer.load_scene(spec)
+        renderer.set_world_state(state)
         for cam in cameras:
-            view = CameraView.from_scene_camera(cam, job.width_px, job.height_px)
+            view = scene_camera_view(spec, cam, state, job.width_px, job.height_px)
             out = renderer.render(view, job.passes, job.quality)
             paths = write_passes(out, job.out_dir, job.depth_format)
             timings = "  ".join(f"{k} {v:7.1f} ms" for k, v in out.timings_ms.items())

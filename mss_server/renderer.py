@@ -15,7 +15,8 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from mss_client import geometry
-from scenes.spec import SceneCamera, SceneSpec
+from mss_server.world import WorldState
+from scenes.spec import SceneSpec
 
 
 class RenderPass(str, enum.Enum):
@@ -87,17 +88,6 @@ class CameraView:
     def K(self) -> np.ndarray:
         return geometry.intrinsics_from_fov(self.width_px, self.height_px, self.fov_deg)
 
-    @classmethod
-    def from_scene_camera(cls, cam: SceneCamera, width_px: int | None = None, height_px: int | None = None) -> "CameraView":
-        return cls(
-            name=cam.name,
-            width_px=width_px or cam.width_px,
-            height_px=height_px or cam.height_px,
-            fov_deg=cam.fov_deg,
-            world_from_camera=cam.world_from_camera(),
-            near_m=cam.near_m,
-            far_m=cam.far_m,
-        )
 
 
 @dataclass
@@ -119,6 +109,9 @@ class RenderOutput:
 class Renderer(Protocol):
     def load_scene(self, spec: SceneSpec) -> None:
         """Reset to an empty state and build ``spec``."""
+
+    def set_world_state(self, state: WorldState) -> None:
+        """Pose the scene's entities for the next renders."""
 
     def render(self, view: CameraView, passes: frozenset[RenderPass], quality: RenderQuality) -> RenderOutput:
         """Render ``view`` with exactly the passes asked for."""

@@ -25,6 +25,9 @@ Vec3 = tuple[FiniteFloat, FiniteFloat, FiniteFloat]
 RGB = tuple[Annotated[int, Field(ge=0, le=255)], Annotated[int, Field(ge=0, le=255)], Annotated[int, Field(ge=0, le=255)]]
 
 
+CameraType = Literal["fixed", "mobile", "ptz"]
+
+
 class StrictModel(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
@@ -79,15 +82,88 @@ class SceneObject(StrictModel):
         return self
 
 
-class SceneCamera(StrictModel):
-    """A pre-installed camera. Aim it with ``look_at_m`` or with pan/tilt/roll."""
+class EntityPart(StrictModel):
+    """One rigid piece of an entity, placed in the entity's frame (x forward, y left, z up)."""
 
-    name: Annotated[str, Field(min_length=1, max_length=63)]
-    position_m: Vec3
+    shape: Shape
+    offset_m: Vec3 = (0.0, 0.0, 0.0)
+    rotation_deg: Vec3 = (0.0, 0.0, 0.0)
+    color_rgb: RGB = (180, 180, 180)
+    roughness: Annotated[float, Field(ge=0, le=1)] = 0.5
+
+
+class PathMotion(StrictModel):
+    """Follow a polyline at a constant speed, heading along it; loop or turn back at its end."""
+
+    kind: Literal["path"] = "path"
+    waypoints_m: Annotated[list[Vec3], Field(min_length=2)]
+    speed_mps: Annotated[float, Field(gt=0, le=150)]
+    loop: bool = True
+    # Corners are rounded over this distance so the heading turns smoothly.
+    turn_distance_m: Annotated[float, Field(ge=0, le=50)] = 2.0
+
+    @model_validator(mode="after")
+    def _no_zero_segments(self) -> "PathMotion":
+        pts = np.asarray(self.waypoints_m)
+        if np.any(np.linalg.norm(np.diff(pts, axis=0), axis=1) < 1e-6):
+            raise ValueError("path has two equal consecutive waypoints")
+        if self.loop and np.linalg.norm(pts[-1] - pts[0]) < 1e-6:
+            raise ValueError("a looping path closes itself: do not repeat the first waypoint at the end")
+        return self
+
+
+class MountPoint(StrictModel):
+    """Where a camera can ride on an entity, in the entity's frame."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,63}$")]
+    offset_m: Vec3
+    pan_deg: FiniteFloat = 0.0
+    tilt_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+
+
+class SceneEntity(StrictModel):
+    """A dynamic object: one instance id for all its parts, a motion, mount points."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,63}$")]
+    class_name: str
+    parts: Annotated[list[EntityPart], Field(min_length=1)]
+    # Start pose when there is no motion (or before it is applied).
+    position_m: Vec3 = (0.0, 0.0, 0.0)
+    yaw_deg: FiniteFloat = 0.0
+    motion: PathMotion | None = None
+    mounts: list[MountPoint] = []
+    instance_id: Annotated[int, Field(ge=1, le=MAX_INSTANCE_ID)] | None = None
+
+    @model_validator(mode="after")
+    def _check(self) -> "SceneEntity":
+        if self.class_name not in CLASS_BY_NAME:
+            raise ValueError(f"entity {self.name!r}: unknown class {self.class_name!r}; valid: {', '.join(CLASS_BY_NAME)}")
+        names = [m.name for m in self.mounts]
+        if len(set(names)) != len(names):
+            raise ValueError(f"entity {self.name!r}: duplicate mount names")
+        return self
+
+    def mount(self, name: str) -> MountPoint:
+        for m in self.mounts:
+            if m.name == name:
+                return m
+        raise KeyError(f"entity {self.name!r} has no mount {name!r}; it has: {', '.join(m.name for m in self.mounts) or 'none'}")
+
+
+class SceneCamera(StrictModel):
+    """A pre-installed camera (the seed's CameraScene). Aim it with ``look_at_m`` or with
+    pan/tilt. With ``parent`` it rides an entity: position and angles are then in the
+    entity's frame (x forward, y left, z up), from the entity's ``mount`` if one is named."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,63}$")]
+    type: CameraType = "fixed"
+    position_m: Vec3 = (0.0, 0.0, 0.0)
     look_at_m: Vec3 | None = None
     pan_deg: FiniteFloat = 0.0
     tilt_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
-    roll_deg: FiniteFloat = 0.0
+    parent: str | None = None
+    mount: str | None = None
+    fps: Annotated[float, Field(ge=1, le=30)] = 10.0
     width_px: Annotated[int, Field(ge=16, le=3840)] = 640
     height_px: Annotated[int, Field(ge=16, le=2160)] = 480
     fov_deg: Annotated[float, Field(ge=1, le=170)] = 60.0
@@ -102,11 +178,16 @@ class SceneCamera(StrictModel):
             raise ValueError(f"camera {self.name!r}: look_at_m equals position_m")
         return self
 
+    def pan_tilt_deg(self) -> tuple[float, float]:
+        if self.look_at_m is None:
+            return self.pan_deg, self.tilt_deg
+        pan, tilt, _ = geometry.pan_tilt_roll_from_rotation(geometry.look_at(self.position_m, self.look_at_m)[:3, :3])
+        return pan, tilt
+
     def world_from_camera(self) -> np.ndarray:
-        if self.look_at_m is not None:
-            return geometry.look_at(self.position_m, self.look_at_m, roll_deg=self.roll_deg)
-        R = geometry.rotation_from_pan_tilt_roll(self.pan_deg, self.tilt_deg, self.roll_deg)
-        return geometry.pose(R, self.position_m)
+        """The pose for a camera without a parent (a parent's pose is the world model's)."""
+        pan, tilt = self.pan_tilt_deg()
+        return geometry.pose(geometry.rotation_from_pan_tilt_roll(pan, tilt), self.position_m)
 
 
 class Lighting(StrictModel):
@@ -126,6 +207,7 @@ class SceneSpec(StrictModel):
     name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
     description: str
     objects: list[SceneObject]
+    entities: list[SceneEntity] = []
     cameras: list[SceneCamera] = []
     lighting: Lighting = Lighting()
     # Class of pixels that show no object (the world background).
@@ -134,40 +216,62 @@ class SceneSpec(StrictModel):
     @model_validator(mode="before")
     @classmethod
     def _number_instances(cls, data):
-        """Give every object without an explicit ``instance_id`` the next free one, in order."""
-        if not isinstance(data, dict) or not isinstance(data.get("objects"), list):
+        """Give every object and entity without an explicit ``instance_id`` the next free one,
+        objects first, in order."""
+        if not isinstance(data, dict):
             return data
+        groups = {k: data[k] for k in ("objects", "entities") if isinstance(data.get(k), list)}
 
         def explicit_id(item):
             return item.get("instance_id") if isinstance(item, dict) else getattr(item, "instance_id", None)
 
-        taken = {i for i in map(explicit_id, data["objects"]) if isinstance(i, int)}
-        next_id, numbered = 1, []
-        for item in data["objects"]:
-            if explicit_id(item) is None:
-                while next_id in taken:
-                    next_id += 1
-                taken.add(next_id)
-                if isinstance(item, SceneObject):
-                    item = item.model_copy(update={"instance_id": next_id})
-                elif isinstance(item, dict):
-                    item = {**item, "instance_id": next_id}
-            numbered.append(item)
-        return {**data, "objects": numbered}
+        taken = {i for items in groups.values() for i in map(explicit_id, items) if isinstance(i, int)}
+        next_id, numbered = 1, {}
+        for key, items in groups.items():
+            numbered[key] = []
+            for item in items:
+                if explicit_id(item) is None:
+                    while next_id in taken:
+                        next_id += 1
+                    taken.add(next_id)
+                    if isinstance(item, BaseModel):
+                        item = item.model_copy(update={"instance_id": next_id})
+                    elif isinstance(item, dict):
+                        item = {**item, "instance_id": next_id}
+                numbered[key].append(item)
+        return {**data, **numbered}
 
     @model_validator(mode="after")
     def _consistent(self) -> "SceneSpec":
-        for what, names in (("object", [o.name for o in self.objects]), ("camera", [c.name for c in self.cameras])):
+        things = [o.name for o in self.objects] + [e.name for e in self.entities]
+        for what, names in (("object", things), ("camera", [c.name for c in self.cameras])):
             dupes = sorted({n for n in names if names.count(n) > 1})
             if dupes:
                 raise ValueError(f"duplicate {what} names: {', '.join(dupes)}")
-        ids = [o.instance_id for o in self.objects]
+        ids = [o.instance_id for o in self.objects] + [e.instance_id for e in self.entities]
         if len(set(ids)) != len(ids):
             dupes = sorted({i for i in ids if ids.count(i) > 1})
             raise ValueError(f"duplicate instance ids: {dupes}")
         if self.background_class not in CLASS_BY_NAME:
             raise ValueError(f"unknown background_class {self.background_class!r}")
+        entities = {e.name: e for e in self.entities}
+        for cam in self.cameras:
+            if cam.parent is not None and cam.parent not in entities:
+                raise ValueError(f"camera {cam.name!r}: parent {cam.parent!r} is not an entity of this scene")
+            if cam.mount is not None:
+                if cam.parent is None:
+                    raise ValueError(f"camera {cam.name!r}: a mount needs a parent")
+                try:
+                    entities[cam.parent].mount(cam.mount)
+                except KeyError as exc:
+                    raise ValueError(f"camera {cam.name!r}: {exc.args[0]}") from None
         return self
+
+    def entity(self, name: str) -> SceneEntity:
+        for e in self.entities:
+            if e.name == name:
+                return e
+        raise KeyError(f"scene {self.name!r} has no entity {name!r}; it has: {', '.join(e.name for e in self.entities) or 'none'}")
 
     def camera(self, name: str) -> SceneCamera:
         for cam in self.cameras:

@@ -161,3 +161,12 @@ def test_range_from_depth_on_a_sphere():
     rays = g.pixel_rays(K, g.pixel_grid(32, 24))
     depth = (10.0 / np.linalg.norm(rays, axis=1)).reshape(24, 32)
     np.testing.assert_allclose(g.range_from_depth(K, depth), 10.0, rtol=1e-12)
+
+
+@pytest.mark.parametrize("pan, tilt", [(0, 0), (30, -20), (-120, 75)])
+def test_body_rotation_is_pan_tilt_without_the_camera_axes(pan, tilt):
+    np.testing.assert_allclose(
+        g.body_rotation(pan, tilt) @ g.rotation_from_pan_tilt_roll(0, 0), g.rotation_from_pan_tilt_roll(pan, tilt), atol=1e-12
+    )
+    # The body's forward (x) is the camera's optical axis.
+    np.testing.assert_allclose(g.body_rotation(pan, tilt)[:, 0], g.rotation_from_pan_tilt_roll(pan, tilt)[:, 2], atol=1e-12)

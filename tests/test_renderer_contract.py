@@ -3,7 +3,7 @@ import pytest
 from pydantic import ValidationError
 
 import scenes
-from mss_server.renderer import PRESETS, CameraView, RenderPass, RenderQuality
+from mss_server.renderer import PRESETS, RenderPass, RenderQuality
 
 
 def test_pass_list_parsing():
@@ -24,9 +24,17 @@ def test_quality_is_validated():
     assert all(isinstance(q, RenderQuality) for q in PRESETS.values())
 
 
-def test_camera_view_from_scene_camera():
-    cam = scenes.load("test").cameras[0]
-    view = CameraView.from_scene_camera(cam, width_px=64, height_px=48)
+def test_scene_camera_view_at_another_size_and_on_a_moving_parent():
+    from mss_server.cameras import scene_camera_view
+    from mss_server.world import World
+
+    spec = scenes.load("test")
+    state = World(spec).state_at(0, 0.0)
+    view = scene_camera_view(spec, spec.camera("corner"), state, width_px=64, height_px=48)
     assert (view.width_px, view.height_px) == (64, 48)
     assert view.K[0, 2] == pytest.approx(31.5)
-    np.testing.assert_allclose(view.world_from_camera, cam.world_from_camera())
+    np.testing.assert_allclose(view.world_from_camera, spec.camera("corner").world_from_camera(), atol=1e-12)
+    later = World(spec).state_at(1, 1.0)
+    a = scene_camera_view(spec, spec.camera("bus_front"), state).world_from_camera
+    b = scene_camera_view(spec, spec.camera("bus_front"), later).world_from_camera
+    assert np.linalg.norm(b[:3, 3] - a[:3, 3]) == pytest.approx(8.0)  # the bus drives 8 m/s

@@ -22,8 +22,26 @@ def test_builtin_scene_is_deterministic_and_complete():
     a, b = scenes.load("test"), scenes.load("test")
     assert a == b
     assert len(a.cameras) >= 3
-    assert len({o.instance_id for o in a.objects}) == len(a.objects)
-    assert {o.class_name for o in a.objects} | {a.background_class} == {c.name for c in CLASSES} - {"structure"}
+    labelled = [*a.objects, *a.entities]
+    assert len({o.instance_id for o in labelled}) == len(labelled)
+    assert {o.class_name for o in labelled} | {a.background_class} == {c.name for c in CLASSES} - {"structure"}
+    for cam in a.cameras:
+        if cam.parent:
+            a.entity(cam.parent).mount(cam.mount)
+
+
+def test_entities_are_numbered_after_objects_and_mounts_checked():
+    from scenes.spec import EntityPart, MountPoint, SceneEntity
+
+    ent = SceneEntity(name="e", class_name="car", parts=[EntityPart(shape=Box(size_m=(1, 1, 1)))], mounts=[MountPoint(name="roof", offset_m=(0, 0, 1))])
+    spec = SceneSpec(name="s", description="d", objects=[_obj("a")], entities=[ent], cameras=[SceneCamera(name="c", parent="e", mount="roof")])
+    assert spec.entities[0].instance_id == 2
+    with pytest.raises(ValidationError, match="has no mount 'hood'"):
+        SceneSpec(name="s", description="d", objects=[], entities=[ent], cameras=[SceneCamera(name="c", parent="e", mount="hood")])
+    with pytest.raises(ValidationError, match="not an entity"):
+        SceneSpec(name="s", description="d", objects=[], cameras=[SceneCamera(name="c", parent="ghost")])
+    with pytest.raises(ValidationError, match="duplicate object names: a"):
+        SceneSpec(name="s", description="d", objects=[_obj("a")], entities=[ent.model_copy(update={"name": "a"})])
 
 
 @pytest.mark.parametrize(

@@ -10,7 +10,10 @@ import numpy as np
 
 from mss_client.semantics import CLASS_BY_NAME
 from mss_server.blender import camera_mapping, engines, readback, scene_build
+from mathutils import Matrix
+
 from mss_server.renderer import LABEL_PASSES, CameraView, RenderError, RenderOutput, RenderPass, RenderQuality
+from mss_server.world import WorldState
 from scenes.spec import SceneSpec
 
 log = logging.getLogger(__name__)
@@ -31,6 +34,7 @@ class BlenderRenderer:
         self._scratch = readback.ScratchDir()
         self._spec: SceneSpec | None = None
         self._bpy_cameras: dict[str, bpy.types.Object] = {}
+        self._bpy_entities: dict[str, bpy.types.Object] = {}
         self._semantic_lut = np.zeros(1, dtype=np.uint8)
         self._depth_output = None  # the compositor's File Output node
         self.render_calls = 0  # Blender render calls made (tests check that unasked passes cost none)
@@ -38,13 +42,14 @@ class BlenderRenderer:
     # -- scene -----------------------------------------------------------------------------
     def load_scene(self, spec: SceneSpec) -> None:
         t0 = time.perf_counter()
-        scene_build.build_scene(spec)
+        self._bpy_entities = scene_build.build_scene(spec)
         self._spec = spec
         self._bpy_cameras = {}
         # instance id → class id; index 0 (no object) is the background's class.
-        lut = np.zeros(max((o.instance_id for o in spec.objects), default=0) + 1, dtype=np.uint8)
+        labelled = [*spec.objects, *spec.entities]
+        lut = np.zeros(max((o.instance_id for o in labelled), default=0) + 1, dtype=np.uint8)
         lut[0] = CLASS_BY_NAME[spec.background_class].id
-        for obj in spec.objects:
+        for obj in labelled:
             lut[obj.instance_id] = CLASS_BY_NAME[obj.class_name].id
         self._semantic_lut = lut
         self._setup_outputs(bpy.context.scene)
@@ -74,6 +79,11 @@ class BlenderRenderer:
         tree.links.new(layers.outputs["Depth"], output.inputs["depth"])
         self._depth_output = output
         scene.render.use_compositing = False
+
+    def set_world_state(self, state: WorldState) -> None:
+        """Pose every entity as ``state`` says; cameras see this until the next call."""
+        for name, entity in state.entities.items():
+            self._bpy_entities[name].matrix_world = Matrix(entity.world_from_entity.tolist())
 
     # -- rendering -------------------------------------------------------------------------
     def _camera_for(self, scene: bpy.types.Scene, view: CameraView) -> bpy.types.Object:

@@ -9,7 +9,7 @@ import numpy as np
 from mathutils import Euler, Vector
 
 from scenes.meshes import mesh_for
-from scenes.spec import SceneObject, SceneSpec, Shape, Sphere
+from scenes.spec import SceneSpec, Shape, Sphere
 
 
 def srgb_to_linear(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
@@ -85,32 +85,54 @@ def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
     scene.display.light_direction = tuple(sun_dir.normalized())
 
 
+class _Library:
+    """Meshes and materials made once and shared by every object that needs the same."""
+
+    def __init__(self) -> None:
+        self.meshes: dict[Shape, bpy.types.Mesh] = {}
+        self.materials: dict[tuple, bpy.types.Material] = {}
+
+    def mesh(self, shape: Shape) -> bpy.types.Mesh:
+        if shape not in self.meshes:
+            self.meshes[shape] = _bpy_mesh(f"mesh_{len(self.meshes)}_{shape.shape}", shape)
+        return self.meshes[shape]
+
+    def material(self, rgb, roughness) -> bpy.types.Material:
+        key = (tuple(rgb), roughness)
+        if key not in self.materials:
+            self.materials[key] = _bpy_material(*key)
+        return self.materials[key]
+
+
+def _bpy_object(scene, name, shape, position, rotation_deg, rgb, roughness, instance_id, library, parent=None):
+    bpy_obj = bpy.data.objects.new(name, library.mesh(shape))
+    scene.collection.objects.link(bpy_obj)
+    if parent is not None:
+        bpy_obj.parent = parent  # identity parent inverse: the offset is in the parent's frame
+    bpy_obj.location = position
+    bpy_obj.rotation_euler = Euler([math.radians(a) for a in rotation_deg], "XYZ")
+    bpy_obj.material_slots[0].link = "OBJECT"
+    bpy_obj.material_slots[0].material = library.material(rgb, roughness)
+    bpy_obj.color = label_color(instance_id)
+    bpy_obj.pass_index = instance_id
+    return bpy_obj
+
+
 def build_scene(spec: SceneSpec) -> dict[str, bpy.types.Object]:
-    """Reset and build ``spec``; returns the bpy object of each scene object by name."""
+    """Reset and build ``spec``. Returns each entity's root (an empty that its parts hang
+    from, posed later from the world state) by entity name."""
     scene = reset_to_empty()
     _build_world(scene, spec)
-    meshes: dict[Shape, bpy.types.Mesh] = {}
-    materials: dict[tuple, bpy.types.Material] = {}
-    bpy_objects: dict[str, bpy.types.Object] = {}
+    library = _Library()
     for obj in spec.objects:
-        bpy_mesh = meshes.get(obj.shape)
-        if bpy_mesh is None:
-            bpy_mesh = meshes[obj.shape] = _bpy_mesh(f"mesh_{len(meshes)}_{obj.shape.shape}", obj.shape)
-        key = (obj.color_rgb, obj.roughness)
-        bpy_mat = materials.get(key)
-        if bpy_mat is None:
-            bpy_mat = materials[key] = _bpy_material(*key)
-        bpy_objects[obj.name] = _bpy_object(scene, obj, bpy_mesh, bpy_mat)
-    return bpy_objects
-
-
-def _bpy_object(scene, obj: SceneObject, bpy_mesh, bpy_mat) -> bpy.types.Object:
-    bpy_obj = bpy.data.objects.new(obj.name, bpy_mesh)
-    scene.collection.objects.link(bpy_obj)
-    bpy_obj.location = obj.position_m
-    bpy_obj.rotation_euler = Euler([math.radians(a) for a in obj.rotation_deg], "XYZ")
-    bpy_obj.material_slots[0].link = "OBJECT"
-    bpy_obj.material_slots[0].material = bpy_mat
-    bpy_obj.color = label_color(obj.instance_id)
-    bpy_obj.pass_index = obj.instance_id
-    return bpy_obj
+        _bpy_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness, obj.instance_id, library)
+    roots: dict[str, bpy.types.Object] = {}
+    for entity in spec.entities:
+        root = bpy.data.objects.new(entity.name, None)
+        scene.collection.objects.link(root)
+        root.location = entity.position_m
+        root.rotation_euler = (0.0, 0.0, math.radians(entity.yaw_deg))
+        for i, part in enumerate(entity.parts):
+            _bpy_object(scene, f"{entity.name}.{i}", part.shape, part.offset_m, part.rotation_deg, part.color_rgb, part.roughness, entity.instance_id, library, parent=root)
+        roots[entity.name] = root
+    return roots

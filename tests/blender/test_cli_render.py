@@ -35,7 +35,7 @@ def test_render_writes_every_pass_of_every_camera(tmp_path):
         assert depth.dtype == np.uint16 and depth.max() > 1000  # millimetres
         instance = cv2.imread(str(tmp_path / f"{cam.name}_instance.png"))[..., ::-1].astype(np.uint32)
         ids = instance[..., 0] << 16 | instance[..., 1] << 8 | instance[..., 2]
-        assert set(np.unique(ids).tolist()) <= {0} | {o.instance_id for o in spec.objects}
+        assert set(np.unique(ids).tolist()) <= {0} | {o.instance_id for o in [*spec.objects, *spec.entities]}
         # Sky has no depth: 0 in the PNG wherever the instance map says "no object" (and also
         # beyond 65.535 m, which uint16 millimetres cannot hold).
         assert np.all(depth[ids == 0] == 0)

@@ -6,7 +6,9 @@ import pytest
 import scenes
 from mss_client import geometry
 from mss_client.semantics import CLASS_BY_NAME, PALETTE_RGB
+from mss_server.cameras import scene_camera_view
 from mss_server.renderer import CameraView, RenderPass, RenderQuality
+from mss_server.world import World
 from scenes.spec import Box, Lighting, Plane, SceneObject, SceneSpec, Sphere
 
 pytestmark = pytest.mark.blender
@@ -14,6 +16,18 @@ pytestmark = pytest.mark.blender
 ALL = frozenset(RenderPass)
 LABELS = frozenset({RenderPass.INSTANCE, RenderPass.SEMANTIC, RenderPass.DEPTH})
 FAST = RenderQuality(engine="workbench", samples=1)
+
+
+def _load_test_scene(renderer):
+    spec = scenes.load("test")
+    renderer.load_scene(spec)
+    state = World(spec).state_at(0, 0.0)
+    renderer.set_world_state(state)
+    return spec, state
+
+
+def _scene_view(spec, state, name, w=32, h=24):
+    return scene_camera_view(spec, spec.camera(name), state, w, h)
 
 
 def _view(name, eye, target, w=32, h=24, fov=60.0):
@@ -56,13 +70,12 @@ def test_markers_land_where_the_camera_math_says(renderer, origin):
 
 
 def test_semantic_map_holds_only_palette_ids_and_matches_instances(renderer):
-    spec = scenes.load("test")
-    renderer.load_scene(spec)
-    class_of = {o.instance_id: CLASS_BY_NAME[o.class_name].id for o in spec.objects}
+    spec, state = _load_test_scene(renderer)
+    class_of = {o.instance_id: CLASS_BY_NAME[o.class_name].id for o in [*spec.objects, *spec.entities]}
     class_of[0] = CLASS_BY_NAME[spec.background_class].id
     seen_classes = set()
     for cam in spec.cameras:
-        out = renderer.render(CameraView.from_scene_camera(cam, 32, 24), LABELS, FAST)
+        out = renderer.render(_scene_view(spec, state, cam.name), LABELS, FAST)
         assert out.semantic.dtype == np.uint8 and out.instance.dtype == np.uint32
         ids = np.unique(out.instance)
         assert set(ids.tolist()) <= set(class_of), "instance ids that no object has"
@@ -76,12 +89,12 @@ def test_semantic_map_holds_only_palette_ids_and_matches_instances(renderer):
 
 
 def test_an_object_has_the_same_instance_id_in_every_camera(renderer):
-    spec = scenes.load("test")
-    renderer.load_scene(spec)
-    bus = next(o for o in spec.objects if o.name == "bus")
+    spec, state = _load_test_scene(renderer)
+    bus = spec.entity("bus")
+    centre = state.entities["bus"].world_from_entity[:3, 3] + [0, 0, 1.8]
     views = [
-        _view("west", [-10, 2.5, 3], [8, 2.5, 1.7], w=48, h=32),
-        _view("east", [25, 0, 4], [8, 2.5, 1.7], w=48, h=32),
+        _view("west", centre + [-18, 4, 2], centre, w=48, h=32),
+        _view("east", centre + [16, -6, 3], centre, w=48, h=32),
     ]
     for view in views:
         out = renderer.render(view, frozenset({RenderPass.INSTANCE}), FAST)
@@ -108,9 +121,8 @@ def test_label_colours_are_exact_for_ids_across_all_24_bits(renderer):
 
 
 def test_only_the_passes_asked_for_are_rendered(renderer):
-    spec = scenes.load("test")
-    renderer.load_scene(spec)
-    view = CameraView.from_scene_camera(spec.cameras[0], 32, 24)
+    spec, state = _load_test_scene(renderer)
+    view = _scene_view(spec, state, "corner")
     before = renderer.render_calls
     rgb_only = renderer.render(view, frozenset({RenderPass.RGB}), FAST)
     assert renderer.render_calls == before + 1
@@ -125,9 +137,8 @@ def test_only_the_passes_asked_for_are_rendered(renderer):
 
 
 def test_workbench_rgb_shows_the_sky_colour_and_the_scene(renderer):
-    spec = scenes.load("test")
-    renderer.load_scene(spec)
-    out = renderer.render(CameraView.from_scene_camera(spec.camera("street"), 64, 48), frozenset({RenderPass.RGB, RenderPass.INSTANCE}), FAST)
+    spec, state = _load_test_scene(renderer)
+    out = renderer.render(_scene_view(spec, state, "street", 64, 48), frozenset({RenderPass.RGB, RenderPass.INSTANCE}), FAST)
     assert out.rgb.shape == (48, 64, 3) and out.rgb.dtype == np.uint8
     sky = out.instance == 0
     assert sky.any() and (~sky).any()
@@ -137,9 +148,8 @@ def test_workbench_rgb_shows_the_sky_colour_and_the_scene(renderer):
 
 @pytest.mark.parametrize("denoise", [False, True])
 def test_cycles_renders_on_cpu(renderer, denoise):
-    spec = scenes.load("test")
-    renderer.load_scene(spec)
-    view = CameraView.from_scene_camera(spec.camera("corner"), 32, 24)
+    spec, state = _load_test_scene(renderer)
+    view = _scene_view(spec, state, "corner")
     out = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.SEMANTIC}), RenderQuality(engine="cycles", samples=2, denoise=denoise))
     assert out.rgb.shape == (24, 32, 3)
     assert 20 < out.rgb.mean() < 250
@@ -150,9 +160,8 @@ def test_cycles_renders_on_cpu(renderer, denoise):
 
 @pytest.mark.slow
 def test_eevee_renders_headless(renderer):
-    spec = scenes.load("test")
-    renderer.load_scene(spec)
-    out = renderer.render(CameraView.from_scene_camera(spec.camera("corner"), 32, 24), frozenset({RenderPass.RGB}), RenderQuality(engine="eevee", samples=1))
+    spec, state = _load_test_scene(renderer)
+    out = renderer.render(_scene_view(spec, state, "corner"), frozenset({RenderPass.RGB}), RenderQuality(engine="eevee", samples=1))
     assert out.rgb.shape == (24, 32, 3)
     assert 20 < out.rgb.mean() < 250
 
@@ -167,3 +176,19 @@ def test_render_before_a_scene_is_an_error():
             fresh.render(_view("x", [0, 0, 1], [1, 0, 1]), ALL, FAST)
     finally:
         fresh.close()
+
+
+def test_entities_move_with_the_world_state(renderer):
+    spec, state = _load_test_scene(renderer)
+    world = World(spec)
+    bus_id = spec.entity("bus").instance_id
+    view = _view("side", [0, -9.5, 8], [0, -2.5, 1.5], w=64, h=48, fov=100.0)
+    columns = []
+    for t in (0.0, 0.5, 1.0):
+        renderer.set_world_state(world.state_at(0, t))
+        ids = renderer.render(view, frozenset({RenderPass.INSTANCE}), FAST).instance
+        columns.append(np.nonzero((ids == bus_id).any(axis=0))[0].mean())
+        roof = world.state_at(0, t).entities["bus"].world_from_entity @ [0, 0, 3.0, 1]
+        (u, v), = np.round(geometry.project_points(view.K, view.world_from_camera, [roof[:3]])[0]).astype(int)
+        assert ids[v, u] == bus_id  # the bus is drawn where the world says it is
+    assert columns[0] < columns[1] < columns[2]  # driving towards +X: right across the image

@@ -1,0 +1,201 @@
+"""The client: control requests over a DEALER socket, frames from the PUB broadcast.
+
+Requests follow ZeroMQ's "Lazy Pirate" pattern: wait for the reply with a timeout; on
+silence, close the socket, reconnect with the same identity and resend the same request
+(the server answers a resent id with the answer it already gave), a bounded number of
+times, then raise :class:`~mss_client.errors.TransportError`.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import time
+import uuid
+
+import zmq
+
+from mss_client import protocol as p
+from mss_client.decoding import Frame, decode_frame
+from mss_client.errors import ServerError, TransportError, error_for
+
+
+def _substitute_host(endpoint: str, control_endpoint: str) -> str:
+    """Reach the publisher on the host we reached the control socket on."""
+    if not (endpoint.startswith("tcp://") and control_endpoint.startswith("tcp://")):
+        return endpoint
+    host = control_endpoint[6:].rpartition(":")[0]
+    port = endpoint[6:].rpartition(":")[2]
+    return f"tcp://{host}:{port}"
+
+
+class Subscriber:
+    """Frames of some cameras, as they are broadcast. A gap in ``seq`` is a lost frame."""
+
+    def __init__(self, context: zmq.Context, endpoint: str, cameras: list[str]) -> None:
+        self.endpoint = endpoint
+        self.cameras = list(cameras)
+        self._socket = context.socket(zmq.SUB)
+        self._socket.setsockopt(zmq.LINGER, 0)
+        self._socket.setsockopt(zmq.RCVHWM, 256)
+        for name in cameras:
+            self._socket.setsockopt(zmq.SUBSCRIBE, p.frame_topic(name))
+        self._socket.setsockopt(zmq.SUBSCRIBE, b"server/")
+        self._socket.connect(endpoint)
+        self.server_gone = False
+
+    def recv(self, timeout_s: float = 5.0) -> Frame | None:
+        """The next frame, or None after ``timeout_s`` (or once the server said goodbye)."""
+        deadline = time.monotonic() + timeout_s
+        while not self.server_gone:
+            remaining = deadline - time.monotonic()
+            if remaining <= 0 or not self._socket.poll(remaining * 1000.0):
+                return None
+            message = self._socket.recv_multipart(copy=False)
+            topic = message[0].bytes
+            if topic == b"server/":
+                self.server_gone = json.loads(message[1].bytes).get("type") == "server_goodbye"
+                continue
+            header = p.FrameHeader.model_validate_json(message[1].bytes)
+            return decode_frame(header, [m.buffer for m in message[2:]])
+        return None
+
+    def close(self) -> None:
+        self._socket.close(linger=0)
+
+
+class Client:
+    def __init__(self, endpoint: str = "tcp://127.0.0.1:5555", *, name: str = "", timeout_s: float = 5.0,
+                 retries: int = 3, context: zmq.Context | None = None) -> None:
+        self.endpoint = endpoint
+        self.timeout_s = timeout_s
+        self.retries = retries
+        self._own_context = context is None
+        self.context = context or zmq.Context()
+        self._identity = b"mss-" + uuid.uuid4().bytes
+        self._ids = itertools.count(1)
+        self._socket = self._connect()
+        self._subscribers: list[Subscriber] = []
+        self.server: p.HelloReply = self.call(p.Hello(id=0, client_name=name))[0]
+        self.publish_endpoint = _substitute_host(self.server.publish_endpoint, endpoint)
+
+    # -- transport -----------------------------------------------------------------------------
+    def _connect(self) -> zmq.Socket:
+        sock = self.context.socket(zmq.DEALER)
+        sock.setsockopt(zmq.IDENTITY, self._identity)  # stable across reconnects
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.connect(self.endpoint)
+        return sock
+
+    def call(self, request: p.Request, timeout_s: float | None = None) -> tuple[p.Reply, list]:
+        """Send a request, return (reply, binary parts); raise the matching ServerError for an
+        error reply and TransportError when the server stays silent."""
+        request = request.model_copy(update={"id": next(self._ids)})
+        payload = request.model_dump_json().encode()
+        timeout_s = self.timeout_s if timeout_s is None else timeout_s
+        for _attempt in range(self.retries + 1):
+            self._socket.send(payload)
+            deadline = time.monotonic() + timeout_s
+            while (remaining := deadline - time.monotonic()) > 0 and self._socket.poll(remaining * 1000.0):
+                frames = self._socket.recv_multipart(copy=False)
+                reply = p.REPLY_ADAPTER.validate_json(frames[0].bytes)
+                if reply.id != request.id:
+                    continue  # a late answer to an earlier, abandoned try
+                if isinstance(reply, p.ErrorReply):
+                    raise error_for(reply.code, reply.message, reply.details)
+                return reply, [f.buffer for f in frames[1:]]
+            self._socket.close(linger=0)
+            self._socket = self._connect()
+        raise TransportError(f"no reply from {self.endpoint} to {request.type} after {self.retries + 1} tries of {timeout_s:g} s")
+
+    # -- requests ------------------------------------------------------------------------------
+    def create_camera(self, name: str, **fields) -> p.CameraInfo:
+        reply, _ = self.call(p.CreateCamera(id=0, camera=p.CameraSpec(name=name, **fields)))
+        self.last_notes = reply.notes
+        return reply.camera
+
+    def delete_camera(self, name: str) -> None:
+        self.call(p.DeleteCamera(id=0, name=name))
+
+    def list_cameras(self) -> list[p.CameraInfo]:
+        return self.call(p.ListCameras(id=0))[0].cameras
+
+    def get_camera(self, name: str) -> p.CameraInfo:
+        return self.call(p.GetCamera(id=0, name=name))[0].camera
+
+    def set_camera(self, name: str, **changes) -> p.CameraInfo:
+        reply, _ = self.call(p.SetCamera(id=0, name=name, changes=p.CameraChanges(**changes)))
+        self.last_notes = reply.notes
+        return reply.camera
+
+    def move_camera(self, name: str, position_m, relative: bool = False) -> p.CameraInfo:
+        return self.call(p.MoveCamera(id=0, name=name, position_m=tuple(position_m), relative=relative))[0].camera
+
+    def rotate_camera(self, name: str, pan_deg: float = 0.0, tilt_deg: float = 0.0, relative: bool = False) -> p.CameraInfo:
+        reply, _ = self.call(p.RotateCamera(id=0, name=name, pan_deg=pan_deg, tilt_deg=tilt_deg, relative=relative))
+        self.last_notes = reply.notes
+        return reply.camera
+
+    def zoom_camera(self, name: str, fov_deg: float, relative: bool = False) -> p.CameraInfo:
+        return self.call(p.ZoomCamera(id=0, name=name, fov_deg=fov_deg, relative=relative))[0].camera
+
+    def save_preset(self, name: str, preset: str) -> p.CameraInfo:
+        return self.call(p.SavePreset(id=0, name=name, preset=preset))[0].camera
+
+    def goto_preset(self, name: str, preset: str) -> p.CameraInfo:
+        return self.call(p.GotoPreset(id=0, name=name, preset=preset))[0].camera
+
+    def set_mode(self, mode: p.Mode, real_time_factor: float | None = None) -> p.ModeSet:
+        return self.call(p.SetMode(id=0, mode=mode, real_time_factor=real_time_factor))[0]
+
+    def request_frame(self, timeout_s: float = 60.0) -> p.FrameDone:
+        """On demand: advance the world one capture instant; returns when its frames are out."""
+        return self.call(p.RequestFrame(id=0), timeout_s=timeout_s)[0]
+
+    def get_frame(self, name: str, seq: int | None = None) -> Frame:
+        reply, parts = self.call(p.GetFrame(id=0, name=name, seq=seq))
+        return decode_frame(reply.header, parts)
+
+    def status(self) -> p.Status:
+        return self.call(p.GetStatus(id=0))[0]
+
+    def subscribe(self, *cameras: str) -> Subscriber:
+        sub = Subscriber(self.context, self.publish_endpoint, list(cameras))
+        self._subscribers.append(sub)
+        return sub
+
+    def next_frames(self, subscriber: Subscriber, timeout_s: float = 60.0) -> dict[str, Frame]:
+        """On demand, losing nothing: request the next instant, then take its frames from the
+        broadcast, fetching any the broadcast missed from the cameras' buffers."""
+        done = self.request_frame(timeout_s)
+        wanted = {(f.camera, f.seq) for f in done.frames if f.camera in subscriber.cameras}
+        got: dict[str, Frame] = {}
+        deadline = time.monotonic() + 1.0
+        while len(got) < len(wanted) and (remaining := deadline - time.monotonic()) > 0:
+            frame = subscriber.recv(remaining)
+            if frame is None:
+                break
+            if (frame.header.camera, frame.header.seq) in wanted:
+                got[frame.header.camera] = frame
+        for camera, seq in wanted:
+            if camera not in got:
+                got[camera] = self.get_frame(camera, seq)
+        return got
+
+    def close(self) -> None:
+        """Say goodbye (the server deletes this client's cameras) and close the sockets."""
+        try:
+            self.call(p.Goodbye(id=0), timeout_s=min(self.timeout_s, 2.0))
+        except (TransportError, ServerError):
+            pass
+        for sub in self._subscribers:
+            sub.close()
+        self._socket.close(linger=0)
+        if self._own_context:
+            self.context.term()
+
+    def __enter__(self) -> "Client":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()

@@ -1,0 +1,82 @@
+"""Exceptions of the client library.
+
+    MSSError
+    ├── TransportError          no answer: the server is down, unreachable or too slow
+    └── ServerError             the server answered with an error reply (``code``, ``details``)
+        ├── BadRequest          bad_request, unsupported_version
+        ├── NotFound            not_found
+        ├── NameTaken           name_taken
+        ├── NotPermitted        not_permitted
+        ├── WrongMode           wrong_mode, no_streaming_camera
+        ├── LeaseExpired        lease_expired
+        ├── ShuttingDown        shutting_down
+        └── InternalServerError internal
+"""
+
+from __future__ import annotations
+
+
+class MSSError(Exception):
+    pass
+
+
+class TransportError(MSSError):
+    pass
+
+
+class ServerError(MSSError):
+    def __init__(self, code: str, message: str, details: list | None = None) -> None:
+        super().__init__(f"[{code}] {message}")
+        self.code = code
+        self.message = message
+        self.details = details or []
+
+
+class BadRequest(ServerError):
+    pass
+
+
+class NotFound(ServerError):
+    pass
+
+
+class NameTaken(ServerError):
+    pass
+
+
+class NotPermitted(ServerError):
+    pass
+
+
+class WrongMode(ServerError):
+    pass
+
+
+class LeaseExpired(ServerError):
+    pass
+
+
+class ShuttingDown(ServerError):
+    pass
+
+
+class InternalServerError(ServerError):
+    pass
+
+
+_BY_CODE = {
+    "bad_request": BadRequest,
+    "unsupported_version": BadRequest,
+    "not_found": NotFound,
+    "name_taken": NameTaken,
+    "not_permitted": NotPermitted,
+    "wrong_mode": WrongMode,
+    "no_streaming_camera": WrongMode,
+    "lease_expired": LeaseExpired,
+    "shutting_down": ShuttingDown,
+    "internal": InternalServerError,
+}
+
+
+def error_for(code: str, message: str, details: list | None = None) -> ServerError:
+    return _BY_CODE.get(code, ServerError)(code, message, details)

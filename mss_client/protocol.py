@@ -1,0 +1,425 @@
+"""The MSS wire protocol, version 1: one schema that server and clients both import.
+
+Control ("cheap"): a client's ZeroMQ DEALER sends one frame, a JSON request; the server's
+ROUTER answers each request with exactly one reply, carrying the request's ``id``. A reply
+may be followed by binary frames (a frame fetched from a camera's buffer).
+
+Data ("nasty"): the server's PUB socket sends each camera frame as the multipart message
+``[topic, header_json, pass_0, pass_1, …]`` with topic ``frame/<camera>/`` (the trailing
+slash keeps camera ``a`` from matching ``ab``); see :class:`FrameHeader`.
+
+docs/protocol.md documents every message; a test keeps it complete.
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal, Union
+
+from pydantic import BaseModel, ConfigDict, Field, TypeAdapter, model_validator
+
+PROTOCOL_VERSION = 1
+
+MIN_SIZE_PX, MAX_WIDTH_PX, MAX_HEIGHT_PX = 16, 3840, 2160
+MIN_FPS, MAX_FPS = 1.0, 30.0
+
+Finite = Annotated[float, Field(allow_inf_nan=False)]
+Vec3 = tuple[Finite, Finite, Finite]
+CameraName = Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,63}$")]
+CameraType = Literal["fixed", "mobile", "ptz"]
+CameraKind = Literal["user", "scene"]
+Encoding = Literal["raw", "jpeg", "png"]
+PassName = Literal["rgb", "semantic", "instance", "depth"]
+Mode = Literal["continuous", "on_demand"]
+
+
+class Message(BaseModel):
+    model_config = ConfigDict(extra="forbid")
+
+
+def frame_topic(camera: str) -> bytes:
+    return f"frame/{camera}/".encode()
+
+
+# -- cameras ----------------------------------------------------------------------------------
+
+
+class CameraParams(Message):
+    """The parameters of a camera that can change while it streams (all optional in
+    :class:`SetCamera`). fps above 30 is set to 30 and the reply says so."""
+
+    width_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_WIDTH_PX)] = 640
+    height_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_HEIGHT_PX)] = 480
+    fps: Annotated[float, Field(ge=MIN_FPS, le=1000, allow_inf_nan=False)] = 10.0
+    fov_deg: Annotated[float, Field(ge=1, le=170)] = 60.0
+    encoding: Encoding = "raw"
+    jpeg_quality: Annotated[int, Field(ge=1, le=100)] = 90
+    png_level: Annotated[int, Field(ge=0, le=9)] = 1
+    passes: Annotated[list[PassName], Field(min_length=1, max_length=4)] = ["rgb"]
+    streaming: bool = True
+    buffer_frames: Annotated[int, Field(ge=1, le=300)] = 30
+
+    @model_validator(mode="after")
+    def _unique_passes(self):
+        if len(set(self.passes)) != len(self.passes):
+            raise ValueError(f"passes repeat a name: {self.passes}")
+        return self
+
+
+class PTZLimits(Message):
+    """A PTZ head moves no faster than this (degrees per second; zoom in fov degrees per second)."""
+
+    max_pan_dps: Annotated[float, Field(gt=0, le=720)] = 90.0
+    max_tilt_dps: Annotated[float, Field(gt=0, le=720)] = 60.0
+    max_zoom_dps: Annotated[float, Field(gt=0, le=720)] = 30.0
+
+
+class CameraSpec(CameraParams):
+    """Everything needed to create a camera. With ``parent`` (an entity name) the camera
+    rides that entity: ``position_m``/``pan_deg``/``tilt_deg`` are in the entity's frame
+    (x forward, y left, z up), measured from ``mount`` when one is named."""
+
+    name: CameraName
+    type: CameraType = "fixed"
+    position_m: Vec3 = (0.0, 0.0, 0.0)
+    pan_deg: Finite = 0.0
+    tilt_deg: Annotated[float, Field(ge=-90, le=90)] = 0.0
+    look_at_m: Vec3 | None = None  # instead of pan/tilt
+    parent: CameraName | None = None
+    mount: CameraName | None = None
+    ptz: PTZLimits = PTZLimits()
+
+
+class CameraInfo(Message):
+    """A camera as the server sees it now."""
+
+    name: str
+    kind: CameraKind
+    type: CameraType
+    owner: str | None  # the client that created it; None for scene cameras
+    parent: str | None
+    mount: str | None
+    position_m: Vec3
+    pan_deg: float
+    tilt_deg: float
+    target_pan_deg: float  # where a PTZ head is heading (equal to pan_deg when it is still)
+    target_tilt_deg: float
+    target_fov_deg: float
+    params: CameraParams
+    ptz: PTZLimits
+    presets: list[str]
+    world_from_camera: list[list[float]]
+    K: list[list[float]]
+    frames_sent: int
+    next_seq: int
+
+
+class CameraStats(Message):
+    name: str
+    streaming: bool
+    requested_fps: float
+    delivered_fps: float  # frames published per second of wall time, recent window
+    frames_sent: int
+    dropped: int  # capture instants skipped because rendering fell behind (continuous mode)
+
+
+# -- requests ---------------------------------------------------------------------------------
+
+
+class Request(Message):
+    id: Annotated[int, Field(ge=0, le=2**53)]
+    v: Literal[1] = PROTOCOL_VERSION
+
+
+class Hello(Request):
+    type: Literal["hello"] = "hello"
+    client_name: Annotated[str, Field(max_length=100)] = ""
+
+
+class CreateCamera(Request):
+    type: Literal["create_camera"] = "create_camera"
+    camera: CameraSpec
+
+
+class DeleteCamera(Request):
+    type: Literal["delete_camera"] = "delete_camera"
+    name: CameraName
+
+
+class ListCameras(Request):
+    type: Literal["list_cameras"] = "list_cameras"
+
+
+class GetCamera(Request):
+    type: Literal["get_camera"] = "get_camera"
+    name: CameraName
+
+
+class CameraChanges(Message):
+    """A partial :class:`CameraParams`: only the fields given change."""
+
+    width_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_WIDTH_PX)] | None = None
+    height_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_HEIGHT_PX)] | None = None
+    fps: Annotated[float, Field(ge=MIN_FPS, le=1000, allow_inf_nan=False)] | None = None
+    fov_deg: Annotated[float, Field(ge=1, le=170)] | None = None
+    encoding: Encoding | None = None
+    jpeg_quality: Annotated[int, Field(ge=1, le=100)] | None = None
+    png_level: Annotated[int, Field(ge=0, le=9)] | None = None
+    passes: Annotated[list[PassName], Field(min_length=1, max_length=4)] | None = None
+    streaming: bool | None = None
+    buffer_frames: Annotated[int, Field(ge=1, le=300)] | None = None
+
+
+class SetCamera(Request):
+    type: Literal["set_camera"] = "set_camera"
+    name: CameraName
+    changes: CameraChanges
+
+
+class MoveCamera(Request):
+    """Translate (mobile cameras only). ``relative``: ``position_m`` is a displacement in
+    the camera's parent frame (the world, or its entity)."""
+
+    type: Literal["move_camera"] = "move_camera"
+    name: CameraName
+    position_m: Vec3
+    relative: bool = False
+
+
+class RotateCamera(Request):
+    """Pan (about the vertical) and tilt (about the camera's x); mobile and PTZ cameras.
+    No camera rolls. A PTZ head turns towards the target at its maximum speeds."""
+
+    type: Literal["rotate_camera"] = "rotate_camera"
+    name: CameraName
+    pan_deg: Finite = 0.0
+    tilt_deg: Finite = 0.0
+    relative: bool = False
+
+
+class ZoomCamera(Request):
+    """Change the field of view; a PTZ camera gets there at its maximum zoom speed, the
+    others at once."""
+
+    type: Literal["zoom_camera"] = "zoom_camera"
+    name: CameraName
+    fov_deg: Finite
+    relative: bool = False
+
+
+class SavePreset(Request):
+    """Store a PTZ camera's current pan, tilt and fov under a name."""
+
+    type: Literal["save_preset"] = "save_preset"
+    name: CameraName
+    preset: CameraName
+
+
+class GotoPreset(Request):
+    type: Literal["goto_preset"] = "goto_preset"
+    name: CameraName
+    preset: CameraName
+
+
+class SetMode(Request):
+    type: Literal["set_mode"] = "set_mode"
+    mode: Mode
+    real_time_factor: Annotated[float, Field(gt=0, le=100)] | None = None
+
+
+class RequestFrame(Request):
+    """On demand: advance the world to the next capture instant of any streaming camera,
+    render the cameras due then, and reply when they are published. With several
+    on-demand clients the world advances once every one of them has asked (a barrier)."""
+
+    type: Literal["request_frame"] = "request_frame"
+
+
+class GetFrame(Request):
+    """Fetch a frame from a camera's buffer (its last ``buffer_frames``): the newest when
+    ``seq`` is None. The reply is followed by the frame's binary parts."""
+
+    type: Literal["get_frame"] = "get_frame"
+    name: CameraName
+    seq: Annotated[int, Field(ge=0)] | None = None
+
+
+class GetStatus(Request):
+    type: Literal["get_status"] = "get_status"
+
+
+class Goodbye(Request):
+    """Leave: the client's user cameras are deleted and it leaves the on-demand barrier."""
+
+    type: Literal["goodbye"] = "goodbye"
+
+
+AnyRequest = Annotated[
+    Union[
+        Hello, CreateCamera, DeleteCamera, ListCameras, GetCamera, SetCamera, MoveCamera, RotateCamera,
+        ZoomCamera, SavePreset, GotoPreset, SetMode, RequestFrame, GetFrame, GetStatus, Goodbye,
+    ],
+    Field(discriminator="type"),
+]
+REQUEST_ADAPTER: TypeAdapter = TypeAdapter(AnyRequest)
+
+
+# -- replies ----------------------------------------------------------------------------------
+
+
+class Reply(Message):
+    id: int | None  # the request's id; None only when the request was too broken to have one
+    v: Literal[1] = PROTOCOL_VERSION
+
+
+class SemanticClassInfo(Message):
+    id: int
+    name: str
+    rgb: tuple[int, int, int]
+
+
+class EntityInfo(Message):
+    name: str
+    class_name: str
+    instance_id: int
+    mounts: list[str]
+
+
+class HelloReply(Reply):
+    type: Literal["hello_reply"] = "hello_reply"
+    server_version: str
+    protocol_version: int = PROTOCOL_VERSION
+    client_id: str
+    scene: str
+    scene_description: str
+    classes: list[SemanticClassInfo]
+    scene_cameras: list[str]
+    entities: list[EntityInfo]
+    publish_endpoint: str
+    mode: Mode
+    real_time_factor: float
+
+
+class CameraCreated(Reply):
+    type: Literal["camera_created"] = "camera_created"
+    camera: CameraInfo
+    notes: list[str] = []  # adjustments the server made, e.g. "fps 45 is above 30: set to 30"
+
+
+class CameraDeleted(Reply):
+    type: Literal["camera_deleted"] = "camera_deleted"
+    name: str
+
+
+class CameraList(Reply):
+    type: Literal["camera_list"] = "camera_list"
+    cameras: list[CameraInfo]
+
+
+class CameraState(Reply):
+    """Answer to get/set/move/rotate/zoom/preset requests: the camera after the change."""
+
+    type: Literal["camera_state"] = "camera_state"
+    camera: CameraInfo
+    notes: list[str] = []
+
+
+class ModeSet(Reply):
+    type: Literal["mode_set"] = "mode_set"
+    mode: Mode
+    real_time_factor: float
+
+
+class PublishedFrame(Message):
+    camera: str
+    seq: int
+
+
+class FrameDone(Reply):
+    type: Literal["frame_done"] = "frame_done"
+    tick: int
+    sim_time_s: float
+    frames: list[PublishedFrame]
+
+
+class FrameReply(Reply):
+    """A buffered frame: its header here, its parts as the following binary frames."""
+
+    type: Literal["frame_reply"] = "frame_reply"
+    header: "FrameHeader"
+
+
+class Status(Reply):
+    type: Literal["status"] = "status"
+    tick: int
+    sim_time_s: float
+    mode: Mode
+    real_time_factor: float
+    clients: int
+    on_demand_waiting: int
+    cameras: list[CameraStats]
+
+
+class Bye(Reply):
+    type: Literal["bye"] = "bye"
+    deleted_cameras: list[str]
+
+
+ErrorCode = Literal[
+    "bad_request",  # not JSON, wrong fields or values (``details`` lists pydantic's errors)
+    "unsupported_version",
+    "not_found",  # no such camera, entity, mount or preset
+    "name_taken",
+    "not_permitted",  # the camera type forbids it, or the camera is a scene camera
+    "wrong_mode",
+    "lease_expired",
+    "no_streaming_camera",  # on demand with no camera streaming: nothing to advance to
+    "shutting_down",
+    "internal",
+]
+
+
+class ErrorReply(Reply):
+    type: Literal["error"] = "error"
+    code: ErrorCode
+    message: str
+    details: list[dict[str, Any]] = []
+
+
+AnyReply = Annotated[
+    Union[HelloReply, CameraCreated, CameraDeleted, CameraList, CameraState, ModeSet, FrameDone, FrameReply, Status, Bye, ErrorReply],
+    Field(discriminator="type"),
+]
+REPLY_ADAPTER: TypeAdapter = TypeAdapter(AnyReply)
+
+
+# -- frames -----------------------------------------------------------------------------------
+
+
+class PassInfo(Message):
+    """One binary part of a frame: ``raw`` is C-order ``dtype`` × ``shape``; ``jpeg`` and
+    ``png`` are the encoded file (decode to ``shape``)."""
+
+    name: PassName
+    encoding: Encoding
+    dtype: Literal["uint8", "uint32", "float32"]
+    shape: list[int]
+    nbytes: int
+
+
+class FrameHeader(Message):
+    camera: str
+    seq: int  # per camera, from 0, +1 per published frame: a gap means a lost frame
+    tick: int  # the world tick: equal ticks = the same world instant, in every camera
+    sim_time_s: float
+    wall_time_s: float  # server's time.time() when published
+    width_px: int
+    height_px: int
+    fov_deg: float
+    K: list[list[float]]
+    world_from_camera: list[list[float]]
+    passes: list[PassInfo]
+    # Ground truth of the instant: every entity's pose (same for all cameras at this tick).
+    entities: list[dict[str, Any]] = []
+
+
+FrameReply.model_rebuild()

@@ -1,0 +1,134 @@
+"""The ZeroMQ server: moves bytes between sockets and the service. Owns bpy (main thread).
+
+ROUTER socket for control (one reply per request, matched by id), PUB socket for frames
+(fed by the publisher thread). Stops on SIGINT/SIGTERM or :meth:`Server.stop`.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import signal
+import socket
+import threading
+import time
+from urllib.parse import urlsplit
+
+import zmq
+
+import mss_client
+from mss_client import protocol as p
+from mss_server.publisher import Publisher
+from mss_server.renderer import Renderer
+from mss_server.service import Outgoing, Service, ServiceSettings
+from scenes.spec import SceneSpec
+
+log = logging.getLogger(__name__)
+
+MAX_REQUEST_BYTES = 1 << 20
+_POLL_MAX_S = 0.05
+
+
+def default_publish_endpoint(bind: str) -> str:
+    """tcp://host:N → tcp://host:N+1; ipc://path → ipc://path.pub."""
+    if bind.startswith("tcp://"):
+        host, _, port = bind[6:].rpartition(":")
+        return f"tcp://{host}:{int(port) + 1}"
+    return bind + ".pub"
+
+
+def announced_endpoint(endpoint: str) -> str:
+    """What clients should connect to: a wildcard bind is announced with this host's name
+    (clients also substitute the host they reached the control socket on)."""
+    if endpoint.startswith("tcp://"):
+        host, _, port = endpoint[6:].rpartition(":")
+        if host in ("*", "0.0.0.0", "[::]", "::"):
+            return f"tcp://{socket.gethostname()}:{port}"
+    return endpoint
+
+
+class Server:
+    def __init__(self, spec: SceneSpec, renderer: Renderer, bind: str, publish: str | None = None,
+                 settings: ServiceSettings | None = None) -> None:
+        self.context = zmq.Context()
+        self.router = self.context.socket(zmq.ROUTER)
+        self.router.setsockopt(zmq.LINGER, 0)
+        self.router.setsockopt(zmq.ROUTER_MANDATORY, 0)
+        self.router.bind(bind)
+        self.bind = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
+        publish = publish or default_publish_endpoint(bind)
+        self.publisher = Publisher(self.context, publish)
+        self.publish_endpoint = publish
+        settings = settings or ServiceSettings()
+        settings.publish_endpoint = announced_endpoint(publish)
+        settings.server_version = mss_client.__version__
+        self.renderer = renderer
+        self.service = Service(spec, renderer, self.publisher, settings, time.monotonic())
+        self._stop = threading.Event()
+        self._closed = False
+        self._identities: dict[str, bytes] = {}
+
+    def stop(self, *_signal_args) -> None:
+        self._stop.set()
+
+    def install_signal_handlers(self) -> None:
+        signal.signal(signal.SIGINT, self.stop)
+        signal.signal(signal.SIGTERM, self.stop)
+
+    def _send(self, outgoing: list[Outgoing]) -> None:
+        if any(isinstance(o.reply, p.FrameDone) for o in outgoing):
+            self.publisher.flush()  # a client told "frame done" must find it published and buffered
+        for o in outgoing:
+            identity = self._identities.get(o.client)
+            if identity is None:
+                continue
+            self.router.send_multipart([identity, o.reply.model_dump_json().encode(), *o.parts], copy=False)
+
+    def _client_id(self, identity: bytes) -> str:
+        cid = identity.hex()
+        self._identities[cid] = identity
+        return cid
+
+    def _receive(self) -> None:
+        for _ in range(100):  # bounded, so a flood cannot starve rendering
+            try:
+                frames = self.router.recv_multipart(zmq.NOBLOCK, copy=True)
+            except zmq.Again:
+                return
+            client = self._client_id(frames[0])
+            body = frames[1:]
+            now = time.monotonic()
+            if len(body) != 1 or len(body[0]) > MAX_REQUEST_BYTES:
+                why = (f"a request is one frame of JSON, got {len(body)} frames" if len(body) != 1
+                       else f"request of {len(body[0])} bytes exceeds {MAX_REQUEST_BYTES}")
+                self._send([Outgoing(client, p.ErrorReply(id=None, code="bad_request", message=why))])
+                continue
+            self._send(self.service.handle(client, body[0], now))
+
+    def serve_forever(self) -> None:
+        poller = zmq.Poller()
+        poller.register(self.router, zmq.POLLIN)
+        log.info("serving %s on %s, frames on %s", self.service.spec.name, self.bind, self.publish_endpoint)
+        try:
+            while not self._stop.is_set():
+                wait = self.service.seconds_until_due(time.monotonic())
+                wait = _POLL_MAX_S if wait is None else min(wait, _POLL_MAX_S)
+                if dict(poller.poll(wait * 1000.0)).get(self.router):
+                    self._receive()
+                self._send(self.service.poll(time.monotonic()))
+        finally:
+            self.close()
+
+    def close(self) -> None:
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._send(self.service.shutdown())
+            self.publisher.announce(json.dumps({"type": "server_goodbye", "reason": "shutting down"}).encode())
+            self.publisher.flush()
+        finally:
+            self.publisher.close()
+            self.router.close(linger=0)
+            self.context.term()
+            self.renderer.close()

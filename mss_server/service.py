@@ -1,0 +1,399 @@
+"""The service: a pure function of (state, message) → replies. No sockets, no threads.
+
+The server's I/O loop feeds it raw request bytes and the wall clock; it answers with
+:class:`Outgoing` replies addressed to clients, and submits rendered frames to a sink.
+Tests drive it directly with a fake renderer.
+
+Clock: one world clock. A camera at f fps captures at simulation times k/f; all cameras
+due at the same instant render the same world state (one tick). In continuous mode
+simulation time follows wall time × real-time factor, and capture instants that rendering
+could not keep up with are skipped and counted per camera. On demand the world waits: it
+advances to the next capture instant when every on-demand client has asked (a barrier);
+a client silent for longer than the lease leaves the barrier.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Callable, NamedTuple, Protocol
+
+from pydantic import ValidationError
+
+from mss_client import protocol as p
+from mss_client.semantics import CLASSES
+from mss_server.cameras import Camera, CameraError
+from mss_server.renderer import Renderer, RenderOutput, RenderPass, RenderQuality
+from mss_server.world import World, WorldState
+from scenes.spec import SceneSpec
+
+log = logging.getLogger(__name__)
+_EPS_S = 1e-9
+
+
+class Outgoing(NamedTuple):
+    client: str
+    reply: p.Reply
+    parts: list = []
+
+
+class FrameSink(Protocol):
+    def submit(self, header: p.FrameHeader, out: RenderOutput, params: p.CameraParams) -> None:
+        """Encode, buffer and publish a frame (the server does it off the bpy thread)."""
+
+    def get(self, camera: str, seq: int | None):
+        """(header, parts) from the camera's buffer, or None."""
+
+    def drop(self, camera: str) -> None:
+        """Forget a deleted camera's buffer."""
+
+
+@dataclass
+class ServiceSettings:
+    publish_endpoint: str = ""
+    mode: p.Mode = "continuous"
+    real_time_factor: float = 1.0
+    lease_timeout_s: float = 10.0
+    quality: RenderQuality = field(default_factory=RenderQuality)
+    server_version: str = "0"
+
+
+@dataclass
+class _Client:
+    name: str
+    last_seen_s: float
+    in_barrier: bool = False
+    pending_id: int | None = None  # an on-demand request not yet answered
+
+
+class Service:
+    def __init__(self, spec: SceneSpec, renderer: Renderer, sink: FrameSink, settings: ServiceSettings, now_s: float,
+                 wall_clock: Callable[[], float] = time.time) -> None:
+        self.spec = spec
+        self.renderer = renderer
+        self.sink = sink
+        self.settings = settings
+        self.wall_clock = wall_clock
+        self.world = World(spec)
+        self.tick = 0
+        self.sim_time_s = 0.0
+        self.state: WorldState = self.world.state_at(0, 0.0)
+        self.mode: p.Mode = settings.mode
+        self.real_time_factor = settings.real_time_factor
+        self._anchor = (now_s, 0.0)  # (wall, sim) where continuous time was last re-based
+        self.cameras: dict[str, Camera] = {c.name: Camera.from_scene_camera(c, spec, 0.0) for c in spec.cameras}
+        self.clients: dict[str, _Client] = {}
+        self._last_reply: dict[str, tuple[int, Outgoing]] = {}
+        self.renderer.set_world_state(self.state)
+
+    # -- entry points --------------------------------------------------------------------------
+    def handle(self, client: str, raw: bytes, now_s: float) -> list[Outgoing]:
+        """Answer one request. Never raises: every request gets exactly one reply (an
+        on-demand frame request gets it when its frame is published)."""
+        request_id = _best_effort_id(raw)
+        try:
+            return self._handle(client, raw, request_id, now_s)
+        except Exception as exc:  # a bug of ours: report it, keep serving
+            log.exception("internal error handling a request from %s", client)
+            return [Outgoing(client, p.ErrorReply(id=request_id, code="internal", message=f"{type(exc).__name__}: {exc}"))]
+
+    def _handle(self, client: str, raw: bytes, request_id: int | None, now_s: float) -> list[Outgoing]:
+        try:
+            request = p.REQUEST_ADAPTER.validate_json(raw)
+        except ValidationError as exc:
+            details = json.loads(exc.json(include_url=False))
+            version_error = any(list(d.get("loc") or [None])[-1] == "v" for d in details)
+            code = "unsupported_version" if version_error else "bad_request"
+            message = (
+                f"this server speaks protocol version {p.PROTOCOL_VERSION}" if version_error else _summarize(details)
+            )
+            return [Outgoing(client, p.ErrorReply(id=request_id, code=code, message=message, details=details))]
+        state = self.clients.get(client)
+        if state is None:
+            state = self.clients[client] = _Client(name="", last_seen_s=now_s)
+        state.last_seen_s = now_s
+        last = self._last_reply.get(client)
+        if last is not None and last[0] == request.id:
+            return [last[1]]  # a resend (the client timed out and retried): same answer
+        if state.pending_id == request.id:
+            return []  # a resend of the frame request still waiting on the barrier
+        try:
+            out = getattr(self, f"_on_{request.type}")(client, request, now_s)
+        except CameraError as exc:
+            out = [Outgoing(client, p.ErrorReply(id=request.id, code=exc.code, message=exc.message))]
+        except ValidationError as exc:
+            details = json.loads(exc.json(include_url=False))
+            out = [Outgoing(client, p.ErrorReply(id=request.id, code="bad_request", message=_summarize(details), details=details))]
+        except Exception as exc:  # a bug of ours: report it, keep serving
+            log.exception("internal error on %s", request.type)
+            out = [Outgoing(client, p.ErrorReply(id=request.id, code="internal", message=f"{type(exc).__name__}: {exc}"))]
+        for o in out:
+            if o.reply.id is not None and o.client in self.clients:
+                self._last_reply[o.client] = (o.reply.id, o)
+        return out
+
+    def poll(self, now_s: float) -> list[Outgoing]:
+        """Do what time says is due: expire leases; in continuous mode render the earliest
+        due instant (the server calls this in its loop)."""
+        out = self._expire_leases(now_s)
+        if self.mode == "continuous":
+            target = self._continuous_sim_time(now_s)
+            self._skip_missed(target)
+            due_at = self._earliest_due()
+            if due_at is not None and due_at <= target + _EPS_S:
+                self._render_instant(due_at)
+            elif target > self.sim_time_s:
+                self._advance_to(target)
+        return out
+
+    def seconds_until_due(self, now_s: float) -> float | None:
+        """Wall seconds until the next continuous capture (None: nothing scheduled)."""
+        if self.mode != "continuous":
+            return None
+        due_at = self._earliest_due()
+        if due_at is None:
+            return None
+        return max(0.0, (due_at - self._continuous_sim_time(now_s)) / self.real_time_factor)
+
+    def shutdown(self) -> list[Outgoing]:
+        """Answer every waiting frame request before the server stops."""
+        out = []
+        for client, state in self.clients.items():
+            if state.pending_id is not None:
+                out.append(Outgoing(client, p.ErrorReply(id=state.pending_id, code="shutting_down", message="the server is shutting down")))
+                state.pending_id = None
+        return out
+
+    # -- the clock -----------------------------------------------------------------------------
+    def _continuous_sim_time(self, now_s: float) -> float:
+        wall0, sim0 = self._anchor
+        return sim0 + max(0.0, now_s - wall0) * self.real_time_factor
+
+    def _earliest_due(self) -> float | None:
+        times = [c.next_capture_s() for c in self.cameras.values() if c.params.streaming]
+        return min(times) if times else None
+
+    def _skip_missed(self, target_s: float) -> None:
+        """Continuous mode: a camera more than one frame behind jumps to its latest due
+        instant; the instants skipped are counted as dropped, never silently lost."""
+        for cam in self.cameras.values():
+            if not cam.params.streaming:
+                continue
+            latest = math.floor(target_s * cam.params.fps + _EPS_S)
+            if latest > cam.capture_index:
+                cam.dropped += latest - cam.capture_index
+                cam.capture_index = latest
+
+    def _advance_to(self, t_s: float) -> None:
+        dt = t_s - self.sim_time_s
+        if dt > 0:
+            for cam in self.cameras.values():
+                cam.advance(dt)
+            self.sim_time_s = t_s
+
+    def _render_instant(self, t_s: float) -> list[p.PublishedFrame]:
+        """Step the world once to ``t_s`` and render every camera due then."""
+        self._advance_to(t_s)
+        self.tick += 1
+        self.state = self.world.state_at(self.tick, t_s)
+        self.renderer.set_world_state(self.state)
+        entities = [e.to_json() for e in self.state.entities.values()]
+        published = []
+        for cam in [c for c in self.cameras.values() if c.is_due(t_s)]:
+            cam.capture_index += 1
+            view = cam.view(self.state)
+            try:
+                out = self.renderer.render(view, frozenset(RenderPass(x) for x in cam.params.passes), self.settings.quality)
+            except Exception:
+                log.exception("render failed for camera %s at tick %d", cam.name, self.tick)
+                cam.dropped += 1
+                continue
+            header = p.FrameHeader(
+                camera=cam.name, seq=cam.next_seq, tick=self.tick, sim_time_s=t_s, wall_time_s=self.wall_clock(),
+                width_px=view.width_px, height_px=view.height_px, fov_deg=view.fov_deg, K=view.K.tolist(),
+                world_from_camera=view.world_from_camera.tolist(), passes=[], entities=entities,
+            )
+            self.sink.submit(header, out, cam.params)
+            cam.next_seq += 1
+            cam.frames_sent += 1
+            cam.publish_wall_times.append(time.monotonic())
+            published.append(p.PublishedFrame(camera=cam.name, seq=header.seq))
+        return published
+
+    # -- on-demand barrier ---------------------------------------------------------------------
+    def _try_barrier(self) -> list[Outgoing]:
+        members = {c: s for c, s in self.clients.items() if s.in_barrier}
+        if not members or any(s.pending_id is None for s in members.values()):
+            return []
+        due_at = self._earliest_due()
+        if due_at is None:
+            replies = [Outgoing(c, p.ErrorReply(id=s.pending_id, code="no_streaming_camera",
+                                                message="no camera is streaming: start one with set_camera changes={streaming: true}"))
+                       for c, s in members.items()]
+        else:
+            published = self._render_instant(due_at)
+            replies = [Outgoing(c, p.FrameDone(id=s.pending_id, tick=self.tick, sim_time_s=self.sim_time_s, frames=published))
+                       for c, s in members.items()]
+        for s in members.values():
+            s.pending_id = None
+        for o in replies:
+            self._last_reply[o.client] = (o.reply.id, o)
+        return replies
+
+    def _expire_leases(self, now_s: float) -> list[Outgoing]:
+        expired = [c for c, s in self.clients.items()
+                   if s.in_barrier and s.pending_id is None and now_s - s.last_seen_s > self.settings.lease_timeout_s]
+        for c in expired:
+            log.info("client %s left the on-demand barrier: silent for more than %.1f s", c, self.settings.lease_timeout_s)
+            self.clients[c].in_barrier = False
+        return self._try_barrier() if expired else []
+
+    # -- handlers ------------------------------------------------------------------------------
+    def _camera(self, name: str) -> Camera:
+        cam = self.cameras.get(name)
+        if cam is None:
+            raise CameraError("not_found", f"no camera {name!r}; cameras: {', '.join(sorted(self.cameras)) or 'none'}")
+        return cam
+
+    def _state_reply(self, client, request, cam: Camera, notes=()) -> list[Outgoing]:
+        return [Outgoing(client, p.CameraState(id=request.id, camera=cam.info(self.state), notes=list(notes)))]
+
+    def _on_hello(self, client, request: p.Hello, now_s):
+        self.clients[client].name = request.client_name
+        return [Outgoing(client, p.HelloReply(
+            id=request.id, server_version=self.settings.server_version, client_id=client, scene=self.spec.name,
+            scene_description=self.spec.description,
+            classes=[p.SemanticClassInfo(id=c.id, name=c.name, rgb=c.rgb) for c in CLASSES],
+            scene_cameras=[c.name for c in self.spec.cameras],
+            entities=[p.EntityInfo(name=e.name, class_name=e.class_name, instance_id=e.instance_id, mounts=[m.name for m in e.mounts])
+                      for e in self.spec.entities],
+            publish_endpoint=self.settings.publish_endpoint, mode=self.mode, real_time_factor=self.real_time_factor,
+        ))]
+
+    def _on_create_camera(self, client, request: p.CreateCamera, now_s):
+        spec = request.camera
+        existing = self.cameras.get(spec.name)
+        if existing is not None:
+            whose = "a scene camera" if existing.kind == "scene" else f"a user camera of client {existing.owner}"
+            raise CameraError("name_taken", f"a camera named {spec.name!r} exists already ({whose}); names are unique")
+        cam, notes = Camera.from_spec(spec, "user", client, self.spec, self.sim_time_s)
+        self.cameras[cam.name] = cam
+        return [Outgoing(client, p.CameraCreated(id=request.id, camera=cam.info(self.state), notes=notes))]
+
+    def _on_delete_camera(self, client, request: p.DeleteCamera, now_s):
+        cam = self._camera(request.name)
+        if cam.kind == "scene":
+            raise CameraError("not_permitted", f"{cam.name!r} is a scene camera: stop it (set_camera streaming=false) instead of deleting it")
+        del self.cameras[cam.name]
+        self.sink.drop(cam.name)
+        return [Outgoing(client, p.CameraDeleted(id=request.id, name=cam.name))]
+
+    def _on_list_cameras(self, client, request, now_s):
+        return [Outgoing(client, p.CameraList(id=request.id, cameras=[c.info(self.state) for c in self.cameras.values()]))]
+
+    def _on_get_camera(self, client, request: p.GetCamera, now_s):
+        return self._state_reply(client, request, self._camera(request.name))
+
+    def _on_set_camera(self, client, request: p.SetCamera, now_s):
+        cam = self._camera(request.name)
+        notes = cam.apply_changes(request.changes.model_dump(exclude_none=True), self.sim_time_s)
+        return self._state_reply(client, request, cam, notes)
+
+    def _on_move_camera(self, client, request: p.MoveCamera, now_s):
+        cam = self._camera(request.name)
+        cam.move(request.position_m, request.relative)
+        return self._state_reply(client, request, cam)
+
+    def _on_rotate_camera(self, client, request: p.RotateCamera, now_s):
+        cam = self._camera(request.name)
+        return self._state_reply(client, request, cam, cam.rotate(request.pan_deg, request.tilt_deg, request.relative))
+
+    def _on_zoom_camera(self, client, request: p.ZoomCamera, now_s):
+        cam = self._camera(request.name)
+        return self._state_reply(client, request, cam, cam.zoom(request.fov_deg, request.relative))
+
+    def _on_save_preset(self, client, request: p.SavePreset, now_s):
+        cam = self._camera(request.name)
+        cam.save_preset(request.preset)
+        return self._state_reply(client, request, cam)
+
+    def _on_goto_preset(self, client, request: p.GotoPreset, now_s):
+        cam = self._camera(request.name)
+        cam.goto_preset(request.preset)
+        return self._state_reply(client, request, cam)
+
+    def _on_set_mode(self, client, request: p.SetMode, now_s):
+        out = []
+        if request.real_time_factor is not None:
+            self.real_time_factor = request.real_time_factor
+        if request.mode != self.mode and request.mode == "continuous":
+            # Waiting frame requests can no longer be served: answer them.
+            for c, s in self.clients.items():
+                if s.pending_id is not None:
+                    out.append(Outgoing(c, p.ErrorReply(id=s.pending_id, code="wrong_mode", message="the server switched to continuous mode")))
+                    s.pending_id = None
+                s.in_barrier = False
+        self.mode = request.mode
+        self._anchor = (now_s, self.sim_time_s)
+        for cam in self.cameras.values():
+            cam.reschedule(self.sim_time_s)
+        out.append(Outgoing(client, p.ModeSet(id=request.id, mode=self.mode, real_time_factor=self.real_time_factor)))
+        return out
+
+    def _on_request_frame(self, client, request: p.RequestFrame, now_s):
+        if self.mode != "on_demand":
+            raise CameraError("wrong_mode", "request_frame needs on_demand mode: send set_mode mode=on_demand first")
+        state = self.clients[client]
+        state.in_barrier = True
+        state.pending_id = request.id
+        return self._try_barrier()
+
+    def _on_get_frame(self, client, request: p.GetFrame, now_s):
+        cam = self._camera(request.name)
+        found = self.sink.get(cam.name, request.seq)
+        if found is None:
+            raise CameraError("not_found", f"camera {cam.name!r} has no buffered frame {request.seq if request.seq is not None else '(none yet)'}"
+                              f"; it keeps its last {cam.params.buffer_frames} frames")
+        header, parts = found
+        return [Outgoing(client, p.FrameReply(id=request.id, header=header), list(parts))]
+
+    def _on_get_status(self, client, request, now_s):
+        wall = time.monotonic()
+        return [Outgoing(client, p.Status(
+            id=request.id, tick=self.tick, sim_time_s=self.sim_time_s, mode=self.mode, real_time_factor=self.real_time_factor,
+            clients=len(self.clients), on_demand_waiting=sum(s.pending_id is not None for s in self.clients.values()),
+            cameras=[c.stats(wall) for c in self.cameras.values()],
+        ))]
+
+    def _on_goodbye(self, client, request, now_s):
+        state = self.clients.pop(client)
+        self._last_reply.pop(client, None)
+        out = []
+        if state.pending_id is not None:
+            out.append(Outgoing(client, p.ErrorReply(id=state.pending_id, code="wrong_mode", message="goodbye cancelled this frame request")))
+        mine = [n for n, c in self.cameras.items() if c.kind == "user" and c.owner == client]
+        for n in mine:
+            del self.cameras[n]
+            self.sink.drop(n)
+        out.append(Outgoing(client, p.Bye(id=request.id, deleted_cameras=mine)))
+        return out + self._try_barrier()
+
+
+def _best_effort_id(raw: bytes) -> int | None:
+    try:
+        value = json.loads(raw).get("id")
+    except Exception:
+        return None
+    return value if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 2**53 else None
+
+
+def _summarize(details: list[dict]) -> str:
+    parts = []
+    for d in details[:5]:
+        loc = ".".join(str(x) for x in d.get("loc", ()))
+        parts.append(f"{loc}: {d.get('msg')}" if loc else str(d.get("msg")))
+    more = f" (+{len(details) - 5} more)" if len(details) > 5 else ""
+    return "invalid request: " + "; ".join(parts) + more

@@ -1,0 +1,9 @@
+"""The world model: pure simulation, no Blender, no sockets.
+
+:class:`~mss_server.world.world.World` gives the state of every entity (pose, velocity,
+class, instance id) at any simulation time on one shared clock.
+"""
+
+from mss_server.world.world import EntityState, World, WorldState
+
+__all__ = ["EntityState", "World", "WorldState"]
