@@ -48,10 +48,13 @@ echo "== installing mss with the server and dev extras (bpy is ~400 MB the first
 
 case "$job" in
   demo)
-    out="out/demo"
-    echo "== mss render: every camera of the default scene, all passes, into $out/"
-    .venv/bin/mss render --scene test --out "$out" --width 640 --height 480
-    echo "== wrote $(ls "$out" | wc -l) files to $out/"
+    # A scene server in the background, a demo client in the foreground, then a clean stop.
+    endpoint="tcp://127.0.0.1:${MSS_PORT:-5555}"
+    echo "== mss serve --scene test --bind $endpoint"
+    .venv/bin/mss serve --scene test --bind "$endpoint" &
+    server=$!
+    trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null' EXIT
+    .venv/bin/python examples/demo_client.py --connect "$endpoint" --out out/demo
     ;;
   test)
     # Every tier runs: unit tests, Blender render tests and the slow ones (EEVEE on CPU).

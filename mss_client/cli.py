@@ -47,6 +47,75 @@ def _cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_serve(args: argparse.Namespace) -> int:
+    try:
+        from mss_server.blender import BlenderRenderer
+        from mss_server.renderer import RenderQuality
+        from mss_server.server import Server
+        from mss_server.service import ServiceSettings
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        print(f"mss serve needs the server extra: pip install 'mss[server]' ({exc})", file=sys.stderr)
+        return 2
+    import scenes
+
+    try:
+        spec = scenes.load(args.scene)
+        quality = RenderQuality(engine=args.engine, samples=args.samples, denoise=args.denoise)
+    except (KeyError, ValueError) as exc:
+        print(f"mss serve: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
+        return 2
+    renderer = BlenderRenderer()
+    renderer.load_scene(spec)
+    settings = ServiceSettings(mode=args.mode, real_time_factor=args.real_time_factor, lease_timeout_s=args.lease_timeout, quality=quality)
+    server = Server(spec, renderer, args.bind, args.publish, settings)
+    server.install_signal_handlers()
+    print(f"mss serve: scene {spec.name!r} on {server.bind}, frames on {server.publish_endpoint} ({args.mode}, {args.engine}); Ctrl-C stops", flush=True)
+    server.serve_forever()
+    print("mss serve: stopped", flush=True)
+    return 0
+
+
+def _connect(args):
+    from mss_client.client import Client
+
+    return Client(args.connect, name=f"mss {args.command}", timeout_s=args.timeout)
+
+
+def _cmd_cameras(args: argparse.Namespace) -> int:
+    from mss_client.errors import MSSError
+
+    try:
+        with _connect(args) as client:
+            cameras = client.list_cameras()
+            stats = {s.name: s for s in client.status().cameras}
+    except MSSError as exc:
+        print(f"mss cameras: {exc}", file=sys.stderr)
+        return 1
+    print(f"{'name':<16} {'kind':<6} {'type':<7} {'size':>10} {'fps':>5} {'delivered':>9} {'sent':>6} {'dropped':>7}  streaming")
+    for cam in cameras:
+        s = stats[cam.name]
+        size = f"{cam.params.width_px}×{cam.params.height_px}"
+        print(f"{cam.name:<16} {cam.kind:<6} {cam.type:<7} {size:>10} {cam.params.fps:>5g} {s.delivered_fps:>9.1f} {s.frames_sent:>6} {s.dropped:>7}  {'yes' if s.streaming else 'no'}")
+    return 0
+
+
+def _cmd_snapshot(args: argparse.Namespace) -> int:
+    from mss_client.errors import MSSError
+    from mss_client.images import write_pass
+    from mss_client.snapshot import snapshot
+
+    try:
+        with _connect(args) as client:
+            frame = snapshot(client, args.camera, args.pass_name, timeout_s=args.timeout)
+    except MSSError as exc:
+        print(f"mss snapshot: {exc}", file=sys.stderr)
+        return 1
+    path = write_pass(Path(args.out), args.pass_name, frame[args.pass_name])
+    h = frame.header
+    print(f"{path}: camera {h.camera} seq {h.seq} tick {h.tick} t={h.sim_time_s:.3f} s {h.width_px}×{h.height_px}")
+    return 0
+
+
 def _size(text: str) -> int:
     value = int(text)
     if not 16 <= value <= 3840:
@@ -74,6 +143,29 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--cameras", help="comma-separated camera names (default: all)")
     p.add_argument("--depth-format", choices=["png", "exr"], default="png", help="png: uint16 mm; exr: float32 m")
     p.set_defaults(func=_cmd_render)
+
+    p = sub.add_parser("serve", help="run a scene server (ZeroMQ control + frame broadcast)")
+    p.add_argument("--scene", default="test")
+    p.add_argument("--bind", default="tcp://127.0.0.1:5555", help="control endpoint (loopback by default)")
+    p.add_argument("--publish", help="frame endpoint (default: the control port + 1)")
+    p.add_argument("--engine", choices=["workbench", "cycles", "eevee"], default="workbench")
+    p.add_argument("--samples", type=int, default=1)
+    p.add_argument("--denoise", action="store_true")
+    p.add_argument("--mode", choices=["continuous", "on_demand"], default="continuous")
+    p.add_argument("--real-time-factor", type=float, default=1.0, help="continuous mode: simulation seconds per wall second")
+    p.add_argument("--lease-timeout", type=float, default=10.0, help="on demand: seconds of silence before a client leaves the barrier")
+    p.set_defaults(func=_cmd_serve)
+
+    for name, helptext, func in (("cameras", "list a server's cameras with requested and delivered fps", _cmd_cameras),
+                                 ("snapshot", "save one frame of one camera", _cmd_snapshot)):
+        p = sub.add_parser(name, help=helptext)
+        p.add_argument("--connect", default="tcp://127.0.0.1:5555")
+        p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+        if name == "snapshot":
+            p.add_argument("--camera", required=True)
+            p.add_argument("--out", required=True, help="file to write (.png; .exr for float depth)")
+            p.add_argument("--pass", dest="pass_name", choices=["rgb", "semantic", "depth", "instance"], default="rgb")
+        p.set_defaults(func=func)
     return parser
 
 

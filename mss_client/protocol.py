@@ -114,6 +114,8 @@ class CameraInfo(Message):
 
 
 class CameraStats(Message):
+    """Per-camera statistics in `status`."""
+
     name: str
     streaming: bool
     requested_fps: float
@@ -131,25 +133,35 @@ class Request(Message):
 
 
 class Hello(Request):
+    """Introduce yourself; the reply describes the server, the scene and where frames are published."""
+
     type: Literal["hello"] = "hello"
     client_name: Annotated[str, Field(max_length=100)] = ""
 
 
 class CreateCamera(Request):
+    """Create a user camera (owned by this client). Names are unique across all cameras."""
+
     type: Literal["create_camera"] = "create_camera"
     camera: CameraSpec
 
 
 class DeleteCamera(Request):
+    """Delete a user camera. Scene cameras cannot be deleted (stop them instead)."""
+
     type: Literal["delete_camera"] = "delete_camera"
     name: CameraName
 
 
 class ListCameras(Request):
+    """Every camera: user cameras of all clients and the scene's pre-installed cameras."""
+
     type: Literal["list_cameras"] = "list_cameras"
 
 
 class GetCamera(Request):
+    """One camera's current state."""
+
     type: Literal["get_camera"] = "get_camera"
     name: CameraName
 
@@ -170,6 +182,8 @@ class CameraChanges(Message):
 
 
 class SetCamera(Request):
+    """Change parameters of a camera while it streams; they apply from its next frame. Starting and stopping a camera is `streaming`."""
+
     type: Literal["set_camera"] = "set_camera"
     name: CameraName
     changes: CameraChanges
@@ -221,6 +235,8 @@ class GotoPreset(Request):
 
 
 class SetMode(Request):
+    """Switch between `continuous` and `on_demand` (and set the real-time factor of continuous mode). Switching to continuous answers waiting frame requests with `wrong_mode`."""
+
     type: Literal["set_mode"] = "set_mode"
     mode: Mode
     real_time_factor: Annotated[float, Field(gt=0, le=100)] | None = None
@@ -244,6 +260,8 @@ class GetFrame(Request):
 
 
 class GetStatus(Request):
+    """Clock, mode and per-camera requested and delivered fps and dropped frames."""
+
     type: Literal["get_status"] = "get_status"
 
 
@@ -272,12 +290,16 @@ class Reply(Message):
 
 
 class SemanticClassInfo(Message):
+    """One of the 12 semantic classes: its id in semantic maps, its name and palette colour."""
+
     id: int
     name: str
     rgb: tuple[int, int, int]
 
 
 class EntityInfo(Message):
+    """A moving entity cameras can ride (`parent`), with its mount points."""
+
     name: str
     class_name: str
     instance_id: int
@@ -285,6 +307,8 @@ class EntityInfo(Message):
 
 
 class HelloReply(Reply):
+    """Server and protocol version, your client id, the scene, its classes and palette, its cameras and entities, and the frame endpoint."""
+
     type: Literal["hello_reply"] = "hello_reply"
     server_version: str
     protocol_version: int = PROTOCOL_VERSION
@@ -300,17 +324,23 @@ class HelloReply(Reply):
 
 
 class CameraCreated(Reply):
+    """The new camera; `notes` list adjustments the server made."""
+
     type: Literal["camera_created"] = "camera_created"
     camera: CameraInfo
     notes: list[str] = []  # adjustments the server made, e.g. "fps 45 is above 30: set to 30"
 
 
 class CameraDeleted(Reply):
+    """The camera is gone, with its buffer."""
+
     type: Literal["camera_deleted"] = "camera_deleted"
     name: str
 
 
 class CameraList(Reply):
+    """All cameras."""
+
     type: Literal["camera_list"] = "camera_list"
     cameras: list[CameraInfo]
 
@@ -324,17 +354,23 @@ class CameraState(Reply):
 
 
 class ModeSet(Reply):
+    """The mode now in force."""
+
     type: Literal["mode_set"] = "mode_set"
     mode: Mode
     real_time_factor: float
 
 
 class PublishedFrame(Message):
+    """A frame published for an on-demand instant."""
+
     camera: str
     seq: int
 
 
 class FrameDone(Reply):
+    """On demand: the instant rendered and the frames published for it (they are in the cameras' buffers too)."""
+
     type: Literal["frame_done"] = "frame_done"
     tick: int
     sim_time_s: float
@@ -349,6 +385,8 @@ class FrameReply(Reply):
 
 
 class Status(Reply):
+    """The server's clock, mode, clients and per-camera statistics."""
+
     type: Literal["status"] = "status"
     tick: int
     sim_time_s: float
@@ -360,6 +398,8 @@ class Status(Reply):
 
 
 class Bye(Reply):
+    """Goodbye acknowledged; the user cameras that were deleted with this client."""
+
     type: Literal["bye"] = "bye"
     deleted_cameras: list[str]
 
@@ -379,6 +419,8 @@ ErrorCode = Literal[
 
 
 class ErrorReply(Reply):
+    """The request was not carried out; nothing changed."""
+
     type: Literal["error"] = "error"
     code: ErrorCode
     message: str
@@ -407,6 +449,8 @@ class PassInfo(Message):
 
 
 class FrameHeader(Message):
+    """Frame metadata: which camera, which instant, the calibration at that instant, the parts that follow, and the pose of every entity (ground truth shared by all cameras at this tick)."""
+
     camera: str
     seq: int  # per camera, from 0, +1 per published frame: a gap means a lost frame
     tick: int  # the world tick: equal ticks = the same world instant, in every camera

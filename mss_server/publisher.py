@@ -30,6 +30,7 @@ class Publisher:
         self.sent = 0
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._context, self._endpoint = context, endpoint
+        self.endpoint = endpoint
         self._socket = None
         self._thread = None
         if threaded:
@@ -47,6 +48,7 @@ class Publisher:
         sock.setsockopt(zmq.LINGER, 0)
         sock.setsockopt(zmq.SNDHWM, 64)  # a slow subscriber loses frames (seq shows gaps), never stalls us
         sock.bind(self._endpoint)
+        self.endpoint = sock.getsockopt_string(zmq.LAST_ENDPOINT)  # the real port when bound to *
         return sock
 
     def _run(self, ready: threading.Event) -> None:

@@ -14,9 +14,8 @@ import statistics
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from mss_client.semantics import classes_json, colorize
+from mss_client.images import write_pass
+from mss_client.semantics import classes_json
 import scenes
 from mss_server.cameras import scene_camera_view
 from mss_server.renderer import RenderOutput, RenderPass, RenderQuality
@@ -37,35 +36,12 @@ class RenderJob:
     cameras: list[str] | None = None
 
 
-def depth_to_png_mm(depth_m: np.ndarray) -> np.ndarray:
-    mm = np.where(np.isfinite(depth_m), np.round(depth_m * 1000.0), 0.0)
-    return np.where(mm > 65535, 0, mm).astype(np.uint16)
-
-
-def instance_to_rgb(instance: np.ndarray) -> np.ndarray:
-    return np.stack([(instance >> 16) & 255, (instance >> 8) & 255, instance & 255], axis=-1).astype(np.uint8)
-
-
 def write_passes(out: RenderOutput, out_dir: Path, depth_format: str) -> list[Path]:
-    import cv2
-
-    name = out.view.name
-    written: list[tuple[Path, np.ndarray]] = []
-    if out.rgb is not None:
-        written.append((out_dir / f"{name}_rgb.png", cv2.cvtColor(out.rgb, cv2.COLOR_RGB2BGR)))
-    if out.semantic is not None:
-        written.append((out_dir / f"{name}_semantic.png", cv2.cvtColor(colorize(out.semantic), cv2.COLOR_RGB2BGR)))
-    if out.instance is not None:
-        written.append((out_dir / f"{name}_instance.png", cv2.cvtColor(instance_to_rgb(out.instance), cv2.COLOR_RGB2BGR)))
-    if out.depth is not None:
-        if depth_format == "exr":
-            written.append((out_dir / f"{name}_depth.exr", out.depth))
-        else:
-            written.append((out_dir / f"{name}_depth.png", depth_to_png_mm(out.depth)))
-    for path, image in written:
-        if not cv2.imwrite(str(path), image):
-            raise OSError(f"could not write {path}")
-    return [p for p, _ in written]
+    written = []
+    for name, array in out.passes().items():
+        suffix = ".exr" if name is RenderPass.DEPTH and depth_format == "exr" else ".png"
+        written.append(write_pass(out_dir / f"{out.view.name}_{name.value}{suffix}", name.value, array))
+    return written
 
 
 def run(job: RenderJob) -> list[RenderOutput]:

@@ -12,7 +12,6 @@ import signal
 import socket
 import threading
 import time
-from urllib.parse import urlsplit
 
 import zmq
 
@@ -33,7 +32,7 @@ def default_publish_endpoint(bind: str) -> str:
     """tcp://host:N → tcp://host:N+1; ipc://path → ipc://path.pub."""
     if bind.startswith("tcp://"):
         host, _, port = bind[6:].rpartition(":")
-        return f"tcp://{host}:{int(port) + 1}"
+        return f"tcp://{host}:{'*' if port == '*' else int(port) + 1}"
     return bind + ".pub"
 
 
@@ -56,11 +55,10 @@ class Server:
         self.router.setsockopt(zmq.ROUTER_MANDATORY, 0)
         self.router.bind(bind)
         self.bind = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
-        publish = publish or default_publish_endpoint(bind)
-        self.publisher = Publisher(self.context, publish)
-        self.publish_endpoint = publish
+        self.publisher = Publisher(self.context, publish or default_publish_endpoint(bind))
+        self.publish_endpoint = self.publisher.endpoint
         settings = settings or ServiceSettings()
-        settings.publish_endpoint = announced_endpoint(publish)
+        settings.publish_endpoint = announced_endpoint(self.publish_endpoint)
         settings.server_version = mss_client.__version__
         self.renderer = renderer
         self.service = Service(spec, renderer, self.publisher, settings, time.monotonic())
