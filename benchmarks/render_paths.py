@@ -40,9 +40,9 @@ def machine() -> str:
             cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
     except (OSError, StopIteration):
         pass
-    import bpy  # noqa: F401 - only for its version string below
+    from importlib.metadata import version
 
-    return f"{cpu}, {os.cpu_count()} cores, no GPU; bpy {bpy.app.version_string}, Python {platform.python_version()}; {datetime.date.today()}"
+    return f"{cpu}, {os.cpu_count()} cores, no GPU; bpy {version('bpy')}, Python {platform.python_version()}; {datetime.date.today()}"
 
 
 def median_ms(samples: list[float]) -> float:
@@ -90,7 +90,6 @@ def bench_readback(r: BlenderRenderer, spec, state, cam, sizes) -> None:
     quality = RenderQuality(engine="workbench", samples=1)
     print("\n| file format | size | write (ms, over the bare render) | read to numpy (ms) | total readback (ms) |")
     print("|---|---|---:|---:|---:|")
-    import bpy  # noqa: F401
 
     for w, h in sizes:
         view = scene_camera_view(spec, cam, state, w, h)

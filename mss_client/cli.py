@@ -64,10 +64,17 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     except (KeyError, ValueError) as exc:
         print(f"mss serve: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
         return 2
+    import zmq
+
     renderer = BlenderRenderer()
     renderer.load_scene(spec)
     settings = ServiceSettings(mode=args.mode, real_time_factor=args.real_time_factor, lease_timeout_s=args.lease_timeout, quality=quality)
-    server = Server(spec, renderer, args.bind, args.publish, settings)
+    try:
+        server = Server(spec, renderer, args.bind, args.publish, settings)
+    except zmq.ZMQError as exc:
+        renderer.close()
+        print(f"mss serve: cannot bind {args.bind} / {args.publish or 'control port + 1'}: {exc}; choose others with --bind/--publish", file=sys.stderr)
+        return 2
     server.install_signal_handlers()
     print(f"mss serve: scene {spec.name!r} on {server.bind}, frames on {server.publish_endpoint} ({args.mode}, {args.engine}); Ctrl-C stops", flush=True)
     server.serve_forever()

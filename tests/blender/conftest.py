@@ -1,6 +1,11 @@
+import os
+
 import pytest
 
-bpy = pytest.importorskip("bpy", reason="the render tests need the server extra (bpy); CI installs it")
+if os.environ.get("CI"):
+    import bpy  # noqa: F401 - in CI a missing bpy is a failure, never a silently skipped tier
+else:
+    pytest.importorskip("bpy", reason="the render tests need the server extra (bpy): pip install 'mss[server]'")
 
 
 @pytest.fixture(scope="session")
