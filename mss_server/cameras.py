@@ -82,9 +82,9 @@ class Camera:
         parent_from_mount = np.eye(4)
         if spec.parent is not None:
             try:
-                entity = scene.entity(spec.parent)
+                scene.entity(spec.parent)
                 if spec.mount is not None:
-                    m = entity.mount(spec.mount)
+                    m = scene.mount(spec.parent, spec.mount)
                     parent_from_mount = geometry.pose(geometry.body_rotation(m.pan_deg, m.tilt_deg), m.offset_m)
             except KeyError as exc:
                 raise CameraError("not_found", exc.args[0]) from None

@@ -11,7 +11,7 @@ from functools import lru_cache
 import numpy as np
 import trimesh
 
-from scenes.spec import Box, Cylinder, Plane, Shape, Sphere
+from scenes.spec import Box, Cylinder, MeshShape, Plane, Shape, Sphere
 
 
 @lru_cache(maxsize=None)
@@ -23,6 +23,8 @@ def mesh_for(shape: Shape) -> trimesh.Trimesh:
         mesh = trimesh.creation.icosphere(subdivisions=shape.subdivisions, radius=shape.radius_m)
     elif isinstance(shape, Cylinder):
         mesh = trimesh.creation.cylinder(radius=shape.radius_m, height=shape.height_m, sections=shape.sections)
+    elif isinstance(shape, MeshShape):
+        mesh = trimesh.Trimesh(vertices=np.asarray(shape.vertices_m, dtype=float), faces=np.asarray(shape.faces, dtype=np.int64), process=False)
     elif isinstance(shape, Plane):
         sx, sy = shape.size_m[0] / 2, shape.size_m[1] / 2
         vertices = np.array([[-sx, -sy, 0], [sx, -sy, 0], [sx, sy, 0], [-sx, sy, 0]], dtype=float)

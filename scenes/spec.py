@@ -59,7 +59,31 @@ class Plane(StrictModel):
     size_m: tuple[PositiveFloat, PositiveFloat]
 
 
-Shape = Annotated[Union[Box, Sphere, Cylinder, Plane], Field(discriminator="shape")]
+class MeshShape(StrictModel):
+    """An explicit triangle mesh (procedural geometry: extruded roads, walls, merged layers).
+    ``name`` identifies it; equal names in one scene must be the same mesh."""
+
+    shape: Literal["mesh"] = "mesh"
+    name: Annotated[str, Field(min_length=1, max_length=63)]
+    vertices_m: tuple[Vec3, ...]
+    faces: tuple[tuple[int, int, int], ...]
+
+    @model_validator(mode="after")
+    def _indices(self) -> "MeshShape":
+        if self.faces:
+            top = max(max(f) for f in self.faces)
+            if top >= len(self.vertices_m) or min(min(f) for f in self.faces) < 0:
+                raise ValueError(f"mesh {self.name!r}: face index {top} outside its {len(self.vertices_m)} vertices")
+        return self
+
+    def __hash__(self) -> int:  # hashing every vertex would cost more than building the mesh
+        return hash((self.name, len(self.vertices_m), len(self.faces)))
+
+
+Shape = Annotated[Union[Box, Sphere, Cylinder, Plane, MeshShape], Field(discriminator="shape")]
+
+# Procedural surface patterns (Cycles/EEVEE; Workbench shows the flat colour).
+Texture = Literal["none", "noise", "tiles", "bricks", "asphalt", "grass"]
 
 
 class SceneObject(StrictModel):
@@ -71,6 +95,10 @@ class SceneObject(StrictModel):
     rotation_deg: Vec3 = (0.0, 0.0, 0.0)
     color_rgb: RGB = (180, 180, 180)
     roughness: Annotated[float, Field(ge=0, le=1)] = 0.6
+    texture: Texture = "none"
+    texture_scale_m: PositiveFloat = 1.0
+    # Glows at night (lit windows, lamp heads); an ordinary surface by day.
+    emissive: bool = False
     instance_id: Annotated[int, Field(ge=1, le=MAX_INSTANCE_ID)] | None = None
 
     @model_validator(mode="after")
@@ -83,13 +111,46 @@ class SceneObject(StrictModel):
 
 
 class EntityPart(StrictModel):
-    """One rigid piece of an entity, placed in the entity's frame (x forward, y left, z up)."""
+    """One rigid piece of an entity, placed in the entity's frame (x forward, y left, z up).
+    A part on a ``joint`` is placed relative to the joint's pivot and turns with it."""
 
     shape: Shape
     offset_m: Vec3 = (0.0, 0.0, 0.0)
     rotation_deg: Vec3 = (0.0, 0.0, 0.0)
     color_rgb: RGB = (180, 180, 180)
+    # Instances of a template pick one of these by their id (clothes, car paint); empty: color_rgb.
+    color_choices: tuple[RGB, ...] = ()
     roughness: Annotated[float, Field(ge=0, le=1)] = 0.5
+    joint: str | None = None
+    emissive: bool = False  # head/tail lights: glow at night
+
+
+class Joint(StrictModel):
+    """A hinge the world model drives (legs and arms swinging while walking)."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,63}$")]
+    pivot_m: Vec3
+    axis: Literal["x", "y", "z"] = "y"
+
+
+class EntityTemplate(StrictModel):
+    """The 3-D model of a kind of entity (a car, a person), instanced for every one of them."""
+
+    name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,63}$")]
+    class_name: str
+    parts: Annotated[list[EntityPart], Field(min_length=1)]
+    joints: list[Joint] = []
+    mounts: list["MountPoint"] = []
+
+    @model_validator(mode="after")
+    def _check(self) -> "EntityTemplate":
+        if self.class_name not in CLASS_BY_NAME:
+            raise ValueError(f"template {self.name!r}: unknown class {self.class_name!r}; valid: {', '.join(CLASS_BY_NAME)}")
+        joints = {j.name for j in self.joints}
+        for part in self.parts:
+            if part.joint is not None and part.joint not in joints:
+                raise ValueError(f"template {self.name!r}: part on unknown joint {part.joint!r}; joints: {', '.join(sorted(joints)) or 'none'}")
+        return self
 
 
 class PathMotion(StrictModel):
@@ -122,11 +183,13 @@ class MountPoint(StrictModel):
 
 
 class SceneEntity(StrictModel):
-    """A dynamic object: one instance id for all its parts, a motion, mount points."""
+    """A scripted dynamic object: one instance id for all its parts, a motion, mount points.
+    Its model is its own ``parts`` or a scene ``template``."""
 
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,63}$")]
     class_name: str
-    parts: Annotated[list[EntityPart], Field(min_length=1)]
+    parts: list[EntityPart] = []
+    template: str | None = None
     # Start pose when there is no motion (or before it is applied).
     position_m: Vec3 = (0.0, 0.0, 0.0)
     yaw_deg: FiniteFloat = 0.0
@@ -136,6 +199,8 @@ class SceneEntity(StrictModel):
 
     @model_validator(mode="after")
     def _check(self) -> "SceneEntity":
+        if bool(self.parts) == (self.template is not None):
+            raise ValueError(f"entity {self.name!r}: give either parts or a template")
         if self.class_name not in CLASS_BY_NAME:
             raise ValueError(f"entity {self.name!r}: unknown class {self.class_name!r}; valid: {', '.join(CLASS_BY_NAME)}")
         names = [m.name for m in self.mounts]
@@ -196,20 +261,58 @@ class Lighting(StrictModel):
     sun_strength: Annotated[float, Field(ge=0, le=100)] = 3.0  # W/m² (Blender's sun units)
     sky_rgb: RGB = (150, 185, 225)
     sky_strength: Annotated[float, Field(ge=0, le=100)] = 1.0
+    # Blender's physical sky (Cycles/EEVEE) instead of the flat sky colour.
+    physical_sky: bool = False
+    night: bool = False  # emissive parts glow, headlights on
 
     def sun_direction(self) -> np.ndarray:
         """Unit vector from the scene towards the sun."""
         el, az = math.radians(self.sun_elevation_deg), math.radians(self.sun_azimuth_deg)
         return np.array([math.cos(el) * math.cos(az), math.cos(el) * math.sin(az), math.sin(el)])
 
+    @classmethod
+    def at_time_of_day(cls, hour: float, azimuth_noon_deg: float = -90.0) -> "Lighting":
+        """A plausible sun for a mid-latitude summer day: up 06:00–20:00, 60° at 13:00;
+        after dusk a dim bluish moon and a dark sky, and night lights on."""
+        day_fraction = (hour - 6.0) / 14.0
+        if 0.0 < day_fraction < 1.0:
+            elevation = 60.0 * math.sin(math.pi * day_fraction)
+            azimuth = azimuth_noon_deg + 180.0 * (day_fraction - 0.5) * 1.2
+            warm = min(1.0, elevation / 20.0)
+            sky = tuple(int(round(a + (b - a) * warm)) for a, b in zip((235, 160, 120), (150, 185, 225)))
+            return cls(sun_elevation_deg=max(elevation, 1.0), sun_azimuth_deg=azimuth, sun_strength=1.0 + 3.0 * warm,
+                       sky_rgb=sky, sky_strength=1.0, physical_sky=True, night=False)
+        return cls(sun_elevation_deg=35.0, sun_azimuth_deg=azimuth_noon_deg + 40.0, sun_strength=0.05, sky_rgb=(12, 16, 32),
+                   sky_strength=0.15, physical_sky=False, night=True)
+
+
+class Weather(StrictModel):
+    kind: Literal["clear", "fog", "rain"] = "clear"
+    # Fog: visibility in metres (distance at which contrast falls to 5 %).
+    visibility_m: Annotated[float, Field(gt=1, le=100_000)] = 150.0
+    rain_mm_per_h: Annotated[float, Field(ge=0, le=200)] = 8.0
+
+
+class PointLight(StrictModel):
+    """A lamp (street light, ceiling light). Night-only lamps are left out of day scenes."""
+
+    position_m: Vec3
+    power_w: Annotated[float, Field(gt=0, le=1e6)] = 800.0
+    color_rgb: RGB = (255, 214, 170)
+    radius_m: PositiveFloat = 0.15
+    night_only: bool = True
+
 
 class SceneSpec(StrictModel):
     name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
     description: str
     objects: list[SceneObject]
+    templates: list[EntityTemplate] = []
     entities: list[SceneEntity] = []
     cameras: list[SceneCamera] = []
     lighting: Lighting = Lighting()
+    weather: Weather = Weather()
+    lights: list[PointLight] = []
     # Class of pixels that show no object (the world background).
     background_class: str = "sky"
 
@@ -254,6 +357,10 @@ class SceneSpec(StrictModel):
             raise ValueError(f"duplicate instance ids: {dupes}")
         if self.background_class not in CLASS_BY_NAME:
             raise ValueError(f"unknown background_class {self.background_class!r}")
+        templates = {t.name for t in self.templates}
+        for e in self.entities:
+            if e.template is not None and e.template not in templates:
+                raise ValueError(f"entity {e.name!r}: unknown template {e.template!r}; templates: {', '.join(sorted(templates)) or 'none'}")
         entities = {e.name: e for e in self.entities}
         for cam in self.cameras:
             if cam.parent is not None and cam.parent not in entities:
@@ -262,10 +369,30 @@ class SceneSpec(StrictModel):
                 if cam.parent is None:
                     raise ValueError(f"camera {cam.name!r}: a mount needs a parent")
                 try:
-                    entities[cam.parent].mount(cam.mount)
+                    self.mount(cam.parent, cam.mount)
                 except KeyError as exc:
                     raise ValueError(f"camera {cam.name!r}: {exc.args[0]}") from None
         return self
+
+    def template(self, name: str) -> EntityTemplate:
+        for t in self.templates:
+            if t.name == name:
+                return t
+        raise KeyError(f"scene {self.name!r} has no template {name!r}")
+
+    def entity_model(self, entity: SceneEntity) -> tuple[list[EntityPart], list[Joint], list[MountPoint]]:
+        """An entity's parts, joints and mounts: its own, or its template's."""
+        if entity.template is None:
+            return entity.parts, [], entity.mounts
+        t = self.template(entity.template)
+        return t.parts, t.joints, entity.mounts or t.mounts
+
+    def mount(self, entity_name: str, mount_name: str) -> MountPoint:
+        mounts = self.entity_model(self.entity(entity_name))[2]
+        for m in mounts:
+            if m.name == mount_name:
+                return m
+        raise KeyError(f"entity {entity_name!r} has no mount {mount_name!r}; it has: {', '.join(m.name for m in mounts) or 'none'}")
 
     def entity(self, name: str) -> SceneEntity:
         for e in self.entities:
@@ -278,3 +405,6 @@ class SceneSpec(StrictModel):
             if cam.name == name:
                 return cam
         raise KeyError(f"scene {self.name!r} has no camera {name!r}; it has: {', '.join(c.name for c in self.cameras)}")
+
+
+EntityTemplate.model_rebuild()

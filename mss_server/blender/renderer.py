@@ -10,8 +10,7 @@ import numpy as np
 
 from mss_client.semantics import CLASS_BY_NAME
 from mss_server.blender import camera_mapping, engines, readback, scene_build
-from mathutils import Matrix
-
+from mss_server.blender.entities import EntityPool
 from mss_server.renderer import LABEL_PASSES, CameraView, RenderError, RenderOutput, RenderPass, RenderQuality
 from mss_server.world import WorldState
 from scenes.spec import SceneSpec
@@ -34,7 +33,8 @@ class BlenderRenderer:
         self._scratch = readback.ScratchDir()
         self._spec: SceneSpec | None = None
         self._bpy_cameras: dict[str, bpy.types.Object] = {}
-        self._bpy_entities: dict[str, bpy.types.Object] = {}
+        self._pool: EntityPool | None = None
+        self._built: scene_build.BuiltScene | None = None
         self._semantic_lut = np.zeros(1, dtype=np.uint8)
         self._depth_output = None  # the compositor's File Output node
         self.render_calls = 0  # Blender render calls made (tests check that unasked passes cost none)
@@ -42,10 +42,17 @@ class BlenderRenderer:
     # -- scene -----------------------------------------------------------------------------
     def load_scene(self, spec: SceneSpec) -> None:
         t0 = time.perf_counter()
-        self._bpy_entities = scene_build.build_scene(spec)
+        self._built = scene_build.build_scene(spec)
+        self._pool = EntityPool(self._built.scene, self._built.library, spec.lighting.night)
+        for template in spec.templates:
+            self._pool.add_model(template.name, template.parts, template.joints)
+        for entity in spec.entities:
+            if entity.template is None:
+                self._pool.add_model(entity.name, entity.parts, [])
         self._spec = spec
         self._bpy_cameras = {}
-        # instance id → class id; index 0 (no object) is the background's class.
+        # instance id → class id; index 0 (no object) is the background's class. Entities
+        # that appear later (traffic) extend it in set_world_state.
         labelled = [*spec.objects, *spec.entities]
         lut = np.zeros(max((o.instance_id for o in labelled), default=0) + 1, dtype=np.uint8)
         lut[0] = CLASS_BY_NAME[spec.background_class].id
@@ -82,8 +89,15 @@ class BlenderRenderer:
 
     def set_world_state(self, state: WorldState) -> None:
         """Pose every entity as ``state`` says; cameras see this until the next call."""
-        for name, entity in state.entities.items():
-            self._bpy_entities[name].matrix_world = Matrix(entity.world_from_entity.tolist())
+        top = max((e.instance_id for e in state.entities.values()), default=0)
+        if top >= len(self._semantic_lut):
+            self._semantic_lut = np.concatenate([self._semantic_lut, np.zeros(top + 1 - len(self._semantic_lut), np.uint8)])
+        for e in state.entities.values():
+            self._semantic_lut[e.instance_id] = CLASS_BY_NAME[e.class_name].id
+        self._pool.apply(state.entities)
+        rain = self._built.rain
+        if rain is not None:  # falling, wrapped over the height of the streak box
+            rain.location.z = -((state.sim_time_s * scene_build.RAIN_FALL_MPS) % rain["mss_height_m"])
 
     # -- rendering -------------------------------------------------------------------------
     def _camera_for(self, scene: bpy.types.Scene, view: CameraView) -> bpy.types.Object:
@@ -124,12 +138,17 @@ class BlenderRenderer:
         bpy_world = scene.world
         sky = tuple(bpy_world.color)
         bpy_world.color = (0.0, 0.0, 0.0)  # background → id 0
+        rain = self._built.rain
+        if rain is not None:
+            rain.hide_render = True  # labels show the objects behind the rain
         path = self._scratch.file("label.tga")
         t0 = time.perf_counter()
         try:
             _render_still(scene, path)
         finally:
             bpy_world.color = sky
+            if rain is not None:
+                rain.hide_render = False
         t1 = time.perf_counter()
         self.render_calls += 1
         instance = readback.instance_ids_from_bgr(readback.read_tga_bgr(path))

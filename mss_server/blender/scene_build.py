@@ -1,4 +1,5 @@
-"""Reset Blender and build a :class:`~scenes.spec.SceneSpec` into bpy data."""
+"""Reset Blender and build a :class:`~scenes.spec.SceneSpec` into bpy data: static objects,
+materials, sky and sun, lamps, weather. Entities are posed by :mod:`entities`."""
 
 from __future__ import annotations
 
@@ -9,7 +10,10 @@ import numpy as np
 from mathutils import Euler, Vector
 
 from scenes.meshes import mesh_for
-from scenes.spec import SceneSpec, Shape, Sphere
+from scenes.spec import Lighting, SceneSpec, Shape, Sphere, Texture
+
+EMISSION_STRENGTH = 6.0  # lit windows, lamp heads and headlights at night
+RAIN_FALL_MPS = 9.0
 
 
 def srgb_to_linear(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
@@ -50,42 +54,40 @@ def _bpy_mesh(name: str, shape: Shape) -> bpy.types.Mesh:
     return bpy_mesh
 
 
-def _bpy_material(rgb: tuple[int, int, int], roughness: float) -> bpy.types.Material:
-    linear = srgb_to_linear(rgb)
-    bpy_mat = bpy.data.materials.new(f"mat_{rgb[0]:02x}{rgb[1]:02x}{rgb[2]:02x}_{roughness:.2f}")
-    bpy_mat.diffuse_color = (*linear, 1.0)  # what Workbench shows
-    bpy_mat.roughness = roughness
-    bsdf = bpy_mat.node_tree.nodes.get("Principled BSDF")
-    bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
-    bsdf.inputs["Roughness"].default_value = roughness
-    return bpy_mat
+def _texture_nodes(tree, texture: Texture, scale_m: float, linear_rgb):
+    """A procedural colour around ``linear_rgb`` in object coordinates (no UVs needed)."""
+    nodes, links = tree.nodes, tree.links
+    coords = nodes.new("ShaderNodeTexCoord")
+    mapping = nodes.new("ShaderNodeMapping")
+    mapping.inputs["Scale"].default_value = (1.0 / scale_m,) * 3
+    links.new(coords.outputs["Object"], mapping.inputs["Vector"])
+    base = (*linear_rgb, 1.0)
+    darker = (*(0.7 * c for c in linear_rgb), 1.0)
+    if texture in ("tiles", "bricks"):
+        tex = nodes.new("ShaderNodeTexBrick")
+        tex.inputs["Color1"].default_value = base
+        tex.inputs["Color2"].default_value = (*(0.88 * c for c in linear_rgb), 1.0)
+        tex.inputs["Mortar"].default_value = (*(0.55 * c for c in linear_rgb), 1.0)
+        tex.inputs["Mortar Size"].default_value = 0.01 if texture == "tiles" else 0.02
+        if texture == "tiles":
+            tex.offset = 0.0  # square floor tiles, not staggered bricks
+            tex.inputs["Brick Width"].default_value = 1.0
+            tex.inputs["Row Height"].default_value = 1.0
+        links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+        return tex.outputs["Color"]
+    tex = nodes.new("ShaderNodeTexNoise")
+    tex.inputs["Scale"].default_value = {"noise": 2.0, "asphalt": 40.0, "grass": 12.0}[texture]
+    tex.inputs["Detail"].default_value = 6.0
+    links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
+    mix = nodes.new("ShaderNodeMix")
+    mix.data_type = "RGBA"
+    mix.inputs["A"].default_value = darker
+    mix.inputs["B"].default_value = base
+    links.new(tex.outputs["Fac"], mix.inputs["Factor"])
+    return mix.outputs["Result"]
 
 
-def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
-    light = spec.lighting
-    sky = srgb_to_linear(light.sky_rgb)
-    bpy_world = bpy.data.worlds.new("world")
-    bpy_world.color = sky  # Workbench's background
-    background = bpy_world.node_tree.nodes.get("Background")
-    background.inputs["Color"].default_value = (*sky, 1.0)
-    background.inputs["Strength"].default_value = light.sky_strength
-    scene.world = bpy_world
-
-    sun_dir = Vector(light.sun_direction().tolist())
-    if light.sun_strength > 0 and light.sun_elevation_deg > 0:
-        bpy_sun = bpy.data.lights.new("sun", "SUN")
-        bpy_sun.energy = light.sun_strength
-        bpy_sun.angle = math.radians(0.53)
-        bpy_sun_obj = bpy.data.objects.new("sun", bpy_sun)
-        # A sun shines along its local -Z, so its +Z points at the sun.
-        bpy_sun_obj.rotation_euler = sun_dir.to_track_quat("Z", "Y").to_euler()
-        scene.collection.objects.link(bpy_sun_obj)
-    # Workbench's studio shadows come from this direction (in view space, but close enough
-    # for a preview): keep them consistent with the sun.
-    scene.display.light_direction = tuple(sun_dir.normalized())
-
-
-class _Library:
+class Library:
     """Meshes and materials made once and shared by every object that needs the same."""
 
     def __init__(self) -> None:
@@ -97,14 +99,28 @@ class _Library:
             self.meshes[shape] = _bpy_mesh(f"mesh_{len(self.meshes)}_{shape.shape}", shape)
         return self.meshes[shape]
 
-    def material(self, rgb, roughness) -> bpy.types.Material:
-        key = (tuple(rgb), roughness)
+    def material(self, rgb, roughness: float, glowing: bool = False, texture: Texture = "none", texture_scale_m: float = 1.0):
+        key = (tuple(rgb), round(roughness, 3), glowing, texture, round(texture_scale_m, 3))
         if key not in self.materials:
-            self.materials[key] = _bpy_material(*key)
+            linear = srgb_to_linear(rgb)
+            bpy_mat = bpy.data.materials.new(f"mat_{len(self.materials)}")
+            bpy_mat.diffuse_color = (*linear, 1.0)  # what Workbench shows
+            bpy_mat.roughness = roughness
+            bsdf = bpy_mat.node_tree.nodes.get("Principled BSDF")
+            if texture != "none":
+                bpy_mat.node_tree.links.new(_texture_nodes(bpy_mat.node_tree, texture, texture_scale_m, linear), bsdf.inputs["Base Color"])
+            else:
+                bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
+            bsdf.inputs["Roughness"].default_value = roughness
+            if glowing:
+                bsdf.inputs["Emission Color"].default_value = (*linear, 1.0)
+                bsdf.inputs["Emission Strength"].default_value = EMISSION_STRENGTH
+            self.materials[key] = bpy_mat
         return self.materials[key]
 
 
-def _bpy_object(scene, name, shape, position, rotation_deg, rgb, roughness, instance_id, library, parent=None):
+def new_mesh_object(scene, name, shape, position, rotation_deg, rgb, roughness, instance_id, library: Library,
+                    parent=None, emissive=False, texture: Texture = "none", texture_scale_m: float = 1.0) -> bpy.types.Object:
     bpy_obj = bpy.data.objects.new(name, library.mesh(shape))
     scene.collection.objects.link(bpy_obj)
     if parent is not None:
@@ -112,27 +128,114 @@ def _bpy_object(scene, name, shape, position, rotation_deg, rgb, roughness, inst
     bpy_obj.location = position
     bpy_obj.rotation_euler = Euler([math.radians(a) for a in rotation_deg], "XYZ")
     bpy_obj.material_slots[0].link = "OBJECT"
-    bpy_obj.material_slots[0].material = library.material(rgb, roughness)
+    bpy_obj.material_slots[0].material = library.material(rgb, roughness, emissive, texture, texture_scale_m)
     bpy_obj.color = label_color(instance_id)
     bpy_obj.pass_index = instance_id
     return bpy_obj
 
 
-def build_scene(spec: SceneSpec) -> dict[str, bpy.types.Object]:
-    """Reset and build ``spec``. Returns each entity's root (an empty that its parts hang
-    from, posed later from the world state) by entity name."""
+def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
+    light: Lighting = spec.lighting
+    sky = srgb_to_linear(light.sky_rgb)
+    bpy_world = bpy.data.worlds.new("world")
+    bpy_world.color = sky  # Workbench's background
+    tree = bpy_world.node_tree
+    background = tree.nodes.get("Background")
+    background.inputs["Strength"].default_value = light.sky_strength
+    if light.physical_sky:
+        sky_tex = tree.nodes.new("ShaderNodeTexSky")
+        sky_tex.sky_type = "MULTIPLE_SCATTERING"
+        sky_tex.sun_elevation = math.radians(light.sun_elevation_deg)
+        # Blender's sky measures the sun's rotation from -Y, clockwise; ours from +X, counter-clockwise.
+        sky_tex.sun_rotation = math.radians(90.0 - light.sun_azimuth_deg)
+        tree.links.new(sky_tex.outputs["Color"], background.inputs["Color"])
+        background.inputs["Strength"].default_value = 0.3 * light.sky_strength  # the physical sky is bright
+    else:
+        background.inputs["Color"].default_value = (*sky, 1.0)
+    if spec.weather.kind == "fog":
+        # Koschmieder: visibility V (5 % contrast) ↔ extinction σ = 3 / V.
+        scatter = tree.nodes.new("ShaderNodeVolumeScatter")
+        scatter.inputs["Density"].default_value = 3.0 / spec.weather.visibility_m
+        tree.links.new(scatter.outputs["Volume"], tree.nodes["World Output"].inputs["Volume"])
+    scene.world = bpy_world
+
+    sun_dir = Vector(light.sun_direction().tolist())
+    if light.sun_strength > 0 and light.sun_elevation_deg > 0:
+        bpy_sun = bpy.data.lights.new("sun", "SUN")
+        bpy_sun.energy = light.sun_strength
+        bpy_sun.angle = math.radians(0.53)
+        if light.night:
+            bpy_sun.color = (0.6, 0.7, 1.0)  # moonlight
+        bpy_sun_obj = bpy.data.objects.new("sun", bpy_sun)
+        # A sun shines along its local -Z, so its +Z points at the sun.
+        bpy_sun_obj.rotation_euler = sun_dir.to_track_quat("Z", "Y").to_euler()
+        scene.collection.objects.link(bpy_sun_obj)
+    # Workbench's studio shadows come from this direction: keep them consistent with the sun.
+    scene.display.light_direction = tuple(sun_dir.normalized())
+
+
+def _build_lamps(scene, spec: SceneSpec) -> int:
+    made = 0
+    for i, lamp in enumerate(spec.lights):
+        if lamp.night_only and not spec.lighting.night:
+            continue  # leave out what the scene does not need
+        bpy_light = bpy.data.lights.new(f"lamp_{i}", "POINT")
+        bpy_light.energy = lamp.power_w
+        bpy_light.color = srgb_to_linear(lamp.color_rgb)
+        bpy_light.shadow_soft_size = lamp.radius_m
+        obj = bpy.data.objects.new(f"lamp_{i}", bpy_light)
+        obj.location = lamp.position_m
+        scene.collection.objects.link(obj)
+        made += 1
+    return made
+
+
+def _build_rain(scene, spec: SceneSpec, library: Library, seed: int = 7) -> bpy.types.Object | None:
+    """Streaks in a box over the scene, in one mesh; the renderer slides it down each frame.
+    It is hidden in the label pass: labels describe the objects behind the rain."""
+    if spec.weather.kind != "rain":
+        return None
+    lo, hi = _scene_bounds(spec)
+    rng = np.random.default_rng(seed)
+    area = (hi[0] - lo[0]) * (hi[1] - lo[1])
+    height = 40.0
+    count = int(min(60_000, area * height * 0.02 * max(spec.weather.rain_mm_per_h, 1.0) / 8.0))
+    xyz = rng.uniform([lo[0], lo[1], 0.0], [hi[0], hi[1], 2 * height], size=(count, 3))
+    streak = np.array([[0.0, 0.0, 0.0], [0.006, 0.0, 0.0], [0.006, 0.0, 0.35], [0.0, 0.0, 0.35]])
+    vertices = (xyz[:, None, :] + streak[None]).reshape(-1, 3)
+    base = np.arange(count)[:, None] * 4
+    faces = np.concatenate([base + [0, 1, 2], base + [0, 2, 3]])
+    bpy_mesh = bpy.data.meshes.new("rain")
+    bpy_mesh.from_pydata(vertices.tolist(), [], faces.tolist())
+    bpy_mesh.materials.append(library.material((200, 210, 225), 0.05))
+    obj = bpy.data.objects.new("rain", bpy_mesh)
+    scene.collection.objects.link(obj)
+    obj["mss_height_m"] = height
+    return obj
+
+
+def _scene_bounds(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
+    pts = [np.asarray(o.position_m) for o in spec.objects] + [np.asarray(c.position_m) for c in spec.cameras if c.parent is None]
+    pts = np.array(pts) if pts else np.zeros((1, 3))
+    return pts.min(axis=0) - 20.0, pts.max(axis=0) + 20.0
+
+
+class BuiltScene:
+    def __init__(self, scene, library: Library, rain) -> None:
+        self.scene = scene
+        self.library = library
+        self.rain = rain
+
+
+def build_scene(spec: SceneSpec) -> BuiltScene:
+    """Reset and build ``spec``'s static world (entities are added by the entity pool)."""
     scene = reset_to_empty()
     _build_world(scene, spec)
-    library = _Library()
+    library = Library()
+    night = spec.lighting.night
     for obj in spec.objects:
-        _bpy_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness, obj.instance_id, library)
-    roots: dict[str, bpy.types.Object] = {}
-    for entity in spec.entities:
-        root = bpy.data.objects.new(entity.name, None)
-        scene.collection.objects.link(root)
-        root.location = entity.position_m
-        root.rotation_euler = (0.0, 0.0, math.radians(entity.yaw_deg))
-        for i, part in enumerate(entity.parts):
-            _bpy_object(scene, f"{entity.name}.{i}", part.shape, part.offset_m, part.rotation_deg, part.color_rgb, part.roughness, entity.instance_id, library, parent=root)
-        roots[entity.name] = root
-    return roots
+        new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
+                        obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
+                        texture_scale_m=obj.texture_scale_m)
+    _build_lamps(scene, spec)
+    return BuiltScene(scene, library, _build_rain(scene, spec, library))

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -19,6 +19,8 @@ class EntityState:
     class_name: str
     world_from_entity: np.ndarray  # 4×4; entity frame x forward, y left, z up
     velocity_mps: np.ndarray  # (3,) in the world
+    template: str = ""  # the 3-D model that draws it (a scene template, or the entity's own parts)
+    joints: dict[str, float] = field(default_factory=dict)  # joint name → angle in radians
 
     def to_json(self) -> dict:
         return {
@@ -35,6 +37,8 @@ class WorldState:
     tick: int
     sim_time_s: float
     entities: dict[str, EntityState]
+    # Traffic-light states: signal id → SUMO state string (one character per link).
+    signals: dict[str, str] = field(default_factory=dict)
 
 
 def _yaw_pose(position: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -61,5 +65,6 @@ class World:
             else:
                 position, yaw, velocity = follower.state(sim_time_s)
                 pose = _yaw_pose(position, yaw)
-            states[entity.name] = EntityState(entity.name, entity.instance_id, entity.class_name, pose, velocity)
+            states[entity.name] = EntityState(entity.name, entity.instance_id, entity.class_name, pose, velocity,
+                                              template=entity.template or entity.name)
         return WorldState(tick=tick, sim_time_s=sim_time_s, entities=states)
