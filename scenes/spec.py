@@ -99,6 +99,9 @@ class SceneObject(StrictModel):
     texture_scale_m: PositiveFloat = 1.0
     # Glows at night (lit windows, lamp heads); an ordinary surface by day.
     emissive: bool = False
+    # A traffic-light lamp: shows the state of (signal id, link index), moving to the red,
+    # yellow or green slot of its housing (``position_m`` is the yellow slot).
+    signal: tuple[str, int] | None = None
     instance_id: Annotated[int, Field(ge=1, le=MAX_INSTANCE_ID)] | None = None
 
     @model_validator(mode="after")
@@ -173,6 +176,38 @@ class PathMotion(StrictModel):
         return self
 
 
+class SplineMotion(StrictModel):
+    """Fly a smooth closed curve through the waypoints (centripetal Catmull-Rom) no faster
+    than ``max_speed_mps``, with along-path and sideways acceleration each within
+    ``max_accel_mps2``; optionally stopping to hover ``hover_s[i]`` seconds at waypoint i."""
+
+    kind: Literal["spline"] = "spline"
+    waypoints_m: Annotated[list[Vec3], Field(min_length=3)]
+    max_speed_mps: Annotated[float, Field(gt=0, le=150)]
+    max_accel_mps2: Annotated[float, Field(gt=0, le=50)]
+    hover_s: tuple[Annotated[float, Field(ge=0, le=3600)], ...] = ()
+
+    @model_validator(mode="after")
+    def _check(self) -> "SplineMotion":
+        pts = np.asarray(self.waypoints_m)
+        if np.any(np.linalg.norm(pts - np.roll(pts, -1, axis=0), axis=1) < 1e-3):
+            raise ValueError("spline has two equal consecutive waypoints")
+        if self.hover_s and len(self.hover_s) != len(self.waypoints_m):
+            raise ValueError(f"hover_s needs one value per waypoint ({len(self.waypoints_m)}), got {len(self.hover_s)}")
+        return self
+
+
+class TrafficMotion(StrictModel):
+    """Driven by the traffic simulation: a vehicle of the scene's traffic that keeps this
+    entity's name for the whole run (a bus line that cameras can ride)."""
+
+    kind: Literal["traffic"] = "traffic"
+    vehicle_class: str  # one of the traffic spec's vehicle class names
+
+
+Motion = Annotated[Union[PathMotion, SplineMotion, TrafficMotion], Field(discriminator="kind")]
+
+
 class MountPoint(StrictModel):
     """Where a camera can ride on an entity, in the entity's frame."""
 
@@ -193,7 +228,7 @@ class SceneEntity(StrictModel):
     # Start pose when there is no motion (or before it is applied).
     position_m: Vec3 = (0.0, 0.0, 0.0)
     yaw_deg: FiniteFloat = 0.0
-    motion: PathMotion | None = None
+    motion: Motion | None = None
     mounts: list[MountPoint] = []
     instance_id: Annotated[int, Field(ge=1, le=MAX_INSTANCE_ID)] | None = None
 
@@ -313,6 +348,9 @@ class SceneSpec(StrictModel):
     lighting: Lighting = Lighting()
     weather: Weather = Weather()
     lights: list[PointLight] = []
+    # The simulations a scene runs; None: the scene has no such thing (and never loads it).
+    traffic: "TrafficSpec | None" = None
+    crowd: "CrowdSpec | None" = None
     # Class of pixels that show no object (the world background).
     background_class: str = "sky"
 
@@ -372,6 +410,13 @@ class SceneSpec(StrictModel):
                     self.mount(cam.parent, cam.mount)
                 except KeyError as exc:
                     raise ValueError(f"camera {cam.name!r}: {exc.args[0]}") from None
+        if self.traffic is not None:
+            classes = {v.name for v in self.traffic.vehicles}
+            for e in self.entities:
+                if isinstance(e.motion, TrafficMotion) and e.motion.vehicle_class not in classes:
+                    raise ValueError(f"entity {e.name!r}: no vehicle class {e.motion.vehicle_class!r} in the traffic spec")
+        elif any(isinstance(e.motion, TrafficMotion) for e in self.entities):
+            raise ValueError("an entity driven by traffic needs the scene's traffic spec")
         return self
 
     def template(self, name: str) -> EntityTemplate:
@@ -408,3 +453,9 @@ class SceneSpec(StrictModel):
 
 
 EntityTemplate.model_rebuild()
+
+# Imported last: these modules build on StrictModel above.
+from scenes.crowd_spec import CrowdSpec  # noqa: E402
+from scenes.traffic_spec import TrafficSpec  # noqa: E402
+
+SceneSpec.model_rebuild()

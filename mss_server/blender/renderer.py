@@ -95,6 +95,8 @@ class BlenderRenderer:
         for e in state.entities.values():
             self._semantic_lut[e.instance_id] = CLASS_BY_NAME[e.class_name].id
         self._pool.apply(state.entities)
+        if self._built.signal_lamps:
+            scene_build.show_signals(self._built, state.signals)
         rain = self._built.rain
         if rain is not None:  # falling, wrapped over the height of the streak box
             rain.location.z = -((state.sim_time_s * scene_build.RAIN_FALL_MPS) % rain["mss_height_m"])

@@ -221,10 +221,12 @@ def _scene_bounds(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
 
 
 class BuiltScene:
-    def __init__(self, scene, library: Library, rain) -> None:
+    def __init__(self, scene, library: Library, rain, signal_lamps) -> None:
         self.scene = scene
         self.library = library
         self.rain = rain
+        # (bpy object, signal id, link index, yellow-slot position) of every traffic-light lamp.
+        self.signal_lamps = signal_lamps
 
 
 def build_scene(spec: SceneSpec) -> BuiltScene:
@@ -233,9 +235,28 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
     _build_world(scene, spec)
     library = Library()
     night = spec.lighting.night
+    signal_lamps = []
     for obj in spec.objects:
-        new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
-                        obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
-                        texture_scale_m=obj.texture_scale_m)
+        bpy_obj = new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
+                                  obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
+                                  texture_scale_m=obj.texture_scale_m)
+        if obj.signal is not None:
+            signal_lamps.append((bpy_obj, obj.signal[0], obj.signal[1], Vector(obj.position_m)))
     _build_lamps(scene, spec)
-    return BuiltScene(scene, library, _build_rain(scene, spec, library))
+    return BuiltScene(scene, library, _build_rain(scene, spec, library), signal_lamps)
+
+
+# SUMO signal characters → (lamp colour, slot height above the yellow lamp in metres).
+_SIGNAL_LOOK = {
+    "r": ((255, 30, 20), 0.3), "s": ((255, 30, 20), 0.3), "u": ((255, 170, 0), 0.0), "y": ((255, 170, 0), 0.0),
+    "g": ((40, 255, 90), -0.3), "G": ((40, 255, 90), -0.3), "o": ((40, 40, 40), 0.0), "O": ((40, 40, 40), 0.0),
+}
+
+
+def show_signals(built: BuiltScene, signals: dict[str, str]) -> None:
+    """Light each traffic-light lamp as its signal says: colour and red/yellow/green slot."""
+    for bpy_obj, tl_id, link, yellow_at in built.signal_lamps:
+        state = signals.get(tl_id, "")
+        rgb, dz = _SIGNAL_LOOK.get(state[link] if link < len(state) else "o", _SIGNAL_LOOK["o"])
+        bpy_obj.material_slots[0].material = built.library.material(rgb, 0.3, glowing=rgb != (40, 40, 40))
+        bpy_obj.location = (yellow_at.x, yellow_at.y, yellow_at.z + dz)

@@ -8,8 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mss_client import geometry
-from mss_server.world.kinematics import PathFollower
-from scenes.spec import SceneEntity, SceneSpec
+from mss_server.world.gait import walking_joints
+from mss_server.world.kinematics import PathFollower, SplineFollower
+from scenes.spec import PathMotion, SceneEntity, SceneSpec, SplineMotion
 
 
 @dataclass(frozen=True)
@@ -41,20 +42,61 @@ class WorldState:
     signals: dict[str, str] = field(default_factory=dict)
 
 
+GAIT_CYCLE_M = 1.4  # one left-right stride pair
+SIDEWALK_LIFT_M = 0.12  # SUMO walks people at z = 0; the city's sidewalks are kerb-high
+
+
 def _yaw_pose(position: np.ndarray, yaw_rad: float) -> np.ndarray:
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
     return geometry.pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), position)
 
 
+class InstanceIds:
+    """Instance ids for entities that come and go: a new id per new entity, never reused,
+    above every id the scene fixes, in the order they appear (so deterministic)."""
+
+    def __init__(self, first: int) -> None:
+        self._next = first
+        self._ids: dict[str, int] = {}
+
+    def of(self, key: str) -> int:
+        if key not in self._ids:
+            self._ids[key] = self._next
+            self._next += 1
+        return self._ids[key]
+
+
 class World:
-    """The entities of a scene on the simulation clock. Deterministic: the state depends
-    on the scene and the time only."""
+    """The entities of a scene on the simulation clock: scripted motions (closed form),
+    and the scene's traffic (SUMO) and crowd (JuPedSim) when it has them — a scene without
+    them never imports those simulators. Deterministic for a scene; time moves forward."""
 
     def __init__(self, spec: SceneSpec) -> None:
         self.spec = spec
-        self._entities: list[tuple[SceneEntity, PathFollower | None]] = [
-            (e, PathFollower(e.motion) if e.motion is not None else None) for e in spec.entities
+        self._entities: list[tuple[SceneEntity, PathFollower | SplineFollower | None]] = [
+            (e, _follower(e)) for e in spec.entities if not _driven_by_traffic(e)
         ]
+        fixed = [o.instance_id for o in spec.objects] + [e.instance_id for e in spec.entities]
+        self._ids = InstanceIds(max(fixed, default=0) + 1)
+        self._traffic = self._crowd = None
+        self._named_vehicles: dict[str, str] = {}  # SUMO vehicle id → scene entity name
+        self._walked_m: dict[str, tuple[float, float]] = {}  # pedestrian → (t, distance walked)
+        if spec.traffic is not None:
+            from mss_server.world.traffic import Traffic, build_network
+
+            self._traffic = Traffic(spec.traffic, build_network(spec.traffic))
+            for e in spec.entities:
+                if _driven_by_traffic(e):
+                    self._named_vehicles[self._traffic.add_named_vehicle(e.name, e.motion.vehicle_class)] = e.name
+        if spec.crowd is not None:
+            from mss_server.world.crowd import Crowd
+
+            self._crowd = Crowd(spec.crowd)
+
+    def close(self) -> None:
+        if self._traffic is not None:
+            self._traffic.close()
+            self._traffic = None
 
     def state_at(self, tick: int, sim_time_s: float) -> WorldState:
         states = {}
@@ -67,4 +109,43 @@ class World:
                 pose = _yaw_pose(position, yaw)
             states[entity.name] = EntityState(entity.name, entity.instance_id, entity.class_name, pose, velocity,
                                               template=entity.template or entity.name)
-        return WorldState(tick=tick, sim_time_s=sim_time_s, entities=states)
+        signals: dict[str, str] = {}
+        if self._traffic is not None:
+            traffic = self._traffic.state_at(sim_time_s)
+            signals = dict(traffic.signals)
+            by_name = {e.name: e for e in self.spec.entities}
+            for v in traffic.vehicles:
+                named = self._named_vehicles.get(v.id)
+                name = named or f"vehicle.{v.id}"
+                iid = by_name[named].instance_id if named else self._ids.of(name)
+                heading = np.array([math.cos(v.yaw_rad), math.sin(v.yaw_rad), 0.0])
+                states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template)
+            for person in traffic.persons:
+                states.update(self._pedestrian(f"pedestrian.{person.id}", person, sim_time_s, lift_m=SIDEWALK_LIFT_M))
+        if self._crowd is not None:
+            for person in self._crowd.state_at(sim_time_s):
+                states.update(self._pedestrian(f"person.{person.id}", person, sim_time_s, phase=person.walk_phase_rad))
+        return WorldState(tick=tick, sim_time_s=sim_time_s, entities=states, signals=signals)
+
+    def _pedestrian(self, name, person, t_s: float, phase: float | None = None, lift_m: float = 0.0) -> dict[str, EntityState]:
+        if phase is None:  # SUMO gives no gait: integrate the distance walked ourselves
+            t0, walked = self._walked_m.get(name, (t_s, 0.0))
+            walked += max(0.0, t_s - t0) * person.speed_mps
+            self._walked_m[name] = (t_s, walked)
+            phase = 2 * math.pi * walked / GAIT_CYCLE_M
+        heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
+        position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
+        return {name: EntityState(name, self._ids.of(name), "person", _yaw_pose(position, person.yaw_rad), heading * person.speed_mps,
+                                  template="person", joints=walking_joints(phase, person.speed_mps))}
+
+
+def _follower(entity: SceneEntity):
+    if isinstance(entity.motion, PathMotion):
+        return PathFollower(entity.motion)
+    if isinstance(entity.motion, SplineMotion):
+        return SplineFollower(entity.motion)
+    return None
+
+
+def _driven_by_traffic(entity: SceneEntity) -> bool:
+    return entity.motion is not None and entity.motion.kind == "traffic"

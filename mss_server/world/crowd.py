@@ -1,0 +1,530 @@
+"""People walking through a hall: JuPedSim's collision-free speed model behind a clock.
+
+:class:`Crowd` builds a JuPedSim simulation from a :class:`~scenes.crowd_spec.CrowdSpec`.
+Every person appears at a random entrance, walks to one to three random goals and lingers
+at each, then walks to a random exit and is removed; arrivals keep the head-count near
+``spec.agents``. The crowd is simulated for ``spec.warmup_s`` before t = 0, so the hall is
+already busy when the clock starts.
+
+JuPedSim steps with a fixed ``spec.step_s``; :meth:`Crowd.state_at` interpolates linearly
+between the two steps around the asked time, so a pose at a step time is exactly JuPedSim's.
+The clock only moves forward. Everything is deterministic for a given spec: our choices come
+from ``random.Random(spec.seed)`` and JuPedSim is deterministic for the same inputs.
+
+Why the collision-free speed model (Tordeux et al. 2016): it is first order (no
+acceleration state to blow up), built so that discs do not interpenetrate, and the fastest
+of JuPedSim's models; the social-force and centrifugal-force models are second order, need
+their forces tuned and let discs overlap under pressure.
+"""
+
+from __future__ import annotations
+
+import heapq
+import math
+import random
+from collections import deque
+from dataclasses import dataclass
+from typing import Literal
+
+import jupedsim as jps
+import numpy as np
+import shapely
+from shapely.geometry import Polygon
+
+from scenes.crowd_spec import CrowdSpec, exit_polygon, free_floor, standing_region
+
+# One gait cycle (left step + right step) of an adult at normal speed.
+GAIT_CYCLE_M = 1.4
+# Below this the direction of a step is mostly noise from neighbours' nudges.
+HEADING_MIN_SPEED_MPS = 0.1
+# How often the head-count is topped up; arrivals wait while the entrances are crowded.
+ARRIVAL_INTERVAL_S = 0.2
+# Extra gap, beyond touching, between a newly placed person and anyone already there.
+SPAWN_GAP_M = 0.1
+SPAWN_TRIES = 25
+# A goal is reached within this distance of the spot a person picked in it; people then
+# stand where they are, so the goal fills from its edge rather than piling on one point.
+GOAL_REACH_M = 0.5
+# Spots per goal that people pick from, spread over the goal with this spacing at least.
+GOAL_SPOTS_MAX = 24
+GOAL_SPOT_SPACING_M = 0.8
+_TIME_EPS_S = 1e-9
+
+
+class CrowdSimulationError(RuntimeError):
+    """JuPedSim failed during a step (an agent was pushed out of the walkable area)."""
+
+
+@dataclass(frozen=True)
+class PersonState:
+    id: str  # stable for the person's whole stay, never reused
+    position_m: np.ndarray  # (3,), on the floor: z = 0
+    yaw_rad: float  # facing = direction of motion, counter-clockwise from +X, in (-π, π]
+    speed_mps: float
+    walk_phase_rad: float  # 2π per GAIT_CYCLE_M walked, in [0, 2π)
+
+    def to_json(self) -> dict:
+        return {
+            "id": self.id,
+            "position_m": self.position_m.tolist(),
+            "yaw_rad": self.yaw_rad,
+            "speed_mps": self.speed_mps,
+            "walk_phase_rad": self.walk_phase_rad,
+        }
+
+
+@dataclass(frozen=True)
+class CrowdEvent:
+    t_s: float  # on the crowd's clock (negative during the warm-up)
+    person: str
+    kind: Literal["enter", "goal", "exit"]
+    area: str  # the entrance, goal or exit ("spread" for the first people, placed anywhere)
+
+
+@dataclass(frozen=True)
+class CrowdStats:
+    people: int  # in the hall now
+    waiting_to_enter: int  # short of spec.agents because the entrances were too crowded
+    entered: int  # arrivals at entrances, first people included
+    goal_visits: int
+    exited: int
+    max_overlap_m: float  # deepest interpenetration of two discs, any step so far
+    max_overlap_at_s: float
+    overlap_steps: int  # steps with any two discs overlapping by more than 1 mm
+    max_wall_overlap_m: float  # deepest a disc reached into a wall or obstacle
+
+
+@dataclass
+class _Person:
+    name: str
+    v0_mps: float
+    stage: int  # the stage JuPedSim has them walk to now
+    lingering: bool = False
+
+
+@dataclass
+class _Frame:
+    """The last JuPedSim step: each person's pose at its start (t0) and end (t1)."""
+
+    t0: float
+    t1: float
+    jids: list[int]
+    names: list[str]
+    p0: np.ndarray  # (n, 2)
+    p1: np.ndarray
+    yaw0: np.ndarray
+    yaw1: np.ndarray
+    speed: np.ndarray  # over the step, so it matches the interpolated motion
+    dist0: np.ndarray  # distance walked since arrival
+    dist1: np.ndarray
+
+
+def _wrap_pi(a):
+    return (np.asarray(a) + math.pi) % (2 * math.pi) - math.pi
+
+
+def walkable_geometry(spec: CrowdSpec) -> Polygon:
+    """The floor people can walk on: ``walkable_m`` minus the obstacles, one polygon.
+    ValueError when the obstacles split it (a validated spec never does)."""
+    return free_floor(spec.walkable_m, spec.obstacles)
+
+
+def disc_overlaps(points: np.ndarray, radius_m: float) -> np.ndarray:
+    """2r − d for every pair of discs of radius ``radius_m`` closer than 2r (d their
+    centres' distance), by hashing the centres into cells 2r wide."""
+    n = len(points)
+    if n < 2:
+        return np.zeros(0)
+    cell = 2.0 * radius_m
+    if n <= 128:
+        # Few people: all pairs at once is cheaper than hashing.
+        i, j = np.triu_indices(n, 1)
+        d = np.hypot(*(points[i] - points[j]).T)
+        return cell - d[d < cell]
+    c = np.floor(points / cell).astype(np.int64)
+    c -= c.min(axis=0)
+    span = int(c[:, 1].max()) + 3
+    key = c[:, 0] * span + c[:, 1] + 1
+    order = np.argsort(key, kind="stable")
+    ks, ps = key[order], points[order]
+    out = []
+    # Half the 3×3 neighbourhood, so each pair is seen once.
+    for dx, dy in ((0, 0), (1, -1), (1, 0), (1, 1), (0, 1)):
+        target = ks + dx * span + dy
+        lo = np.searchsorted(ks, target, "left")
+        hi = np.searchsorted(ks, target, "right")
+        counts = hi - lo
+        total = int(counts.sum())
+        if total == 0:
+            continue
+        i = np.repeat(np.arange(n), counts)
+        j = lo[i] + np.arange(total) - np.repeat(np.cumsum(counts) - counts, counts)
+        if dx == 0 and dy == 0:
+            keep = j > i
+            i, j = i[keep], j[keep]
+        d = np.hypot(*(ps[i] - ps[j]).T)
+        out.append(cell - d[d < cell])
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+class _Sampler:
+    """Uniform random points in a polygon, by rejection from its bounding box."""
+
+    def __init__(self, poly: Polygon, rng: random.Random) -> None:
+        self.poly = poly
+        shapely.prepare(poly)
+        self.bounds = poly.bounds
+        self.rng = rng
+
+    def point(self, max_tries: int = 1000) -> tuple[float, float] | None:
+        x0, y0, x1, y1 = self.bounds
+        for _ in range(max_tries):
+            x, y = self.rng.uniform(x0, x1), self.rng.uniform(y0, y1)
+            if shapely.contains_xy(self.poly, x, y):
+                return x, y
+        return None
+
+
+class Crowd:
+    """The crowd of ``spec`` on the simulation clock (seconds, from 0 after the warm-up)."""
+
+    def __init__(self, spec: CrowdSpec) -> None:
+        self.spec = spec
+        self._rng = random.Random(spec.seed)
+        self.walkable = walkable_geometry(spec)
+        self._dt = spec.step_s
+        self._sim = jps.Simulation(model=jps.CollisionFreeSpeedModel(), geometry=self.walkable, dt=spec.step_s)
+        # JuPedSim's own time starts at 0 at the start of the warm-up.
+        self._warmup_steps = math.ceil(spec.warmup_s / spec.step_s - 1e-9)
+        self._arrival_every = max(1, round(ARRIVAL_INTERVAL_S / spec.step_s))
+        self._boundary = self.walkable.boundary
+        shapely.prepare(self._boundary)
+
+        self._stage_area: dict[int, str] = {}
+        self._goal_spots: list[list[int]] = []
+        self._exit_stages: list[int] = []
+        self._entrances: list[tuple[str, _Sampler]] = []
+        self._everywhere: _Sampler | None = None
+        self._build_stages()
+
+        self._people: dict[int, _Person] = {}
+        self._lingering: list[tuple[int, int, int]] = []  # (release step, seq, jid)
+        self._linger_seq = 0
+        self._next_person = 0
+        self._spawned: dict[int, tuple[float, float, float]] = {}  # jid → (x, y, yaw) this step
+        self._entered = self._exited = self._goal_visits = 0
+        self._max_overlap_m = 0.0
+        self._max_overlap_at_s = 0.0
+        self._overlap_steps = 0
+        self._max_wall_overlap_m = 0.0
+        self.events: deque[CrowdEvent] = deque(maxlen=100_000)
+        self._requested_s = -math.inf
+
+        self._place_first_people()
+        self._frame = self._still_frame()
+        for _ in range(self._warmup_steps):
+            self._step()
+        self._requested_s = 0.0
+
+    # -- construction --------------------------------------------------------------------
+
+    def _build_stages(self) -> None:
+        spec = self.spec
+        if not (spec.entrances or spec.exits or spec.goals):
+            return
+        regions = standing_region(self.walkable, spec.radius_m)
+        areas = [a.polygon() for a in (*spec.entrances, *spec.exits, *spec.goals)]
+        # The validated spec guarantees one piece reaches every area; people live there.
+        home = next(r for r in regions if all(r.intersects(a) for a in areas))
+        self._everywhere = _Sampler(home, self._rng)
+        for a in spec.entrances:
+            self._entrances.append((a.name, _Sampler(_largest(home.intersection(a.polygon())), self._rng)))
+        for a in spec.exits:
+            stage = self._sim.add_exit_stage(exit_polygon(a, self.walkable))
+            self._exit_stages.append(stage)
+            self._stage_area[stage] = a.name
+        for a in spec.goals:
+            region = home.intersection(a.polygon())
+            sampler = _Sampler(_largest(region), self._rng)
+            want = int(min(GOAL_SPOTS_MAX, max(1, region.area / GOAL_SPOT_SPACING_M**2)))
+            spots: list[tuple[float, float]] = []
+            for _ in range(want * 20):
+                if len(spots) == want:
+                    break
+                p = sampler.point()
+                if p is not None and all(math.dist(p, q) >= GOAL_SPOT_SPACING_M for q in spots):
+                    spots.append(p)
+            if not spots:
+                spots.append(sampler.point() or _largest(region).representative_point().coords[0])
+            stages = []
+            for p in spots:
+                stage = self._sim.add_waypoint_stage(p, GOAL_REACH_M)
+                self._stage_area[stage] = a.name
+                stages.append(stage)
+            self._goal_spots.append(stages)
+
+    def _journey(self, n_goals: int) -> tuple[int, int]:
+        """A new journey through ``n_goals`` distinct random goals to a random exit:
+        (journey id, first stage)."""
+        goals = self._rng.sample(range(len(self._goal_spots)), min(n_goals, len(self._goal_spots)))
+        stages = [self._rng.choice(self._goal_spots[g]) for g in goals] + [self._rng.choice(self._exit_stages)]
+        journey = jps.JourneyDescription(stages)
+        for a, b in zip(stages, stages[1:]):
+            journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
+        return self._sim.add_journey(journey), stages[0]
+
+    def _desired_speed(self) -> float:
+        s = self.spec
+        v = self._rng.gauss(s.desired_speed_mps, s.desired_speed_sd_mps)
+        lo, hi = s.desired_speed_mps - 3 * s.desired_speed_sd_mps, s.desired_speed_mps + 3 * s.desired_speed_sd_mps
+        return float(min(max(v, lo, 0.2), hi))
+
+    def _occupied(self) -> np.ndarray:
+        placed = [(x, y) for x, y, _ in self._spawned.values()]
+        return np.vstack([self._frame.p1, np.asarray(placed, dtype=float).reshape(-1, 2)])
+
+    def _free_spot(self, sampler: _Sampler, occupied: np.ndarray) -> tuple[float, float] | None:
+        gap2 = (2 * self.spec.radius_m + SPAWN_GAP_M) ** 2
+        for _ in range(SPAWN_TRIES):
+            p = sampler.point()
+            if p is None:
+                return None
+            if len(occupied) == 0 or float(np.min(np.sum((occupied - p) ** 2, axis=1))) > gap2:
+                return p
+        return None
+
+    def _add_person(self, xy: tuple[float, float], n_goals: int, area: str) -> None:
+        journey, stage = self._journey(n_goals)
+        v0 = self._desired_speed()
+        params = jps.CollisionFreeSpeedModelAgentParameters(
+            position=xy, v0=v0, radius=self.spec.radius_m, journey_id=journey, stage_id=stage
+        )
+        jid = self._sim.add_agent(params)
+        name = f"person-{self._next_person:05d}"
+        self._next_person += 1
+        self._people[jid] = _Person(name=name, v0_mps=v0, stage=stage)
+        # A heading for the instant before their first step (JuPedSim has none yet); the
+        # first step replaces it with the direction they set off in.
+        self._spawned[jid] = (xy[0], xy[1], self._rng.uniform(-math.pi, math.pi))
+        self._entered += 1
+        self.events.append(CrowdEvent(self.time_s, name, "enter", area))
+
+    def _place_first_people(self) -> None:
+        spec = self.spec
+        if spec.agents == 0:
+            return
+        lo, hi = spec.goals_per_person
+        occupied = np.zeros((0, 2))
+        for _ in range(spec.agents):
+            if spec.initial_placement == "spread":
+                # Part-way through their visit: anywhere, with some of their goals done.
+                xy, n_goals, area = self._free_spot(self._everywhere, occupied), self._rng.randint(0, hi), "spread"
+            else:
+                area, sampler = self._rng.choice(self._entrances)
+                xy, n_goals = self._free_spot(sampler, occupied), self._rng.randint(lo, hi)
+            if xy is None:
+                continue  # no room now; they arrive later through an entrance
+            self._add_person(xy, n_goals, area)
+            occupied = np.vstack([occupied, xy])
+
+    def _still_frame(self) -> _Frame:
+        jids = list(self._spawned)
+        xy = np.array([self._spawned[j][:2] for j in jids], dtype=float).reshape(-1, 2)
+        yaw = np.array([self._spawned[j][2] for j in jids], dtype=float)
+        self._spawned.clear()
+        t = self.time_s
+        zeros = np.zeros(len(jids))
+        return _Frame(t, t, jids, [self._people[j].name for j in jids], xy, xy.copy(), yaw, yaw.copy(), zeros, zeros, zeros.copy())
+
+    # -- stepping --------------------------------------------------------------------
+
+    @property
+    def time_s(self) -> float:
+        """Time of JuPedSim's latest step on the crowd's clock."""
+        return (self._sim.iteration_count() - self._warmup_steps) * self._dt
+
+    def _top_up(self) -> None:
+        missing = self.spec.agents - len(self._people)
+        if missing <= 0 or not self._entrances:
+            return
+        lo, hi = self.spec.goals_per_person
+        occupied = self._occupied()
+        for _ in range(missing):
+            area, sampler = self._rng.choice(self._entrances)
+            xy = self._free_spot(sampler, occupied)
+            if xy is None:
+                return  # crowded: try again at the next arrival time
+            self._add_person(xy, self._rng.randint(lo, hi), area)
+            occupied = np.vstack([occupied, xy])
+
+    def _release_lingering(self) -> None:
+        k = self._sim.iteration_count()
+        while self._lingering and self._lingering[0][0] <= k:
+            _, _, jid = heapq.heappop(self._lingering)
+            person = self._people.get(jid)
+            if person is not None:
+                self._sim.agent(jid).model.v0 = person.v0_mps
+                person.lingering = False
+
+    def _step(self) -> None:
+        if self._sim.iteration_count() % self._arrival_every == 0:
+            self._top_up()
+        self._release_lingering()
+        prev = self._frame
+        t0 = self.time_s
+        try:
+            self._sim.iterate()
+        except RuntimeError as e:
+            raise CrowdSimulationError(
+                f"JuPedSim failed in the step from t = {t0:.3f} s with step_s = {self._dt} s: {e}. "
+                f"A smaller step_s keeps agents inside the walkable area"
+            ) from e
+        t1 = self.time_s
+        agents = list(self._sim.agents())
+        jids = [a.id for a in agents]
+        p1 = np.array([a.position for a in agents], dtype=float).reshape(-1, 2)
+        for a in agents:
+            person = self._people[a.id]
+            if person.stage != (stage := a.stage_id):
+                self._reached(a, person, t1)
+                person.stage = stage
+
+        # Each person's pose at the start of this step: last step's end, or where they were placed.
+        row = dict(zip(prev.jids, range(len(prev.jids))))
+        rows = np.array([row.get(j, -1) for j in jids], dtype=np.int64)
+        old = rows >= 0
+        p0 = np.empty_like(p1)
+        yaw0 = np.empty(len(jids))
+        dist0 = np.zeros(len(jids))
+        p0[old], yaw0[old], dist0[old] = prev.p1[rows[old]], prev.yaw1[rows[old]], prev.dist1[rows[old]]
+        for i in np.flatnonzero(~old):
+            x, y, yaw = self._spawned[jids[i]]
+            ox, oy = agents[i].orientation  # where the model sent them off
+            p0[i], yaw0[i] = (x, y), math.atan2(oy, ox) if (ox or oy) else yaw
+        self._spawned.clear()
+
+        d = p1 - p0
+        step_m = np.hypot(d[:, 0], d[:, 1])
+        speed = step_m / self._dt
+        yaw1 = np.where(speed > HEADING_MIN_SPEED_MPS, np.arctan2(d[:, 1], d[:, 0]), yaw0)
+        self._frame = _Frame(t0, t1, jids, [self._people[j].name for j in jids], p0, p1, yaw0, yaw1, speed, dist0, dist0 + step_m)
+        self._measure(p1, t1)
+        # JuPedSim lists as removed those who stepped into their exit in this step; they
+        # are still there, inside the exit, and gone after the next step.
+        for jid in self._sim.removed_agents():
+            person = self._people.pop(jid)
+            self._exited += 1
+            self.events.append(CrowdEvent(t1, person.name, "exit", self._stage_area[person.stage]))
+
+    def _reached(self, agent, person: _Person, t_s: float) -> None:
+        """JuPedSim moved ``person`` past the stage they were walking to."""
+        area = self._stage_area[person.stage]
+        if person.stage in self._exit_stages:
+            return
+        self._goal_visits += 1
+        lo, hi = self.spec.linger_s
+        linger_s = self._rng.uniform(lo, hi)
+        self.events.append(CrowdEvent(t_s, person.name, "goal", area))
+        if linger_s <= 0:
+            return
+        # A desired speed of 0 makes the model hold them still while others walk around.
+        agent.model.v0 = 0.0
+        person.lingering = True
+        release = self._sim.iteration_count() + max(1, round(linger_s / self._dt))
+        self._linger_seq += 1
+        heapq.heappush(self._lingering, (release, self._linger_seq, agent.id))
+
+    def _measure(self, p: np.ndarray, t_s: float) -> None:
+        if len(p) == 0:
+            return
+        overlaps = disc_overlaps(p, self.spec.radius_m)
+        if len(overlaps):
+            worst = float(overlaps.max())
+            if worst > 1e-3:
+                self._overlap_steps += 1
+            if worst > self._max_overlap_m:
+                self._max_overlap_m, self._max_overlap_at_s = worst, t_s
+        r = self.spec.radius_m
+        near = shapely.dwithin(self._boundary, shapely.points(p), r)
+        if near.any():
+            wall = r - float(shapely.distance(self._boundary, shapely.points(p[near])).min())
+            self._max_wall_overlap_m = max(self._max_wall_overlap_m, wall)
+
+    # -- the clock ------------------------------------------------------------------------
+
+    def advance_to(self, t_s: float) -> None:
+        """Step JuPedSim until its time reaches or passes ``t_s``. Time only moves forward:
+        a ``t_s`` before one already asked for is a ValueError."""
+        if not math.isfinite(t_s):
+            raise ValueError(f"time must be finite, got {t_s!r}")
+        if t_s < self._requested_s - _TIME_EPS_S:
+            raise ValueError(f"the crowd's clock only moves forward: asked for t = {t_s} s after t = {self._requested_s} s")
+        self._requested_s = max(self._requested_s, t_s)
+        while self.time_s < t_s - _TIME_EPS_S:
+            self._step()
+
+    def state_at(self, t_s: float) -> list[PersonState]:
+        """Everyone in the hall at ``t_s``, interpolated between the JuPedSim steps around it."""
+        self.advance_to(t_s)
+        f = self._frame
+        if t_s >= f.t1 - _TIME_EPS_S:
+            p, yaw, dist = f.p1, f.yaw1, f.dist1
+        else:
+            w = (t_s - f.t0) / (f.t1 - f.t0)
+            p = f.p0 + w * (f.p1 - f.p0)
+            yaw = f.yaw0 + w * _wrap_pi(f.yaw1 - f.yaw0)
+            dist = f.dist0 + w * (f.dist1 - f.dist0)
+        yaw = _wrap_pi(yaw)
+        phase = np.mod(2 * math.pi * dist / GAIT_CYCLE_M, 2 * math.pi)
+        return [
+            PersonState(name, np.array([x, y, 0.0]), float(a), float(v), float(ph))
+            for name, (x, y), a, v, ph in zip(f.names, p, yaw, f.speed, phase)
+        ]
+
+    # -- reporting ----------------------------------------------------------------------------
+
+    @property
+    def max_overlap_m(self) -> float:
+        """Deepest interpenetration of two people's discs over every step so far, warm-up
+        included (measured after each step, not hidden or corrected)."""
+        return self._max_overlap_m
+
+    def stats(self) -> CrowdStats:
+        return CrowdStats(
+            people=len(self._people),
+            waiting_to_enter=max(0, self.spec.agents - len(self._people)),
+            entered=self._entered,
+            goal_visits=self._goal_visits,
+            exited=self._exited,
+            max_overlap_m=self._max_overlap_m,
+            max_overlap_at_s=self._max_overlap_at_s,
+            overlap_steps=self._overlap_steps,
+            max_wall_overlap_m=self._max_wall_overlap_m,
+        )
+
+    def lingering(self) -> set[str]:
+        """Who is standing at a goal now."""
+        return {p.name for p in self._people.values() if p.lingering}
+
+    def jupedsim_positions(self) -> dict[str, tuple[float, float]]:
+        """Positions as JuPedSim holds them at its latest step (for checks and debugging)."""
+        return {self._people[a.id].name: tuple(a.position) for a in self._sim.agents()}
+
+
+def _largest(geom) -> Polygon:
+    if isinstance(geom, Polygon):
+        return geom
+    polys = [g for g in getattr(geom, "geoms", []) if isinstance(g, Polygon)]
+    return max(polys, key=lambda g: g.area)
+
+
+__all__ = [
+    "Crowd",
+    "CrowdEvent",
+    "CrowdSimulationError",
+    "CrowdStats",
+    "GAIT_CYCLE_M",
+    "PersonState",
+    "disc_overlaps",
+    "walkable_geometry",
+]

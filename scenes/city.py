@@ -1,0 +1,237 @@
+"""The city (day and night): streets, sidewalks, crossings and traffic lights built from the
+same SUMO network the traffic drives on, blocks of buildings with windows, parks, trees,
+street lights and furniture. About 65,000 m² inside the street grid."""
+
+from __future__ import annotations
+
+import math
+import random
+
+import numpy as np
+from shapely.geometry import LineString, Polygon, box as rect
+from shapely.ops import unary_union
+
+from scenes import procedural as pg
+from scenes import templates
+from scenes.spec import (
+    Box, Lighting, MountPoint, PointLight, SceneCamera, SceneEntity, SceneObject, SceneSpec, SplineMotion, TrafficMotion, Weather,
+)
+from scenes.traffic_spec import TrafficSpec
+
+SIDEWALK_HEIGHT_M = 0.12
+FACADES = [((168, 150, 130), "bricks"), ((200, 195, 185), "noise"), ((120, 125, 135), "noise"), ((180, 110, 85), "bricks"), ((220, 215, 200), "noise")]
+
+
+def _lane_polygon(lane) -> Polygon:
+    return LineString(lane.shape_m).buffer(lane.width_m / 2, cap_style="flat", join_style="mitre")
+
+
+def _left_normals(line: np.ndarray) -> np.ndarray:
+    d = np.diff(line, axis=0)
+    d = np.vstack([d, d[-1:]])
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    return np.column_stack([-d[:, 1], d[:, 0]])
+
+
+def _streets(net) -> tuple[list[SceneObject], list]:
+    roads = [_lane_polygon(l) for l in net.lanes if l.kind == "road"]
+    roads += [Polygon(j.polygon_m) for j in net.junctions if len(j.polygon_m) >= 3]
+    road_area = unary_union([p.buffer(0) for p in roads if p.is_valid or p.buffer(0).is_valid])
+    walks = unary_union([_lane_polygon(l) for l in net.lanes if l.kind == "sidewalk"]).difference(road_area.buffer(-0.01))
+    meshes_road = [pg.flat(p, 0.0) for p in getattr(road_area, "geoms", [road_area]) if p.area > 0]
+    meshes_walk = [pg.prism(p, -0.05, SIDEWALK_HEIGHT_M) for p in getattr(walks, "geoms", [walks]) if p.area > 0.5]
+    marks = []
+    by_edge: dict[str, list] = {}
+    for lane in net.lanes:
+        if lane.kind == "road":
+            by_edge.setdefault(lane.edge_id, []).append(lane)
+    for lanes in by_edge.values():
+        lanes.sort(key=lambda l: l.index)
+        for a, b in zip(lanes, lanes[1:]):  # dashed lines between lanes of one direction
+            if len(a.shape_m) == len(b.shape_m):
+                for piece in pg.dashes((a.shape_m + b.shape_m) / 2, 3.0, 6.0):
+                    marks.append(pg.strip(piece, 0.12, 0.01))
+        left = lanes[-1]  # the centre line, on the left edge of the leftmost lane
+        centre = left.shape_m + _left_normals(left.shape_m) * (left.width_m / 2 - 0.1)
+        marks.append(pg.strip(centre, 0.12, 0.012))
+    for lane in net.lanes:
+        if lane.kind == "crossing":  # zebra stripes across the crossing
+            line = LineString(lane.shape_m)
+            for s in np.arange(0.4, line.length - 0.4, 1.0):
+                a, b = line.interpolate(s), line.interpolate(min(s + 0.5, line.length))
+                marks.append(pg.strip(np.array([[a.x, a.y], [b.x, b.y]]), lane.width_m, 0.013))
+    objects = [
+        pg.merged_object("roads", meshes_road, "road", color_rgb=(58, 58, 62), roughness=0.8, texture="asphalt", texture_scale_m=1.0),
+        pg.merged_object("road_markings", [m for m in marks if m is not None], "road", color_rgb=(235, 235, 230), roughness=0.6),
+        pg.merged_object("sidewalks", meshes_walk, "sidewalk", color_rgb=(175, 170, 160), roughness=0.8, texture="tiles", texture_scale_m=1.5),
+    ]
+    return [o for o in objects if o is not None], [l for l in net.lanes if l.kind == "sidewalk"]
+
+
+def _building(rng: random.Random, footprint: Polygon, height: float, facades: dict, windows_lit: list, windows_dark: list) -> None:
+    color = rng.randrange(len(FACADES))
+    facades.setdefault(color, []).append(pg.prism(footprint, 0.0, height))
+    x0, y0, x1, y1 = footprint.bounds
+    floors = int((height - 1.0) // 3.2)
+    for (ax, ay), (bx, by), (nx, ny) in (((x0, y0), (x1, y0), (0, -1)), ((x1, y0), (x1, y1), (1, 0)), ((x1, y1), (x0, y1), (0, 1)), ((x0, y1), (x0, y0), (-1, 0))):
+        length = math.hypot(bx - ax, by - ay)
+        yaw = math.atan2(by - ay, bx - ax)
+        for k in range(int(length // 3.0)):
+            s = (k + 0.5) * length / int(length // 3.0)
+            px, py = ax + (bx - ax) * s / length + nx * 0.03, ay + (by - ay) * s / length + ny * 0.03
+            for f in range(1, floors):
+                window = pg.box((1.4, 0.06, 1.5), (px, py, f * 3.2 + 1.0), yaw)
+                (windows_lit if rng.random() < 0.35 else windows_dark).append(window)
+
+
+def _blocks(spec: TrafficSpec, rng: random.Random, night: bool):
+    inset = spec.lanes_per_direction * spec.lane_width_m + spec.sidewalk_width_m + 1.5
+    facades: dict[int, list] = {}
+    lit, dark, plazas, grass, trunks, crowns, furniture = [], [], [], [], [], [], []
+    roofs = []
+    for i in range(spec.grid_x - 1):
+        for j in range(spec.grid_y - 1):
+            block = rect(i * spec.block_m + inset, j * spec.block_m + inset, (i + 1) * spec.block_m - inset, (j + 1) * spec.block_m - inset)
+            if rng.random() < 0.2:  # a park
+                grass.append(pg.flat(block, 0.02))
+                x0, y0, x1, y1 = block.bounds
+                for _ in range(14):
+                    x, y = rng.uniform(x0 + 3, x1 - 3), rng.uniform(y0 + 3, y1 - 3)
+                    trunks.append(pg.cylinder(0.25, 3.5, (x, y, 0.0), 8))
+                    crowns.append(pg.sphere(rng.uniform(2.0, 3.2), (x, y, 5.0), 1))
+                for k in range(4):
+                    furniture.append(pg.box((1.8, 0.5, 0.45), (x0 + 8 + k * 10, y0 + 4, 0.22)))
+                continue
+            plazas.append(pg.flat(block, 0.02))
+            x0, y0, x1, y1 = block.bounds
+            mx, my = (x0 + x1) / 2, (y0 + y1) / 2
+            for bx0, by0, bx1, by1 in ((x0, y0, mx - 2, my - 2), (mx + 2, y0, x1, my - 2), (x0, my + 2, mx - 2, y1), (mx + 2, my + 2, x1, y1)):
+                if rng.random() < 0.15:
+                    continue  # an open lot
+                height = rng.choice([9.6, 12.8, 16.0, 22.4, 28.8, 38.4])
+                footprint = rect(bx0 + 1, by0 + 1, bx1 - 1, by1 - 1)
+                _building(rng, footprint, height, facades, lit, dark)
+                roofs.append((footprint.centroid.x, footprint.centroid.y, height))
+    objects = [
+        pg.merged_object(f"buildings_{c}", meshes, "building", color_rgb=FACADES[c][0], roughness=0.9, texture=FACADES[c][1], texture_scale_m=0.6)
+        for c, meshes in sorted(facades.items())
+    ]
+    objects += [
+        pg.merged_object("windows_lit", lit, "building", color_rgb=(255, 225, 160) if night else (70, 90, 110), roughness=0.05, emissive=True),
+        pg.merged_object("windows", dark, "building", color_rgb=(55, 70, 85), roughness=0.05),
+        pg.merged_object("plazas", plazas, "sidewalk", color_rgb=(190, 185, 175), roughness=0.8, texture="tiles", texture_scale_m=2.0),
+        pg.merged_object("lawns", grass, "vegetation", color_rgb=(80, 130, 60), roughness=0.9, texture="grass", texture_scale_m=1.0),
+        pg.merged_object("park_trunks", trunks, "vegetation", color_rgb=(95, 70, 45)),
+        pg.merged_object("park_crowns", crowns, "vegetation", color_rgb=(60, 115, 50), texture="noise", texture_scale_m=0.7),
+        pg.merged_object("benches", furniture, "other", color_rgb=(120, 85, 55)),
+    ]
+    return [o for o in objects if o is not None], roofs
+
+
+def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
+    poles, heads, trunks, crowns, bins, lights = [], [], [], [], [], []
+    for lane in sidewalks:
+        normal = _left_normals(lane.shape_m)
+        for k, (p, heading) in enumerate(pg.along(lane.shape_m, 28.0, 8.0)):
+            # Sidewalk lanes run along the right of the road: outward is the lane's right.
+            out = np.array([math.sin(heading), -math.cos(heading)])
+            base = p + out * (lane.width_m / 2 - 0.4)
+            if k % 2 == 0:
+                poles.append(pg.cylinder(0.09, 7.0, (*base, SIDEWALK_HEIGHT_M), 8))
+                lamp = base - out * 1.2
+                poles.append(pg.box((1.4, 0.1, 0.1), (*(base - out * 0.6), 7.0), heading + math.pi / 2))
+                heads.append(pg.box((0.6, 0.3, 0.15), (*lamp, 6.9), heading))
+                lights.append(PointLight(position_m=(float(lamp[0]), float(lamp[1]), 6.6), power_w=1500.0))
+            else:
+                trunks.append(pg.cylinder(0.18, 3.0, (*base, SIDEWALK_HEIGHT_M), 8))
+                crowns.append(pg.sphere(rng.uniform(1.6, 2.2), (*base, 4.6), 1))
+            if k % 3 == 1:
+                bins.append(pg.cylinder(0.25, 0.9, (*(base - out * 0.3 + np.array([math.cos(heading), math.sin(heading)]) * 2.0), SIDEWALK_HEIGHT_M), 10))
+    seen, lamps, housings = set(), [], []
+    for head in signals:
+        key = (round(float(head.position_m[0]), 1), round(float(head.position_m[1]), 1))
+        if key in seen:
+            continue  # one head per stop-line position: the lanes there share a state
+        seen.add(key)
+        side = np.array([math.sin(head.heading_rad), -math.cos(head.heading_rad)])
+        base = np.asarray(head.position_m) + side * 1.0
+        poles.append(pg.cylinder(0.1, 3.2, (*base, 0.0), 8))
+        centre = (float(base[0]), float(base[1]), 3.7)
+        # The housing faces the oncoming traffic (its back to the direction of travel).
+        housings.append(pg.box((0.25, 0.35, 1.0), centre, head.heading_rad))
+        lamps.append(SceneObject(name=f"signal_{len(lamps)}", shape=Box(size_m=(0.06, 0.26, 0.26)), class_name="pole_sign",
+                                 position_m=(centre[0] - 0.14 * math.cos(head.heading_rad), centre[1] - 0.14 * math.sin(head.heading_rad), centre[2]),
+                                 rotation_deg=(0.0, 0.0, math.degrees(head.heading_rad)), color_rgb=(40, 40, 40),
+                                 emissive=True, signal=(head.tl_id, head.link_index)))
+    objects = [
+        pg.merged_object("poles", poles, "pole_sign", color_rgb=(70, 72, 75), roughness=0.4),
+        pg.merged_object("signal_housings", housings, "pole_sign", color_rgb=(30, 30, 30), roughness=0.4),
+        pg.merged_object("lamp_heads", heads, "pole_sign", color_rgb=(255, 235, 200) if night else (200, 200, 200), emissive=True),
+        pg.merged_object("street_trunks", trunks, "vegetation", color_rgb=(95, 70, 45)),
+        pg.merged_object("street_crowns", crowns, "vegetation", color_rgb=(70, 125, 55), texture="noise", texture_scale_m=0.7),
+        pg.merged_object("bins", bins, "other", color_rgb=(40, 90, 50)),
+    ]
+    return [o for o in objects if o is not None] + lamps, lights
+
+
+def _ground(bounds) -> SceneObject:
+    x0, y0, x1, y1 = bounds
+    field = rect(x0 - 150, y0 - 150, x1 + 150, y1 + 150)
+    return pg.merged_object("ground", [pg.flat(field, -0.03)], "vegetation", color_rgb=(95, 125, 70), roughness=0.95, texture="grass", texture_scale_m=2.0)
+
+
+def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traffic: TrafficSpec | None = None) -> SceneSpec:
+    from mss_server.world.traffic import build_network, read_network  # SUMO only for the city
+
+    traffic = traffic or TrafficSpec()
+    net = read_network(build_network(traffic))
+    lighting = Lighting.at_time_of_day(hour)
+    rng = random.Random(seed)
+    streets, sidewalks = _streets(net)
+    blocks, roofs = _blocks(traffic, rng, lighting.night)
+    furniture, lights = _street_furniture(sidewalks, net.signals, lighting.night, rng)
+    objects = [_ground(net.bounds_m), *streets, *blocks, *furniture]
+    x0, y0, x1, y1 = net.bounds_m
+    cx, cy, b = (x0 + x1) / 2, (y0 + y1) / 2, traffic.block_m
+    alt = [(cx - 1.2 * b, cy - 1.2 * b, 35.0), (cx + 1.2 * b, cy - 1.0 * b, 40.0), (cx + 1.0 * b, cy + 1.2 * b, 30.0), (cx - 1.1 * b, cy + 1.0 * b, 45.0)]
+    entities = [
+        # A bus on a fixed line through the grid, driven by SUMO among the other traffic.
+        SceneEntity(name="bus_line", class_name="bus_truck", template="bus", motion=TrafficMotion(vehicle_class="bus")),
+        SceneEntity(name="drone_1", class_name="aircraft", template="drone",
+                    motion=SplineMotion(waypoints_m=alt, max_speed_mps=8.0, max_accel_mps2=2.0)),
+        SceneEntity(name="drone_2", class_name="aircraft", template="drone",
+                    motion=SplineMotion(waypoints_m=[(x0 + 20, cy, 20.0), (cx, cy - 0.5 * b, 25.0), (x1 - 20, cy, 20.0), (cx, cy + 0.5 * b, 28.0)],
+                                        max_speed_mps=6.0, max_accel_mps2=1.5)),
+        SceneEntity(name="helicopter", class_name="aircraft", template="helicopter",
+                    motion=SplineMotion(waypoints_m=[(x0 - 60, y0 - 60, 90.0), (x1 + 60, y0 - 30, 95.0), (x1 + 40, y1 + 60, 85.0), (cx, cy, 70.0), (x0 - 40, y1 + 40, 90.0)],
+                                        max_speed_mps=30.0, max_accel_mps2=3.0, hover_s=(0.0, 0.0, 0.0, 12.0, 0.0))),
+    ]
+    j = lambda i, k: (x0 + i * b, y0 + k * b)  # noqa: E731 - junction (i, k) of the grid
+    cameras = [
+        SceneCamera(name=f"junction_{n}", position_m=(px + dx, py + dy, 6.0), look_at_m=(px, py, 0.0), fov_deg=75.0, fps=10)
+        for n, ((px, py), (dx, dy)) in enumerate([(j(1, 1), (-12, -12)), (j(2, 1), (12, -12)), (j(1, 2), (-12, 12)), (j(2, 2), (12, 12))])
+    ]
+    tall = max(roofs, key=lambda r: r[2]) if roofs else (cx, cy, 30.0)
+    cameras += [
+        SceneCamera(name="rooftop_ptz", type="ptz", position_m=(tall[0], tall[1], tall[2] + 1.5), look_at_m=(cx, cy, 0.0), fov_deg=50.0),
+        SceneCamera(name="overview", type="mobile", position_m=(x0 - 60, y0 - 60, 110.0), look_at_m=(cx, cy, 0.0), fov_deg=60.0),
+        SceneCamera(name="street_level", position_m=(j(1, 1)[0] + b / 2, j(1, 1)[1] - 10.5, 1.7), look_at_m=(j(2, 1)[0], j(2, 1)[1] - 4, 1.5), fov_deg=70.0),
+        SceneCamera(name="avenue", type="ptz", position_m=(j(0, 2)[0] - 9, j(0, 2)[1] + 9, 9.0), look_at_m=(j(3, 2)[0], j(3, 2)[1], 0.0), fov_deg=45.0),
+        SceneCamera(name="bus_front", parent="bus_line", mount="front", fov_deg=90.0),
+        SceneCamera(name="bus_inside", parent="bus_line", mount="inside", fov_deg=100.0),
+        SceneCamera(name="drone_down", parent="drone_1", mount="belly", fov_deg=80.0),
+        SceneCamera(name="helicopter_nose", parent="helicopter", mount="nose", fov_deg=60.0),
+    ]
+    return SceneSpec(
+        name="city_night" if lighting.night else "city_day",
+        description=("city at night: street lights, lit windows and headlights on SUMO traffic" if lighting.night
+                     else "city by day: 4×4 street grid (~65,000 m²) with SUMO traffic, pedestrians, drones and a helicopter"),
+        objects=objects,
+        templates=[f() for f in templates.ALL],
+        entities=entities,
+        cameras=cameras,
+        lighting=lighting,
+        weather=weather,
+        lights=lights,
+        traffic=traffic,
+    )

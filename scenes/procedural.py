@@ -1,0 +1,89 @@
+"""Procedural geometry helpers: trimesh meshes in, declarative MeshShapes out.
+
+Static geometry is merged into a few large meshes per class and material before it goes to
+the renderer: object count, not triangle count, is what costs on the CPU (design notes:
+10,000 separate meshes 19.6 s a frame, 1 M triangles in 9 objects 0.18 s).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import trimesh
+from shapely.geometry import LineString, Polygon
+
+from scenes.spec import MeshShape, SceneObject
+
+
+def shape_of(name: str, mesh: trimesh.Trimesh) -> MeshShape:
+    v = np.round(np.asarray(mesh.vertices, dtype=float), 4)
+    return MeshShape(name=name, vertices_m=tuple(map(tuple, v.tolist())), faces=tuple(map(tuple, np.asarray(mesh.faces).tolist())))
+
+
+def merged_object(name: str, meshes: list[trimesh.Trimesh], class_name: str, **material) -> SceneObject | None:
+    """One scene object from many meshes (None when there are none)."""
+    meshes = [m for m in meshes if len(m.faces)]
+    if not meshes:
+        return None
+    return SceneObject(name=name, shape=shape_of(name, trimesh.util.concatenate(meshes)), class_name=class_name, **material)
+
+
+def flat(polygon: Polygon, z: float) -> trimesh.Trimesh:
+    """A horizontal polygon (with holes) at height z, facing up."""
+    v2, faces = trimesh.creation.triangulate_polygon(polygon)
+    vertices = np.column_stack([v2, np.full(len(v2), z)])
+    return trimesh.Trimesh(vertices, faces, process=False)
+
+
+def prism(polygon: Polygon, z0: float, z1: float) -> trimesh.Trimesh:
+    mesh = trimesh.creation.extrude_polygon(polygon, z1 - z0)
+    mesh.apply_translation([0.0, 0.0, z0])
+    return mesh
+
+
+def box(size, center, yaw_rad: float = 0.0) -> trimesh.Trimesh:
+    T = trimesh.transformations.rotation_matrix(yaw_rad, [0, 0, 1])
+    T[:3, 3] = center
+    return trimesh.creation.box(extents=size, transform=T)
+
+
+def cylinder(radius: float, height: float, base_center, sections: int = 12) -> trimesh.Trimesh:
+    m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
+    m.apply_translation([base_center[0], base_center[1], base_center[2] + height / 2])
+    return m
+
+
+def sphere(radius: float, center, subdivisions: int = 1) -> trimesh.Trimesh:
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
+    m.apply_translation(center)
+    return m
+
+
+def strip(line: np.ndarray, width: float, z: float) -> trimesh.Trimesh | None:
+    """A flat band of ``width`` along a polyline (lane markings)."""
+    band = LineString(line).buffer(width / 2, cap_style="flat", join_style="mitre")
+    if band.is_empty or band.area <= 0:
+        return None
+    return flat(band, z)
+
+
+def dashes(line: np.ndarray, on_m: float, off_m: float) -> list[np.ndarray]:
+    """Pieces of a polyline: ``on_m`` drawn, ``off_m`` skipped, repeating."""
+    ls = LineString(line)
+    pieces, s = [], off_m / 2
+    while s < ls.length:
+        e = min(s + on_m, ls.length)
+        seg = [ls.interpolate(t) for t in np.linspace(s, e, 2)]
+        pieces.append(np.array([[p.x, p.y] for p in seg]))
+        s = e + off_m
+    return pieces
+
+
+def along(line: np.ndarray, spacing_m: float, offset_m: float = 0.0):
+    """Points every ``spacing_m`` along a polyline, with the local heading (radians)."""
+    ls = LineString(line)
+    for s in np.arange(offset_m, ls.length, spacing_m):
+        p, q = ls.interpolate(s), ls.interpolate(min(s + 0.5, ls.length))
+        heading = math.atan2(q.y - p.y, q.x - p.x) if (q.x, q.y) != (p.x, p.y) else 0.0
+        yield np.array([p.x, p.y]), heading

@@ -1,0 +1,129 @@
+"""Declarative city traffic: a grid of streets and the vehicles and people that use it.
+
+Pure, validated data; :mod:`mss_server.world.traffic` turns it into a SUMO network and a
+running simulation. Units are in the names; speeds are m/s, the SUMO step is seconds.
+"""
+
+from __future__ import annotations
+
+import re
+from typing import Annotated, Literal
+
+from pydantic import Field, field_validator, model_validator
+
+from scenes.spec import FiniteFloat, PositiveFloat, StrictModel
+
+# SUMO keeps time in whole milliseconds, so a step shorter than 1 ms cannot exist.
+MIN_STEP_S = 0.001
+MAX_STEP_S = 1.0
+
+SumoVehicleClass = Literal["passenger", "taxi", "bus", "coach", "truck", "trailer", "delivery"]
+
+
+class VehicleClassSpec(StrictModel):
+    """One kind of vehicle and how many of it drive around the city at once."""
+
+    # Vehicle ids are "<name>.<k>", so the name must not contain the dot.
+    name: Annotated[str, Field(pattern=r"^[A-Za-z][A-Za-z0-9_-]{0,31}$")]
+    class_name: Literal["car", "bus_truck"]  # the MSS semantic class of its pixels
+    template: Annotated[str, Field(min_length=1, max_length=63)]  # the renderer's 3-D model
+    sumo_vclass: SumoVehicleClass = "passenger"  # which lanes SUMO lets it use
+    count: Annotated[int, Field(ge=0, le=20_000)]
+    length_m: PositiveFloat = 4.5
+    width_m: PositiveFloat = 1.8
+    height_m: PositiveFloat = 1.5
+    max_speed_mps: Annotated[float, Field(gt=0, le=70)] = 50.0
+    accel_mps2: Annotated[float, Field(gt=0, le=10)] = 2.6
+    decel_mps2: Annotated[float, Field(gt=0, le=10)] = 4.5
+    # Each vehicle draws its own multiplier of the lane's speed limit from a normal
+    # distribution (cut to SUMO's 0.2–2), so some drive faster and overtake others.
+    speed_factor: Annotated[float, Field(gt=0.2, lt=2.0)] = 1.0
+    speed_dev: Annotated[float, Field(ge=0, le=1)] = 0.1
+    min_gap_m: Annotated[float, Field(ge=0, le=20)] = 2.5  # bumper to bumper when standing
+    # Krauss's sigma: random dawdling, which makes traffic look alive; 0 drives perfectly
+    # (and deterministically whatever the step, which a step study needs).
+    imperfection: Annotated[float, Field(ge=0, le=1)] = 0.5
+
+
+def _default_vehicles() -> list[VehicleClassSpec]:
+    return [
+        VehicleClassSpec(name="car", class_name="car", template="car", count=40),
+        VehicleClassSpec(name="car_fast", class_name="car", template="car", count=15, accel_mps2=3.2, speed_factor=1.2),
+        VehicleClassSpec(name="car_slow", class_name="car", template="car", count=10, accel_mps2=2.0, speed_factor=0.8),
+        VehicleClassSpec(name="taxi", class_name="car", template="taxi", sumo_vclass="taxi", count=8, speed_factor=1.05),
+        VehicleClassSpec(
+            name="bus", class_name="bus_truck", template="bus", sumo_vclass="bus", count=4,
+            length_m=12.0, width_m=2.55, height_m=3.2, max_speed_mps=25.0, accel_mps2=1.2, decel_mps2=4.0,
+            speed_factor=0.9, speed_dev=0.05, min_gap_m=3.0,
+        ),
+        VehicleClassSpec(
+            name="truck", class_name="bus_truck", template="truck", sumo_vclass="truck", count=5,
+            length_m=8.0, width_m=2.5, height_m=3.4, max_speed_mps=25.0, accel_mps2=1.3, decel_mps2=4.0,
+            speed_factor=0.85, speed_dev=0.05, min_gap_m=3.0,
+        ),
+    ]
+
+
+# LC2013 defaults are lcSpeedGain 1, lcKeepRight 1, lcAssertive 1: a more eager speed gain
+# and a weaker pull back to the right lane make faster drivers pass slower ones in town.
+_DEFAULT_LANE_CHANGE_PARAMS = {"lcSpeedGain": 2.0, "lcKeepRight": 0.3, "lcAssertive": 1.2}
+
+
+class TrafficSpec(StrictModel):
+    """A ``grid_x`` × ``grid_y`` grid of junctions ``block_m`` apart, two-way streets.
+
+    The defaults, 4 × 4 junctions 85 m apart, span 255 m × 255 m ≈ 65,000 m² between the
+    outer junction centres."""
+
+    grid_x: Annotated[int, Field(ge=2, le=50)] = 4
+    grid_y: Annotated[int, Field(ge=2, le=50)] = 4
+    block_m: Annotated[float, Field(ge=30, le=1000)] = 85.0
+    lanes_per_direction: Annotated[int, Field(ge=1, le=4)] = 2
+    lane_width_m: Annotated[float, Field(ge=2.5, le=5)] = 3.2
+    speed_limit_mps: Annotated[float, Field(gt=0, le=40)] = 13.9
+    traffic_lights: bool = True
+    sidewalk_width_m: Annotated[float, Field(ge=0, le=10)] = 3.0  # 0: no sidewalks
+    crossings: bool = True
+    vehicles: list[VehicleClassSpec] = Field(default_factory=_default_vehicles)
+    pedestrians: Annotated[int, Field(ge=0, le=20_000)] = 40
+    step_s: Annotated[float, Field(ge=MIN_STEP_S, le=MAX_STEP_S)] = 0.1
+    seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 42
+    lane_change_model: Literal["LC2013"] = "LC2013"
+    lane_change_params: dict[str, FiniteFloat] = Field(default_factory=lambda: dict(_DEFAULT_LANE_CHANGE_PARAMS))
+    # A lane change takes this long, moving the vehicle sideways continuously; 0 makes it
+    # jump to the next lane in one step, which shows on camera as a 3 m hop.
+    lane_change_duration_s: Annotated[float, Field(ge=0, le=10)] = 3.0
+    # SUMO time run before t = 0 so the first state already has traffic in it.
+    warmup_s: Annotated[float, Field(ge=0, le=3600)] = 60.0
+    # A vehicle stuck this long (a gridlock) jumps ahead along its route; None: never, and
+    # a gridlock then lasts for ever. 300 s is SUMO's own default.
+    time_to_teleport_s: Annotated[float, Field(gt=0)] | None = 300.0
+
+    @field_validator("lane_change_params")
+    @classmethod
+    def _lane_change_param_names(cls, params: dict[str, float]) -> dict[str, float]:
+        bad = [k for k in params if not re.fullmatch(r"lc[A-Z][A-Za-z]*", k)]
+        if bad:
+            raise ValueError(f"lane change parameters are SUMO's lc* attributes (e.g. lcSpeedGain); got {bad}")
+        return params
+
+    @model_validator(mode="after")
+    def _check(self) -> "TrafficSpec":
+        names = [v.name for v in self.vehicles]
+        if len(set(names)) != len(names):
+            raise ValueError(f"vehicle class names must be unique, got {names}")
+        if self.sidewalk_width_m == 0 and self.pedestrians > 0:
+            raise ValueError("pedestrians walk on sidewalks: give sidewalk_width_m > 0 or pedestrians = 0")
+        if self.sidewalk_width_m == 0 and self.crossings:
+            raise ValueError("crossings join sidewalks: give sidewalk_width_m > 0 or crossings = False")
+        return self
+
+    @property
+    def vehicle_count(self) -> int:
+        return sum(v.count for v in self.vehicles)
+
+    def vehicle_class(self, name: str) -> VehicleClassSpec:
+        for v in self.vehicles:
+            if v.name == name:
+                return v
+        raise KeyError(f"no vehicle class {name!r}; the spec has: {', '.join(v.name for v in self.vehicles) or 'none'}")
