@@ -111,7 +111,8 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool):
                 height = rng.choice([9.6, 12.8, 16.0, 22.4, 28.8, 38.4])
                 footprint = rect(bx0 + 1, by0 + 1, bx1 - 1, by1 - 1)
                 _building(rng, footprint, height, facades, lit, dark)
-                roofs.append((footprint.centroid.x, footprint.centroid.y, height))
+                fx0, fy0, fx1, fy1 = footprint.bounds
+                roofs.append((footprint.centroid.x, footprint.centroid.y, height, fx1 - fx0, fy1 - fy0))
     objects = [
         pg.merged_object(f"buildings_{c}", meshes, "building", color_rgb=FACADES[c][0], roughness=0.9, texture=FACADES[c][1], texture_scale_m=0.6)
         for c, meshes in sorted(facades.items())
@@ -211,9 +212,11 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
         SceneCamera(name=f"junction_{n}", position_m=(px + dx, py + dy, 6.0), look_at_m=(px, py, 0.0), fov_deg=75.0, fps=10)
         for n, ((px, py), (dx, dy)) in enumerate([(j(1, 1), (-12, -12)), (j(2, 1), (12, -12)), (j(1, 2), (-12, 12)), (j(2, 2), (12, 12))])
     ]
-    tall = max(roofs, key=lambda r: r[2]) if roofs else (cx, cy, 30.0)
+    tall = max(roofs, key=lambda r: r[2]) if roofs else (cx, cy, 30.0, 0.0, 0.0)
+    # On the roof's corner nearest the city centre, so the roof itself does not fill the view.
+    edge = (tall[0] + math.copysign(tall[3] / 2 - 0.5, cx - tall[0]), tall[1] + math.copysign(tall[4] / 2 - 0.5, cy - tall[1]))
     cameras += [
-        SceneCamera(name="rooftop_ptz", type="ptz", position_m=(tall[0], tall[1], tall[2] + 1.5), look_at_m=(cx, cy, 0.0), fov_deg=50.0),
+        SceneCamera(name="rooftop_ptz", type="ptz", position_m=(edge[0], edge[1], tall[2] + 1.5), look_at_m=(cx, cy, 0.0), fov_deg=50.0),
         SceneCamera(name="overview", type="mobile", position_m=(x0 - 60, y0 - 60, 110.0), look_at_m=(cx, cy, 0.0), fov_deg=60.0),
         SceneCamera(name="street_level", position_m=(j(1, 1)[0] + b / 2, j(1, 1)[1] - 10.5, 1.7), look_at_m=(j(2, 1)[0], j(2, 1)[1] - 4, 1.5), fov_deg=70.0),
         SceneCamera(name="avenue", type="ptz", position_m=(j(0, 2)[0] - 9, j(0, 2)[1] + 9, 9.0), look_at_m=(j(3, 2)[0], j(3, 2)[1], 0.0), fov_deg=45.0),

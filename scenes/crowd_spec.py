@@ -23,10 +23,17 @@ from scenes.spec import StrictModel
 CLEARANCE_M = 0.05
 
 # JuPedSim itself accepts any step (even a negative one) and fails mid-run when an agent
-# jumps out of the walkable area; with the collision-free speed model that happens from
-# about 0.15 s in a dense bottleneck. 0.1 s is the largest step that survived all our
-# stress cases (benchmarks/crowd_step_study.py, tests/test_crowd.py).
+# jumps out of the walkable area; with the collision-free speed model that happened from
+# 0.15 s on in our stress cases (a 0.8 m door, 400–1000 people in the EPS hall), while at
+# 0.1 s discs already reached 0.17 m (of 0.2 m) into walls. So a step is accepted when no
+# one moves more than their radius in it (largest_step_s), and never above MAX_STEP_S.
 MAX_STEP_S = 0.1
+
+
+def largest_step_s(desired_speed_mps: float, desired_speed_sd_mps: float, radius_m: float) -> float:
+    """The largest step a crowd accepts: the fastest person (mean + 3 sd) covers one
+    radius in it."""
+    return min(MAX_STEP_S, radius_m / (desired_speed_mps + 3 * desired_speed_sd_mps))
 
 FiniteFloat = Annotated[float, Field(allow_inf_nan=False)]
 Point2 = tuple[FiniteFloat, FiniteFloat]
@@ -37,10 +44,10 @@ def polygon_from_points(points: list[tuple[float, float]], what: str) -> Polygon
     if len(points) < 3:
         raise ValueError(f"{what}: a polygon needs at least 3 points, got {len(points)}")
     poly = Polygon(points)
+    if poly.convex_hull.area < 1e-6:
+        raise ValueError(f"{what}: the polygon has no area (its points are collinear or repeated)")
     if not poly.is_valid:
         raise ValueError(f"{what}: not a simple polygon ({explain_validity(poly)})")
-    if poly.area < 1e-6:
-        raise ValueError(f"{what}: the polygon has no area (its points are collinear or repeated)")
     return poly
 
 
@@ -128,6 +135,18 @@ class CrowdSpec(StrictModel):
         if v[0] > v[1]:
             raise ValueError(f"range {v} runs backwards: give (min, max)")
         return v
+
+    @model_validator(mode="after")
+    def _step(self) -> "CrowdSpec":
+        largest = largest_step_s(self.desired_speed_mps, self.desired_speed_sd_mps, self.radius_m)
+        if self.step_s > largest + 1e-12:
+            fastest = self.desired_speed_mps + 3 * self.desired_speed_sd_mps
+            raise ValueError(
+                f"step_s = {self.step_s} s is too large: the fastest person ({fastest:.2f} m/s) would move "
+                f"{self.step_s * fastest:.3f} m per step, more than their radius {self.radius_m} m, and JuPedSim "
+                f"then pushes people into walls and out of the hall; use step_s <= {largest:.4f} s"
+            )
+        return self
 
     @model_validator(mode="after")
     def _geometry(self) -> "CrowdSpec":
@@ -290,6 +309,7 @@ __all__ = [
     "exit_polygon",
     "floor_area_m2",
     "free_floor",
+    "largest_step_s",
     "polygon_from_points",
     "standing_region",
 ]

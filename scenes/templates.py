@@ -12,6 +12,7 @@ from scenes.spec import Box, Cylinder, EntityPart, EntityTemplate, Joint, MountP
 SKIN = ((224, 172, 140), (198, 134, 66), (141, 85, 36), (241, 194, 125))
 SHIRTS = ((200, 50, 50), (40, 90, 170), (60, 140, 70), (230, 200, 60), (90, 90, 90), (240, 240, 240), (120, 60, 140))
 TROUSERS = ((40, 40, 60), (70, 70, 70), (30, 50, 90), (110, 90, 60))
+BUS_PAINT = ((200, 40, 30), (240, 180, 20), (30, 110, 180))
 PAINT = ((200, 30, 30), (30, 60, 160), (235, 235, 235), (20, 20, 20), (150, 150, 155), (40, 110, 60), (230, 180, 30))
 GLASS = (35, 45, 60)
 TYRE = (20, 20, 20)
@@ -80,10 +81,16 @@ def bus(length_m: float = 12.0, width_m: float = 2.5) -> EntityTemplate:
     return EntityTemplate(
         name="bus",
         class_name="bus_truck",
+        # Hollow, so a camera inside sees seats and windows: floor, roof, walls, glass band.
         parts=[
-            EntityPart(shape=Box(size_m=(length_m, width_m, 2.6)), offset_m=(0.0, 0.0, 1.75), color_choices=((200, 40, 30), (240, 180, 20), (30, 110, 180)), roughness=0.3),
-            EntityPart(shape=Box(size_m=(length_m * 0.9, width_m + 0.04, 0.9)), offset_m=(-0.3, 0.0, 2.25), color_rgb=GLASS, roughness=0.05),
-            EntityPart(shape=Box(size_m=(0.05, width_m * 0.9, 1.2)), offset_m=(half_l + 0.01, 0.0, 2.1), color_rgb=GLASS, roughness=0.05),
+            EntityPart(shape=Box(size_m=(length_m, width_m, 0.15)), offset_m=(0.0, 0.0, 0.5), color_rgb=(70, 70, 70)),
+            EntityPart(shape=Box(size_m=(length_m, width_m, 0.2)), offset_m=(0.0, 0.0, 3.0), color_choices=BUS_PAINT, roughness=0.3),
+            *[EntityPart(shape=Box(size_m=(length_m, 0.08, 1.2)), offset_m=(0.0, y, 1.15), color_choices=BUS_PAINT, roughness=0.3) for y in (-half_w + 0.04, half_w - 0.04)],
+            *[EntityPart(shape=Box(size_m=(length_m * 0.95, 0.06, 1.15)), offset_m=(0.0, y, 2.33), color_rgb=GLASS, roughness=0.05) for y in (-half_w + 0.04, half_w - 0.04)],
+            EntityPart(shape=Box(size_m=(0.1, width_m, 2.5)), offset_m=(-half_l + 0.05, 0.0, 1.75), color_choices=BUS_PAINT, roughness=0.3),
+            EntityPart(shape=Box(size_m=(0.1, width_m, 1.25)), offset_m=(half_l - 0.05, 0.0, 1.15), color_choices=BUS_PAINT, roughness=0.3),
+            EntityPart(shape=Box(size_m=(0.05, width_m * 0.95, 1.15)), offset_m=(half_l - 0.03, 0.0, 2.33), color_rgb=GLASS, roughness=0.05),
+            *[EntityPart(shape=Box(size_m=(0.45, 0.9, 0.5)), offset_m=(x, y, 0.85), color_rgb=(40, 60, 120)) for x in (-4.5, -3.0, -1.5, 0.0, 1.5, 3.0) for y in (-0.7, 0.7)],
             EntityPart(shape=Box(size_m=(1.1, 0.05, 2.0)), offset_m=(half_l - 1.5, -half_w - 0.02, 1.45), color_rgb=(60, 60, 60)),  # door
             *_wheels((half_l - 2.3, -half_l + 2.6), half_w - 0.15, radius=0.5, width=0.3),
             *_lights(half_l + 0.01, -half_l - 0.01, half_w - 0.3, 0.8),

@@ -98,6 +98,7 @@ def test_geometry_has_two_lane_roads_sidewalks_crossings_junctions_and_signals(c
 
     # One signal head per link index of every light, standing on the right edge of its lane's end.
     net = sumolib.net.readNet(str(net_path), withPrograms=True)
+    assert len(net.getTrafficLights()) == 9
     for tls in net.getTrafficLights():
         n_links = len(next(iter(tls.getPrograms().values())).getPhases()[0].state)
         heads = [s for s in geo.signals if s.tl_id == tls.getID()]
@@ -274,6 +275,19 @@ def test_collisions_are_counted_not_hidden(open_traffic):
         t.state_at(0.25 * k)
         touching = max(touching, libsumo.simulation.getCollidingVehiclesNumber())
     assert t.collisions >= 1 and touching >= 1
+
+
+def test_a_named_vehicle_joins_the_traffic_outside_the_counts(open_traffic):
+    t = open_traffic(SMALL)
+    vid = t.add_named_vehicle("bus_line", "bus")
+    with pytest.raises(ValueError, match="already"):
+        t.add_named_vehicle("bus_line", "bus")
+    with pytest.raises(KeyError, match="no vehicle class"):
+        t.add_named_vehicle("tram", "tram")
+    state = t.state_at(5.0)
+    bus = [v for v in state.vehicles if v.id == vid]
+    assert bus and bus[0].vclass == "bus" and bus[0].class_name == "bus_truck" and bus[0].template == "bus"
+    assert sum(v.vclass == "bus" for v in state.vehicles) == 3 + 1
 
 
 @pytest.mark.slow

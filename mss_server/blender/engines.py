@@ -39,7 +39,9 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality) -> None:
         shading = scene.display.shading
         shading.light = "STUDIO"
         shading.color_type = "MATERIAL"
-        shading.show_shadows = True
+        # Shadows cost 2–3× the render in the city (430 vs 180 ms at VGA, measured): only
+        # with anti-aliasing, i.e. when the caller chose quality over speed.
+        shading.show_shadows = quality.samples > 1
         shading.shadow_intensity = 0.5
         shading.show_cavity = False
         shading.show_specular_highlight = True

@@ -24,7 +24,8 @@ _AXIS = {"x": 0, "y": 1, "z": 2}
 @dataclass
 class _Instance:
     root: bpy.types.Object
-    parts: list[tuple[bpy.types.Object, EntityPart]]
+    # One object per rigid group (the root's parts, each joint's parts) and its parts, in slot order.
+    groups: list[tuple[bpy.types.Object, list[EntityPart]]]
     pivots: dict[str, tuple[bpy.types.Object, int]]
     entity: str | None = None
     instance_id: int = 0
@@ -37,6 +38,7 @@ class _Model:
     joints: list[Joint]
     free: list[_Instance] = field(default_factory=list)
     count: int = 0
+    meshes: dict = field(default_factory=dict)  # joint (None: the root) → (shared mesh, its parts)
 
 
 class EntityPool:
@@ -48,7 +50,12 @@ class EntityPool:
         self.active: dict[str, _Instance] = {}
 
     def add_model(self, name: str, parts: list[EntityPart], joints: list[Joint]) -> None:
-        self.models[name] = _Model(name, parts, joints)
+        model = _Model(name, parts, joints)
+        for joint in [None, *(j.name for j in joints)]:
+            group = [p for p in parts if p.joint == joint]
+            if group:
+                model.meshes[joint] = (scene_build.parts_mesh(f"{name}.{joint or 'body'}", group), group)
+        self.models[name] = model
 
     def _new_instance(self, model: _Model) -> _Instance:
         tag = f"{model.name}#{model.count}"
@@ -62,31 +69,34 @@ class EntityPool:
             pivot.parent = root
             pivot.location = j.pivot_m
             pivots[j.name] = (pivot, _AXIS[j.axis])
-        parts = []
-        for i, part in enumerate(model.parts):
-            parent = pivots[part.joint][0] if part.joint else root
-            obj = scene_build.new_mesh_object(self.scene, f"{tag}.{i}", part.shape, part.offset_m, part.rotation_deg,
-                                              part.color_rgb, part.roughness, 0, self.library, parent=parent,
-                                              emissive=part.emissive and self.night)
-            parts.append((obj, part))
-        return _Instance(root, parts, pivots)
+        groups = []
+        for joint, (bpy_mesh, parts) in model.meshes.items():
+            obj = bpy.data.objects.new(f"{tag}.{joint or 'body'}", bpy_mesh)
+            self.scene.collection.objects.link(obj)
+            obj.parent = pivots[joint][0] if joint else root
+            for slot, part in zip(obj.material_slots, parts):
+                slot.link = "OBJECT"
+                slot.material = self.library.material(part.color_rgb, part.roughness, part.emissive and self.night)
+            groups.append((obj, parts))
+        return _Instance(root, groups, pivots)
 
     def _acquire(self, state: EntityState) -> _Instance:
         model = self.models[state.template]
         inst = model.free.pop() if model.free else self._new_instance(model)
         inst.entity, inst.instance_id = state.name, state.instance_id
-        for obj, part in inst.parts:
+        for obj, parts in inst.groups:
             obj.color = scene_build.label_color(state.instance_id)
             obj.pass_index = state.instance_id
-            if part.color_choices:  # variety: paint and clothes chosen by the instance id
-                rgb = part.color_choices[state.instance_id % len(part.color_choices)]
-                obj.material_slots[0].material = self.library.material(rgb, part.roughness, part.emissive and self.night)
+            for slot, part in zip(obj.material_slots, parts):
+                if part.color_choices:  # variety: paint and clothes chosen by the instance id
+                    rgb = part.color_choices[state.instance_id % len(part.color_choices)]
+                    slot.material = self.library.material(rgb, part.roughness, part.emissive and self.night)
             obj.hide_render = False
         return inst
 
     def _release(self, name: str) -> None:
         inst = self.active.pop(name)
-        for obj, _ in inst.parts:
+        for obj, _ in inst.groups:
             obj.hide_render = True
         inst.entity = None
         self.models[self._model_of(inst)].free.append(inst)

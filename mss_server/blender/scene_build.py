@@ -54,6 +54,36 @@ def _bpy_mesh(name: str, shape: Shape) -> bpy.types.Mesh:
     return bpy_mesh
 
 
+def parts_mesh(name: str, parts) -> bpy.types.Mesh:
+    """One mesh for several rigid parts (each placed by its offset and rotation), with one
+    material slot per part: an entity model costs one object per joint, not one per part."""
+    import trimesh
+
+    pieces, slots = [], []
+    for k, part in enumerate(parts):
+        tri = mesh_for(part.shape).copy()
+        T = trimesh.transformations.euler_matrix(*[math.radians(a) for a in part.rotation_deg], axes="sxyz")
+        T[:3, 3] = part.offset_m
+        tri.apply_transform(T)
+        pieces.append(tri)
+        slots.append(np.full(len(tri.faces), k, dtype=np.int32))
+    merged = trimesh.util.concatenate(pieces)
+    vertices = np.asarray(merged.vertices, dtype=np.float32)
+    faces = np.asarray(merged.faces, dtype=np.int32)
+    bpy_mesh = bpy.data.meshes.new(name)
+    bpy_mesh.vertices.add(len(vertices))
+    bpy_mesh.vertices.foreach_set("co", vertices.ravel())
+    bpy_mesh.loops.add(faces.size)
+    bpy_mesh.loops.foreach_set("vertex_index", faces.ravel())
+    bpy_mesh.polygons.add(len(faces))
+    bpy_mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
+    bpy_mesh.polygons.foreach_set("material_index", np.concatenate(slots))
+    bpy_mesh.update()
+    for _ in parts:
+        bpy_mesh.materials.append(None)
+    return bpy_mesh
+
+
 def _texture_nodes(tree, texture: Texture, scale_m: float, linear_rgb):
     """A procedural colour around ``linear_rgb`` in object coordinates (no UVs needed)."""
     nodes, links = tree.nodes, tree.links

@@ -8,8 +8,11 @@ already busy when the clock starts.
 
 JuPedSim steps with a fixed ``spec.step_s``; :meth:`Crowd.state_at` interpolates linearly
 between the two steps around the asked time, so a pose at a step time is exactly JuPedSim's.
-The clock only moves forward. Everything is deterministic for a given spec: our choices come
-from ``random.Random(spec.seed)`` and JuPedSim is deterministic for the same inputs.
+The clock only moves forward. Everything is deterministic for a given spec: each person's
+visit (goals, exit, speed, lingering times) and their candidate spots to appear come from
+generators seeded by ``spec.seed`` and the person's number, and JuPedSim is deterministic
+for the same inputs. A person's plan therefore does not change with the step size; only
+where the crowd takes them does (see benchmarks/crowd_step_study.py).
 
 Why the collision-free speed model (Tordeux et al. 2016): it is first order (no
 acceleration state to blow up), built so that discs do not interpenetrate, and the fastest
@@ -84,7 +87,7 @@ class CrowdEvent:
 @dataclass(frozen=True)
 class CrowdStats:
     people: int  # in the hall now
-    waiting_to_enter: int  # short of spec.agents because the entrances were too crowded
+    waiting_to_enter: int  # short of spec.agents: not yet replaced, or their entrance is crowded
     entered: int  # arrivals at entrances, first people included
     goal_visits: int
     exited: int
@@ -95,10 +98,20 @@ class CrowdStats:
 
 
 @dataclass
+class _Plan:
+    stages: list[int]  # goal spots, then the exit
+    v0_mps: float
+    linger_s: list[float]  # at each goal
+    entrance: int
+    yaw_rad: float  # facing before their first step
+
+
+@dataclass
 class _Person:
     name: str
     v0_mps: float
     stage: int  # the stage JuPedSim has them walk to now
+    linger_s: deque[float]  # at the goals still ahead
     lingering: bool = False
 
 
@@ -170,26 +183,31 @@ def disc_overlaps(points: np.ndarray, radius_m: float) -> np.ndarray:
 class _Sampler:
     """Uniform random points in a polygon, by rejection from its bounding box."""
 
-    def __init__(self, poly: Polygon, rng: random.Random) -> None:
+    def __init__(self, poly: Polygon) -> None:
         self.poly = poly
         shapely.prepare(poly)
         self.bounds = poly.bounds
-        self.rng = rng
 
-    def point(self, max_tries: int = 1000) -> tuple[float, float] | None:
+    def point(self, rng: random.Random, max_tries: int = 1000) -> tuple[float, float] | None:
         x0, y0, x1, y1 = self.bounds
         for _ in range(max_tries):
-            x, y = self.rng.uniform(x0, x1), self.rng.uniform(y0, y1)
+            x, y = rng.uniform(x0, x1), rng.uniform(y0, y1)
             if shapely.contains_xy(self.poly, x, y):
                 return x, y
         return None
 
 
 class Crowd:
-    """The crowd of ``spec`` on the simulation clock (seconds, from 0 after the warm-up)."""
+    """The crowd of ``spec`` on the simulation clock (seconds, from 0 after the warm-up).
+
+    ``state_at(t)`` gives everyone's pose at t; ``stats()`` the head-count, arrivals, goal
+    visits, departures and the measured disc overlaps; ``events`` what happened, in order.
+    """
 
     def __init__(self, spec: CrowdSpec) -> None:
         self.spec = spec
+        # Only for laying out the goals' spots; each person's visit and where they appear
+        # come from generators of their own (_plan, _free_spot).
         self._rng = random.Random(spec.seed)
         self.walkable = walkable_geometry(spec)
         self._dt = spec.step_s
@@ -211,12 +229,14 @@ class Crowd:
         self._lingering: list[tuple[int, int, int]] = []  # (release step, seq, jid)
         self._linger_seq = 0
         self._next_person = 0
+        self._place_attempts: dict[int, int] = {}
         self._spawned: dict[int, tuple[float, float, float]] = {}  # jid → (x, y, yaw) this step
         self._entered = self._exited = self._goal_visits = 0
         self._max_overlap_m = 0.0
         self._max_overlap_at_s = 0.0
         self._overlap_steps = 0
         self._max_wall_overlap_m = 0.0
+        # The latest arrivals, goal visits and departures; bounded for long runs.
         self.events: deque[CrowdEvent] = deque(maxlen=100_000)
         self._requested_s = -math.inf
 
@@ -236,26 +256,26 @@ class Crowd:
         areas = [a.polygon() for a in (*spec.entrances, *spec.exits, *spec.goals)]
         # The validated spec guarantees one piece reaches every area; people live there.
         home = next(r for r in regions if all(r.intersects(a) for a in areas))
-        self._everywhere = _Sampler(home, self._rng)
+        self._everywhere = _Sampler(home)
         for a in spec.entrances:
-            self._entrances.append((a.name, _Sampler(_largest(home.intersection(a.polygon())), self._rng)))
+            self._entrances.append((a.name, _Sampler(_largest(home.intersection(a.polygon())))))
         for a in spec.exits:
             stage = self._sim.add_exit_stage(exit_polygon(a, self.walkable))
             self._exit_stages.append(stage)
             self._stage_area[stage] = a.name
         for a in spec.goals:
             region = home.intersection(a.polygon())
-            sampler = _Sampler(_largest(region), self._rng)
+            sampler = _Sampler(_largest(region))
             want = int(min(GOAL_SPOTS_MAX, max(1, region.area / GOAL_SPOT_SPACING_M**2)))
             spots: list[tuple[float, float]] = []
             for _ in range(want * 20):
                 if len(spots) == want:
                     break
-                p = sampler.point()
+                p = sampler.point(self._rng)
                 if p is not None and all(math.dist(p, q) >= GOAL_SPOT_SPACING_M for q in spots):
                     spots.append(p)
             if not spots:
-                spots.append(sampler.point() or _largest(region).representative_point().coords[0])
+                spots.append(sampler.point(self._rng) or _largest(region).representative_point().coords[0])
             stages = []
             for p in spots:
                 stage = self._sim.add_waypoint_stage(p, GOAL_REACH_M)
@@ -263,68 +283,79 @@ class Crowd:
                 stages.append(stage)
             self._goal_spots.append(stages)
 
-    def _journey(self, n_goals: int) -> tuple[int, int]:
-        """A new journey through ``n_goals`` distinct random goals to a random exit:
-        (journey id, first stage)."""
-        goals = self._rng.sample(range(len(self._goal_spots)), min(n_goals, len(self._goal_spots)))
-        stages = [self._rng.choice(self._goal_spots[g]) for g in goals] + [self._rng.choice(self._exit_stages)]
-        journey = jps.JourneyDescription(stages)
-        for a, b in zip(stages, stages[1:]):
-            journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
-        return self._sim.add_journey(journey), stages[0]
-
-    def _desired_speed(self) -> float:
-        s = self.spec
-        v = self._rng.gauss(s.desired_speed_mps, s.desired_speed_sd_mps)
-        lo, hi = s.desired_speed_mps - 3 * s.desired_speed_sd_mps, s.desired_speed_mps + 3 * s.desired_speed_sd_mps
-        return float(min(max(v, lo, 0.2), hi))
+    def _plan(self, k: int, first: bool) -> _Plan:
+        """Person ``k``'s visit. Drawn from their own generator, so it does not depend on
+        what happened to anyone else (nor on the step size): only where and when they
+        appear does."""
+        spec = self.spec
+        rng = random.Random(f"{spec.seed}/person/{k}")
+        lo, hi = spec.goals_per_person
+        # The first people are part-way through their visit: some of their goals are done.
+        n_goals = min(rng.randint(0 if first else lo, hi), len(self._goal_spots))
+        goals = rng.sample(range(len(self._goal_spots)), n_goals)
+        stages = [rng.choice(self._goal_spots[g]) for g in goals] + [rng.choice(self._exit_stages)]
+        mean, sd = spec.desired_speed_mps, spec.desired_speed_sd_mps
+        v0 = min(max(rng.gauss(mean, sd), mean - 3 * sd, 0.2), mean + 3 * sd)
+        linger = [rng.uniform(*spec.linger_s) for _ in goals]
+        entrance = rng.randrange(len(self._entrances))
+        return _Plan(stages=stages, v0_mps=float(v0), linger_s=linger, entrance=entrance, yaw_rad=rng.uniform(-math.pi, math.pi))
 
     def _occupied(self) -> np.ndarray:
         placed = [(x, y) for x, y, _ in self._spawned.values()]
         return np.vstack([self._frame.p1, np.asarray(placed, dtype=float).reshape(-1, 2)])
 
-    def _free_spot(self, sampler: _Sampler, occupied: np.ndarray) -> tuple[float, float] | None:
+    def _free_spot(self, sampler: _Sampler, occupied: np.ndarray, k: int) -> tuple[float, float] | None:
+        """Where person ``k`` can appear now, clear of everyone, or None. The candidates are
+        theirs alone, so the spot does not depend on others' placements; a new round of
+        candidates after each failed try keeps a crowded entrance from being retried in vain."""
+        attempt = self._place_attempts.get(k, 0)
+        rng = random.Random(f"{self.spec.seed}/place/{k}/{attempt}")
         gap2 = (2 * self.spec.radius_m + SPAWN_GAP_M) ** 2
         for _ in range(SPAWN_TRIES):
-            p = sampler.point()
+            p = sampler.point(rng)
             if p is None:
                 return None
             if len(occupied) == 0 or float(np.min(np.sum((occupied - p) ** 2, axis=1))) > gap2:
+                self._place_attempts.pop(k, None)
                 return p
+        self._place_attempts[k] = attempt + 1
         return None
 
-    def _add_person(self, xy: tuple[float, float], n_goals: int, area: str) -> None:
-        journey, stage = self._journey(n_goals)
-        v0 = self._desired_speed()
+    def _add_person(self, xy: tuple[float, float], plan: _Plan, area: str) -> None:
+        journey = jps.JourneyDescription(plan.stages)
+        for a, b in zip(plan.stages, plan.stages[1:]):
+            journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
         params = jps.CollisionFreeSpeedModelAgentParameters(
-            position=xy, v0=v0, radius=self.spec.radius_m, journey_id=journey, stage_id=stage
+            position=xy,
+            v0=plan.v0_mps,
+            radius=self.spec.radius_m,
+            journey_id=self._sim.add_journey(journey),
+            stage_id=plan.stages[0],
         )
         jid = self._sim.add_agent(params)
         name = f"person-{self._next_person:05d}"
         self._next_person += 1
-        self._people[jid] = _Person(name=name, v0_mps=v0, stage=stage)
+        self._people[jid] = _Person(name=name, v0_mps=plan.v0_mps, stage=plan.stages[0], linger_s=deque(plan.linger_s))
         # A heading for the instant before their first step (JuPedSim has none yet); the
         # first step replaces it with the direction they set off in.
-        self._spawned[jid] = (xy[0], xy[1], self._rng.uniform(-math.pi, math.pi))
+        self._spawned[jid] = (xy[0], xy[1], plan.yaw_rad)
         self._entered += 1
         self.events.append(CrowdEvent(self.time_s, name, "enter", area))
 
     def _place_first_people(self) -> None:
         spec = self.spec
-        if spec.agents == 0:
-            return
-        lo, hi = spec.goals_per_person
         occupied = np.zeros((0, 2))
         for _ in range(spec.agents):
             if spec.initial_placement == "spread":
-                # Part-way through their visit: anywhere, with some of their goals done.
-                xy, n_goals, area = self._free_spot(self._everywhere, occupied), self._rng.randint(0, hi), "spread"
+                plan = self._plan(self._next_person, first=True)
+                area, sampler = "spread", self._everywhere
             else:
-                area, sampler = self._rng.choice(self._entrances)
-                xy, n_goals = self._free_spot(sampler, occupied), self._rng.randint(lo, hi)
+                plan = self._plan(self._next_person, first=False)
+                area, sampler = self._entrances[plan.entrance]
+            xy = self._free_spot(sampler, occupied, self._next_person)
             if xy is None:
-                continue  # no room now; they arrive later through an entrance
-            self._add_person(xy, n_goals, area)
+                return  # the hall is full; the others arrive through the entrances later
+            self._add_person(xy, plan, area)
             occupied = np.vstack([occupied, xy])
 
     def _still_frame(self) -> _Frame:
@@ -347,14 +378,14 @@ class Crowd:
         missing = self.spec.agents - len(self._people)
         if missing <= 0 or not self._entrances:
             return
-        lo, hi = self.spec.goals_per_person
         occupied = self._occupied()
         for _ in range(missing):
-            area, sampler = self._rng.choice(self._entrances)
-            xy = self._free_spot(sampler, occupied)
+            plan = self._plan(self._next_person, first=False)
+            area, sampler = self._entrances[plan.entrance]
+            xy = self._free_spot(sampler, occupied, self._next_person)
             if xy is None:
-                return  # crowded: try again at the next arrival time
-            self._add_person(xy, self._rng.randint(lo, hi), area)
+                return  # their entrance is crowded: they try again at the next arrival time
+            self._add_person(xy, plan, area)
             occupied = np.vstack([occupied, xy])
 
     def _release_lingering(self) -> None:
@@ -422,8 +453,7 @@ class Crowd:
         if person.stage in self._exit_stages:
             return
         self._goal_visits += 1
-        lo, hi = self.spec.linger_s
-        linger_s = self._rng.uniform(lo, hi)
+        linger_s = person.linger_s.popleft()
         self.events.append(CrowdEvent(t_s, person.name, "goal", area))
         if linger_s <= 0:
             return
@@ -508,7 +538,10 @@ class Crowd:
 
     def jupedsim_positions(self) -> dict[str, tuple[float, float]]:
         """Positions as JuPedSim holds them at its latest step (for checks and debugging)."""
-        return {self._people[a.id].name: tuple(a.position) for a in self._sim.agents()}
+        # By the last frame's names: those who just left are not people any more but are
+        # still in JuPedSim until its next step.
+        names = dict(zip(self._frame.jids, self._frame.names))
+        return {names[a.id]: tuple(a.position) for a in self._sim.agents()}
 
 
 def _largest(geom) -> Polygon:

@@ -293,8 +293,14 @@ def _yaw_from_sumo_angle(angle_deg: float) -> float:
     return _wrap_pi(math.radians(90.0 - angle_deg))
 
 
+def _readonly(a: np.ndarray) -> np.ndarray:
+    # States share their arrays with the cached SUMO steps: nobody may edit them.
+    a.setflags(write=False)
+    return a
+
+
 def _lerp(a: np.ndarray, b: np.ndarray, w: float) -> np.ndarray:
-    return (1.0 - w) * a + w * b
+    return _readonly((1.0 - w) * a + w * b)
 
 
 def _lerp_yaw(a: float, b: float, w: float) -> float:
@@ -375,7 +381,9 @@ class Traffic:
     ``spec.warmup_s`` of SUMO time is run at construction; t = 0 is its end.
     """
 
-    def __init__(self, spec: TrafficSpec, net_path: Path) -> None:
+    def __init__(self, spec: TrafficSpec, net_path: Path, named_vehicles: dict[str, str] | None = None) -> None:
+        """``named_vehicles``: scene name → vehicle class of vehicles a scene follows by name
+        (see :meth:`add_named_vehicle`); added before the warm-up, so they are on the road at t = 0."""
         global _open_traffic
         if _open_traffic is not None:
             raise RuntimeError("libsumo runs one simulation per process and a Traffic is open: close() it first")
@@ -388,10 +396,11 @@ class Traffic:
         self._ls = libsumo
         self._road_edges = sorted({lane.edge_id for lane in self.network.lanes if lane.kind == "road"})
         self._walk_edges = sorted({lane.edge_id for lane in self.network.lanes if lane.kind == "sidewalk"})
-        self._edge_length_m = {
-            lane.edge_id: float(np.sum(np.linalg.norm(np.diff(lane.shape_m, axis=0), axis=1)))
-            for lane in self.network.lanes if lane.kind != "crossing"
-        }
+        # The shortest lane of an edge, so a position along it exists on all its lanes.
+        self._edge_length_m: dict[str, float] = {}
+        for lane in self.network.lanes:
+            length = float(np.sum(np.linalg.norm(np.diff(lane.shape_m, axis=0), axis=1)))
+            self._edge_length_m[lane.edge_id] = min(length, self._edge_length_m.get(lane.edge_id, math.inf))
         if spec.pedestrians > 0 and not self._walk_edges:
             raise ValueError("the spec has pedestrians but its network has no sidewalks")
         with tempfile.TemporaryDirectory(prefix="mss-sumo-") as tmp:
@@ -405,7 +414,8 @@ class Traffic:
         self._class_of: dict[str, VehicleClassSpec] = {}
         self._routes: dict[str, list[str]] = {}
         self._legs: dict[str, int] = {}
-        self._live = {v.name: 0 for v in spec.vehicles}
+        self._live = {v.name: 0 for v in spec.vehicles}  # counted vehicles, pending ones included
+        self._uncounted: set[str] = set()  # named vehicles, outside the counts
         self._next_vehicle = {v.name: 0 for v in spec.vehicles}
         self._walk_end: dict[str, str] = {}
         self._walk_legs: dict[str, int] = {}
@@ -419,6 +429,8 @@ class Traffic:
             self._tl_ids = sorted(libsumo.trafficlight.getIDList())
             self._person_half_m = libsumo.vehicletype.getLength(_PEDESTRIAN_TYPE) / 2
             self._manage_demand()
+            for name, vclass in (named_vehicles or {}).items():
+                self.add_named_vehicle(name, vclass)
             warmup_ms = spec.warmup_s * 1000
             while self._now_ms() < warmup_ms - _EPS_MS:
                 self._step()
@@ -498,7 +510,10 @@ class Traffic:
         for vid in ls.simulation.getArrivedIDList():
             cls = self._class_of.pop(vid, None)
             if cls is not None:
-                self._live[cls.name] -= 1
+                if vid in self._uncounted:
+                    self._uncounted.discard(vid)
+                else:
+                    self._live[cls.name] -= 1
                 self._routes.pop(vid, None)
                 self._legs.pop(vid, None)
         for pid in ls.simulation.getArrivedPersonIDList():
@@ -525,14 +540,30 @@ class Traffic:
                     return list(edges)
         return []
 
-    def _add_vehicle(self, cls: VehicleClassSpec) -> bool:
-        vid = f"{cls.name}.{self._next_vehicle[cls.name]}"
-        self._next_vehicle[cls.name] += 1
+    def add_named_vehicle(self, name: str, vclass: str) -> str:
+        """One more vehicle of class ``vclass`` (a VehicleClassSpec name) for a scene to
+        follow by name, e.g. a bus a camera rides on. It enters at the next step and drives
+        for ever like the others, outside its class's ``count``. Returns its SUMO id."""
+        if self._closed:
+            raise RuntimeError("this Traffic is closed")
+        cls = self.spec.vehicle_class(vclass)
+        vid = f"named.{name}"
+        if vid in self._class_of:
+            raise ValueError(f"a vehicle named {name!r} is already in the traffic")
+        if self._add_vehicle(cls, vid) is None:
+            raise RuntimeError(f"no route for a {vclass!r} in this network")
+        return vid
+
+    def _add_vehicle(self, cls: VehicleClassSpec, vid: str | None = None) -> str | None:
+        counted = vid is None
+        if vid is None:
+            vid = f"{cls.name}.{self._next_vehicle[cls.name]}"
+            self._next_vehicle[cls.name] += 1
         rng = self._rng(f"{vid}/0")
         start = rng.choice(self._road_edges)
         route = self._random_route(rng, cls.name, start)
         if not route:
-            return False
+            return None
         length = self._edge_length_m[start]
         # SUMO's position is the front bumper: start with the whole vehicle on the edge.
         depart_pos = rng.uniform(min(cls.length_m, length), length)
@@ -545,18 +576,21 @@ class Traffic:
         self._class_of[vid] = cls
         self._routes[vid] = route
         self._legs[vid] = 1
-        self._live[cls.name] += 1
-        return True
+        if counted:
+            self._live[cls.name] += 1
+        else:
+            self._uncounted.add(vid)
+        return vid
 
     def _extend_route(self, vid: str) -> None:
         route, idx = self._routes[vid], self._ls.vehicle.getRouteIndex(vid)
         if len(route) - idx > 2:
             return
-        # Extended a whole edge before the end, so the vehicle can pick its lane in time.
+        # Extended while on its second-to-last edge, so it picks the lane for its next turn in time.
         more = self._random_route(self._rng(f"{vid}/{self._legs[vid]}"), self._class_of[vid].name, route[-1])
         self._legs[vid] += 1
         if more:
-            new = route[max(idx, 0):] + more[1:]
+            new = route[idx:] + more[1:]
             try:
                 self._ls.vehicle.setRoute(vid, new)
             except self._ls.TraCIException:
@@ -569,6 +603,7 @@ class Traffic:
         rng = self._rng(f"{pid}/0")
         edge = rng.choice(self._walk_edges)
         self._ls.person.add(pid, edge, rng.uniform(0, self._edge_length_m[edge]), typeID=_PEDESTRIAN_TYPE)
+        # Walkers differ by ±10 % around SUMO's 1.39 m/s, like drivers around the speed limit.
         self._ls.person.setSpeedFactor(pid, _speed_factor(rng, 1.0, 0.1))
         self._walk_end[pid] = edge
         self._walk_legs[pid] = 1
@@ -601,7 +636,7 @@ class Traffic:
             if pid in self._walk_end and ls.person.getRemainingStages(pid) < 2:
                 self._extend_walk(pid)
         for cls in self.spec.vehicles:
-            while self._live[cls.name] < cls.count and self._add_vehicle(cls):
+            while self._live[cls.name] < cls.count and self._add_vehicle(cls) is not None:
                 pass
         while self._persons_live < self.spec.pedestrians:
             self._add_person()
@@ -613,6 +648,7 @@ class Traffic:
         return self._cur
 
     def _read(self, now_ms: int) -> _Snapshot:
+        # Plain getters: measured faster in libsumo than subscriptions (no result maps).
         ls = self._ls
         vehicles: dict[str, VehicleState] = {}
         for vid in ls.vehicle.getIDList():
@@ -623,13 +659,13 @@ class Traffic:
             yaw = _yaw_from_sumo_angle(ls.vehicle.getAngle(vid))
             # SUMO places a vehicle by the middle of its front bumper.
             half = cls.length_m / 2
-            centre = np.array([x - half * math.cos(yaw), y - half * math.sin(yaw), z])
+            centre = _readonly(np.array([x - half * math.cos(yaw), y - half * math.sin(yaw), z]))
             signals = ls.vehicle.getSignals(vid)
             left, right = bool(signals & _BLINKER_LEFT), bool(signals & _BLINKER_RIGHT)
             vehicles[vid] = VehicleState(
                 id=vid, vclass=cls.name, class_name=cls.class_name, template=cls.template,
-                position_m=centre, yaw_rad=yaw, speed_mps=ls.vehicle.getSpeed(vid),
-                lane_id=ls.vehicle.getLaneID(vid), length_m=cls.length_m, width_m=cls.width_m,
+                position_m=centre, yaw_rad=yaw, speed_mps=ls.vehicle.getSpeed(vid), lane_id=ls.vehicle.getLaneID(vid),
+                length_m=cls.length_m, width_m=cls.width_m,
                 braking=bool(signals & _BRAKE_LIGHT), blinker=int(left) - int(right),
             )
         persons: dict[str, PersonState] = {}
@@ -639,7 +675,7 @@ class Traffic:
                 continue
             yaw = _yaw_from_sumo_angle(ls.person.getAngle(pid))
             # Like vehicles, a person is placed by its front.
-            centre = np.array([x - self._person_half_m * math.cos(yaw), y - self._person_half_m * math.sin(yaw), z])
+            centre = _readonly(np.array([x - self._person_half_m * math.cos(yaw), y - self._person_half_m * math.sin(yaw), z]))
             persons[pid] = PersonState(pid, centre, yaw, ls.person.getSpeed(pid))
         signals = {tl: ls.trafficlight.getRedYellowGreenState(tl) for tl in self._tl_ids}
         return _Snapshot(now_ms, vehicles, persons, signals)

@@ -84,10 +84,9 @@ class World:
         if spec.traffic is not None:
             from mss_server.world.traffic import Traffic, build_network
 
-            self._traffic = Traffic(spec.traffic, build_network(spec.traffic))
-            for e in spec.entities:
-                if _driven_by_traffic(e):
-                    self._named_vehicles[self._traffic.add_named_vehicle(e.name, e.motion.vehicle_class)] = e.name
+            named = {e.name: e.motion.vehicle_class for e in spec.entities if _driven_by_traffic(e)}
+            self._traffic = Traffic(spec.traffic, build_network(spec.traffic), named_vehicles=named)
+            self._named_vehicles = {f"named.{name}": name for name in named}
         if spec.crowd is not None:
             from mss_server.world.crowd import Crowd
 
