@@ -207,9 +207,10 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
                     motion=SplineMotion(waypoints_m=[(x0 - 60, y0 - 60, 90.0), (x1 + 60, y0 - 30, 95.0), (x1 + 40, y1 + 60, 85.0), (cx, cy, 70.0), (x0 - 40, y1 + 40, 90.0)],
                                         max_speed_mps=30.0, max_accel_mps2=3.0, hover_s=(0.0, 0.0, 0.0, 12.0, 0.0))),
     ]
-    j = lambda i, k: (x0 + i * b, y0 + k * b)  # noqa: E731 - junction (i, k) of the grid
+    j = lambda i, k: (i * b, k * b)  # noqa: E731 - junction (i, k) of the grid (SUMO puts A0 at the origin)
+    walk_y = traffic.lanes_per_direction * traffic.lane_width_m + traffic.sidewalk_width_m / 2
     cameras = [
-        SceneCamera(name=f"junction_{n}", position_m=(px + dx, py + dy, 6.0), look_at_m=(px, py, 0.0), fov_deg=75.0, fps=10)
+        SceneCamera(name=f"junction_{n}", position_m=(px + dx, py + dy, 8.0), look_at_m=(px - dx / 2, py - dy / 2, 0.0), fov_deg=75.0, fps=10)
         for n, ((px, py), (dx, dy)) in enumerate([(j(1, 1), (-12, -12)), (j(2, 1), (12, -12)), (j(1, 2), (-12, 12)), (j(2, 2), (12, 12))])
     ]
     tall = max(roofs, key=lambda r: r[2]) if roofs else (cx, cy, 30.0, 0.0, 0.0)
@@ -218,7 +219,8 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
     cameras += [
         SceneCamera(name="rooftop_ptz", type="ptz", position_m=(edge[0], edge[1], tall[2] + 1.5), look_at_m=(cx, cy, 0.0), fov_deg=50.0),
         SceneCamera(name="overview", type="mobile", position_m=(x0 - 60, y0 - 60, 110.0), look_at_m=(cx, cy, 0.0), fov_deg=60.0),
-        SceneCamera(name="street_level", position_m=(j(1, 1)[0] + b / 2, j(1, 1)[1] - 10.5, 1.7), look_at_m=(j(2, 1)[0], j(2, 1)[1] - 4, 1.5), fov_deg=70.0),
+        # On the sidewalk (outside the road's lanes, on the kerb), looking down the street.
+        SceneCamera(name="street_level", position_m=(j(1, 1)[0] + b / 2, j(1, 1)[1] - walk_y, 1.8), look_at_m=(j(2, 1)[0] + 10, j(2, 1)[1] - 3, 1.2), fov_deg=70.0),
         SceneCamera(name="avenue", type="ptz", position_m=(j(0, 2)[0] - 9, j(0, 2)[1] + 9, 9.0), look_at_m=(j(3, 2)[0], j(3, 2)[1], 0.0), fov_deg=45.0),
         SceneCamera(name="bus_front", parent="bus_line", mount="front", fov_deg=90.0),
         SceneCamera(name="bus_inside", parent="bus_line", mount="inside", fov_deg=100.0),

@@ -312,7 +312,7 @@ def test_a_bottleneck_of_100_people_drains_without_overlap():
     crowd = Crowd(bottleneck(100))
     start = positions(crowd.state_at(0.0))
     assert len(start) == 100 and np.all(start[:, 0] < 10)  # all in the west room
-    _run_checked(crowd, 30.0, 0.05)
+    _run_checked(crowd, 30.0, 0.01)  # every step
     s = crowd.stats()
     assert s.exited >= 10  # the collision-free speed model passes ~0.6 person/s through 0.8 m
     assert 95 <= s.people <= 100  # topped up from the west room

@@ -69,3 +69,40 @@ def test_hovering_entity_stays_put():
         np.testing.assert_allclose(e.world_from_entity[:3, 3], [1, 2, 50])
         np.testing.assert_allclose(e.world_from_entity[:3, 0], [0, 1, 0], atol=1e-12)
         assert not e.velocity_mps.any()
+
+
+def _accelerations(follower, window_s=0.25, dt=0.02):
+    ts = np.arange(0, follower.period_s, dt)
+    return np.array([np.linalg.norm(follower.state(t + window_s)[2] - follower.state(t)[2]) / window_s for t in ts])
+
+
+def test_a_spline_flight_keeps_its_speed_and_acceleration_limits():
+    from mss_server.world.kinematics import SplineFollower
+    from scenes.spec import SplineMotion
+
+    f = SplineFollower(SplineMotion(waypoints_m=[(0, 0, 10), (100, 0, 10), (100, 60, 20), (0, 60, 15)], max_speed_mps=15, max_accel_mps2=2))
+    speeds = [np.linalg.norm(f.state(t)[2]) for t in np.arange(0, f.period_s, 0.05)]
+    assert max(speeds) <= 15 + 1e-9 and min(speeds) > 0
+    # Measured over a quarter second (the tabulation is 5 cm): within 5 % of the limit.
+    assert _accelerations(f).max() <= 2 * 1.05
+    positions = np.array([f.state(t)[0] for t in np.arange(0, f.period_s, 0.01)])
+    assert np.max(np.linalg.norm(np.diff(positions, axis=0), axis=1)) <= 15 * 0.01 + 1e-9  # no jumps
+    np.testing.assert_allclose(f.state(0.0)[0], f.state(f.period_s)[0], atol=1e-9)
+
+
+def test_a_helicopter_hovers_and_a_drone_survives_a_hairpin():
+    from mss_server.world.kinematics import SplineFollower
+    from scenes.spec import SplineMotion
+
+    heli = SplineFollower(SplineMotion(waypoints_m=[(0, 0, 80), (200, 0, 90), (200, 200, 70)], max_speed_mps=30, max_accel_mps2=3, hover_s=(0, 10, 0)))
+    stopped = [t for t in np.arange(0, heli.period_s, 0.1) if np.linalg.norm(heli.state(t)[2]) == 0.0]
+    assert 9.5 <= len(stopped) * 0.1 <= 10.5  # ten seconds standing still in the air
+    assert np.allclose(heli.state(stopped[0])[0], [200, 0, 90], atol=0.1)
+    # A 180° turn on a 1 m wide hairpin: slow, finite, never backwards.
+    drone = SplineFollower(SplineMotion(waypoints_m=[(0, 0, 10), (50, 0, 10), (50.5, 1, 10)], max_speed_mps=10, max_accel_mps2=3))
+    for t in np.arange(0, drone.period_s, 0.01):
+        p, yaw, v = drone.state(t)
+        assert np.all(np.isfinite(p)) and np.isfinite(yaw) and np.all(np.isfinite(v))
+        assert np.linalg.norm(v) <= 10 + 1e-9
+    # The hairpin's measured peak is within 25 % of the limit (its curvature is sampled on 5 cm).
+    assert _accelerations(drone).max() <= 3 * 1.25

@@ -192,6 +192,10 @@ class BlenderRenderer:
         finally:
             settings.file_format, settings.compression = saved_format, saved_compression
 
+    def visible_mesh_objects(self) -> int:
+        """How many mesh objects a render draws now (the main cost on the CPU)."""
+        return sum(1 for o in bpy.data.objects if o.type == "MESH" and not o.hide_render)
+
     def close(self) -> None:
         self._scratch.remove()
         self._spec = None

@@ -45,6 +45,8 @@ ARRIVAL_INTERVAL_S = 0.2
 # Extra gap, beyond touching, between a newly placed person and anyone already there.
 SPAWN_GAP_M = 0.1
 SPAWN_TRIES = 25
+# Rounds of SPAWN_TRIES candidates for one of the first people before the hall counts as full.
+FIRST_PLACEMENT_ROUNDS = 20
 # A goal is reached within this distance of the spot a person picked in it; people then
 # stand where they are, so the goal fills from its edge rather than piling on one point.
 GOAL_REACH_M = 0.5
@@ -345,7 +347,8 @@ class Crowd:
     def _place_first_people(self) -> None:
         spec = self.spec
         occupied = np.zeros((0, 2))
-        for _ in range(spec.agents):
+        failures = 0
+        while len(self._people) < spec.agents:
             if spec.initial_placement == "spread":
                 plan = self._plan(self._next_person, first=True)
                 area, sampler = "spread", self._everywhere
@@ -354,7 +357,11 @@ class Crowd:
                 area, sampler = self._entrances[plan.entrance]
             xy = self._free_spot(sampler, occupied, self._next_person)
             if xy is None:
-                return  # the hall is full; the others arrive through the entrances later
+                failures += 1
+                if failures == FIRST_PLACEMENT_ROUNDS:
+                    return  # the hall is full; the others arrive through the entrances later
+                continue  # the same person, with fresh candidates
+            failures = 0
             self._add_person(xy, plan, area)
             occupied = np.vstack([occupied, xy])
 

@@ -1,0 +1,57 @@
+"""Render budget of each scene: Blender's render time for one of its cameras at 640×480.
+
+    .venv/bin/python benchmarks/scene_budget.py [--cycles]
+
+Budget (issue: scenes): a hall frame ≤ 50 ms and a city frame ≤ 100 ms with Workbench, ≤ 1 s
+and ≤ 2 s with Cycles at 4 samples. Prints a Markdown table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+
+import scenes
+from benchmarks.render_paths import machine
+from mss_server.blender import BlenderRenderer
+from mss_server.cameras import scene_camera_view
+from mss_server.renderer import RenderPass, RenderQuality
+from mss_server.world import World
+
+CASES = [("eps_lite", "corner_sw", 50), ("eps_full", "corner_sw", 50), ("city_day", "junction_1", 100), ("city_night", "overview", 100)]
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--cycles", action="store_true", help="also Cycles at 4 samples (slow)")
+    args = parser.parse_args()
+    print(f"Machine: {machine()}. 640×480, medians of 5 after a warm-up.\n")
+    print("| scene | camera | objects | Workbench RGB (ms) | label pass (ms) | budget (ms) |" + (" Cycles 4 spp (ms) |" if args.cycles else ""))
+    print("|---|---|---:|---:|---:|---:|" + ("---:|" if args.cycles else ""))
+    renderer = BlenderRenderer()
+    for name, camera, budget in CASES:
+        spec = scenes.load(name)
+        world = World(spec)
+        try:
+            state = world.state_at(0, 0.0)
+            renderer.load_scene(spec)
+            renderer.set_world_state(state)
+            objects = renderer.visible_mesh_objects()
+            view = scene_camera_view(spec, spec.camera(camera), state, 640, 480)
+            quality = RenderQuality(engine="workbench", samples=1)
+            renderer.bare_render_ms(view, quality)
+            rgb = statistics.median(renderer.bare_render_ms(view, quality)[0] for _ in range(5))
+            labels = statistics.median(renderer.render(view, frozenset({RenderPass.SEMANTIC}), quality).timings_ms["label_render"] for _ in range(5))
+            row = f"| {name} | {camera} | {objects} | {rgb:.0f} | {labels:.0f} | {budget} |"
+            if args.cycles:
+                cq = RenderQuality(engine="cycles", samples=4)
+                renderer.bare_render_ms(view, cq)
+                row += f" {statistics.median(renderer.bare_render_ms(view, cq)[0] for _ in range(3)):.0f} |"
+            print(row, flush=True)
+        finally:
+            world.close()
+    renderer.close()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,102 @@
+"""The four scenes of the seed: what they hold, what they leave out, and that they live."""
+
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import scenes
+from mss_client.semantics import CLASS_BY_NAME
+from mss_server.world import World
+
+pytestmark = pytest.mark.slow  # builds the city network and runs SUMO and JuPedSim warm-ups
+
+
+@pytest.fixture(scope="module")
+def city():
+    return scenes.load("city_day")
+
+
+@pytest.fixture(scope="module")
+def hall():
+    return scenes.load("eps_lite")
+
+
+def test_the_scene_list_is_fixed_and_cheap():
+    result = subprocess.run([sys.executable, "-m", "mss_client.cli", "scenes"], capture_output=True, text=True, timeout=60)
+    names = [line.split()[0] for line in result.stdout.splitlines()]
+    assert names == ["test", "eps_lite", "eps_full", "city_day", "city_night"]
+
+
+def test_the_city_has_its_cameras_classes_and_simulations(city):
+    assert len(city.cameras) >= 10
+    parents = {c.parent: c for c in city.cameras if c.parent}
+    assert city.entity(parents["bus_line"].parent).template == "bus"
+    assert any(city.entity(p).template == "drone" for p in parents)
+    assert city.traffic is not None and city.crowd is None
+    classes = {o.class_name for o in city.objects} | {t.class_name for t in city.templates}
+    assert {"road", "sidewalk", "building", "vegetation", "pole_sign", "person", "car", "bus_truck", "aircraft"} <= classes
+    assert all(c in CLASS_BY_NAME for c in classes)
+    assert any(o.signal for o in city.objects)  # traffic lights show their state
+
+
+def test_the_hall_has_its_cameras_and_no_traffic(hall):
+    assert len(hall.cameras) >= 4
+    assert hall.traffic is None and hall.crowd is not None
+    assert {o.class_name for o in hall.objects} >= {"structure", "other"}
+
+
+def test_the_hall_never_imports_sumo():
+    code = (
+        "import sys, scenes\nfrom mss_server.world import World\n"
+        "w = World(scenes.load('eps_lite')); w.state_at(1, 0.5)\n"
+        "bad = [m for m in sys.modules if 'sumo' in m]\nassert not bad, bad\n"
+    )
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+
+
+def test_night_lamps_exist_only_at_night(city):
+    night = scenes.load("city_night")
+    assert city.lights and all(l.night_only for l in city.lights)
+    assert not city.lighting.night and night.lighting.night
+
+
+def test_city_traffic_moves_and_the_bus_line_is_on_the_road(city):
+    world = World(city)
+    try:
+        a, b = world.state_at(1, 0.0), world.state_at(2, 2.0)
+        vehicles = [n for n in a.entities if n.startswith("vehicle.")]
+        assert len(vehicles) > 50 and any(n.startswith("pedestrian.") for n in a.entities)
+        assert "bus_line" in a.entities and a.entities["bus_line"].class_name == "bus_truck"
+        moved = [np.linalg.norm(b.entities[n].world_from_entity[:3, 3] - a.entities[n].world_from_entity[:3, 3]) for n in vehicles if n in b.entities]
+        assert max(moved) > 5.0
+        assert a.signals and all(set(s) <= set("rRyYgGuoOs") for s in a.signals.values())
+        # Ids are unique, above the scene's fixed ones, and stay with their entity.
+        ids = [e.instance_id for e in a.entities.values()]
+        assert len(ids) == len(set(ids))
+        assert all(b.entities[n].instance_id == a.entities[n].instance_id for n in a.entities if n in b.entities)
+        assert all(np.isfinite(e.world_from_entity).all() for e in b.entities.values())
+    finally:
+        world.close()
+
+
+def test_the_hall_crowd_walks_with_swinging_limbs(hall):
+    world = World(hall)
+    a, b = world.state_at(1, 0.0), world.state_at(2, 1.0)
+    people = [n for n in a.entities if n.startswith("person.")]
+    assert len(people) >= 20 and set(a.entities) == set(people)  # only what the scene declares
+    walking = [n for n in people if n in b.entities and np.linalg.norm(a.entities[n].velocity_mps) > 0.5]
+    assert walking
+    assert any(abs(a.entities[n].joints["left_hip"] - b.entities[n].joints["left_hip"]) > 0.05 for n in walking)
+
+
+def test_same_seed_same_world_other_seed_other_world():
+    from scenes import hall
+
+    def positions(spec):
+        state = World(spec).state_at(1, 2.0)
+        return sorted((n, tuple(np.round(e.world_from_entity[:3, 3], 9))) for n, e in state.entities.items())
+
+    assert positions(hall.build(False, seed=1)) == positions(hall.build(False, seed=1))
+    assert positions(hall.build(False, seed=1)) != positions(hall.build(False, seed=2))
