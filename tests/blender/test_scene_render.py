@@ -17,7 +17,7 @@ pytestmark = [pytest.mark.blender, pytest.mark.slow]
     "name, camera, expected",
     [
         ("eps_lite", "corner_sw", {"structure", "person"}),
-        ("city_day", "junction_1", {"road", "sidewalk", "building", "sky"}),
+        ("city_day", "street_level", {"road", "sidewalk", "building", "sky", "vegetation"}),
         ("city_night", "overview", {"road", "building"}),
     ],
 )
