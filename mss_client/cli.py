@@ -44,6 +44,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
     except KeyError as exc:
         print(f"mss render: {exc.args[0]}", file=sys.stderr)
         return 2
+    except ValueError as exc:  # e.g. a .blend file whose objects lack a class
+        print(f"mss render: {exc}", file=sys.stderr)
+        return 2
     return 0
 
 
@@ -56,10 +59,10 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     except ImportError as exc:  # pragma: no cover - depends on the install
         print(f"mss serve needs the server extra: pip install 'mss[server]' ({exc})", file=sys.stderr)
         return 2
-    import scenes
+    from mss_server.render_job import load_scene_or_blend
 
     try:
-        spec = scenes.load(args.scene)
+        spec = load_scene_or_blend(args.scene)
         quality = RenderQuality(engine=args.engine, samples=args.samples, denoise=args.denoise)
     except (KeyError, ValueError) as exc:
         print(f"mss serve: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
@@ -139,7 +142,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_scenes)
 
     p = sub.add_parser("render", help="render every camera of a scene once and write the passes")
-    p.add_argument("--scene", default="test")
+    p.add_argument("--scene", default="test", help="a scene name (mss scenes) or a path to your own .blend file")
     p.add_argument("--out", required=True, help="output folder")
     p.add_argument("--width", type=_size, help="override the cameras' width in pixels")
     p.add_argument("--height", type=_size, help="override the cameras' height in pixels")

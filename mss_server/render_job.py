@@ -44,10 +44,19 @@ def write_passes(out: RenderOutput, out_dir: Path, depth_format: str) -> list[Pa
     return written
 
 
+def load_scene_or_blend(name: str):
+    """A scene by name, or a user's .blend file by path (read with Blender)."""
+    if name.endswith(".blend"):
+        from mss_server.blender.blend_import import describe
+
+        return describe(name)
+    return scenes.load(name)
+
+
 def run(job: RenderJob) -> list[RenderOutput]:
     from mss_server.blender import BlenderRenderer  # bpy is loaded only for this command
 
-    spec = scenes.load(job.scene)
+    spec = load_scene_or_blend(job.scene)
     cameras = spec.cameras if job.cameras is None else [spec.camera(n) for n in job.cameras]
     job.out_dir.mkdir(parents=True, exist_ok=True)
     (job.out_dir / "classes.json").write_text(json.dumps(classes_json(), indent=2) + "\n")

@@ -338,6 +338,35 @@ class PointLight(StrictModel):
     night_only: bool = True
 
 
+class BlendSource(StrictModel):
+    """A user's .blend file as the scene's static world and animation. The renderer opens
+    the file; its animation plays on the simulation clock (looping over the frame range).
+    ``classes`` and ``instance_ids`` name every mesh object of the file."""
+
+    path: str
+    classes: dict[str, str]
+    instance_ids: dict[str, int]
+    fps: Annotated[float, Field(gt=0, le=1000)]
+    frame_start: int
+    frame_end: int
+
+    @model_validator(mode="after")
+    def _check(self) -> "BlendSource":
+        bad = {o: c for o, c in self.classes.items() if c not in CLASS_BY_NAME}
+        if bad:
+            raise ValueError(f"{self.path}: unknown classes {bad}; valid: {', '.join(CLASS_BY_NAME)}")
+        if set(self.classes) != set(self.instance_ids):
+            raise ValueError(f"{self.path}: every object needs both a class and an instance id")
+        if self.frame_end < self.frame_start:
+            raise ValueError(f"{self.path}: frame_end {self.frame_end} before frame_start {self.frame_start}")
+        return self
+
+    def frame_at(self, sim_time_s: float) -> float:
+        """The (fractional) animation frame shown at ``sim_time_s``, looping over the range."""
+        span = self.frame_end - self.frame_start + 1
+        return self.frame_start + (sim_time_s * self.fps) % span
+
+
 class SceneSpec(StrictModel):
     name: Annotated[str, Field(pattern=r"^[a-z][a-z0-9_]*$")]
     description: str
@@ -351,6 +380,7 @@ class SceneSpec(StrictModel):
     # The simulations a scene runs; None: the scene has no such thing (and never loads it).
     traffic: "TrafficSpec | None" = None
     crowd: "CrowdSpec | None" = None
+    blend: BlendSource | None = None
     # Class of pixels that show no object (the world background).
     background_class: str = "sky"
 

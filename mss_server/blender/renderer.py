@@ -42,7 +42,10 @@ class BlenderRenderer:
     # -- scene -----------------------------------------------------------------------------
     def load_scene(self, spec: SceneSpec) -> None:
         t0 = time.perf_counter()
-        self._built = scene_build.build_scene(spec)
+        if spec.blend is not None:
+            self._built = self._open_blend(spec)
+        else:
+            self._built = scene_build.build_scene(spec)
         self._pool = EntityPool(self._built.scene, self._built.library, spec.lighting.night)
         for template in spec.templates:
             self._pool.add_model(template.name, template.parts, template.joints)
@@ -53,14 +56,31 @@ class BlenderRenderer:
         self._bpy_cameras = {}
         # instance id → class id; index 0 (no object) is the background's class. Entities
         # that appear later (traffic) extend it in set_world_state.
-        labelled = [*spec.objects, *spec.entities]
-        lut = np.zeros(max((o.instance_id for o in labelled), default=0) + 1, dtype=np.uint8)
+        labelled = [(o.instance_id, o.class_name) for o in [*spec.objects, *spec.entities]]
+        if spec.blend is not None:
+            labelled += [(spec.blend.instance_ids[n], c) for n, c in spec.blend.classes.items()]
+        lut = np.zeros(max((i for i, _ in labelled), default=0) + 1, dtype=np.uint8)
         lut[0] = CLASS_BY_NAME[spec.background_class].id
-        for obj in labelled:
-            lut[obj.instance_id] = CLASS_BY_NAME[obj.class_name].id
+        for instance_id, class_name in labelled:
+            lut[instance_id] = CLASS_BY_NAME[class_name].id
         self._semantic_lut = lut
         self._setup_outputs(bpy.context.scene)
         log.info("built scene %r: %d objects in %.0f ms", spec.name, len(spec.objects), (time.perf_counter() - t0) * 1e3)
+
+    @staticmethod
+    def _open_blend(spec: SceneSpec) -> scene_build.BuiltScene:
+        """The user's file as it is, with each mesh object's label colour set to its id."""
+        bpy.ops.wm.open_mainfile(filepath=spec.blend.path)
+        scene = bpy.context.scene
+        for name, instance_id in spec.blend.instance_ids.items():
+            obj = scene.objects.get(name)
+            if obj is None:
+                raise RenderError(f"{spec.blend.path} has no object {name!r} any more: describe the file again")
+            obj.color = scene_build.label_color(instance_id)
+            obj.pass_index = instance_id
+        if scene.world is None:
+            scene.world = bpy.data.worlds.new("world")
+        return scene_build.BuiltScene(scene, scene_build.Library(), None, [])
 
     def _setup_outputs(self, scene: bpy.types.Scene) -> None:
         settings = scene.render.image_settings
@@ -94,6 +114,9 @@ class BlenderRenderer:
             self._semantic_lut = np.concatenate([self._semantic_lut, np.zeros(top + 1 - len(self._semantic_lut), np.uint8)])
         for e in state.entities.values():
             self._semantic_lut[e.instance_id] = CLASS_BY_NAME[e.class_name].id
+        if self._spec.blend is not None:  # the file's own animation, on the simulation clock
+            frame = self._spec.blend.frame_at(state.sim_time_s)
+            self._built.scene.frame_set(int(frame), subframe=frame - int(frame))
         self._pool.apply(state.entities)
         if self._built.signal_lamps:
             scene_build.show_signals(self._built, state.signals)
