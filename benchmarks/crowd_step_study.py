@@ -17,14 +17,11 @@ people more than 1 m off.
 from __future__ import annotations
 
 import argparse
-import datetime
-import os
-import platform
 import time
-from importlib.metadata import version
 
 import numpy as np
 
+from benchmarks.machine import describe
 from mss_server.world.crowd import Crowd
 from scenes.crowd_spec import eps_hall_crowd, largest_step_s
 
@@ -32,13 +29,7 @@ SAMPLE_EVERY_S = 0.5
 
 
 def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    return f"{cpu}, {os.cpu_count()} cores; JuPedSim {version('jupedsim')}, Python {platform.python_version()}; {datetime.date.today()}"
+    return describe("jupedsim")
 
 
 def trajectories(step_s: float, seconds: float) -> tuple[dict[float, dict[str, np.ndarray]], float]:

@@ -1,6 +1,6 @@
 """Blender's own render call against our full path (render + readback), per engine and size.
 
-    .venv/bin/python benchmarks/render_paths.py [--quick]
+    .venv/bin/python -m benchmarks.render_paths [--quick]
 
 Prints Markdown tables for docs/benchmarks.md. Both paths are measured in the same process
 on the same scene and camera, alternating, so the ratio is robust to machine noise.
@@ -9,15 +9,12 @@ on the same scene and camera, alternating, so the ratio is robust to machine noi
 from __future__ import annotations
 
 import argparse
-import datetime
-import os
-import platform
 import statistics
 import time
 
-import numpy as np
 
 import scenes
+from benchmarks.machine import describe
 from mss_server.blender import BlenderRenderer, readback
 from mss_server.cameras import scene_camera_view
 from mss_server.renderer import LABEL_PASSES, RenderPass, RenderQuality
@@ -34,15 +31,7 @@ RGB = frozenset({RenderPass.RGB})
 
 
 def machine() -> str:
-    cpu = platform.processor() or "unknown CPU"
-    try:
-        with open("/proc/cpuinfo") as f:
-            cpu = next(line.split(":", 1)[1].strip() for line in f if line.startswith("model name"))
-    except (OSError, StopIteration):
-        pass
-    from importlib.metadata import version
-
-    return f"{cpu}, {os.cpu_count()} cores, no GPU; bpy {version('bpy')}, Python {platform.python_version()}; {datetime.date.today()}"
+    return describe("bpy")
 
 
 def median_ms(samples: list[float]) -> float:

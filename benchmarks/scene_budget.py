@@ -1,6 +1,6 @@
 """Render budget of each scene: Blender's render time for one of its cameras at 640×480.
 
-    .venv/bin/python benchmarks/scene_budget.py [--cycles]
+    .venv/bin/python -m benchmarks.scene_budget [--cycles]
 
 Budget (issue: scenes): a hall frame ≤ 50 ms and a city frame ≤ 100 ms with Workbench, ≤ 1 s
 and ≤ 2 s with Cycles at 4 samples. Prints a Markdown table.
@@ -12,7 +12,7 @@ import argparse
 import statistics
 
 import scenes
-from benchmarks.render_paths import machine
+from benchmarks.render_paths import machine  # one machine line for all results
 from mss_server.blender import BlenderRenderer
 from mss_server.cameras import scene_camera_view
 from mss_server.renderer import RenderPass, RenderQuality

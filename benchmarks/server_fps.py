@@ -1,6 +1,6 @@
 """Delivered fps of the whole server against Blender's own render loop, same cameras, same run.
 
-    .venv/bin/python benchmarks/server_fps.py [--quick] [--seconds 3]
+    .venv/bin/python -m benchmarks.server_fps [--quick] [--seconds 3]
 
 For each camera count and size: (1) Blender's bare render call in a loop over the cameras
 (the ceiling), (2) a real server on loopback in continuous mode, every camera asking for
@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 import scenes
-from benchmarks.render_paths import machine
+from benchmarks.render_paths import machine  # one machine line for all results
 from mss_client import geometry
 from mss_client.client import Client
 from mss_server.blender import BlenderRenderer

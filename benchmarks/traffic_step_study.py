@@ -1,6 +1,6 @@
 """How the SUMO step changes the city's trajectories, and what each step costs.
 
-    .venv/bin/python benchmarks/traffic_step_study.py [--quick]
+    .venv/bin/python -m benchmarks.traffic_step_study [--quick]
 
 The same scenario (same seed, same demand: vehicle k has the same route and speed factor
 whatever the step) runs at each step; the finest is the reference. Every 0.5 s the centre

@@ -14,7 +14,7 @@ from shapely.ops import unary_union
 from scenes import procedural as pg
 from scenes import templates
 from scenes.spec import (
-    Box, Lighting, MountPoint, PointLight, SceneCamera, SceneEntity, SceneObject, SceneSpec, SplineMotion, TrafficMotion, Weather,
+    Box, Lighting, MountPoint, PointLight, SceneCamera, SceneEntity, SceneObject, SceneSpec, SignalLamp, SplineMotion, TrafficMotion, Weather,
 )
 from scenes.traffic_spec import TrafficSpec
 
@@ -160,10 +160,9 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
         centre = (float(base[0]), float(base[1]), 3.7)
         # The housing faces the oncoming traffic (its back to the direction of travel).
         housings.append(pg.box((0.25, 0.35, 1.0), centre, head.heading_rad))
-        lamps.append(SceneObject(name=f"signal_{len(lamps)}", shape=Box(size_m=(0.06, 0.26, 0.26)), class_name="pole_sign",
-                                 position_m=(centre[0] - 0.14 * math.cos(head.heading_rad), centre[1] - 0.14 * math.sin(head.heading_rad), centre[2]),
-                                 rotation_deg=(0.0, 0.0, math.degrees(head.heading_rad)), color_rgb=(40, 40, 40),
-                                 emissive=True, signal=(head.tl_id, head.link_index)))
+        lamps.append(SignalLamp(signal_id=head.tl_id, link_index=head.link_index,
+                                position_m=(centre[0] - 0.14 * math.cos(head.heading_rad), centre[1] - 0.14 * math.sin(head.heading_rad), centre[2]),
+                                yaw_deg=math.degrees(head.heading_rad)))
     objects = [
         pg.merged_object("poles", poles, "pole_sign", color_rgb=(70, 72, 75), roughness=0.4),
         pg.merged_object("signal_housings", housings, "pole_sign", color_rgb=(30, 30, 30), roughness=0.4),
@@ -172,7 +171,7 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
         pg.merged_object("street_crowns", crowns, "vegetation", color_rgb=(70, 125, 55), texture="noise", texture_scale_m=0.7),
         pg.merged_object("bins", bins, "other", color_rgb=(40, 90, 50)),
     ]
-    return [o for o in objects if o is not None] + lamps, lights
+    return [o for o in objects if o is not None], lamps, lights
 
 
 def _ground(bounds) -> SceneObject:
@@ -190,7 +189,7 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
     rng = random.Random(seed)
     streets, sidewalks = _streets(net)
     blocks, roofs = _blocks(traffic, rng, lighting.night)
-    furniture, lights = _street_furniture(sidewalks, net.signals, lighting.night, rng)
+    furniture, lamps, lights = _street_furniture(sidewalks, net.signals, lighting.night, rng)
     objects = [_ground(net.bounds_m), *streets, *blocks, *furniture]
     x0, y0, x1, y1 = net.bounds_m
     cx, cy, b = (x0 + x1) / 2, (y0 + y1) / 2, traffic.block_m
@@ -238,5 +237,6 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
         lighting=lighting,
         weather=weather,
         lights=lights,
+        signal_lamps=lamps,
         traffic=traffic,
     )

@@ -99,9 +99,6 @@ class SceneObject(StrictModel):
     texture_scale_m: PositiveFloat = 1.0
     # Glows at night (lit windows, lamp heads); an ordinary surface by day.
     emissive: bool = False
-    # A traffic-light lamp: shows the state of (signal id, link index), moving to the red,
-    # yellow or green slot of its housing (``position_m`` is the yellow slot).
-    signal: tuple[str, int] | None = None
     instance_id: Annotated[int, Field(ge=1, le=MAX_INSTANCE_ID)] | None = None
 
     @model_validator(mode="after")
@@ -338,6 +335,17 @@ class PointLight(StrictModel):
     night_only: bool = True
 
 
+class SignalLamp(StrictModel):
+    """A traffic-light lamp: it shows the state of link ``link_index`` of signal ``signal_id``,
+    lit red, yellow or green in that slot of its housing (``position_m`` is the yellow slot;
+    red is 0.3 m above, green 0.3 m below), facing ``yaw_deg``."""
+
+    signal_id: str
+    link_index: Annotated[int, Field(ge=0)]
+    position_m: Vec3
+    yaw_deg: FiniteFloat = 0.0
+
+
 class BlendSource(StrictModel):
     """A user's .blend file as the scene's static world and animation. The renderer opens
     the file; its animation plays on the simulation clock (looping over the frame range).
@@ -377,6 +385,9 @@ class SceneSpec(StrictModel):
     lighting: Lighting = Lighting()
     weather: Weather = Weather()
     lights: list[PointLight] = []
+    # Traffic-light lamps: drawn as one object per colour, with one instance id for all.
+    signal_lamps: list[SignalLamp] = []
+    signal_lamps_instance_id: Annotated[int, Field(ge=1, le=MAX_INSTANCE_ID)] | None = None
     # The simulations a scene runs; None: the scene has no such thing (and never loads it).
     traffic: "TrafficSpec | None" = None
     crowd: "CrowdSpec | None" = None
@@ -392,6 +403,8 @@ class SceneSpec(StrictModel):
         if not isinstance(data, dict):
             return data
         groups = {k: data[k] for k in ("objects", "entities") if isinstance(data.get(k), list)}
+        if data.get("signal_lamps") and data.get("signal_lamps_instance_id") is None:
+            groups["_lamps"] = [{"instance_id": None}]
 
         def explicit_id(item):
             return item.get("instance_id") if isinstance(item, dict) else getattr(item, "instance_id", None)
@@ -410,6 +423,9 @@ class SceneSpec(StrictModel):
                     elif isinstance(item, dict):
                         item = {**item, "instance_id": next_id}
                 numbered[key].append(item)
+        lamps = numbered.pop("_lamps", None)
+        if lamps:
+            numbered["signal_lamps_instance_id"] = lamps[0]["instance_id"]
         return {**data, **numbered}
 
     @model_validator(mode="after")
@@ -420,6 +436,8 @@ class SceneSpec(StrictModel):
             if dupes:
                 raise ValueError(f"duplicate {what} names: {', '.join(dupes)}")
         ids = [o.instance_id for o in self.objects] + [e.instance_id for e in self.entities]
+        if self.signal_lamps_instance_id is not None:
+            ids.append(self.signal_lamps_instance_id)
         if len(set(ids)) != len(ids):
             dupes = sorted({i for i in ids if ids.count(i) > 1})
             raise ValueError(f"duplicate instance ids: {dupes}")

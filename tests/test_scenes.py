@@ -38,7 +38,7 @@ def test_the_city_has_its_cameras_classes_and_simulations(city):
     classes = {o.class_name for o in city.objects} | {t.class_name for t in city.templates}
     assert {"road", "sidewalk", "building", "vegetation", "pole_sign", "person", "car", "bus_truck", "aircraft"} <= classes
     assert all(c in CLASS_BY_NAME for c in classes)
-    assert any(o.signal for o in city.objects)  # traffic lights show their state
+    assert len(city.signal_lamps) > 50 and city.signal_lamps_instance_id  # traffic lights show their state
 
 
 def test_the_hall_has_its_cameras_and_no_traffic(hall):

@@ -57,6 +57,8 @@ class BlenderRenderer:
         # instance id → class id; index 0 (no object) is the background's class. Entities
         # that appear later (traffic) extend it in set_world_state.
         labelled = [(o.instance_id, o.class_name) for o in [*spec.objects, *spec.entities]]
+        if spec.signal_lamps_instance_id is not None:
+            labelled.append((spec.signal_lamps_instance_id, "pole_sign"))
         if spec.blend is not None:
             labelled += [(spec.blend.instance_ids[n], c) for n, c in spec.blend.classes.items()]
         lut = np.zeros(max((i for i, _ in labelled), default=0) + 1, dtype=np.uint8)
@@ -80,7 +82,7 @@ class BlenderRenderer:
             obj.pass_index = instance_id
         if scene.world is None:
             scene.world = bpy.data.worlds.new("world")
-        return scene_build.BuiltScene(scene, scene_build.Library(), None, [])
+        return scene_build.BuiltScene(scene, scene_build.Library(), None, None)
 
     def _setup_outputs(self, scene: bpy.types.Scene) -> None:
         settings = scene.render.image_settings
@@ -118,8 +120,8 @@ class BlenderRenderer:
             frame = self._spec.blend.frame_at(state.sim_time_s)
             self._built.scene.frame_set(int(frame), subframe=frame - int(frame))
         self._pool.apply(state.entities)
-        if self._built.signal_lamps:
-            scene_build.show_signals(self._built, state.signals)
+        if self._built.signals is not None:
+            self._built.signals.show(state.signals)
         rain = self._built.rain
         if rain is not None:  # falling, wrapped over the height of the streak box
             rain.location.z = -((state.sim_time_s * scene_build.RAIN_FALL_MPS) % rain["mss_height_m"])

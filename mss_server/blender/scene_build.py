@@ -37,20 +37,11 @@ def reset_to_empty() -> bpy.types.Scene:
 
 def _bpy_mesh(name: str, shape: Shape) -> bpy.types.Mesh:
     tri = mesh_for(shape)
-    vertices = np.asarray(tri.vertices, dtype=np.float32)
     faces = np.asarray(tri.faces, dtype=np.int32)
-    bpy_mesh = bpy.data.meshes.new(name)
-    bpy_mesh.vertices.add(len(vertices))
-    bpy_mesh.vertices.foreach_set("co", vertices.ravel())
-    bpy_mesh.loops.add(faces.size)
-    bpy_mesh.loops.foreach_set("vertex_index", faces.ravel())
-    bpy_mesh.polygons.add(len(faces))
-    bpy_mesh.polygons.foreach_set("loop_start", np.arange(0, faces.size, 3, dtype=np.int32))
-    bpy_mesh.update()
+    # One slot, filled per object (link='OBJECT'), so objects can share this mesh yet differ in colour.
+    bpy_mesh = mesh_from_arrays(name, np.asarray(tri.vertices, dtype=np.float32), faces, np.zeros(len(faces), np.int32), 1)
     if isinstance(shape, Sphere):
         bpy_mesh.shade_smooth()
-    # One slot, filled per object (link='OBJECT'), so objects can share this mesh yet differ in colour.
-    bpy_mesh.materials.append(None)
     return bpy_mesh
 
 
@@ -255,12 +246,11 @@ def _scene_bounds(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
 
 
 class BuiltScene:
-    def __init__(self, scene, library: Library, rain, signal_lamps) -> None:
+    def __init__(self, scene, library: Library, rain, signals: "SignalLamps | None") -> None:
         self.scene = scene
         self.library = library
         self.rain = rain
-        # (bpy object, signal id, link index, yellow-slot position) of every traffic-light lamp.
-        self.signal_lamps = signal_lamps
+        self.signals = signals
 
 
 def build_scene(spec: SceneSpec) -> BuiltScene:
@@ -269,28 +259,65 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
     _build_world(scene, spec)
     library = Library()
     night = spec.lighting.night
-    signal_lamps = []
     for obj in spec.objects:
-        bpy_obj = new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
-                                  obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
-                                  texture_scale_m=obj.texture_scale_m)
-        if obj.signal is not None:
-            signal_lamps.append((bpy_obj, obj.signal[0], obj.signal[1], Vector(obj.position_m)))
+        new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
+                        obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
+                        texture_scale_m=obj.texture_scale_m)
     _build_lamps(scene, spec)
-    return BuiltScene(scene, library, _build_rain(scene, spec, library), signal_lamps)
+    signals = SignalLamps(scene, spec, library) if spec.signal_lamps else None
+    return BuiltScene(scene, library, _build_rain(scene, spec, library), signals)
 
 
 # SUMO signal characters → (lamp colour, slot height above the yellow lamp in metres).
 _SIGNAL_LOOK = {
-    "r": ((255, 30, 20), 0.3), "s": ((255, 30, 20), 0.3), "u": ((255, 170, 0), 0.0), "y": ((255, 170, 0), 0.0),
-    "g": ((40, 255, 90), -0.3), "G": ((40, 255, 90), -0.3), "o": ((40, 40, 40), 0.0), "O": ((40, 40, 40), 0.0),
+    "r": ("red", 0.3), "s": ("red", 0.3), "u": ("yellow", 0.0), "y": ("yellow", 0.0), "Y": ("yellow", 0.0),
+    "g": ("green", -0.3), "G": ("green", -0.3), "o": (None, 0.0), "O": (None, 0.0),
 }
+_LAMP_RGB = {"red": (255, 30, 20), "yellow": (255, 170, 0), "green": (40, 255, 90)}
+_LAMP_SIZE_M = (0.06, 0.26, 0.26)
 
 
-def show_signals(built: BuiltScene, signals: dict[str, str]) -> None:
-    """Light each traffic-light lamp as its signal says: colour and red/yellow/green slot."""
-    for bpy_obj, tl_id, link, yellow_at in built.signal_lamps:
-        state = signals.get(tl_id, "")
-        rgb, dz = _SIGNAL_LOOK.get(state[link] if link < len(state) else "o", _SIGNAL_LOOK["o"])
-        bpy_obj.material_slots[0].material = built.library.material(rgb, 0.3, glowing=rgb != (40, 40, 40))
-        bpy_obj.location = (yellow_at.x, yellow_at.y, yellow_at.z + dz)
+class SignalLamps:
+    """Every traffic-light lamp in three objects, one per colour, each holding all the lamps:
+    those not of its colour collapse to a point. Three objects instead of one per lamp (the
+    city has ~140), and each tick only rewrites vertex positions."""
+
+    def __init__(self, scene, spec: SceneSpec, library: Library) -> None:
+        import trimesh
+
+        box = trimesh.creation.box(extents=_LAMP_SIZE_M)
+        corners = np.asarray(box.vertices, dtype=np.float32)
+        lamps = spec.signal_lamps
+        self.keys = [(lamp.signal_id, lamp.link_index) for lamp in lamps]
+        rest = []
+        for lamp in lamps:
+            c, s = math.cos(math.radians(lamp.yaw_deg)), math.sin(math.radians(lamp.yaw_deg))
+            R = np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.float32)
+            rest.append(corners @ R.T + np.asarray(lamp.position_m, dtype=np.float32))
+        self.rest = np.stack(rest)  # lamps × 8 × 3, at the yellow slot
+        faces = (np.asarray(box.faces, dtype=np.int32)[None] + 8 * np.arange(len(lamps), dtype=np.int32)[:, None, None]).reshape(-1, 3)
+        self.objects = {}
+        for colour, rgb in _LAMP_RGB.items():
+            mesh = mesh_from_arrays(f"signal_{colour}", self.rest.reshape(-1, 3), faces, np.zeros(len(faces), np.int32), 1)
+            obj = bpy.data.objects.new(f"signal_{colour}", mesh)
+            scene.collection.objects.link(obj)
+            obj.material_slots[0].link = "OBJECT"
+            obj.material_slots[0].material = library.material(rgb, 0.3, glowing=True)  # lit by day too
+            obj.color = label_color(spec.signal_lamps_instance_id)
+            obj.pass_index = spec.signal_lamps_instance_id
+            self.objects[colour] = obj
+
+    def show(self, signals: dict[str, str]) -> None:
+        looks = []
+        for tl_id, link in self.keys:
+            state = signals.get(tl_id, "")
+            looks.append(_SIGNAL_LOOK.get(state[link] if link < len(state) else "o", (None, 0.0)))
+        for colour, obj in self.objects.items():
+            vertices = self.rest.copy()
+            for k, (lit, dz) in enumerate(looks):
+                if lit == colour:
+                    vertices[k, :, 2] += dz
+                else:  # not this colour: all 8 corners on one point, nothing drawn
+                    vertices[k] = vertices[k].mean(axis=0)
+            obj.data.vertices.foreach_set("co", vertices.ravel())
+            obj.data.update()

@@ -76,7 +76,7 @@ class World:
         self._entities: list[tuple[SceneEntity, PathFollower | SplineFollower | None]] = [
             (e, _follower(e)) for e in spec.entities if not _driven_by_traffic(e)
         ]
-        fixed = [o.instance_id for o in spec.objects] + [e.instance_id for e in spec.entities]
+        fixed = [o.instance_id for o in spec.objects] + [e.instance_id for e in spec.entities] + [spec.signal_lamps_instance_id or 0]
         self._ids = InstanceIds(max(fixed, default=0) + 1)
         self._traffic = self._crowd = None
         self._named_vehicles: dict[str, str] = {}  # SUMO vehicle id → scene entity name

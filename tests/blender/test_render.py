@@ -192,3 +192,25 @@ def test_entities_move_with_the_world_state(renderer):
         (u, v), = np.round(geometry.project_points(view.K, view.world_from_camera, [roof[:3]])[0]).astype(int)
         assert ids[v, u] == bus_id  # the bus is drawn where the world says it is
     assert columns[0] < columns[1] < columns[2]  # driving towards +X: right across the image
+
+
+def test_a_traffic_light_lamp_shows_its_signal_state(renderer):
+    from scenes.spec import SignalLamp
+    from mss_server.world import WorldState
+
+    spec = SceneSpec(name="signal", description="", objects=[], signal_lamps=[SignalLamp(signal_id="J1", link_index=1, position_m=(0, 0, 3), yaw_deg=180)])
+    renderer.load_scene(spec)
+    # Looking at the lamp's face from 3 m in front of it (it faces -X: yaw 180°).
+    view = _view("front", [-3, 0, 3], [0, 0, 3], w=48, h=48, fov=30.0)
+    rows = {}
+    for state, expected in (("rG", "green"), ("ry", "yellow"), ("Gr", "red"), ("GO", None)):
+        renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}, signals={"J1": state}))
+        out = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.SEMANTIC}), FAST)
+        lit = out.semantic == CLASS_BY_NAME["pole_sign"].id
+        if expected is None:
+            assert not lit.any()  # "off": no lamp lit
+            continue
+        rows[expected] = np.nonzero(lit)[0].mean()
+        r, g, b = out.rgb[lit].mean(axis=0)
+        assert {"red": r > g + 50, "yellow": r > b + 50 and g > b + 50, "green": g > r + 50}[expected]
+    assert rows["red"] < rows["yellow"] < rows["green"]  # red on top, green at the bottom
