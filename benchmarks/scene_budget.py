@@ -26,8 +26,8 @@ def main() -> None:
     parser.add_argument("--cycles", action="store_true", help="also Cycles at 4 samples (slow)")
     args = parser.parse_args()
     print(f"Machine: {machine()}. 640×480, medians of 5 after a warm-up.\n")
-    print("| scene | camera | objects | Workbench RGB (ms) | label pass (ms) | budget (ms) |" + (" Cycles 4 spp (ms) |" if args.cycles else ""))
-    print("|---|---|---:|---:|---:|---:|" + ("---:|" if args.cycles else ""))
+    print("| scene | camera | objects | Workbench RGB (ms) | label pass (ms) | budget (ms) |" + (" Cycles 4 spp (ms) | Cycles 1 spp + denoise (ms) | budget (ms) |" if args.cycles else ""))
+    print("|---|---|---:|---:|---:|---:|" + ("---:|---:|---:|" if args.cycles else ""))
     renderer = BlenderRenderer()
     for name, camera, budget in CASES:
         spec = scenes.load(name)
@@ -44,9 +44,10 @@ def main() -> None:
             labels = statistics.median(renderer.render(view, frozenset({RenderPass.SEMANTIC}), quality).timings_ms["label_render"] for _ in range(5))
             row = f"| {name} | {camera} | {objects} | {rgb:.0f} | {labels:.0f} | {budget} |"
             if args.cycles:
-                cq = RenderQuality(engine="cycles", samples=4)
-                renderer.bare_render_ms(view, cq)
-                row += f" {statistics.median(renderer.bare_render_ms(view, cq)[0] for _ in range(3)):.0f} |"
+                for cq in (RenderQuality(engine="cycles", samples=4), RenderQuality(engine="cycles", samples=1, denoise=True)):
+                    renderer.bare_render_ms(view, cq)
+                    row += f" {statistics.median(renderer.bare_render_ms(view, cq)[0] for _ in range(3)):.0f} |"
+                row += f" {20 * budget} |"
             print(row, flush=True)
         finally:
             world.close()

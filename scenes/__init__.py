@@ -46,7 +46,7 @@ def _city(hour: float) -> Callable[[], SceneSpec]:
 SCENES: dict[str, SceneEntry] = {
     "test": SceneEntry("built-in test scene: a street corner of primitives with a bus, a walker and a drone moving", _test),
     "eps_lite": SceneEntry("EPS hall, lite: a 250 m² university entrance hall, 30 people walking (JuPedSim)", _hall(False)),
-    "eps_full": SceneEntry("EPS hall, full: the ~600 m² L-shaped hall with stairs, reception, desks, 120 people (JuPedSim)", _hall(True)),
+    "eps_full": SceneEntry("EPS hall, full: the ~600 m² L-shaped hall with stairs, reception, desks, 60 people (JuPedSim)", _hall(True)),
     "city_day": SceneEntry("city by day: ~65,000 m² street grid, SUMO traffic and pedestrians, drones, a helicopter", _city(13.0)),
     "city_night": SceneEntry("city at night: the same city at 22:00 with street lights, lit windows and headlights", _city(22.0)),
 }

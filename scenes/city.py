@@ -80,7 +80,7 @@ def _building(rng: random.Random, footprint: Polygon, height: float, facades: di
             s = (k + 0.5) * length / int(length // 3.0)
             px, py = ax + (bx - ax) * s / length + nx * 0.03, ay + (by - ay) * s / length + ny * 0.03
             for f in range(1, floors):
-                window = pg.box((1.4, 0.06, 1.5), (px, py, f * 3.2 + 1.0), yaw)
+                window = pg.facade_quad(1.4, 1.5, (px, py, f * 3.2 + 1.0), yaw)
                 (windows_lit if rng.random() < 0.35 else windows_dark).append(window)
 
 
@@ -209,8 +209,9 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
     j = lambda i, k: (i * b, k * b)  # noqa: E731 - junction (i, k) of the grid (SUMO puts A0 at the origin)
     walk_y = traffic.lanes_per_direction * traffic.lane_width_m + traffic.sidewalk_width_m / 2
     cameras = [
-        SceneCamera(name=f"junction_{n}", position_m=(px + dx, py + dy, 8.0), look_at_m=(px - dx / 2, py - dy / 2, 0.0), fov_deg=75.0, fps=10)
-        for n, ((px, py), (dx, dy)) in enumerate([(j(1, 1), (-12, -12)), (j(2, 1), (12, -12)), (j(1, 2), (-12, 12)), (j(2, 2), (12, 12))])
+        # On a pole at a corner of the junction (on the sidewalk, clear of the buildings), looking across it.
+        SceneCamera(name=f"junction_{n}", position_m=(px + dx, py + dy, 6.0), look_at_m=(px - 2 * dx, py - 2 * dy, 0.0), fov_deg=75.0, fps=10)
+        for n, ((px, py), (dx, dy)) in enumerate([(j(1, 1), (-8, -8)), (j(2, 1), (8, -8)), (j(1, 2), (-8, 8)), (j(2, 2), (8, 8))])
     ]
     tall = max(roofs, key=lambda r: r[2]) if roofs else (cx, cy, 30.0, 0.0, 0.0)
     # On the roof's corner nearest the city centre, so the roof itself does not fill the view.

@@ -211,7 +211,7 @@ def eps_hall_crowd(full: bool, seed: int = 0) -> CrowdSpec:
     outline covered by an entrance/exit area (``main_door``, ``east_corridor``). Obstacles
     are solid from the floor up; goals are floor zones in front of the thing people visit.
 
-    **Full** (``full=True``, 592 m², 120 people): an L-shaped hall, 32 × 20 m less the
+    **Full** (``full=True``, 592 m², 60 people): an L-shaped hall, 32 × 20 m less the
     north-east corner [24, 32] × [14, 20] (offices behind a wall).
 
     - ``main_door`` [14, 18] × [0, 1.2] — the building's glass doors in the south façade
@@ -266,7 +266,7 @@ def eps_hall_crowd(full: bool, seed: int = 0) -> CrowdSpec:
             box("benches_b", 3, 11.4, 9, 13.0),
             box("vending", 27, 1.0, 31, 2.4),
         ]
-        agents = 120
+        agents = 60  # "several people walking": 60 keeps a Workbench frame near the 50 ms budget
     else:
         walkable = [(0.0, 0.0), (20.0, 0.0), (20.0, 12.5), (0.0, 12.5)]
         door = box("main_door", 8, 0, 12, 1.2)

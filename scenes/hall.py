@@ -99,7 +99,7 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
     ]
     return SceneSpec(
         name="eps_full" if full else "eps_lite",
-        description=("EPS hall, full: ~600 m² L-shaped entrance hall with stairs, reception, desks, 120 people walking (JuPedSim)" if full
+        description=("EPS hall, full: ~600 m² L-shaped entrance hall with stairs, reception, desks, 60 people walking (JuPedSim)" if full
                      else "EPS hall, lite: 250 m² entrance hall with stairs and reception, 30 people walking (JuPedSim)"),
         objects=[o for o in objects if o is not None],
         templates=[templates.person()],

@@ -48,6 +48,16 @@ def box(size, center, yaw_rad: float = 0.0) -> trimesh.Trimesh:
     return trimesh.creation.box(extents=size, transform=T)
 
 
+def facade_quad(width: float, height: float, center, yaw_rad: float) -> trimesh.Trimesh:
+    """A vertical rectangle (a window) in the plane of a facade running along ``yaw_rad``,
+    two triangles instead of a box's twelve: the city has ~25,000 windows."""
+    c, s = math.cos(yaw_rad), math.sin(yaw_rad)
+    hw, hh = width / 2, height / 2
+    x, y, z = center
+    vertices = [[x - c * hw, y - s * hw, z - hh], [x + c * hw, y + s * hw, z - hh], [x + c * hw, y + s * hw, z + hh], [x - c * hw, y - s * hw, z + hh]]
+    return trimesh.Trimesh(vertices, [[0, 1, 2], [0, 2, 3]], process=False)
+
+
 def cylinder(radius: float, height: float, base_center, sections: int = 12) -> trimesh.Trimesh:
     m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
     m.apply_translation([base_center[0], base_center[1], base_center[2] + height / 2])

@@ -32,7 +32,7 @@ def person() -> EntityTemplate:
         ],
         parts=[
             EntityPart(shape=Box(size_m=(0.24, 0.4, 0.58)), offset_m=(0.0, 0.0, 1.17), color_choices=SHIRTS),
-            EntityPart(shape=Sphere(radius_m=0.12, subdivisions=2), offset_m=(0.0, 0.0, 1.6), color_choices=SKIN),
+            EntityPart(shape=Sphere(radius_m=0.12, subdivisions=1), offset_m=(0.0, 0.0, 1.6), color_choices=SKIN),
             EntityPart(shape=Box(size_m=(0.2, 0.36, 0.06)), offset_m=(0.0, 0.0, 0.88), color_choices=TROUSERS),
             EntityPart(shape=leg, offset_m=(0.0, 0.0, -0.43), joint="left_hip", color_choices=TROUSERS),
             EntityPart(shape=leg, offset_m=(0.0, 0.0, -0.43), joint="right_hip", color_choices=TROUSERS),
