@@ -61,7 +61,11 @@ def run(job: RenderJob) -> list[RenderOutput]:
     job.out_dir.mkdir(parents=True, exist_ok=True)
     (job.out_dir / "classes.json").write_text(json.dumps(classes_json(), indent=2) + "\n")
     outputs = []
-    state = World(spec).state_at(0, 0.0)
+    world = World(spec)
+    try:
+        state = world.state_at(0, 0.0)
+    finally:
+        world.close()  # one instant is all this command renders
     with BlenderRenderer() as renderer:
         renderer.load_scene(spec)
         renderer.set_world_state(state)

@@ -129,4 +129,5 @@ class Server:
             self.publisher.close()
             self.router.close(linger=0)
             self.context.term()
+            self.service.close()
             self.renderer.close()

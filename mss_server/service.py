@@ -143,10 +143,13 @@ class Service:
             target = self._continuous_sim_time(now_s)
             self._skip_missed(target)
             due_at = self._earliest_due()
-            if due_at is not None and due_at <= target + _EPS_S:
-                self._render_instant(due_at)
-            elif target > self.sim_time_s:
-                self._advance_to(target)
+            try:
+                if due_at is not None and due_at <= target + _EPS_S:
+                    self._render_instant(due_at)
+                elif target > self.sim_time_s:
+                    self._advance_to(target)
+            except Exception:  # the world failed (e.g. the traffic simulator): report, keep serving
+                log.exception("stepping the world to %.3f s failed", target)
         return out
 
     def seconds_until_due(self, now_s: float) -> float | None:
@@ -157,6 +160,10 @@ class Service:
         if due_at is None:
             return None
         return max(0.0, (due_at - self._continuous_sim_time(now_s)) / self.real_time_factor)
+
+    def close(self) -> None:
+        """Stop the world's simulators (SUMO runs in this process)."""
+        self.world.close()
 
     def shutdown(self) -> list[Outgoing]:
         """Answer every waiting frame request before the server stops."""
@@ -204,8 +211,8 @@ class Service:
         published = []
         for cam in [c for c in self.cameras.values() if c.is_due(t_s)]:
             cam.capture_index += 1
-            view = cam.view(self.state)
             try:
+                view = cam.view(self.state)  # a parent that left the world fails here, for this camera only
                 out = self.renderer.render(view, frozenset(RenderPass(x) for x in cam.params.passes), self.settings.quality)
             except Exception:
                 log.exception("render failed for camera %s at tick %d", cam.name, self.tick)
@@ -234,9 +241,14 @@ class Service:
                                                 message="no camera is streaming: start one with set_camera changes={streaming: true}"))
                        for c, s in members.items()]
         else:
-            published = self._render_instant(due_at)
-            replies = [Outgoing(c, p.FrameDone(id=s.pending_id, tick=self.tick, sim_time_s=self.sim_time_s, frames=published))
-                       for c, s in members.items()]
+            try:
+                published = self._render_instant(due_at)
+                replies = [Outgoing(c, p.FrameDone(id=s.pending_id, tick=self.tick, sim_time_s=self.sim_time_s, frames=published))
+                           for c, s in members.items()]
+            except Exception as exc:  # every waiting client hears about it, not just the last to ask
+                log.exception("stepping the world to %.3f s failed", due_at)
+                replies = [Outgoing(c, p.ErrorReply(id=s.pending_id, code="internal", message=f"the world step failed: {exc}"))
+                           for c, s in members.items()]
         for s in members.values():
             s.pending_id = None
         for o in replies:

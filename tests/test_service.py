@@ -331,3 +331,20 @@ def test_get_frame_from_the_buffer(h):
     assert o.reply.header.seq == 4 and len(o.parts) == 4
     assert h.sink.buffer.seqs("a") == [2, 3, 4]
     assert h.one("c1", p.GetFrame(id=0, name="a", seq=0)).code == "not_found"
+
+
+def test_a_failing_world_step_answers_every_waiting_client():
+    h = Harness()
+    h.create(name="a", fps=10)
+    h.frame("c1")
+    assert h.frame("c2") == []  # c2 waits for c1
+
+    def broken(*_):
+        raise RuntimeError("simulator crashed")
+
+    h.svc.world.state_at = broken
+    out = h.send("c1", p.RequestFrame(id=0))
+    assert {o.client for o in out} == {"c1", "c2"}
+    assert all(o.reply.code == "internal" and "simulator crashed" in o.reply.message for o in out)
+    # …and the service still answers.
+    assert isinstance(h.one("c1", p.GetStatus(id=0)), p.Status)
