@@ -116,6 +116,9 @@ class Renderer(Protocol):
     def render(self, view: CameraView, passes: frozenset[RenderPass], quality: RenderQuality) -> RenderOutput:
         """Render ``view`` with exactly the passes asked for."""
 
+    def drop_camera(self, name: str) -> None:
+        """Forget a camera that was deleted (its renderer-side data goes with it)."""
+
     def close(self) -> None:
         """Release scratch files and scene data."""
 

@@ -299,9 +299,13 @@ class Service:
         cam = self._camera(request.name)
         if cam.kind == "scene":
             raise CameraError("not_permitted", f"{cam.name!r} is a scene camera: stop it (set_camera streaming=false) instead of deleting it")
-        del self.cameras[cam.name]
-        self.sink.drop(cam.name)
+        self._forget(cam.name)
         return [Outgoing(client, p.CameraDeleted(id=request.id, name=cam.name))]
+
+    def _forget(self, name: str) -> None:
+        del self.cameras[name]
+        self.sink.drop(name)
+        self.renderer.drop_camera(name)
 
     def _on_list_cameras(self, client, request, now_s):
         return [Outgoing(client, p.CameraList(id=request.id, cameras=[c.info(self.state) for c in self.cameras.values()]))]
@@ -388,8 +392,7 @@ class Service:
             out.append(Outgoing(client, p.ErrorReply(id=state.pending_id, code="wrong_mode", message="goodbye cancelled this frame request")))
         mine = [n for n, c in self.cameras.items() if c.kind == "user" and c.owner == client]
         for n in mine:
-            del self.cameras[n]
-            self.sink.drop(n)
+            self._forget(n)
         out.append(Outgoing(client, p.Bye(id=request.id, deleted_cameras=mine)))
         return out + self._try_barrier()
 

@@ -16,6 +16,7 @@ class FakeRenderer:
         self.calls: list[tuple[CameraView, frozenset, WorldState]] = []
         self.fail_for = fail_for or set()
         self.closed = False
+        self.dropped: list[str] = []
 
     def load_scene(self, spec: SceneSpec) -> None:
         self.spec = spec
@@ -43,6 +44,9 @@ class FakeRenderer:
             out.depth = np.full((h, w), 12.5, np.float32)
         out.timings_ms["rgb_render"] = 0.0
         return out
+
+    def drop_camera(self, name: str) -> None:
+        self.dropped.append(name)
 
     def close(self) -> None:
         self.closed = True

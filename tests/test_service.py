@@ -256,6 +256,7 @@ def test_goodbye_deletes_the_clients_cameras_and_leaves_the_barrier(h):
     out = h.send("c1", p.Goodbye(id=0))
     replies = {o.client: o.reply for o in out}
     assert replies["c1"].deleted_cameras == ["mine"]
+    assert h.renderer.dropped == ["mine"]  # the renderer forgets it too
     assert isinstance(replies["c2"], p.FrameDone)
     assert set(h.svc.cameras) == {c.name for c in h.spec.cameras} | {"theirs"}
 

@@ -217,6 +217,14 @@ class BlenderRenderer:
         finally:
             settings.file_format, settings.compression = saved_format, saved_compression
 
+    def drop_camera(self, name: str) -> None:
+        """Remove the Blender camera made for ``name``: camera churn leaves no data behind."""
+        bpy_obj = self._bpy_cameras.pop(name, None)
+        if bpy_obj is not None:
+            bpy_cam = bpy_obj.data
+            bpy.data.objects.remove(bpy_obj)
+            bpy.data.cameras.remove(bpy_cam)
+
     def visible_mesh_objects(self) -> int:
         """How many mesh objects a render draws now (the main cost on the CPU)."""
         return sum(1 for o in bpy.data.objects if o.type == "MESH" and not o.hide_render)

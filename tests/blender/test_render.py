@@ -1,5 +1,6 @@
 """Tiny analytic renders: what the camera math predicts is what Blender draws."""
 
+import bpy
 import numpy as np
 import pytest
 
@@ -214,3 +215,12 @@ def test_a_traffic_light_lamp_shows_its_signal_state(renderer):
         r, g, b = out.rgb[lit].mean(axis=0)
         assert {"red": r > g + 50, "yellow": r > b + 50 and g > b + 50, "green": g > r + 50}[expected]
     assert rows["red"] < rows["yellow"] < rows["green"]  # red on top, green at the bottom
+
+
+def test_camera_churn_leaves_no_blender_data_behind(renderer):
+    spec, state = _load_test_scene(renderer)
+    before = (len(bpy.data.objects), len(bpy.data.cameras))
+    for k in range(200):
+        renderer.render(_view(f"churn_{k}", [0, -20, 5], [0, 0, 1], w=16, h=16), frozenset({RenderPass.INSTANCE}), FAST)
+        renderer.drop_camera(f"churn_{k}")
+    assert (len(bpy.data.objects), len(bpy.data.cameras)) == before
