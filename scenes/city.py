@@ -16,9 +16,9 @@ from scenes import templates
 from scenes.spec import (
     Box, Lighting, MountPoint, PointLight, SceneCamera, SceneEntity, SceneObject, SceneSpec, SignalLamp, SplineMotion, TrafficMotion, Weather,
 )
-from scenes.traffic_spec import TrafficSpec
+from scenes.traffic_spec import KERB_HEIGHT_M, TrafficSpec
 
-SIDEWALK_HEIGHT_M = 0.12
+SIDEWALK_HEIGHT_M = KERB_HEIGHT_M
 FACADES = [((168, 150, 130), "bricks"), ((200, 195, 185), "noise"), ((120, 125, 135), "noise"), ((180, 110, 85), "bricks"), ((220, 215, 200), "noise")]
 
 

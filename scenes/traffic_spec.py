@@ -13,6 +13,10 @@ from pydantic import Field, field_validator, model_validator
 
 from scenes.spec import FiniteFloat, PositiveFloat, StrictModel
 
+# Sidewalks stand this high above the road: the city draws its kerbs so, and the world lifts
+# SUMO's pedestrians (who walk at z = 0) onto them.
+KERB_HEIGHT_M = 0.12
+
 # SUMO keeps time in whole milliseconds, so a step shorter than 1 ms cannot exist.
 MIN_STEP_S = 0.001
 MAX_STEP_S = 1.0

@@ -11,6 +11,7 @@ from mss_client import geometry
 from mss_server.world.gait import walking_joints
 from mss_server.world.kinematics import PathFollower, SplineFollower
 from scenes.spec import PathMotion, SceneEntity, SceneSpec, SplineMotion
+from scenes.traffic_spec import KERB_HEIGHT_M
 
 
 @dataclass(frozen=True)
@@ -43,7 +44,6 @@ class WorldState:
 
 
 GAIT_CYCLE_M = 1.4  # one left-right stride pair
-SIDEWALK_LIFT_M = 0.12  # SUMO walks people at z = 0; the city's sidewalks are kerb-high
 
 
 def _yaw_pose(position: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -120,7 +120,7 @@ class World:
                 heading = np.array([math.cos(v.yaw_rad), math.sin(v.yaw_rad), 0.0])
                 states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template)
             for person in traffic.persons:
-                states.update(self._pedestrian(f"pedestrian.{person.id}", person, sim_time_s, lift_m=SIDEWALK_LIFT_M))
+                states.update(self._pedestrian(f"pedestrian.{person.id}", person, sim_time_s, lift_m=KERB_HEIGHT_M))
         if self._crowd is not None:
             for person in self._crowd.state_at(sim_time_s):
                 states.update(self._pedestrian(f"person.{person.id}", person, sim_time_s, phase=person.walk_phase_rad))
