@@ -107,7 +107,7 @@ class CameraInfo(Message):
     params: CameraParams
     ptz: PTZLimits
     presets: list[str]
-    world_from_camera: list[list[float]]
+    world_from_camera: list[list[float]] | None  # None while its parent entity is not in the world
     K: list[list[float]]
     frames_sent: int
     next_seq: int

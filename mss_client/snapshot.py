@@ -19,17 +19,29 @@ def snapshot(client: Client, camera: str, pass_name: str = "rgb", timeout_s: flo
     if changes:
         client.set_camera(camera, **changes)
     try:
+        deadline = time.monotonic() + timeout_s
         if client.status().mode == "on_demand":
             sub = client.subscribe(camera)
-            return client.next_frames(sub, timeout_s)[camera]
-        # Continuous: wait for the first frame published after our request.
+            try:
+                # Other cameras may be due first: step until this one has its frame.
+                while time.monotonic() < deadline:
+                    frames = client.next_frames(sub, timeout_s)
+                    if camera in frames:
+                        return frames[camera]
+            finally:
+                sub.close()
+            raise TransportError(f"camera {camera!r} was not due within {timeout_s:g} s")
+        # Continuous: the newest frame published after our request (it may already have
+        # left a short buffer by the time we ask, so take the newest one from then on).
         first_new = client.get_camera(camera).next_seq
-        deadline = time.monotonic() + timeout_s
         while time.monotonic() < deadline:
             try:
-                return client.get_frame(camera, first_new)
-            except NotFound:  # not rendered (or not yet buffered) yet
-                time.sleep(0.02)
+                frame = client.get_frame(camera, None)
+                if frame.header.seq >= first_new:
+                    return frame
+            except NotFound:  # nothing buffered yet
+                pass
+            time.sleep(0.02)
         raise TransportError(f"camera {camera!r} published no frame within {timeout_s:g} s")
     finally:
         if changes:  # restore what we changed, as it was

@@ -76,7 +76,8 @@ class Camera:
 
     # -- construction ------------------------------------------------------------------------
     @classmethod
-    def from_spec(cls, spec: CameraSpec, kind: str, owner: str | None, scene: SceneSpec, now_s: float) -> tuple["Camera", list[str]]:
+    def from_spec(cls, spec: CameraSpec, kind: str, owner: str | None, scene: SceneSpec, now_s: float,
+                  include_now: bool = True) -> tuple["Camera", list[str]]:
         fps, notes = fps_note(spec.fps)
         params = CameraParams(**{k: getattr(spec, k) for k in CameraParams.model_fields} | {"fps": fps})
         parent_from_mount = np.eye(4)
@@ -101,7 +102,7 @@ class Camera:
             parent=spec.parent, mount=spec.mount, parent_from_mount=parent_from_mount,
         )
         cam.target_pan_deg, cam.target_tilt_deg, cam.target_fov_deg = cam.pan_deg, cam.tilt_deg, params.fov_deg
-        cam.reschedule(now_s)
+        cam.reschedule(now_s, include_now)
         return cam, notes
 
     @classmethod
@@ -115,9 +116,13 @@ class Camera:
         return cls.from_spec(spec, "scene", None, scene, now_s)[0]
 
     # -- schedule ----------------------------------------------------------------------------
-    def reschedule(self, now_s: float) -> None:
-        """Next capture at the first k/fps strictly after now (or at now when that is a k/fps)."""
-        self.capture_index = math.ceil(now_s * self.params.fps - _EPS_S)
+    def reschedule(self, now_s: float, include_now: bool = True) -> None:
+        """Next capture at the first k/fps from now on — strictly after now when the instant
+        ``now_s`` was already rendered (``include_now`` False), so it is never rendered twice."""
+        if include_now:
+            self.capture_index = math.ceil(now_s * self.params.fps - _EPS_S)
+        else:
+            self.capture_index = math.floor(now_s * self.params.fps + _EPS_S) + 1
 
     def next_capture_s(self) -> float:
         return self.capture_index / self.params.fps
@@ -206,16 +211,19 @@ class Camera:
         if self.type != "ptz":
             raise CameraError("not_permitted", f"{what} are for PTZ cameras; {self.name!r} is {self.type}")
 
-    def apply_changes(self, changes: dict, now_s: float) -> list[str]:
+    def apply_changes(self, changes: dict, now_s: float, include_now: bool = True) -> list[str]:
         notes: list[str] = []
         if "fps" in changes:
             changes["fps"], notes = fps_note(changes["fps"])
+        target_fov = changes.pop("fov_deg", None) if self.type == "ptz" else None
         merged = self.params.model_dump() | changes
         self.params = CameraParams(**merged)  # validates the combination (e.g. unique passes)
-        if "fov_deg" in changes:
+        if target_fov is not None:
+            self.target_fov_deg = target_fov  # a PTZ head zooms there at its maximum zoom speed
+        elif "fov_deg" in changes:
             self.target_fov_deg = self.params.fov_deg
         if "fps" in changes or changes.get("streaming"):
-            self.reschedule(now_s)
+            self.reschedule(now_s, include_now)
         return notes
 
     # -- reporting ---------------------------------------------------------------------------
@@ -232,7 +240,8 @@ class Camera:
             position_m=tuple(self.position_m.tolist()), pan_deg=self.pan_deg, tilt_deg=self.tilt_deg,
             target_pan_deg=self.target_pan_deg, target_tilt_deg=self.target_tilt_deg, target_fov_deg=self.target_fov_deg,
             params=self.params, ptz=self.ptz, presets=sorted(self.presets),
-            world_from_camera=self.world_from_camera(world).tolist(), K=self.K().tolist(),
+            world_from_camera=(self.world_from_camera(world).tolist() if self.parent is None or self.parent in world.entities else None),
+            K=self.K().tolist(),
             frames_sent=self.frames_sent, next_seq=self.next_seq,
         )
 

@@ -67,6 +67,8 @@ class Publisher:
                     return
                 if item[0] == "raw":
                     self._send(item[1])
+                elif item[0] == "drop":
+                    self.buffer.drop(item[1])
                 else:
                     self._publish(*item[1:])
             except Exception:
@@ -95,7 +97,12 @@ class Publisher:
         return self.buffer.get(camera, seq)
 
     def drop(self, camera: str) -> None:
-        self.buffer.drop(camera)
+        """Forget a camera's buffer — after the frames already queued for it, so a deleted
+        camera's last frames cannot come back under a new camera of the same name."""
+        if self._thread is None:
+            self.buffer.drop(camera)
+        else:
+            self._queue.put(("drop", camera))
 
     # -- control -------------------------------------------------------------------------------
     def announce(self, payload: bytes) -> None:

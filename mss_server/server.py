@@ -53,6 +53,8 @@ class Server:
         self.router = self.context.socket(zmq.ROUTER)
         self.router.setsockopt(zmq.LINGER, 0)
         self.router.setsockopt(zmq.ROUTER_MANDATORY, 0)
+        # A client that reconnects with its identity (a retry) takes over the old connection.
+        self.router.setsockopt(zmq.ROUTER_HANDOVER, 1)
         self.router.bind(bind)
         self.bind = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
         self.publisher = Publisher(self.context, publish or default_publish_endpoint(bind))
@@ -114,6 +116,8 @@ class Server:
                 if dict(poller.poll(wait * 1000.0)).get(self.router):
                     self._receive()
                 self._send(self.service.poll(time.monotonic()))
+                if len(self._identities) > len(self.service.clients) + 256:  # forgotten clients
+                    self._identities = {c: i for c, i in self._identities.items() if c in self.service.clients}
         finally:
             self.close()
 

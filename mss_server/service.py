@@ -87,6 +87,7 @@ class Service:
         self.cameras: dict[str, Camera] = {c.name: Camera.from_scene_camera(c, spec, 0.0) for c in spec.cameras}
         self.clients: dict[str, _Client] = {}
         self._last_reply: dict[str, tuple[int, Outgoing]] = {}
+        self._last_instant_s: float | None = None  # the last simulation instant rendered
         self.renderer.set_world_state(self.state)
 
     # -- entry points --------------------------------------------------------------------------
@@ -131,9 +132,14 @@ class Service:
             log.exception("internal error on %s", request.type)
             out = [Outgoing(client, p.ErrorReply(id=request.id, code="internal", message=f"{type(exc).__name__}: {exc}"))]
         for o in out:
-            if o.reply.id is not None and o.client in self.clients:
+            # Frames fetched from a buffer are not cached: a resend reads the buffer again.
+            if o.reply.id is not None and o.client in self.clients and not isinstance(o.reply, p.FrameReply):
                 self._last_reply[o.client] = (o.reply.id, o)
         return out
+
+    def _include_now(self) -> bool:
+        """Whether the current simulation instant can still be captured (not rendered yet)."""
+        return self._last_instant_s is None or abs(self._last_instant_s - self.sim_time_s) > _EPS_S
 
     def poll(self, now_s: float) -> list[Outgoing]:
         """Do what time says is due: expire leases; in continuous mode render the earliest
@@ -150,6 +156,11 @@ class Service:
                     self._advance_to(target)
             except Exception:  # the world failed (e.g. the traffic simulator): report, keep serving
                 log.exception("stepping the world to %.3f s failed", target)
+                if due_at is not None:  # that instant is lost: count it and move on, do not spin on it
+                    for cam in self.cameras.values():
+                        if cam.is_due(due_at):
+                            cam.capture_index += 1
+                            cam.dropped += 1
         return out
 
     def seconds_until_due(self, now_s: float) -> float | None:
@@ -205,6 +216,7 @@ class Service:
         """Step the world once to ``t_s`` and render every camera due then."""
         self._advance_to(t_s)
         self.tick += 1
+        self._last_instant_s = t_s
         self.state = self.world.state_at(self.tick, t_s)
         self.renderer.set_world_state(self.state)
         entities = [e.to_json() for e in self.state.entities.values()]
@@ -231,7 +243,7 @@ class Service:
         return published
 
     # -- on-demand barrier ---------------------------------------------------------------------
-    def _try_barrier(self) -> list[Outgoing]:
+    def _try_barrier(self, now_s: float) -> list[Outgoing]:
         members = {c: s for c, s in self.clients.items() if s.in_barrier}
         if not members or any(s.pending_id is None for s in members.values()):
             return []
@@ -251,17 +263,22 @@ class Service:
                            for c, s in members.items()]
         for s in members.values():
             s.pending_id = None
+            s.last_seen_s = now_s  # the lease runs from its answer, not from its (long-waiting) request
         for o in replies:
             self._last_reply[o.client] = (o.reply.id, o)
         return replies
 
     def _expire_leases(self, now_s: float) -> list[Outgoing]:
-        expired = [c for c, s in self.clients.items()
-                   if s.in_barrier and s.pending_id is None and now_s - s.last_seen_s > self.settings.lease_timeout_s]
+        lease = self.settings.lease_timeout_s
+        expired = [c for c, s in self.clients.items() if s.in_barrier and s.pending_id is None and now_s - s.last_seen_s > lease]
         for c in expired:
-            log.info("client %s left the on-demand barrier: silent for more than %.1f s", c, self.settings.lease_timeout_s)
+            log.info("client %s left the on-demand barrier: silent for more than %.1f s", c, lease)
             self.clients[c].in_barrier = False
-        return self._try_barrier() if expired else []
+        # Clients long gone without a goodbye: forget their bookkeeping (their cameras stay).
+        for c in [c for c, s in self.clients.items() if s.pending_id is None and now_s - s.last_seen_s > max(60.0, 6 * lease)]:
+            del self.clients[c]
+            self._last_reply.pop(c, None)
+        return self._try_barrier(now_s) if expired else []
 
     # -- handlers ------------------------------------------------------------------------------
     def _camera(self, name: str) -> Camera:
@@ -291,7 +308,7 @@ class Service:
         if existing is not None:
             whose = "a scene camera" if existing.kind == "scene" else f"a user camera of client {existing.owner}"
             raise CameraError("name_taken", f"a camera named {spec.name!r} exists already ({whose}); names are unique")
-        cam, notes = Camera.from_spec(spec, "user", client, self.spec, self.sim_time_s)
+        cam, notes = Camera.from_spec(spec, "user", client, self.spec, self.sim_time_s, self._include_now())
         self.cameras[cam.name] = cam
         return [Outgoing(client, p.CameraCreated(id=request.id, camera=cam.info(self.state), notes=notes))]
 
@@ -315,7 +332,7 @@ class Service:
 
     def _on_set_camera(self, client, request: p.SetCamera, now_s):
         cam = self._camera(request.name)
-        notes = cam.apply_changes(request.changes.model_dump(exclude_none=True), self.sim_time_s)
+        notes = cam.apply_changes(request.changes.model_dump(exclude_none=True), self.sim_time_s, self._include_now())
         return self._state_reply(client, request, cam, notes)
 
     def _on_move_camera(self, client, request: p.MoveCamera, now_s):
@@ -354,8 +371,9 @@ class Service:
                 s.in_barrier = False
         self.mode = request.mode
         self._anchor = (now_s, self.sim_time_s)
+        include_now = self._include_now()
         for cam in self.cameras.values():
-            cam.reschedule(self.sim_time_s)
+            cam.reschedule(self.sim_time_s, include_now)
         out.append(Outgoing(client, p.ModeSet(id=request.id, mode=self.mode, real_time_factor=self.real_time_factor)))
         return out
 
@@ -365,7 +383,7 @@ class Service:
         state = self.clients[client]
         state.in_barrier = True
         state.pending_id = request.id
-        return self._try_barrier()
+        return self._try_barrier(now_s)
 
     def _on_get_frame(self, client, request: p.GetFrame, now_s):
         cam = self._camera(request.name)
@@ -394,7 +412,7 @@ class Service:
         for n in mine:
             self._forget(n)
         out.append(Outgoing(client, p.Bye(id=request.id, deleted_cameras=mine)))
-        return out + self._try_barrier()
+        return out + self._try_barrier(now_s)
 
 
 def _best_effort_id(raw: bytes) -> int | None:

@@ -349,3 +349,57 @@ def test_a_failing_world_step_answers_every_waiting_client():
     assert all(o.reply.code == "internal" and "simulator crashed" in o.reply.message for o in out)
     # …and the service still answers.
     assert isinstance(h.one("c1", p.GetStatus(id=0)), p.Status)
+
+
+def test_a_deleted_cameras_frames_do_not_come_back_under_its_name():
+    h = Harness()
+    h.sink = Publisher(None, None, threaded=True)  # the real, threaded order of events
+    h.svc.sink = h.sink
+    try:
+        h.create(name="x", fps=10)
+        h.frame()
+        h.one("c1", p.DeleteCamera(id=0, name="x"))
+        h.create(name="x", fps=10, width_px=64, height_px=48)
+        h.sink.flush()
+        assert h.sink.get("x", 0) is None  # the old x's frame went with it
+        h.frame()
+        h.sink.flush()
+        assert h.sink.get("x", None)[0].width_px == 64
+    finally:
+        h.sink.close()
+
+
+def test_a_client_answered_after_a_long_wait_keeps_its_place_in_the_barrier():
+    h = Harness(lease_timeout_s=5.0)
+    h.create(name="a", fps=10)
+    h.frame("c1")
+    assert h.frame("c2") == []  # c2 joins and waits for c1
+    assert len(h.send("c1", p.RequestFrame(id=0))) == 2  # both served
+    assert h.frame("c1") == []  # c1 asks and waits…
+    h.now += 8.0  # …for longer than the lease, while c2 thinks
+    out = h.send("c2", p.RequestFrame(id=0))
+    assert {o.client for o in out} == {"c1", "c2"}
+    h.now += 2.0
+    assert h.svc.poll(h.now) == []  # c1 was answered 2 s ago: still in the barrier
+    assert h.frame("c2") == []  # so c2 waits for c1 again
+
+
+def test_changing_fps_or_mode_never_renders_an_instant_twice(h):
+    h.create(name="a", fps=10)
+    h.frame()
+    h.frame()  # t = 0.0, 0.1
+    h.one("c1", p.SetCamera(id=0, name="a", changes=p.CameraChanges(fps=20)))
+    h.one("c1", p.SetMode(id=0, mode="on_demand"))
+    done = h.frame()[0]
+    assert done.sim_time_s == pytest.approx(0.15)  # the next 20 fps instant, not 0.1 again
+    times = [h.sink.get("a", s)[0].sim_time_s for s in h.sink.buffer.seqs("a")]
+    assert len(set(times)) == len(times)
+
+
+def test_a_ptz_zoom_through_set_camera_keeps_its_speed_limit(h):
+    h.create(name="z", type="ptz", fps=10, fov_deg=60, ptz=p.PTZLimits(max_zoom_dps=10))
+    reply = h.one("c1", p.SetCamera(id=0, name="z", changes=p.CameraChanges(fov_deg=20)))
+    assert reply.camera.params.fov_deg == 60 and reply.camera.target_fov_deg == 20
+    for _ in range(11):
+        h.frame()  # 1 s
+    assert h.one("c1", p.GetCamera(id=0, name="z")).camera.params.fov_deg == pytest.approx(50)

@@ -100,6 +100,10 @@ class EntityPool:
         inst = self.active.pop(name)
         inst.obj.hide_render = True
         inst.entity = None
+        if inst.pose:  # back to the rest pose, so the next entity starts from it
+            inst.obj.data.vertices.foreach_set("co", inst.model.vertices.ravel())
+            inst.obj.data.update()
+            inst.pose = {}
         inst.model.free.append(inst)
 
     def _pose(self, inst: _Instance, joints: dict[str, float]) -> None:

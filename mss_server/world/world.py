@@ -121,6 +121,8 @@ class World:
                 states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template)
             for person in traffic.persons:
                 states.update(self._pedestrian(f"pedestrian.{person.id}", person, sim_time_s, lift_m=KERB_HEIGHT_M))
+            # SUMO never reuses an id: what left the city can be forgotten.
+            self._walked_m = {n: w for n, w in self._walked_m.items() if n in states}
         if self._crowd is not None:
             for person in self._crowd.state_at(sim_time_s):
                 states.update(self._pedestrian(f"person.{person.id}", person, sim_time_s, phase=person.walk_phase_rad))
