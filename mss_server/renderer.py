@@ -63,11 +63,14 @@ class RenderQuality(BaseModel):
         return self
 
 
+# Chosen from the error-against-run-time study (docs/benchmarks.md, benchmarks/quality_pareto.py):
+# every Cycles preset denoises (1 spp + OIDN beats 16 spp without it), and 16 spp + denoise is
+# where the curve flattens (64 spp costs 3.4× for +4 dB PSNR).
 PRESETS: dict[str, RenderQuality] = {
     "preview": RenderQuality(engine="workbench", samples=1),
     "workbench": RenderQuality(engine="workbench", samples=8),
     "cycles_fast": RenderQuality(engine="cycles", samples=4, denoise=True),
-    "cycles": RenderQuality(engine="cycles", samples=64, denoise=True),
+    "cycles": RenderQuality(engine="cycles", samples=16, denoise=True),
     "eevee": RenderQuality(engine="eevee", samples=16),
 }
 
