@@ -38,7 +38,10 @@ def encode_pass(name: RenderPass, array: np.ndarray, params: CameraParams) -> tu
     if name is RenderPass.RGB and params.encoding == "jpeg":
         data, encoding = _imencode(".jpg", array, [cv2.IMWRITE_JPEG_QUALITY, params.jpeg_quality]), "jpeg"
     elif name in (RenderPass.RGB, RenderPass.SEMANTIC) and params.encoding != "raw":
-        data, encoding = _imencode(".png", array, [cv2.IMWRITE_PNG_COMPRESSION, params.png_level]), "png"
+        # OpenCV's own default is level 1 with the RLE strategy and no row filters: 6.7 ms at
+        # VGA, against 15 ms when level 1 is asked for explicitly (which turns filtering on).
+        flags = [] if params.png_level == 1 else [cv2.IMWRITE_PNG_COMPRESSION, params.png_level]
+        data, encoding = _imencode(".png", array, flags), "png"
     else:
         data = memoryview(np.ascontiguousarray(array)).cast("B")
     info = PassInfo(name=name.value, encoding=encoding, dtype=str(array.dtype), shape=list(array.shape), nbytes=len(data))
