@@ -19,13 +19,13 @@ def _cmd_scenes(args: argparse.Namespace) -> int:
 def _cmd_render(args: argparse.Namespace) -> int:
     try:
         from mss_server.render_job import RenderJob, run
-        from mss_server.renderer import RenderPass, RenderQuality
+        from mss_server.renderer import RenderPass
     except ImportError as exc:  # pragma: no cover - depends on the install
         print(f"mss render needs the server extra: pip install 'mss[server]' ({exc})", file=sys.stderr)
         return 2
     try:
         passes = RenderPass.parse_list(args.passes)
-        quality = RenderQuality(engine=args.engine, samples=args.samples, denoise=args.denoise)
+        quality = _quality(args)
     except ValueError as exc:
         print(f"mss render: {exc}", file=sys.stderr)
         return 2
@@ -53,7 +53,6 @@ def _cmd_render(args: argparse.Namespace) -> int:
 def _cmd_serve(args: argparse.Namespace) -> int:
     try:
         from mss_server.blender import BlenderRenderer
-        from mss_server.renderer import RenderQuality
         from mss_server.server import Server
         from mss_server.service import ServiceSettings
     except ImportError as exc:  # pragma: no cover - depends on the install
@@ -63,7 +62,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     try:
         spec = load_scene_or_blend(args.scene)
-        quality = RenderQuality(engine=args.engine, samples=args.samples, denoise=args.denoise)
+        quality = _quality(args)
     except (KeyError, ValueError) as exc:
         print(f"mss serve: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
         return 2
@@ -126,6 +125,17 @@ def _cmd_snapshot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _quality(args: argparse.Namespace):
+    """A named preset (--quality), or --engine/--samples/--denoise."""
+    from mss_server.renderer import PRESETS, RenderQuality
+
+    if args.quality:
+        if args.quality not in PRESETS:
+            raise ValueError(f"unknown quality preset {args.quality!r}; presets: {', '.join(PRESETS)}")
+        return PRESETS[args.quality]
+    return RenderQuality(engine=args.engine, samples=args.samples, denoise=args.denoise)
+
+
 def _size(text: str) -> int:
     value = int(text)
     if not 16 <= value <= 3840:
@@ -149,6 +159,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=["workbench", "cycles", "eevee"], default="workbench")
     p.add_argument("--samples", type=int, default=1, help="Cycles/EEVEE samples or Workbench AA samples")
     p.add_argument("--denoise", action="store_true", help="Cycles: OpenImageDenoise")
+    p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, workbench, cycles_fast, cycles, eevee")
     p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
     p.add_argument("--cameras", help="comma-separated camera names (default: all)")
     p.add_argument("--depth-format", choices=["png", "exr"], default="png", help="png: uint16 mm; exr: float32 m")
@@ -161,6 +172,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--engine", choices=["workbench", "cycles", "eevee"], default="workbench")
     p.add_argument("--samples", type=int, default=1)
     p.add_argument("--denoise", action="store_true")
+    p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, workbench, cycles_fast, cycles, eevee")
     p.add_argument("--mode", choices=["continuous", "on_demand"], default="continuous")
     p.add_argument("--real-time-factor", type=float, default=1.0, help="continuous mode: simulation seconds per wall second")
     p.add_argument("--lease-timeout", type=float, default=10.0, help="on demand: seconds of silence before a client leaves the barrier")

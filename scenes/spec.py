@@ -240,12 +240,6 @@ class SceneEntity(StrictModel):
             raise ValueError(f"entity {self.name!r}: duplicate mount names")
         return self
 
-    def mount(self, name: str) -> MountPoint:
-        for m in self.mounts:
-            if m.name == name:
-                return m
-        raise KeyError(f"entity {self.name!r} has no mount {name!r}; it has: {', '.join(m.name for m in self.mounts) or 'none'}")
-
 
 class SceneCamera(StrictModel):
     """A pre-installed camera (the seed's CameraScene). Aim it with ``look_at_m`` or with

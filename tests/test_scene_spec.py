@@ -27,7 +27,7 @@ def test_builtin_scene_is_deterministic_and_complete():
     assert {o.class_name for o in labelled} | {a.background_class} == {c.name for c in CLASSES} - {"structure"}
     for cam in a.cameras:
         if cam.parent:
-            a.entity(cam.parent).mount(cam.mount)
+            a.mount(cam.parent, cam.mount)
 
 
 def test_entities_are_numbered_after_objects_and_mounts_checked():

@@ -175,7 +175,7 @@ def test_ptz_turns_and_zooms_at_its_maximum_speeds(h):
 def test_a_special_cam_follows_its_bus(h):
     h.create(name="rider", parent="bus", mount="front", fps=10)
     bus = h.spec.entity("bus")
-    mount = bus.mount("front")
+    mount = h.spec.mount("bus", "front")
     positions = []
     for _ in range(6):
         h.frame()

@@ -59,6 +59,7 @@ def test_render_exr_depth_and_a_subset_of_passes(tmp_path):
         (["--cameras", "nope"], "has no camera 'nope'"),
         (["--engine", "cycles", "--samples", "0"], "greater than or equal to 1"),
         (["--width", "8"], "outside 16"),
+        (["--quality", "ultra"], "unknown quality preset 'ultra'; presets: preview"),
     ],
 )
 def test_render_errors_are_clear(tmp_path, args, message):
