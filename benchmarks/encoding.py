@@ -15,14 +15,12 @@ from mss_server.blender import BlenderRenderer
 from mss_server.cameras import scene_camera_view
 from mss_server.frames import encode_pass
 from mss_server.renderer import RenderPass, RenderQuality
-from mss_server.world import World
+from mss_server.world import state_at_once
 
 
 def main() -> None:
     spec = scenes.load("city_day")
-    world = World(spec)
-    state = world.state_at(0, 0.0)
-    world.close()
+    state = state_at_once(spec)
     renderer = BlenderRenderer()
     renderer.load_scene(spec)
     renderer.set_world_state(state)

@@ -22,7 +22,7 @@ from benchmarks.machine import describe
 from mss_server.blender import BlenderRenderer
 from mss_server.cameras import scene_camera_view
 from mss_server.renderer import RenderPass, RenderQuality
-from mss_server.world import World
+from mss_server.world import state_at_once
 
 RGB = frozenset({RenderPass.RGB})
 CANDIDATES = [
@@ -44,9 +44,7 @@ def main() -> None:
     args = parser.parse_args()
     w, h = map(int, args.size.split("x"))
     spec = scenes.load(args.scene)
-    world = World(spec)
-    state = world.state_at(0, 0.0)
-    world.close()
+    state = state_at_once(spec)
     renderer = BlenderRenderer()
     renderer.load_scene(spec)
     renderer.set_world_state(state)

@@ -18,7 +18,7 @@ from benchmarks.machine import describe
 from mss_server.blender import BlenderRenderer, readback
 from mss_server.cameras import scene_camera_view
 from mss_server.renderer import LABEL_PASSES, RenderPass, RenderQuality
-from mss_server.world import World
+from mss_server.world import state_at_once
 
 SIZES = [(320, 240), (640, 480), (1280, 720), (1920, 1080)]
 ENGINES = {
@@ -106,7 +106,7 @@ def main() -> None:
     engines = {k: v for k, v in ENGINES.items() if k.startswith("workbench")} if args.quick else ENGINES
     with BlenderRenderer() as r:
         r.load_scene(spec)
-        state = World(spec).state_at(0, 0.0)
+        state = state_at_once(spec)
         r.set_world_state(state)
         print(f"Machine: {machine()}. Scene `test` ({len(spec.objects)} objects), camera `corner`.")
         bench_engines(r, spec, state, cam, sizes, engines)

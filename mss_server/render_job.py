@@ -19,7 +19,7 @@ from mss_client.semantics import classes_json
 import scenes
 from mss_server.cameras import scene_camera_view
 from mss_server.renderer import RenderOutput, RenderPass, RenderQuality
-from mss_server.world import World
+from mss_server.world import state_at_once
 
 log = logging.getLogger(__name__)
 
@@ -61,11 +61,7 @@ def run(job: RenderJob) -> list[RenderOutput]:
     job.out_dir.mkdir(parents=True, exist_ok=True)
     (job.out_dir / "classes.json").write_text(json.dumps(classes_json(), indent=2) + "\n")
     outputs = []
-    world = World(spec)
-    try:
-        state = world.state_at(0, 0.0)
-    finally:
-        world.close()  # one instant is all this command renders
+    state = state_at_once(spec)  # one instant is all this command renders
     with BlenderRenderer() as renderer:
         renderer.load_scene(spec)
         renderer.set_world_state(state)

@@ -150,3 +150,13 @@ def _follower(entity: SceneEntity):
 
 def _driven_by_traffic(entity: SceneEntity) -> bool:
     return entity.motion is not None and entity.motion.kind == "traffic"
+
+
+def state_at_once(spec: SceneSpec, sim_time_s: float = 0.0) -> WorldState:
+    """The world of ``spec`` at one instant, its simulators closed again (for one-off
+    renders and benchmarks; a server keeps its World)."""
+    world = World(spec)
+    try:
+        return world.state_at(0, sim_time_s)
+    finally:
+        world.close()
