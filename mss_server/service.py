@@ -67,6 +67,8 @@ class _Client:
     last_seen_s: float
     in_barrier: bool = False
     pending_id: int | None = None  # an on-demand request not yet answered
+    pending_digest: int | None = None
+    request_digest: int | None = None  # of the request being handled
 
 
 class Service:
@@ -86,7 +88,9 @@ class Service:
         self._anchor = (now_s, 0.0)  # (wall, sim) where continuous time was last re-based
         self.cameras: dict[str, Camera] = {c.name: Camera.from_scene_camera(c, spec, 0.0) for c in spec.cameras}
         self.clients: dict[str, _Client] = {}
-        self._last_reply: dict[str, tuple[int, Outgoing]] = {}
+        # Per client: (request id, digest of the request's bytes, the reply) of its last answer,
+        # so a resent request (same id, same bytes) is answered again without acting twice.
+        self._last_reply: dict[str, tuple[int, int, Outgoing]] = {}
         self._last_instant_s: float | None = None  # the last simulation instant rendered
         self.renderer.set_world_state(self.state)
 
@@ -105,7 +109,7 @@ class Service:
         try:
             request = p.REQUEST_ADAPTER.validate_json(raw)
         except ValidationError as exc:
-            details = json.loads(exc.json(include_url=False))
+            details = _details(exc)
             version_error = any(list(d.get("loc") or [None])[-1] == "v" for d in details)
             code = "unsupported_version" if version_error else "bad_request"
             message = (
@@ -116,25 +120,31 @@ class Service:
         if state is None:
             state = self.clients[client] = _Client(name="", last_seen_s=now_s)
         state.last_seen_s = now_s
+        digest = hash(raw)
         last = self._last_reply.get(client)
-        if last is not None and last[0] == request.id:
-            return [last[1]]  # a resend (the client timed out and retried): same answer
+        if last is not None and last[:2] == (request.id, digest):
+            return [last[2]]  # a resend (the client timed out and retried): same answer
         if state.pending_id == request.id:
-            return []  # a resend of the frame request still waiting on the barrier
+            if state.pending_digest == digest:
+                return []  # a resend of the frame request still waiting on the barrier
+            return [Outgoing(client, p.ErrorReply(id=request.id, code="bad_request",
+                                                  message=f"request id {request.id} belongs to a frame request still waiting; use a new id"))]
+        state.request_digest = digest
         try:
             out = getattr(self, f"_on_{request.type}")(client, request, now_s)
         except CameraError as exc:
             out = [Outgoing(client, p.ErrorReply(id=request.id, code=exc.code, message=exc.message))]
         except ValidationError as exc:
-            details = json.loads(exc.json(include_url=False))
+            details = _details(exc)
             out = [Outgoing(client, p.ErrorReply(id=request.id, code="bad_request", message=_summarize(details), details=details))]
         except Exception as exc:  # a bug of ours: report it, keep serving
             log.exception("internal error on %s", request.type)
             out = [Outgoing(client, p.ErrorReply(id=request.id, code="internal", message=f"{type(exc).__name__}: {exc}"))]
         for o in out:
-            # Frames fetched from a buffer are not cached: a resend reads the buffer again.
-            if o.reply.id is not None and o.client in self.clients and not isinstance(o.reply, p.FrameReply):
-                self._last_reply[o.client] = (o.reply.id, o)
+            # Only this request's own answer (barrier answers to others are kept by _try_barrier);
+            # frames fetched from a buffer are not cached: a resend reads the buffer again.
+            if o.client == client and o.reply.id == request.id and client in self.clients and not isinstance(o.reply, p.FrameReply):
+                self._last_reply[client] = (request.id, digest, o)
         return out
 
     def _include_now(self) -> bool:
@@ -261,11 +271,12 @@ class Service:
                 log.exception("stepping the world to %.3f s failed", due_at)
                 replies = [Outgoing(c, p.ErrorReply(id=s.pending_id, code="internal", message=f"the world step failed: {exc}"))
                            for c, s in members.items()]
+        digests = {c: s.pending_digest for c, s in members.items()}
         for s in members.values():
-            s.pending_id = None
+            s.pending_id = s.pending_digest = None
             s.last_seen_s = now_s  # the lease runs from its answer, not from its (long-waiting) request
         for o in replies:
-            self._last_reply[o.client] = (o.reply.id, o)
+            self._last_reply[o.client] = (o.reply.id, digests[o.client], o)
         return replies
 
     def _expire_leases(self, now_s: float) -> list[Outgoing]:
@@ -382,7 +393,7 @@ class Service:
             raise CameraError("wrong_mode", "request_frame needs on_demand mode: send set_mode mode=on_demand first")
         state = self.clients[client]
         state.in_barrier = True
-        state.pending_id = request.id
+        state.pending_id, state.pending_digest = request.id, state.request_digest
         return self._try_barrier(now_s)
 
     def _on_get_frame(self, client, request: p.GetFrame, now_s):
@@ -413,6 +424,12 @@ class Service:
             self._forget(n)
         out.append(Outgoing(client, p.Bye(id=request.id, deleted_cameras=mine)))
         return out + self._try_barrier(now_s)
+
+
+def _details(exc: ValidationError) -> list[dict]:
+    """pydantic's error list as plain JSON. Without the offending input: it may be bytes
+    that are not even UTF-8 (found by the fuzz test), and the client has it anyway."""
+    return json.loads(json.dumps(exc.errors(include_url=False, include_input=False), default=str))
 
 
 def _best_effort_id(raw: bytes) -> int | None:

@@ -403,3 +403,19 @@ def test_a_ptz_zoom_through_set_camera_keeps_its_speed_limit(h):
     for _ in range(11):
         h.frame()  # 1 s
     assert h.one("c1", p.GetCamera(id=0, name="z")).camera.params.fov_deg == pytest.approx(50)
+
+
+def test_a_reused_id_for_a_different_request_is_answered_not_mistaken_for_a_resend(h):
+    first = h.one("c1", None, raw=b'{"id": 9, "type": "list_cameras"}')
+    other = h.one("c1", None, raw=b'{"id": 9, "type": "get_status"}')
+    assert isinstance(first, p.CameraList) and isinstance(other, p.Status)
+    h.create(name="a", fps=10)
+    assert h.frame("c1") and h.frame("c2") == []  # c2 waits with its request id
+    waiting_id = h.svc.clients["c2"].pending_id
+    clash = h.one("c2", None, raw=json.dumps({"id": waiting_id, "type": "get_status"}).encode())
+    assert clash.code == "bad_request" and "still waiting" in clash.message
+
+
+def test_non_utf8_bytes_get_a_bad_request_not_an_internal_error(h):
+    reply = h.one("c1", None, raw=b"\xff\xfe{\x00")
+    assert reply.code == "bad_request" and reply.details
