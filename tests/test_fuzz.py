@@ -90,6 +90,11 @@ def test_a_thousand_malformed_messages_over_a_real_socket():
             sock.send_multipart(frames)
             assert sock.poll(5000), f"no reply to message {k}: {frames[0][:60]!r}"
             p.REPLY_ADAPTER.validate_json(sock.recv())
+        # A 10 MB payload: refused with a typed error, and the server goes on.
+        sock.send(b'{"id": 4, "type": "hello", "client_name": "' + b"x" * 10_000_000 + b'"}')
+        assert sock.poll(10000)
+        big = p.REPLY_ADAPTER.validate_json(sock.recv())
+        assert big.type == "error" and big.code == "bad_request" and "exceeds" in big.message
         sock.send(p.GetStatus(id=5).model_dump_json().encode())
         assert sock.poll(5000) and p.REPLY_ADAPTER.validate_json(sock.recv()).type == "status"
     finally:
