@@ -225,6 +225,11 @@ class BlenderRenderer:
             bpy.data.objects.remove(bpy_obj)
             bpy.data.cameras.remove(bpy_cam)
 
+    def blender_data_blocks(self) -> dict[str, int]:
+        """How many objects, cameras, meshes and materials Blender holds (churn checks)."""
+        return {"objects": len(bpy.data.objects), "cameras": len(bpy.data.cameras), "meshes": len(bpy.data.meshes),
+                "materials": len(bpy.data.materials)}
+
     def visible_mesh_objects(self) -> int:
         """How many mesh objects a render draws now (the main cost on the CPU)."""
         return sum(1 for o in bpy.data.objects if o.type == "MESH" and not o.hide_render)
