@@ -14,7 +14,7 @@ from shapely.ops import unary_union
 from scenes import procedural as pg
 from scenes import templates
 from scenes.spec import (
-    Box, Lighting, MountPoint, PointLight, SceneCamera, SceneEntity, SceneObject, SceneSpec, SignalLamp, SplineMotion, TrafficMotion, Weather,
+    Lighting, PointLight, SceneCamera, SceneEntity, SceneObject, SceneSpec, SignalLamp, SplineMotion, TrafficMotion, Weather,
 )
 from scenes.traffic_spec import KERB_HEIGHT_M, TrafficSpec
 

@@ -5,7 +5,7 @@ machines, a notice board, ceiling lights."""
 
 from __future__ import annotations
 
-from shapely.geometry import LineString, Polygon
+from shapely.geometry import Polygon
 from shapely.geometry import box as rect
 from shapely.ops import unary_union
 

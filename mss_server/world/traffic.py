@@ -310,29 +310,24 @@ def _lerp_yaw(a: float, b: float, w: float) -> float:
 def _interpolate(a: _Snapshot, b: _Snapshot, w: float, time_s: float) -> TrafficState:
     """Poses at (1 - w)·a + w·b; what is present in one step only is shown as there;
     discrete state (lane, lights, signals) holds from ``a`` until ``b`` is reached."""
-    vehicles = []
-    for vid in sorted(a.vehicles.keys() | b.vehicles.keys()):
-        va, vb = a.vehicles.get(vid), b.vehicles.get(vid)
-        if va is None or vb is None:
-            vehicles.append(va or vb)
+    return TrafficState(time_s, _blend(a.vehicles, b.vehicles, w), _blend(a.persons, b.persons, w), dict(a.signals))
+
+
+def _blend(a: dict, b: dict, w: float) -> list:
+    """Vehicles or persons (both carry position, yaw and speed) between two steps."""
+    out = []
+    for key in sorted(a.keys() | b.keys()):
+        sa, sb = a.get(key), b.get(key)
+        if sa is None or sb is None:
+            out.append(sa or sb)
         else:
-            vehicles.append(replace(
-                va,
-                position_m=_lerp(va.position_m, vb.position_m, w),
-                yaw_rad=_lerp_yaw(va.yaw_rad, vb.yaw_rad, w),
-                speed_mps=(1.0 - w) * va.speed_mps + w * vb.speed_mps,
+            out.append(replace(
+                sa,
+                position_m=_lerp(sa.position_m, sb.position_m, w),
+                yaw_rad=_lerp_yaw(sa.yaw_rad, sb.yaw_rad, w),
+                speed_mps=(1.0 - w) * sa.speed_mps + w * sb.speed_mps,
             ))
-    persons = []
-    for pid in sorted(a.persons.keys() | b.persons.keys()):
-        pa, pb = a.persons.get(pid), b.persons.get(pid)
-        if pa is None or pb is None:
-            persons.append(pa or pb)
-        else:
-            persons.append(PersonState(
-                pid, _lerp(pa.position_m, pb.position_m, w), _lerp_yaw(pa.yaw_rad, pb.yaw_rad, w),
-                (1.0 - w) * pa.speed_mps + w * pb.speed_mps,
-            ))
-    return TrafficState(time_s, vehicles, persons, dict(a.signals))
+    return out
 
 
 def _as_state(s: _Snapshot, time_s: float) -> TrafficState:
