@@ -57,6 +57,9 @@ class CameraParams(Message):
     passes: Annotated[list[PassName], Field(min_length=1, max_length=4)] = ["rgb"]
     streaming: bool = True
     buffer_frames: Annotated[int, Field(ge=1, le=300)] = 30
+    # Per-object ground truth in every frame header (FrameHeader.objects); it needs the
+    # instance pass, which is then rendered even when not in ``passes`` (and not sent).
+    ground_truth: bool = True
 
     @model_validator(mode="after")
     def _unique_passes(self):
@@ -122,6 +125,9 @@ class CameraStats(Message):
     delivered_fps: float  # frames published per second of wall time, recent window
     frames_sent: int
     dropped: int  # capture instants skipped because rendering fell behind (continuous mode)
+    publish_dropped: int = 0  # rendered frames the publisher's bounded queue had no room for (encoding fell behind)
+    render_errors: int = 0  # instants whose render failed for this camera (also counted in `dropped`)
+    last_error: str | None = None  # the latest render failure, with its tick
 
 
 # -- requests ---------------------------------------------------------------------------------
@@ -179,6 +185,7 @@ class CameraChanges(Message):
     passes: Annotated[list[PassName], Field(min_length=1, max_length=4)] | None = None
     streaming: bool | None = None
     buffer_frames: Annotated[int, Field(ge=1, le=300)] | None = None
+    ground_truth: bool | None = None
 
 
 class SetCamera(Request):
@@ -321,6 +328,7 @@ class HelloReply(Reply):
     publish_endpoint: str
     mode: Mode
     real_time_factor: float
+    lease_timeout_s: float = 10.0  # a client silent for longer leaves the on-demand barrier; waiting clients resend sooner
 
 
 class CameraCreated(Reply):
@@ -410,6 +418,8 @@ ErrorCode = Literal[
     "not_found",  # no such camera, entity, mount or preset
     "name_taken",
     "not_permitted",  # the camera type forbids it, or the camera is a scene camera
+    "not_owner",  # the camera belongs to another client (the server can allow foreign control)
+    "quota_exceeded",  # the client's camera count or pixel rate would exceed the server's limit
     "wrong_mode",
     "lease_expired",
     "no_streaming_camera",  # on demand with no camera streaming: nothing to advance to
@@ -448,8 +458,50 @@ class PassInfo(Message):
     nbytes: int
 
 
+Box2D = tuple[int, int, int, int]
+Box2DFloat = tuple[float, float, float, float]
+
+
+class ObjectTruth(Message):
+    """Ground truth of one entity (a mover: person, vehicle, aircraft) in one frame. Listed
+    when any part of its unoccluded silhouette falls inside the image, even if it is fully
+    hidden behind something (then ``box_px`` is null and ``visible_px`` 0). Static scenery is
+    not listed. ``instance_id`` is the entity's id in the instance pass: the same in every
+    camera and for the whole run (never reused). Pixel boxes are ``[x_min, y_min, x_max,
+    y_max]`` in the OpenCV pixel frame (the centre of pixel (u, v) at integer coordinates).
+    ``box_px``: the tight box of the object's visible pixels in the instance pass, as pixel
+    indices with the maxima exclusive (``x_max - x_min`` is the width in pixels; it equals
+    the bounding box of ``instance == instance_id``). ``amodal_box_px``: the box around the
+    projection of its 3-D box (clipped at the near plane), in continuous pixel coordinates
+    (pixel u covers u - 0.5 … u + 0.5); it may extend past the image. ``silhouette_px``: the
+    pixels inside the image its posed 3-D model would cover if nothing occluded it.
+    ``visible_fraction`` = ``visible_px`` / ``silhouette_px`` (occlusion by other things,
+    inside the image); ``truncation``: the fraction of its whole unoccluded silhouette that
+    lies outside the image (0 = fully inside); the fraction of it that you see is
+    ``visible_fraction × (1 − truncation)``. The 3-D box is tight around the posed model, in
+    its own frame (x forward, y left, z up): ``center_m`` (world), ``size_m`` (length along
+    its heading, width, height), ``yaw_deg`` (heading: counter-clockwise from world +X,
+    -180…180). ``foot_m``: the bottom centre of the 3-D box (the point on the ground under a
+    person or vehicle; for aircraft the bottom of the box, above the ground)."""
+
+    instance_id: int
+    name: str  # the entity's name, e.g. "bus", "vehicle.f0.3", "person.12"
+    class_name: str
+    class_id: int  # its id in the semantic pass
+    box_px: Box2D | None
+    amodal_box_px: Box2DFloat
+    visible_px: int
+    silhouette_px: int
+    visible_fraction: float
+    truncation: float
+    center_m: tuple[float, float, float]
+    size_m: tuple[float, float, float]
+    yaw_deg: float
+    foot_m: tuple[float, float, float]
+
+
 class FrameHeader(Message):
-    """Frame metadata: which camera, which instant, the calibration at that instant, the parts that follow, and the pose of every entity (ground truth shared by all cameras at this tick)."""
+    """Frame metadata: which camera, which instant, the calibration at that instant (``K``, ``dist_coeffs``, ``world_from_camera``), the parts that follow, the pose of every entity (shared by all cameras at this tick) and the ground truth of each entity in this camera's view (``objects``, see :class:`ObjectTruth`). A frame's ground truth travels in its own header."""
 
     camera: str
     seq: int  # per camera, from 0, +1 per published frame: a gap means a lost frame
@@ -464,6 +516,11 @@ class FrameHeader(Message):
     passes: list[PassInfo]
     # Ground truth of the instant: every entity's pose (same for all cameras at this tick).
     entities: list[dict[str, Any]] = []
+    # OpenCV's (k1, k2, p1, p2, k3), for cv2.projectPoints/undistort; zero: an ideal pinhole.
+    dist_coeffs: list[float] = [0.0, 0.0, 0.0, 0.0, 0.0]
+    # Per-object ground truth in this camera (ObjectTruth); empty when the camera's
+    # ``ground_truth`` is off.
+    objects: list[ObjectTruth] = []
 
 
 FrameReply.model_rebuild()

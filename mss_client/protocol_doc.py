@@ -136,7 +136,7 @@ REQUESTS = [p.Hello, p.CreateCamera, p.DeleteCamera, p.ListCameras, p.GetCamera,
             p.ZoomCamera, p.SavePreset, p.GotoPreset, p.SetMode, p.RequestFrame, p.GetFrame, p.GetStatus, p.Goodbye]
 REPLIES = [p.HelloReply, p.CameraCreated, p.CameraDeleted, p.CameraList, p.CameraState, p.ModeSet, p.FrameDone,
            p.FrameReply, p.Status, p.Bye, p.ErrorReply]
-TYPES = [p.CameraSpec, p.CameraParams, p.CameraChanges, p.PTZLimits, p.CameraInfo, p.CameraStats, p.FrameHeader, p.PassInfo,
+TYPES = [p.CameraSpec, p.CameraParams, p.CameraChanges, p.PTZLimits, p.CameraInfo, p.CameraStats, p.FrameHeader, p.ObjectTruth, p.PassInfo,
          p.PublishedFrame, p.SemanticClassInfo, p.EntityInfo]
 
 EXAMPLE = """## Example exchange
