@@ -16,6 +16,7 @@ import uuid
 import zmq
 
 from mss_client import protocol as p
+from mss_client.camera import Camera
 from mss_client.decoding import Frame, decode_frame
 from mss_client.errors import ServerError, TransportError, error_for
 
@@ -76,6 +77,7 @@ class Client:
         self._ids = itertools.count(1)
         self._socket = self._connect()
         self._subscribers: list[Subscriber] = []
+        self.last_notes: list[str] = []
         self.server: p.HelloReply = self.call(p.Hello(id=0, client_name=name))[0]
         self.publish_endpoint = _substitute_host(self.server.publish_endpoint, endpoint)
 
@@ -109,10 +111,38 @@ class Client:
         raise TransportError(f"no reply from {self.endpoint} to {request.type} after {self.retries + 1} tries of {timeout_s:g} s")
 
     # -- requests ------------------------------------------------------------------------------
-    def create_camera(self, name: str, **fields) -> p.CameraInfo:
-        reply, _ = self.call(p.CreateCamera(id=0, camera=p.CameraSpec(name=name, **fields)))
+    def create_camera(self, name: str, **fields) -> Camera:
+        """Create a user camera (owned by this client; deleted when it says goodbye). The
+        fields are those of :class:`~mss_client.protocol.CameraSpec`."""
+        return self.create_from_spec(p.CameraSpec(name=name, **fields))
+
+    def create_from_spec(self, spec: p.CameraSpec) -> Camera:
+        reply, _ = self.call(p.CreateCamera(id=0, camera=spec))
         self.last_notes = reply.notes
-        return reply.camera
+        return Camera(self, reply.camera)
+
+    def create_rig(self, rig) -> list[Camera]:
+        """Create every camera of a rig (a file path or a list of CameraSpec) in one call:
+        all of them, or — when one is refused — none (those already made are deleted)."""
+        from mss_client.rig import load_rig
+
+        specs = load_rig(rig) if not isinstance(rig, list) else rig
+        made: list[Camera] = []
+        try:
+            for spec in specs:
+                made.append(self.create_from_spec(spec))
+        except Exception:
+            for cam in made:
+                try:
+                    cam.delete()
+                except (TransportError, ServerError):
+                    pass
+            raise
+        return made
+
+    def camera(self, name: str) -> Camera:
+        """A handle on an existing camera (a scene camera, or one created earlier)."""
+        return Camera(self, self.get_camera(name))
 
     def delete_camera(self, name: str) -> None:
         self.call(p.DeleteCamera(id=0, name=name))
@@ -121,29 +151,30 @@ class Client:
         return self.call(p.ListCameras(id=0))[0].cameras
 
     def get_camera(self, name: str) -> p.CameraInfo:
-        return self.call(p.GetCamera(id=0, name=name))[0].camera
+        return self._camera_state(p.GetCamera(id=0, name=name))
+
+    def _camera_state(self, request: p.Request) -> p.CameraInfo:
+        reply, _ = self.call(request)
+        self.last_notes = reply.notes  # adjustments the server made, e.g. a clipped tilt
+        return reply.camera
 
     def set_camera(self, name: str, **changes) -> p.CameraInfo:
-        reply, _ = self.call(p.SetCamera(id=0, name=name, changes=p.CameraChanges(**changes)))
-        self.last_notes = reply.notes
-        return reply.camera
+        return self._camera_state(p.SetCamera(id=0, name=name, changes=p.CameraChanges(**changes)))
 
     def move_camera(self, name: str, position_m, relative: bool = False) -> p.CameraInfo:
-        return self.call(p.MoveCamera(id=0, name=name, position_m=tuple(position_m), relative=relative))[0].camera
+        return self._camera_state(p.MoveCamera(id=0, name=name, position_m=tuple(float(x) for x in position_m), relative=relative))
 
     def rotate_camera(self, name: str, pan_deg: float = 0.0, tilt_deg: float = 0.0, relative: bool = False) -> p.CameraInfo:
-        reply, _ = self.call(p.RotateCamera(id=0, name=name, pan_deg=pan_deg, tilt_deg=tilt_deg, relative=relative))
-        self.last_notes = reply.notes
-        return reply.camera
+        return self._camera_state(p.RotateCamera(id=0, name=name, pan_deg=pan_deg, tilt_deg=tilt_deg, relative=relative))
 
     def zoom_camera(self, name: str, fov_deg: float, relative: bool = False) -> p.CameraInfo:
-        return self.call(p.ZoomCamera(id=0, name=name, fov_deg=fov_deg, relative=relative))[0].camera
+        return self._camera_state(p.ZoomCamera(id=0, name=name, fov_deg=fov_deg, relative=relative))
 
     def save_preset(self, name: str, preset: str) -> p.CameraInfo:
-        return self.call(p.SavePreset(id=0, name=name, preset=preset))[0].camera
+        return self._camera_state(p.SavePreset(id=0, name=name, preset=preset))
 
     def goto_preset(self, name: str, preset: str) -> p.CameraInfo:
-        return self.call(p.GotoPreset(id=0, name=name, preset=preset))[0].camera
+        return self._camera_state(p.GotoPreset(id=0, name=name, preset=preset))
 
     def set_mode(self, mode: p.Mode, real_time_factor: float | None = None) -> p.ModeSet:
         return self.call(p.SetMode(id=0, mode=mode, real_time_factor=real_time_factor))[0]
@@ -151,6 +182,10 @@ class Client:
     def request_frame(self, timeout_s: float = 60.0) -> p.FrameDone:
         """On demand: advance the world one capture instant; returns when its frames are out."""
         return self.call(p.RequestFrame(id=0), timeout_s=timeout_s)[0]
+
+    def step(self, timeout_s: float = 60.0) -> p.FrameDone:
+        """On demand: advance the world by one capture instant (the seed's frame-on-demand step)."""
+        return self.request_frame(timeout_s)
 
     def get_frame(self, name: str, seq: int | None = None) -> Frame:
         reply, parts = self.call(p.GetFrame(id=0, name=name, seq=seq))

@@ -76,6 +76,15 @@ class PTZLimits(Message):
     max_zoom_dps: Annotated[float, Field(gt=0, le=720)] = 30.0
 
 
+#: What each camera type may do after creation (the server enforces it; clients and GUIs
+#: read it to offer only what is allowed). No camera rolls.
+CAMERA_MOTIONS: dict[str, frozenset[str]] = {
+    "fixed": frozenset({"zoom"}),
+    "ptz": frozenset({"rotate", "zoom", "presets"}),
+    "mobile": frozenset({"move", "rotate", "zoom"}),
+}
+
+
 class CameraSpec(CameraParams):
     """Everything needed to create a camera. With ``parent`` (an entity name) the camera
     rides that entity: ``position_m``/``pan_deg``/``tilt_deg`` are in the entity's frame
