@@ -6,12 +6,14 @@ measured difference between 10,000 shared and 10,000 separate meshes is 1 s vs 2
 
 from __future__ import annotations
 
+import math
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
 import trimesh
 
-from scenes.spec import Box, Cylinder, MeshShape, Plane, Shape, Sphere
+from scenes.spec import Box, Cylinder, EntityPart, Joint, MeshShape, Plane, Shape, Sphere
 
 
 @lru_cache(maxsize=None)
@@ -32,3 +34,79 @@ def mesh_for(shape: Shape) -> trimesh.Trimesh:
     else:  # pragma: no cover - the discriminated union admits nothing else
         raise TypeError(f"no mesh builder for {type(shape).__name__}")
     return mesh
+
+
+def parts_geometry(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Several rigid parts (each placed by its offset and rotation) as one mesh: vertices
+    (N×3), triangles (M×3), the part of each triangle (its material slot) and of each vertex."""
+    pieces, face_part, vertex_part = [], [], []
+    for k, part in enumerate(parts):
+        tri = mesh_for(part.shape).copy()
+        T = trimesh.transformations.euler_matrix(*[math.radians(a) for a in part.rotation_deg], axes="sxyz")
+        T[:3, 3] = part.offset_m
+        tri.apply_transform(T)
+        pieces.append(tri)
+        face_part.append(np.full(len(tri.faces), k, dtype=np.int32))
+        vertex_part.append(np.full(len(tri.vertices), k, dtype=np.int32))
+    merged = trimesh.util.concatenate(pieces)
+    return (np.asarray(merged.vertices, dtype=np.float32), np.asarray(merged.faces, dtype=np.int32),
+            np.concatenate(face_part), np.concatenate(vertex_part))
+
+
+def axis_rotation(axis: str, angle: float) -> np.ndarray:
+    c, s = np.cos(angle), np.sin(angle)
+    if axis == "x":
+        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]], dtype=np.float32)
+    if axis == "y":
+        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float32)
+    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.float32)
+
+
+@dataclass(frozen=True)
+class EntityModel:
+    """An entity's parts merged into one mesh (its frame: x forward, y left, z up) and how
+    its joints move the vertices. The renderer draws exactly these vertices, and ground
+    truth measures them, so both see the same posed model."""
+
+    parts: tuple[EntityPart, ...]
+    joints: dict[str, Joint]
+    vertices: np.ndarray  # rest pose, N×3 float32 (parts on a joint already at its pivot)
+    faces: np.ndarray  # M×3 int32
+    face_part: np.ndarray  # M, the part of each triangle
+    vertex_part: np.ndarray  # N, the part of each vertex
+    vertex_joint: tuple[tuple[str, np.ndarray], ...]  # joint → indices of the vertices it moves
+
+    @classmethod
+    def build(cls, parts, joints=()) -> "EntityModel":
+        vertices, faces, face_part, vertex_part = parts_geometry(parts)
+        vertex_joint = []
+        for j in joints:
+            moved = [k for k, p in enumerate(parts) if p.joint == j.name]
+            # A part on a joint is placed relative to the joint's pivot: move it there at rest.
+            idx = np.nonzero(np.isin(vertex_part, moved))[0]
+            vertices[idx] += np.asarray(j.pivot_m, dtype=np.float32)
+            vertex_joint.append((j.name, idx))
+        return cls(tuple(parts), {j.name: j for j in joints}, vertices, faces, face_part, vertex_part, tuple(vertex_joint))
+
+    def posed(self, joint_angles: dict[str, float]) -> np.ndarray:
+        """The vertices (N×3 float32, entity frame) with each joint turned by its angle (radians)."""
+        vertices = self.vertices.copy()
+        for name, idx in self.vertex_joint:
+            angle = joint_angles.get(name, 0.0)
+            if angle:
+                joint = self.joints[name]
+                pivot = np.asarray(joint.pivot_m, dtype=np.float32)
+                R = axis_rotation(joint.axis, angle)
+                vertices[idx] = (vertices[idx] - pivot) @ R.T + pivot
+        return vertices
+
+
+def entity_models(spec) -> dict[str, EntityModel]:
+    """Every model a scene's entities are drawn with, by the name an
+    :class:`~mss_server.world.EntityState` gives as its ``template``: the scene's templates,
+    and each entity that has its own parts under the entity's name."""
+    models = {t.name: EntityModel.build(t.parts, t.joints) for t in spec.templates}
+    for entity in spec.entities:
+        if entity.template is None:
+            models[entity.name] = EntityModel.build(entity.parts)
+    return models

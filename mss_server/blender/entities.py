@@ -14,30 +14,18 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import bpy
-import numpy as np
 from mathutils import Matrix
 
 from mss_server.blender import scene_build
 from mss_server.world import EntityState
+from scenes.meshes import EntityModel
 from scenes.spec import EntityPart, Joint
-
-
-def _axis_rotation(axis: str, angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
-    if axis == "x":
-        return np.array([[1, 0, 0], [0, c, -s], [0, s, c]], dtype=np.float32)
-    if axis == "y":
-        return np.array([[c, 0, s], [0, 1, 0], [-s, 0, c]], dtype=np.float32)
-    return np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]], dtype=np.float32)
 
 
 @dataclass
 class _Model:
     name: str
-    parts: list[EntityPart]
-    joints: dict[str, Joint]
-    vertices: np.ndarray  # rest pose, N×3 float32
-    vertex_joint: list[tuple[str, np.ndarray]]  # joint → indices of the vertices it moves
+    geometry: EntityModel  # the mesh at rest and how its joints move it (shared with ground truth)
     mesh: bpy.types.Mesh  # shared by every instance when the model has no joints
     free: list["_Instance"] = field(default_factory=list)
     count: int = 0
@@ -61,23 +49,16 @@ class EntityPool:
         self.active: dict[str, _Instance] = {}
 
     def add_model(self, name: str, parts: list[EntityPart], joints: list[Joint]) -> None:
-        vertices, faces, face_part, vertex_part = scene_build.parts_geometry(parts)
-        vertex_joint = []
-        for j in joints:
-            moved = [k for k, p in enumerate(parts) if p.joint == j.name]
-            # A part on a joint is placed relative to the joint's pivot: move it there at rest.
-            idx = np.nonzero(np.isin(vertex_part, moved))[0]
-            vertices[idx] += np.asarray(j.pivot_m, dtype=np.float32)
-            vertex_joint.append((j.name, idx))
-        mesh = scene_build.mesh_from_arrays(f"model_{name}", vertices, faces, face_part, len(parts))
-        self.models[name] = _Model(name, parts, {j.name: j for j in joints}, vertices, vertex_joint, mesh)
+        geometry = EntityModel.build(parts, joints)
+        mesh = scene_build.mesh_from_arrays(f"model_{name}", geometry.vertices, geometry.faces, geometry.face_part, len(parts))
+        self.models[name] = _Model(name, geometry, mesh)
 
     def _new_instance(self, model: _Model) -> _Instance:
-        mesh = model.mesh.copy() if model.joints else model.mesh
+        mesh = model.mesh.copy() if model.geometry.joints else model.mesh
         obj = bpy.data.objects.new(f"{model.name}#{model.count}", mesh)
         model.count += 1
         self.scene.collection.objects.link(obj)
-        for slot, part in zip(obj.material_slots, model.parts):
+        for slot, part in zip(obj.material_slots, model.geometry.parts):
             slot.link = "OBJECT"
             slot.material = self.library.material(part.color_rgb, part.roughness, part.emissive and self.night)
         return _Instance(obj, model)
@@ -89,7 +70,7 @@ class EntityPool:
         obj = inst.obj
         obj.color = scene_build.label_color(state.instance_id)
         obj.pass_index = state.instance_id
-        for slot, part in zip(obj.material_slots, model.parts):
+        for slot, part in zip(obj.material_slots, model.geometry.parts):
             if part.color_choices:  # variety: paint and clothes chosen by the instance id
                 rgb = part.color_choices[state.instance_id % len(part.color_choices)]
                 slot.material = self.library.material(rgb, part.roughness, part.emissive and self.night)
@@ -101,7 +82,7 @@ class EntityPool:
         inst.obj.hide_render = True
         inst.entity = None
         if inst.pose:  # back to the rest pose, so the next entity starts from it
-            inst.obj.data.vertices.foreach_set("co", inst.model.vertices.ravel())
+            inst.obj.data.vertices.foreach_set("co", inst.model.geometry.vertices.ravel())
             inst.obj.data.update()
             inst.pose = {}
         inst.model.free.append(inst)
@@ -109,14 +90,7 @@ class EntityPool:
     def _pose(self, inst: _Instance, joints: dict[str, float]) -> None:
         if not joints or joints == inst.pose:
             return
-        model = inst.model
-        vertices = model.vertices.copy()
-        for name, idx in model.vertex_joint:
-            angle = joints.get(name, 0.0)
-            if angle:
-                pivot = np.asarray(model.joints[name].pivot_m, dtype=np.float32)
-                R = _axis_rotation(model.joints[name].axis, angle)
-                vertices[idx] = (vertices[idx] - pivot) @ R.T + pivot
+        vertices = inst.model.geometry.posed(joints)
         mesh = inst.obj.data
         mesh.vertices.foreach_set("co", vertices.ravel())
         mesh.update()

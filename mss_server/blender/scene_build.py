@@ -45,25 +45,6 @@ def _bpy_mesh(name: str, shape: Shape) -> bpy.types.Mesh:
     return bpy_mesh
 
 
-def parts_geometry(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Several rigid parts (each placed by its offset and rotation) as one mesh: vertices
-    (N×3), triangles (M×3), the part of each triangle (its material slot) and of each vertex."""
-    import trimesh
-
-    pieces, face_part, vertex_part = [], [], []
-    for k, part in enumerate(parts):
-        tri = mesh_for(part.shape).copy()
-        T = trimesh.transformations.euler_matrix(*[math.radians(a) for a in part.rotation_deg], axes="sxyz")
-        T[:3, 3] = part.offset_m
-        tri.apply_transform(T)
-        pieces.append(tri)
-        face_part.append(np.full(len(tri.faces), k, dtype=np.int32))
-        vertex_part.append(np.full(len(tri.vertices), k, dtype=np.int32))
-    merged = trimesh.util.concatenate(pieces)
-    return (np.asarray(merged.vertices, dtype=np.float32), np.asarray(merged.faces, dtype=np.int32),
-            np.concatenate(face_part), np.concatenate(vertex_part))
-
-
 def mesh_from_arrays(name: str, vertices: np.ndarray, faces: np.ndarray, face_slot: np.ndarray, slots: int) -> bpy.types.Mesh:
     bpy_mesh = bpy.data.meshes.new(name)
     bpy_mesh.vertices.add(len(vertices))
