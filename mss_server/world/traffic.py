@@ -264,6 +264,7 @@ class PersonState:
     position_m: np.ndarray  # (3,)
     yaw_rad: float
     speed_mps: float
+    lane_id: str = ""  # the sidewalk, walking area or crossing lane it is on (":…_c0_0": a crossing)
 
 
 @dataclass(frozen=True)
@@ -482,6 +483,11 @@ class Traffic:
             self._step()
         self._time_s = t_s
 
+    @property
+    def crossing_lane_ids(self) -> frozenset[str]:
+        """The lanes pedestrians cross roads on (for crossing events)."""
+        return frozenset(lane.id for lane in self.network.lanes if lane.kind == "crossing")
+
     def state_at(self, t_s: float) -> TrafficState:
         """The city at exactly ``t_s``: interpolated between the SUMO steps around it."""
         self.advance_to(t_s)
@@ -671,7 +677,7 @@ class Traffic:
             yaw = _yaw_from_sumo_angle(ls.person.getAngle(pid))
             # Like vehicles, a person is placed by its front.
             centre = _readonly(np.array([x - self._person_half_m * math.cos(yaw), y - self._person_half_m * math.sin(yaw), z]))
-            persons[pid] = PersonState(pid, centre, yaw, ls.person.getSpeed(pid))
+            persons[pid] = PersonState(pid, centre, yaw, ls.person.getSpeed(pid), ls.person.getLaneID(pid))
         signals = {tl: ls.trafficlight.getRedYellowGreenState(tl) for tl in self._tl_ids}
         return _Snapshot(now_ms, vehicles, persons, signals)
 

@@ -23,6 +23,7 @@ class EntityState:
     velocity_mps: np.ndarray  # (3,) in the world
     template: str = ""  # the 3-D model that draws it (a scene template, or the entity's own parts)
     joints: dict[str, float] = field(default_factory=dict)  # joint name → angle in radians
+    lane_id: str = ""  # SUMO lane of a vehicle or pedestrian (for lane-change, overtake, crossing events)
 
     def to_json(self) -> dict:
         return {
@@ -41,6 +42,8 @@ class WorldState:
     entities: dict[str, EntityState]
     # Traffic-light states: signal id → SUMO state string (one character per link).
     signals: dict[str, str] = field(default_factory=dict)
+    # World events (lane changes, overtakes, crossings) since the previous state served.
+    events: tuple = ()
 
 
 GAIT_CYCLE_M = 1.4  # one left-right stride pair
@@ -92,6 +95,11 @@ class World:
 
             self._crowd = Crowd(spec.crowd)
 
+    @property
+    def crossing_lane_ids(self) -> frozenset[str]:
+        """The traffic network's pedestrian crossings (empty without traffic)."""
+        return self._traffic.crossing_lane_ids if self._traffic is not None else frozenset()
+
     def close(self) -> None:
         if self._traffic is not None:
             self._traffic.close()
@@ -118,7 +126,8 @@ class World:
                 name = named or f"vehicle.{v.id}"
                 iid = by_name[named].instance_id if named else self._ids.of(name)
                 heading = np.array([math.cos(v.yaw_rad), math.sin(v.yaw_rad), 0.0])
-                states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template)
+                states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template,
+                                           lane_id=v.lane_id)
             for person in traffic.persons:
                 states.update(self._pedestrian(f"pedestrian.{person.id}", person, sim_time_s, lift_m=KERB_HEIGHT_M))
             # SUMO never reuses an id: what left the city can be forgotten.
@@ -137,7 +146,8 @@ class World:
         heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
         position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
         return {name: EntityState(name, self._ids.of(name), "person", _yaw_pose(position, person.yaw_rad), heading * person.speed_mps,
-                                  template="person", joints=walking_joints(phase, person.speed_mps))}
+                                  template="person", joints=walking_joints(phase, person.speed_mps),
+                                  lane_id=getattr(person, "lane_id", ""))}
 
 
 def _follower(entity: SceneEntity):
