@@ -9,10 +9,13 @@ cd "$(dirname "$0")"
 job="${1:-}"
 case "$job" in demo|test) ;; *) echo "usage: bash bootstrap.sh demo|test" >&2; exit 2 ;; esac
 
-# System libraries that the bpy wheel links against (X11 client libraries, EGL/Mesa for
-# Workbench and EEVEE without a display). Installed only where missing.
+# System packages, installed only where missing:
+# - the libraries the bpy wheel links against (X11 client libraries, EGL/Mesa for
+#   Workbench and EEVEE without a display);
+# - the toolchain the C++ client (mss_client/cpp) builds with; its tests run in CI.
 system_packages=(libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libxxf86vm1 libsm6 libice6
-                 libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri)
+                 libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
+                 cmake g++ make pkg-config libzmq3-dev nlohmann-json3-dev)
 missing=()
 if command -v dpkg-query >/dev/null; then
   for p in "${system_packages[@]}"; do
