@@ -3,7 +3,14 @@
 Requests follow ZeroMQ's "Lazy Pirate" pattern: wait for the reply with a timeout; on
 silence, close the socket, reconnect with the same identity and resend the same request
 (the server answers a resent id with the answer it already gave), a bounded number of
-times, then raise :class:`~mss_client.errors.TransportError`.
+times, then raise :class:`~mss_client.errors.TransportError`. The same retries carry a
+client across a server restart (its identity, hence its cameras' ownership, stays).
+
+While a frame request waits on the on-demand barrier the client resends it every third of
+the server's lease, so the server can tell a waiting client from a killed one.
+
+With ``curve_server_public_key`` and ``curve_client_keys`` both sockets use CURVE
+(encryption, and the server admits only known client keys; see mss_client/security.py).
 """
 
 from __future__ import annotations
@@ -17,8 +24,9 @@ import zmq
 
 from mss_client import protocol as p
 from mss_client.camera import Camera
-from mss_client.decoding import Frame, decode_frame
+from mss_client.decoding import Frame, Map, decode_frame, decode_map
 from mss_client.errors import ServerError, TransportError, error_for
+from mss_client.security import KeyPair, configure_client, load_key_pair, load_public_key
 
 
 def _substitute_host(endpoint: str, control_endpoint: str) -> str:
@@ -33,11 +41,14 @@ def _substitute_host(endpoint: str, control_endpoint: str) -> str:
 class Subscriber:
     """Frames of some cameras, as they are broadcast. A gap in ``seq`` is a lost frame."""
 
-    def __init__(self, context: zmq.Context, endpoint: str, cameras: list[str]) -> None:
+    def __init__(self, context: zmq.Context, endpoint: str, cameras: list[str], curve: tuple[bytes, KeyPair] | None = None) -> None:
         self.endpoint = endpoint
         self.cameras = list(cameras)
+        self.events: list[dict] = []  # server/ messages other than goodbye, e.g. {"type": "render_error", ...}
         self._socket = context.socket(zmq.SUB)
         self._socket.setsockopt(zmq.LINGER, 0)
+        if curve is not None:
+            configure_client(self._socket, *curve)
         self._socket.setsockopt(zmq.RCVHWM, 256)
         for name in cameras:
             self._socket.setsockopt(zmq.SUBSCRIBE, p.frame_topic(name))
@@ -55,7 +66,10 @@ class Subscriber:
             message = self._socket.recv_multipart(copy=False)
             topic = message[0].bytes
             if topic == b"server/":
-                self.server_gone = json.loads(message[1].bytes).get("type") == "server_goodbye"
+                event = json.loads(message[1].bytes)
+                self.server_gone = event.get("type") == "server_goodbye"
+                if not self.server_gone:
+                    self.events = [*self.events[-99:], event]
                 continue
             header = p.FrameHeader.model_validate_json(message[1].bytes)
             return decode_frame(header, [m.buffer for m in message[2:]])
@@ -67,7 +81,13 @@ class Subscriber:
 
 class Client:
     def __init__(self, endpoint: str = "tcp://127.0.0.1:5555", *, name: str = "", timeout_s: float = 5.0,
-                 retries: int = 3, context: zmq.Context | None = None) -> None:
+                 retries: int = 3, context: zmq.Context | None = None,
+                 curve_server_public_key: bytes | str | None = None, curve_client_keys: KeyPair | str | None = None) -> None:
+        if (curve_server_public_key is None) != (curve_client_keys is None):
+            raise ValueError("CURVE needs both curve_server_public_key and curve_client_keys")
+        self._curve = None
+        if curve_server_public_key is not None:
+            self._curve = (load_public_key(curve_server_public_key), load_key_pair(curve_client_keys))
         self.endpoint = endpoint
         self.timeout_s = timeout_s
         self.retries = retries
@@ -75,6 +95,8 @@ class Client:
         self.context = context or zmq.Context()
         self._identity = b"mss-" + uuid.uuid4().bytes
         self._ids = itertools.count(1)
+        self.reconnects = 0  # Lazy Pirate retries so far
+        self.stale_replies = 0  # replies to an abandoned try, discarded
         self._socket = self._connect()
         self._subscribers: list[Subscriber] = []
         self.last_notes: list[str] = []
@@ -86,22 +108,34 @@ class Client:
         sock = self.context.socket(zmq.DEALER)
         sock.setsockopt(zmq.IDENTITY, self._identity)  # stable across reconnects
         sock.setsockopt(zmq.LINGER, 0)
+        if self._curve is not None:
+            configure_client(sock, *self._curve)
         sock.connect(self.endpoint)
         return sock
 
-    def call(self, request: p.Request, timeout_s: float | None = None) -> tuple[p.Reply, list]:
+    def call(self, request: p.Request, timeout_s: float | None = None, keepalive_s: float | None = None) -> tuple[p.Reply, list]:
         """Send a request, return (reply, binary parts); raise the matching ServerError for an
-        error reply and TransportError when the server stays silent."""
+        error reply and TransportError when the server stays silent. ``keepalive_s``: resend
+        the request that often while waiting (the server answers a resend only once)."""
         request = request.model_copy(update={"id": next(self._ids)})
         payload = request.model_dump_json().encode()
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
-        for _attempt in range(self.retries + 1):
+        for attempt in range(self.retries + 1):
+            if attempt:
+                self.reconnects += 1
             self._socket.send(payload)
             deadline = time.monotonic() + timeout_s
-            while (remaining := deadline - time.monotonic()) > 0 and self._socket.poll(remaining * 1000.0):
+            resend_at = time.monotonic() + keepalive_s if keepalive_s else float("inf")
+            while (remaining := deadline - time.monotonic()) > 0:
+                if not self._socket.poll(min(remaining, max(0.0, resend_at - time.monotonic())) * 1000.0):
+                    if time.monotonic() >= resend_at:
+                        self._socket.send(payload)
+                        resend_at += keepalive_s
+                    continue
                 frames = self._socket.recv_multipart(copy=False)
                 reply = p.REPLY_ADAPTER.validate_json(frames[0].bytes)
                 if reply.id != request.id:
+                    self.stale_replies += 1
                     continue  # a late answer to an earlier, abandoned try
                 if isinstance(reply, p.ErrorReply):
                     raise error_for(reply.code, reply.message, reply.details)
@@ -181,7 +215,7 @@ class Client:
 
     def request_frame(self, timeout_s: float = 60.0) -> p.FrameDone:
         """On demand: advance the world one capture instant; returns when its frames are out."""
-        return self.call(p.RequestFrame(id=0), timeout_s=timeout_s)[0]
+        return self.call(p.RequestFrame(id=0), timeout_s=timeout_s, keepalive_s=self.server.lease_timeout_s / 3)[0]
 
     def step(self, timeout_s: float = 60.0) -> p.FrameDone:
         """On demand: advance the world by one capture instant (the seed's frame-on-demand step)."""
@@ -191,11 +225,18 @@ class Client:
         reply, parts = self.call(p.GetFrame(id=0, name=name, seq=seq))
         return decode_frame(reply.header, parts)
 
+    def get_map(self, width_px: int = 512, height_px: int | None = None, passes=("rgb", "semantic"), margin_m: float = 2.0,
+                cut_height_m: float | None = None, timeout_s: float = 60.0) -> Map:
+        """The scene seen from straight above, north up, with its pixel↔world grid (``Map.grid``)."""
+        reply, parts = self.call(p.GetMap(id=0, width_px=width_px, height_px=height_px, passes=list(passes), margin_m=margin_m,
+                                          cut_height_m=cut_height_m), timeout_s=timeout_s)
+        return decode_map(reply, parts)
+
     def status(self) -> p.Status:
         return self.call(p.GetStatus(id=0))[0]
 
     def subscribe(self, *cameras: str) -> Subscriber:
-        sub = Subscriber(self.context, self.publish_endpoint, list(cameras))
+        sub = Subscriber(self.context, self.publish_endpoint, list(cameras), curve=self._curve)
         self._subscribers.append(sub)
         return sub
 

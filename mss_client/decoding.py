@@ -6,7 +6,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mss_client.protocol import FrameHeader, PassInfo
+from mss_client.minimap import MapGrid
+from mss_client.protocol import FrameHeader, MapImage, ObjectTruth, PassInfo
 
 
 @dataclass
@@ -24,6 +25,28 @@ class Frame:
     @property
     def world_from_camera(self) -> np.ndarray:
         return np.asarray(self.header.world_from_camera)
+
+    @property
+    def dist_coeffs(self) -> np.ndarray:
+        """OpenCV's (k1, k2, p1, p2, k3): pass with ``K`` to cv2.projectPoints, cv2.undistort."""
+        return np.asarray(self.header.dist_coeffs, dtype=float)
+
+    @property
+    def camera_from_world(self) -> np.ndarray:
+        """The inverse of ``world_from_camera``: OpenCV's extrinsics, ``rvec, _ =
+        cv2.Rodrigues(T[:3, :3])`` and ``tvec = T[:3, 3]``."""
+        from mss_client.geometry import invert_pose
+
+        return invert_pose(self.world_from_camera)
+
+    @property
+    def objects(self) -> list[ObjectTruth]:
+        """Ground truth of every entity in view (see :class:`ObjectTruth`)."""
+        return self.header.objects
+
+    def object(self, instance_id: int) -> ObjectTruth | None:
+        """The ground truth of one instance id in this frame, or None when it is not in view."""
+        return next((o for o in self.header.objects if o.instance_id == instance_id), None)
 
 
 def decode_pass(info: PassInfo, data) -> np.ndarray:
@@ -47,3 +70,25 @@ def decode_frame(header: FrameHeader, parts: list) -> Frame:
     if len(parts) != len(header.passes):
         raise ValueError(f"frame {header.camera}#{header.seq}: {len(parts)} parts for {len(header.passes)} passes")
     return Frame(header=header, passes={info.name: decode_pass(info, part) for info, part in zip(header.passes, parts)})
+
+
+@dataclass
+class Map:
+    """A top-down map of the scene (``get_map``): its passes and the grid placing each pixel."""
+
+    reply: MapImage
+    passes: dict[str, np.ndarray]
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.passes[name]
+
+    @property
+    def grid(self) -> MapGrid:
+        x0, y0, x1, y1 = self.reply.bounds_m
+        return MapGrid(x0, y0, x1, y1, self.reply.width_px, self.reply.height_px)
+
+
+def decode_map(reply: MapImage, parts: list) -> Map:
+    if len(parts) != len(reply.passes):
+        raise ValueError(f"map: {len(parts)} parts for {len(reply.passes)} passes")
+    return Map(reply=reply, passes={info.name: decode_pass(info, part) for info, part in zip(reply.passes, parts)})

@@ -281,6 +281,21 @@ class GetStatus(Request):
     type: Literal["get_status"] = "get_status"
 
 
+class GetMap(Request):
+    """A top-down orthographic image of the whole scene, north up (image right = world +X,
+    image up = world +Y), for placing cameras on it. The area is the scene's static objects
+    grown by ``margin_m``; ``height_px`` None follows its aspect ratio. The view is cut at
+    ``cut_height_m`` (what lies above, such as a hall's ceiling, is left out); None: above
+    everything. Rendered with Workbench. The reply is followed by the passes' binary parts."""
+
+    type: Literal["get_map"] = "get_map"
+    width_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_WIDTH_PX)] = 512
+    height_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_HEIGHT_PX)] | None = None
+    passes: Annotated[list[Literal["rgb", "semantic"]], Field(min_length=1, max_length=2)] = ["rgb", "semantic"]
+    margin_m: Annotated[float, Field(ge=0, le=10_000, allow_inf_nan=False)] = 2.0
+    cut_height_m: Finite | None = None
+
+
 class Goodbye(Request):
     """Leave: the client's user cameras are deleted and it leaves the on-demand barrier."""
 
@@ -290,7 +305,7 @@ class Goodbye(Request):
 AnyRequest = Annotated[
     Union[
         Hello, CreateCamera, DeleteCamera, ListCameras, GetCamera, SetCamera, MoveCamera, RotateCamera,
-        ZoomCamera, SavePreset, GotoPreset, SetMode, RequestFrame, GetFrame, GetStatus, Goodbye,
+        ZoomCamera, SavePreset, GotoPreset, SetMode, RequestFrame, GetFrame, GetStatus, GetMap, Goodbye,
     ],
     Field(discriminator="type"),
 ]
@@ -401,6 +416,25 @@ class FrameReply(Reply):
     header: "FrameHeader"
 
 
+class MapImage(Reply):
+    """The top-down map: the area it covers and its pixel grid, then one binary part per pass
+    (described in ``passes``, raw). ``bounds_m`` = [x_min, y_min, x_max, y_max] is the area
+    the image covers exactly (pixels square, ``metres_per_px`` on a side); the centre of
+    pixel (u, v) is the world point (x, y, 1) = ``world_from_pixel`` @ (u, v, 1), i.e.
+    x = x_min + (u + 0.5)·m, y = y_max − (v + 0.5)·m. ``scene_bounds_m`` is the scene's
+    box [x_min, y_min, z_min, x_max, y_max, z_max]; ``camera_height_m`` where the view was cut."""
+
+    type: Literal["map_image"] = "map_image"
+    bounds_m: tuple[float, float, float, float]
+    width_px: int
+    height_px: int
+    metres_per_px: float
+    world_from_pixel: list[list[float]]
+    scene_bounds_m: tuple[float, float, float, float, float, float]
+    camera_height_m: float
+    passes: list["PassInfo"]
+
+
 class Status(Reply):
     """The server's clock, mode, clients and per-camera statistics."""
 
@@ -447,7 +481,7 @@ class ErrorReply(Reply):
 
 
 AnyReply = Annotated[
-    Union[HelloReply, CameraCreated, CameraDeleted, CameraList, CameraState, ModeSet, FrameDone, FrameReply, Status, Bye, ErrorReply],
+    Union[HelloReply, CameraCreated, CameraDeleted, CameraList, CameraState, ModeSet, FrameDone, FrameReply, MapImage, Status, Bye, ErrorReply],
     Field(discriminator="type"),
 ]
 REPLY_ADAPTER: TypeAdapter = TypeAdapter(AnyReply)
@@ -509,6 +543,22 @@ class ObjectTruth(Message):
     foot_m: tuple[float, float, float]
 
 
+class WorldEvent(Message):
+    """A world event (see docs/datasets.md): ``lane_change`` (details: edge, from_lane,
+    to_lane, direction left/right), ``overtake`` (``entity`` passed ``other`` on the same road
+    edge in another lane), ``crossing_start`` / ``crossing_end`` (a pedestrian on / off a
+    crossing). ``sim_time_s``: the first world state that shows it; a frame carries the
+    events since the previous tick."""
+
+    type: Literal["lane_change", "overtake", "crossing_start", "crossing_end"]
+    sim_time_s: float
+    entity: str
+    instance_id: int
+    other: str | None = None
+    other_instance_id: int | None = None
+    details: dict[str, Any] = {}
+
+
 class FrameHeader(Message):
     """Frame metadata: which camera, which instant, the calibration at that instant (``K``, ``dist_coeffs``, ``world_from_camera``), the parts that follow, the pose of every entity (shared by all cameras at this tick) and the ground truth of each entity in this camera's view (``objects``, see :class:`ObjectTruth`). A frame's ground truth travels in its own header."""
 
@@ -530,6 +580,9 @@ class FrameHeader(Message):
     # Per-object ground truth in this camera (ObjectTruth); empty when the camera's
     # ``ground_truth`` is off.
     objects: list[ObjectTruth] = []
+    # World events since the previous tick (the same in every camera rendered at this tick).
+    events: list[WorldEvent] = []
 
 
 FrameReply.model_rebuild()
+MapImage.model_rebuild()

@@ -133,9 +133,9 @@ def _section(model) -> str:
 
 
 REQUESTS = [p.Hello, p.CreateCamera, p.DeleteCamera, p.ListCameras, p.GetCamera, p.SetCamera, p.MoveCamera, p.RotateCamera,
-            p.ZoomCamera, p.SavePreset, p.GotoPreset, p.SetMode, p.RequestFrame, p.GetFrame, p.GetStatus, p.Goodbye]
+            p.ZoomCamera, p.SavePreset, p.GotoPreset, p.SetMode, p.RequestFrame, p.GetFrame, p.GetStatus, p.GetMap, p.Goodbye]
 REPLIES = [p.HelloReply, p.CameraCreated, p.CameraDeleted, p.CameraList, p.CameraState, p.ModeSet, p.FrameDone,
-           p.FrameReply, p.Status, p.Bye, p.ErrorReply]
+           p.FrameReply, p.MapImage, p.Status, p.Bye, p.ErrorReply]
 TYPES = [p.CameraSpec, p.CameraParams, p.CameraChanges, p.PTZLimits, p.CameraInfo, p.CameraStats, p.FrameHeader, p.ObjectTruth, p.PassInfo,
          p.PublishedFrame, p.SemanticClassInfo, p.EntityInfo]
 

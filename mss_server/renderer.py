@@ -82,13 +82,18 @@ class CameraView:
     name: str
     width_px: int
     height_px: int
-    fov_deg: float  # horizontal
+    fov_deg: float  # horizontal; unused by an orthographic view
     world_from_camera: np.ndarray  # 4×4, OpenCV camera axes
     near_m: float = 0.05
     far_m: float = 2000.0
+    # Orthographic projection (the top-down map): the view spans this many metres across the
+    # image width, pixels square; None is the pinhole camera of ``fov_deg``.
+    ortho_width_m: float | None = None
 
     @property
     def K(self) -> np.ndarray:
+        if self.ortho_width_m is not None:
+            raise ValueError(f"view {self.name!r} is orthographic: it has no pinhole matrix K")
         return geometry.intrinsics_from_fov(self.width_px, self.height_px, self.fov_deg)
 
 

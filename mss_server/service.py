@@ -14,6 +14,7 @@ a client silent for longer than the lease leaves the barrier.
 
 from __future__ import annotations
 
+import copy
 import json
 import logging
 import math
@@ -25,13 +26,21 @@ from pydantic import ValidationError
 
 from mss_client import protocol as p
 from mss_client.semantics import CLASSES
+from mss_server import persistence
+from mss_server.access import AccessPolicy
 from mss_server.cameras import Camera, CameraError
+from mss_server.ground_truth import GroundTruth
+from mss_server.map_render import render_map
 from mss_server.renderer import Renderer, RenderOutput, RenderPass, RenderQuality
-from mss_server.world import World, WorldState
+from mss_server.world import WorldState
+from mss_server.world.recording import open_world
 from scenes.spec import SceneSpec
 
 log = logging.getLogger(__name__)
 _EPS_S = 1e-9
+# Requests after which the state file is rewritten (when the server has one).
+_CHANGES_STATE = frozenset({"create_camera", "delete_camera", "set_camera", "move_camera", "rotate_camera", "zoom_camera",
+                            "save_preset", "goto_preset", "set_mode", "goodbye"})
 
 
 class Outgoing(NamedTuple):
@@ -59,6 +68,11 @@ class ServiceSettings:
     lease_timeout_s: float = 10.0
     quality: RenderQuality = field(default_factory=RenderQuality)
     server_version: str = "0"
+    access: AccessPolicy = field(default_factory=AccessPolicy)  # ownership and per-client quotas
+    state_path: str | None = None  # where the camera registry and settings persist (mss_server/persistence.py)
+    record_world: str | None = None  # write every world state here (mss_server/world/recording.py)
+    replay_world: str | None = None  # serve the world from this recording instead of simulating it
+    record_step_s: float = 1.0 / 30.0  # the recording's grid between rendered instants
 
 
 @dataclass
@@ -79,7 +93,7 @@ class Service:
         self.sink = sink
         self.settings = settings
         self.wall_clock = wall_clock
-        self.world = World(spec)
+        self.world = open_world(spec, settings.record_world, settings.replay_world, settings.record_step_s)
         self.tick = 0
         self.sim_time_s = 0.0
         self.state: WorldState = self.world.state_at(0, 0.0)
@@ -93,6 +107,11 @@ class Service:
         self._last_reply: dict[str, tuple[int, int, Outgoing]] = {}
         self._last_instant_s: float | None = None  # the last simulation instant rendered
         self.renderer.set_world_state(self.state)
+        self.ground_truth = GroundTruth(spec)
+        self._store = persistence.StateStore(settings.state_path) if settings.state_path else None
+        if self._store is not None and (saved := self._store.load()) is not None:
+            persistence.restore(self, saved)
+            log.info("restored %d cameras and %s mode from %s", len(saved["cameras"]), self.mode, self._store.path)
 
     # -- entry points --------------------------------------------------------------------------
     def handle(self, client: str, raw: bytes, now_s: float) -> list[Outgoing]:
@@ -140,12 +159,21 @@ class Service:
         except Exception as exc:  # a bug of ours: report it, keep serving
             log.exception("internal error on %s", request.type)
             out = [Outgoing(client, p.ErrorReply(id=request.id, code="internal", message=f"{type(exc).__name__}: {exc}"))]
+        if request.type in _CHANGES_STATE and self._store is not None and not any(
+                o.client == client and o.reply.id == request.id and isinstance(o.reply, p.ErrorReply) for o in out):
+            self._persist()
         for o in out:
             # Only this request's own answer (barrier answers to others are kept by _try_barrier);
             # frames fetched from a buffer are not cached: a resend reads the buffer again.
             if o.client == client and o.reply.id == request.id and client in self.clients and not isinstance(o.reply, p.FrameReply):
                 self._last_reply[client] = (request.id, digest, o)
         return out
+
+    def _persist(self) -> None:
+        try:
+            self._store.save(persistence.snapshot(self))
+        except Exception:  # the change stands; the next one tries again
+            log.exception("could not write the state file %s", self._store.path)
 
     def _include_now(self) -> bool:
         """Whether the current simulation instant can still be captured (not rendered yet)."""
@@ -231,19 +259,19 @@ class Service:
         self.renderer.set_world_state(self.state)
         entities = [e.to_json() for e in self.state.entities.values()]
         published = []
-        for cam in [c for c in self.cameras.values() if c.is_due(t_s)]:
+        for cam, view, out in self._render_cameras([c for c in self.cameras.values() if c.is_due(t_s)]):
             cam.capture_index += 1
             try:
-                view = cam.view(self.state)  # a parent that left the world fails here, for this camera only
-                out = self.renderer.render(view, frozenset(RenderPass(x) for x in cam.params.passes), self.settings.quality)
-            except Exception:
-                log.exception("render failed for camera %s at tick %d", cam.name, self.tick)
-                cam.dropped += 1
+                if isinstance(out, Exception):  # this camera's failure only
+                    raise out
+                objects = self.ground_truth.objects(view, self.state, out.instance) if cam.params.ground_truth else []
+            except Exception as exc:
+                self._render_failed(cam, exc)
                 continue
             header = p.FrameHeader(
                 camera=cam.name, seq=cam.next_seq, tick=self.tick, sim_time_s=t_s, wall_time_s=self.wall_clock(),
                 width_px=view.width_px, height_px=view.height_px, fov_deg=view.fov_deg, K=view.K.tolist(),
-                world_from_camera=view.world_from_camera.tolist(), passes=[], entities=entities,
+                world_from_camera=view.world_from_camera.tolist(), passes=[], entities=entities, objects=objects, events=list(self.state.events),
             )
             self.sink.submit(header, out, cam.params)
             cam.next_seq += 1
@@ -251,6 +279,52 @@ class Service:
             cam.publish_wall_times.append(time.monotonic())
             published.append(p.PublishedFrame(camera=cam.name, seq=header.seq))
         return published
+
+    def _render_cameras(self, cams: list[Camera]):
+        """(camera, view, output or the exception that stopped it), in order. One batch call
+        for all of them when the renderer has one (render workers: mss_server/workers/pool.py);
+        else one by one, each yielded as soon as it is rendered (its encoding overlaps the next)."""
+        jobs = []
+        for cam in cams:
+            try:
+                view = cam.view(self.state)  # a parent that left the world fails here, for this camera only
+            except Exception as exc:
+                jobs.append((cam, None, exc))
+                continue
+            # Ground truth needs the instance pass: rendered then even when not asked for (and not sent).
+            passes = frozenset(RenderPass(x) for x in cam.params.passes) | ({RenderPass.INSTANCE} if cam.params.ground_truth else set())
+            jobs.append((cam, view, passes))
+        render_many = getattr(self.renderer, "render_many", None)
+        if render_many is not None:
+            todo = [(view, passes, self.settings.quality) for _, view, passes in jobs if view is not None]
+            try:
+                outs = iter(render_many(todo) if todo else [])
+            except Exception as exc:  # the batch as a whole failed: every camera of it
+                outs = iter([exc] * len(todo))
+            for cam, view, passes in jobs:
+                yield cam, view, next(outs) if view is not None else passes
+            return
+        for cam, view, passes in jobs:
+            if view is None:
+                yield cam, view, passes
+                continue
+            try:
+                out = self.renderer.render(view, passes, self.settings.quality)
+            except Exception as exc:
+                out = exc
+            yield cam, view, out
+
+    def _render_failed(self, cam: Camera, exc: Exception) -> None:
+        """One camera's render failed: count it, keep it for `status`, tell subscribers of
+        ``server/``; the other cameras of the instant go on."""
+        log.error("render failed for camera %s at tick %d: %s", cam.name, self.tick, exc, exc_info=exc)
+        cam.dropped += 1
+        cam.render_errors += 1
+        cam.last_error = f"tick {self.tick}: {type(exc).__name__}: {exc}"[:500]
+        announce = getattr(self.sink, "announce", None)
+        if announce is not None:
+            announce(json.dumps({"type": "render_error", "camera": cam.name, "tick": self.tick, "sim_time_s": self.sim_time_s,
+                                 "message": cam.last_error}).encode())
 
     # -- on-demand barrier ---------------------------------------------------------------------
     def _try_barrier(self, now_s: float) -> list[Outgoing]:
@@ -280,22 +354,35 @@ class Service:
         return replies
 
     def _expire_leases(self, now_s: float) -> list[Outgoing]:
+        """A barrier member silent for longer than the lease leaves the barrier — also one whose
+        frame request is waiting: a live waiting client resends it (the client library does so
+        every lease/3, see HelloReply.lease_timeout_s), a killed one does not, and must not hold
+        the others up. Its waiting request is answered with `lease_expired` in case it lives."""
         lease = self.settings.lease_timeout_s
-        expired = [c for c, s in self.clients.items() if s.in_barrier and s.pending_id is None and now_s - s.last_seen_s > lease]
+        expired = [c for c, s in self.clients.items() if s.in_barrier and now_s - s.last_seen_s > lease]
+        out = []
         for c in expired:
             log.info("client %s left the on-demand barrier: silent for more than %.1f s", c, lease)
-            self.clients[c].in_barrier = False
+            state = self.clients[c]
+            state.in_barrier = False
+            if state.pending_id is not None:
+                out.append(Outgoing(c, p.ErrorReply(id=state.pending_id, code="lease_expired",
+                                                    message=f"silent for more than the {lease:g} s lease while waiting: left the barrier; ask again")))
+                state.pending_id = state.pending_digest = None
         # Clients long gone without a goodbye: forget their bookkeeping (their cameras stay).
         for c in [c for c, s in self.clients.items() if s.pending_id is None and now_s - s.last_seen_s > max(60.0, 6 * lease)]:
             del self.clients[c]
             self._last_reply.pop(c, None)
-        return self._try_barrier(now_s) if expired else []
+        return out + self._try_barrier(now_s) if expired else []
 
     # -- handlers ------------------------------------------------------------------------------
-    def _camera(self, name: str) -> Camera:
+    def _camera(self, name: str, client: str | None = None, action: str = "") -> Camera:
+        """The camera ``name``; with ``client``, one that client may ``action`` (its owner's rule)."""
         cam = self.cameras.get(name)
         if cam is None:
             raise CameraError("not_found", f"no camera {name!r}; cameras: {', '.join(sorted(self.cameras)) or 'none'}")
+        if client is not None:
+            self.settings.access.check_control(client, cam, action)
         return cam
 
     def _state_reply(self, client, request, cam: Camera, notes=()) -> list[Outgoing]:
@@ -311,6 +398,7 @@ class Service:
             entities=[p.EntityInfo(name=e.name, class_name=e.class_name, instance_id=e.instance_id, mounts=[m.name for m in e.mounts])
                       for e in self.spec.entities],
             publish_endpoint=self.settings.publish_endpoint, mode=self.mode, real_time_factor=self.real_time_factor,
+            lease_timeout_s=self.settings.lease_timeout_s,
         ))]
 
     def _on_create_camera(self, client, request: p.CreateCamera, now_s):
@@ -320,6 +408,7 @@ class Service:
             whose = "a scene camera" if existing.kind == "scene" else f"a user camera of client {existing.owner}"
             raise CameraError("name_taken", f"a camera named {spec.name!r} exists already ({whose}); names are unique")
         cam, notes = Camera.from_spec(spec, "user", client, self.spec, self.sim_time_s, self._include_now())
+        self.settings.access.check_new_camera(client, self.cameras.values(), cam.params)
         self.cameras[cam.name] = cam
         return [Outgoing(client, p.CameraCreated(id=request.id, camera=cam.info(self.state), notes=notes))]
 
@@ -327,6 +416,7 @@ class Service:
         cam = self._camera(request.name)
         if cam.kind == "scene":
             raise CameraError("not_permitted", f"{cam.name!r} is a scene camera: stop it (set_camera streaming=false) instead of deleting it")
+        self.settings.access.check_control(client, cam, "delete")
         self._forget(cam.name)
         return [Outgoing(client, p.CameraDeleted(id=request.id, name=cam.name))]
 
@@ -342,30 +432,33 @@ class Service:
         return self._state_reply(client, request, self._camera(request.name))
 
     def _on_set_camera(self, client, request: p.SetCamera, now_s):
-        cam = self._camera(request.name)
+        cam = self._camera(request.name, client, "change")
+        trial = copy.copy(cam)  # apply to a copy first: a change over the owner's quota changes nothing
+        trial.apply_changes(request.changes.model_dump(exclude_none=True), self.sim_time_s, self._include_now())
+        self.settings.access.check_new_params(cam, self.cameras.values(), trial.params)
         notes = cam.apply_changes(request.changes.model_dump(exclude_none=True), self.sim_time_s, self._include_now())
         return self._state_reply(client, request, cam, notes)
 
     def _on_move_camera(self, client, request: p.MoveCamera, now_s):
-        cam = self._camera(request.name)
+        cam = self._camera(request.name, client, "move")
         cam.move(request.position_m, request.relative)
         return self._state_reply(client, request, cam)
 
     def _on_rotate_camera(self, client, request: p.RotateCamera, now_s):
-        cam = self._camera(request.name)
+        cam = self._camera(request.name, client, "rotate")
         return self._state_reply(client, request, cam, cam.rotate(request.pan_deg, request.tilt_deg, request.relative))
 
     def _on_zoom_camera(self, client, request: p.ZoomCamera, now_s):
-        cam = self._camera(request.name)
+        cam = self._camera(request.name, client, "zoom")
         return self._state_reply(client, request, cam, cam.zoom(request.fov_deg, request.relative))
 
     def _on_save_preset(self, client, request: p.SavePreset, now_s):
-        cam = self._camera(request.name)
+        cam = self._camera(request.name, client, "save a preset of")
         cam.save_preset(request.preset)
         return self._state_reply(client, request, cam)
 
     def _on_goto_preset(self, client, request: p.GotoPreset, now_s):
-        cam = self._camera(request.name)
+        cam = self._camera(request.name, client, "steer")
         cam.goto_preset(request.preset)
         return self._state_reply(client, request, cam)
 
@@ -410,8 +503,16 @@ class Service:
         return [Outgoing(client, p.Status(
             id=request.id, tick=self.tick, sim_time_s=self.sim_time_s, mode=self.mode, real_time_factor=self.real_time_factor,
             clients=len(self.clients), on_demand_waiting=sum(s.pending_id is not None for s in self.clients.values()),
-            cameras=[c.stats(wall) for c in self.cameras.values()],
+            cameras=[c.stats(wall, self._publish_dropped(c.name)) for c in self.cameras.values()],
         ))]
+
+    def _publish_dropped(self, camera: str) -> int:
+        dropped = getattr(self.sink, "dropped_frames", None)
+        return dropped(camera) if dropped is not None else 0
+
+    def _on_get_map(self, client, request: p.GetMap, now_s):
+        reply, parts = render_map(self.spec, self.renderer, request)
+        return [Outgoing(client, reply, parts)]
 
     def _on_goodbye(self, client, request, now_s):
         state = self.clients.pop(client)

@@ -351,6 +351,8 @@ class BlendSource(StrictModel):
     fps: Annotated[float, Field(gt=0, le=1000)]
     frame_start: int
     frame_end: int
+    # (min xyz, max xyz) of the file's mesh objects as Blender measured them (the map's extent).
+    bounds_m: tuple[Vec3, Vec3] | None = None
 
     @model_validator(mode="after")
     def _check(self) -> "BlendSource":

@@ -29,6 +29,8 @@ class FakeRenderer:
             raise RuntimeError(f"fake failure for {view.name}")
         self.calls.append((view, passes, self.state))
         h, w = view.height_px, view.width_px
+        if view.ortho_width_m is not None:
+            return self._render_top_down(view, passes)
         out = RenderOutput(view=view)
         tick = self.state.tick if self.state else 0
         if RenderPass.RGB in passes:
@@ -43,6 +45,38 @@ class FakeRenderer:
         if RenderPass.DEPTH in passes:
             out.depth = np.full((h, w), 12.5, np.float32)
         out.timings_ms["rgb_render"] = 0.0
+        return out
+
+    def _render_top_down(self, view: CameraView, passes: frozenset[RenderPass]) -> RenderOutput:
+        """An orthographic view straight down: each static object's footprint (its xy box),
+        lower objects first, in its colour and class, on the background class."""
+        from mss_client.minimap import MapGrid
+        from mss_client.semantics import CLASS_BY_NAME
+        from scenes.extent import object_bounds_m
+
+        assert np.allclose(view.world_from_camera[:3, :3], MapGrid(0, 0, 1, 1, 1, 1).world_from_camera(0)[:3, :3]), "north-up top-down views only"
+        self.calls.append((view, passes, self.state))
+        h, w = view.height_px, view.width_px
+        cx, cy = view.world_from_camera[:2, 3]
+        half_w, half_h = view.ortho_width_m / 2, view.ortho_width_m * h / w / 2
+        grid = MapGrid(cx - half_w, cy - half_h, cx + half_w, cy + half_h, w, h)
+        rgb = np.zeros((h, w, 3), np.uint8)
+        semantic = np.full((h, w), CLASS_BY_NAME[self.spec.background_class].id, np.uint8)
+        boxes = sorted(((object_bounds_m(o), o) for o in self.spec.objects), key=lambda b: b[0][1][2])
+        for (lo, hi), obj in boxes:
+            if lo[2] >= view.world_from_camera[2, 3]:
+                continue  # wholly above the camera: cut away
+            (u0, v1), (u1, v0) = grid.pixels_from_world([lo[:2], hi[:2]])
+            # Pixels whose centres lie inside the footprint.
+            cols = slice(max(0, int(np.ceil(u0))), max(0, int(np.floor(u1)) + 1))
+            rows = slice(max(0, int(np.ceil(v0))), max(0, int(np.floor(v1)) + 1))
+            rgb[rows, cols] = obj.color_rgb
+            semantic[rows, cols] = CLASS_BY_NAME[obj.class_name].id
+        out = RenderOutput(view=view)
+        if RenderPass.RGB in passes:
+            out.rgb = rgb
+        if RenderPass.SEMANTIC in passes:
+            out.semantic = semantic
         return out
 
     def drop_camera(self, name: str) -> None:

@@ -12,6 +12,7 @@ from pathlib import Path
 
 import bpy
 import numpy as np
+from mathutils import Vector
 
 from mss_client import geometry
 from mss_client.semantics import CLASS_BY_NAME
@@ -72,8 +73,11 @@ def describe(path: str | Path) -> SceneSpec:
                                    fov_deg=float(np.clip(fov, 1.0, 170.0)), near_m=obj.data.clip_start, far_m=obj.data.clip_end))
     if not cameras:
         raise BlendSceneError(f"{path.name}: no camera objects; add at least one camera to use it as a scene")
+    corners = np.array([(o.matrix_world @ Vector(c))[:] for o in meshes for c in o.bound_box]).reshape(-1, 3)
+    bounds = (tuple(corners.min(axis=0).tolist()), tuple(corners.max(axis=0).tolist())) if len(corners) else None
     source = BlendSource(path=str(path), classes=classes, instance_ids={name: i + 1 for i, name in enumerate(sorted(classes))},
-                         fps=render.fps / render.fps_base, frame_start=scene.frame_start, frame_end=scene.frame_end)
+                         fps=render.fps / render.fps_base, frame_start=scene.frame_start, frame_end=scene.frame_end,
+                         bounds_m=bounds)
     stem = "".join(c if c.isalnum() else "_" for c in path.stem.lower()).strip("_") or "blend"
     return SceneSpec(name=stem if stem[0].isalpha() else f"b_{stem}", description=f"user scene from {path.name}",
                      objects=[], cameras=cameras, blend=source)

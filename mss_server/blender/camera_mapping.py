@@ -28,8 +28,14 @@ def place_camera(scene: bpy.types.Scene, bpy_obj: bpy.types.Object, view: Camera
     blender_world_from_camera = view.world_from_camera @ _OPENCV_FROM_BLENDER_CAMERA
     bpy_obj.matrix_world = Matrix(blender_world_from_camera.tolist())
     bpy_cam = bpy_obj.data
-    focal_px = geometry.focal_px_from_fov(view.width_px, view.fov_deg)
-    bpy_cam.lens = focal_px * _SENSOR_WIDTH_MM / view.width_px
+    if view.ortho_width_m is not None:
+        # With the horizontal sensor fit, ortho_scale is the view's width in metres.
+        bpy_cam.type = "ORTHO"
+        bpy_cam.ortho_scale = view.ortho_width_m
+    else:
+        bpy_cam.type = "PERSP"
+        focal_px = geometry.focal_px_from_fov(view.width_px, view.fov_deg)
+        bpy_cam.lens = focal_px * _SENSOR_WIDTH_MM / view.width_px
     bpy_cam.shift_x = bpy_cam.shift_y = 0.0
     bpy_cam.clip_start = view.near_m
     bpy_cam.clip_end = view.far_m
