@@ -70,17 +70,57 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     renderer = BlenderRenderer()
     renderer.load_scene(spec)
-    settings = ServiceSettings(mode=args.mode, real_time_factor=args.real_time_factor, lease_timeout_s=args.lease_timeout, quality=quality)
+    from mss_server.access import AccessPolicy
+
+    settings = ServiceSettings(mode=args.mode, real_time_factor=args.real_time_factor, lease_timeout_s=args.lease_timeout, quality=quality,
+                               access=AccessPolicy(args.allow_foreign_control, args.max_cameras, args.max_pixel_rate * 1e6),
+                               state_path=args.state)
+    if (args.curve_server_key is None) != (args.curve_clients is None):
+        renderer.close()
+        print("mss serve: CURVE needs both --curve-server-key and --curve-clients", file=sys.stderr)
+        return 2
+    curve = (args.curve_server_key, args.curve_clients) if args.curve_server_key else None
     try:
-        server = Server(spec, renderer, args.bind, args.publish, settings)
+        server = Server(spec, renderer, args.bind, args.publish, settings, curve=curve)
     except zmq.ZMQError as exc:
         renderer.close()
         print(f"mss serve: cannot bind {args.bind} / {args.publish or 'control port + 1'}: {exc}; choose others with --bind/--publish", file=sys.stderr)
         return 2
+    except (OSError, ValueError) as exc:  # a bad --state file or CURVE key
+        renderer.close()
+        print(f"mss serve: {exc}", file=sys.stderr)
+        return 2
     server.install_signal_handlers()
-    print(f"mss serve: scene {spec.name!r} on {server.bind}, frames on {server.publish_endpoint} ({args.mode}, {args.engine}); Ctrl-C stops", flush=True)
+    restored = f", state {args.state}" if args.state else ""
+    print(f"mss serve: scene {spec.name!r} on {server.bind}, frames on {server.publish_endpoint} ({server.service.mode}, {args.engine}"
+          f"{', CURVE' if curve else ''}{restored}); Ctrl-C stops", flush=True)
     server.serve_forever()
     print("mss serve: stopped", flush=True)
+    return 0
+
+
+def _add_reliability_flags(p: argparse.ArgumentParser) -> None:
+    from mss_server.access import DEFAULT_MAX_CAMERAS, DEFAULT_MAX_PIXEL_RATE
+
+    p.add_argument("--state", help="file (or folder) where the cameras and settings persist; restored at start")
+    p.add_argument("--allow-foreign-control", action="store_true", help="let any client change or delete any client's cameras")
+    p.add_argument("--max-cameras", type=int, default=DEFAULT_MAX_CAMERAS, help="user cameras per client")
+    p.add_argument("--max-pixel-rate", type=float, default=DEFAULT_MAX_PIXEL_RATE / 1e6,
+                   help="megapixels per second per client, summed over its streaming cameras (width × height × fps)")
+    p.add_argument("--curve-server-key", help="CURVE: the server's .key_secret file (mss keys); needs --curve-clients")
+    p.add_argument("--curve-clients", help="CURVE: folder of the public keys (.key) of the clients allowed to connect")
+
+
+def _cmd_keys(args: argparse.Namespace) -> int:
+    from mss_client.security import generate_keys
+
+    try:
+        written = generate_keys(args.out, args.names.split(","))
+    except (OSError, ValueError) as exc:
+        print(f"mss keys: {exc}", file=sys.stderr)
+        return 2
+    for path in written:
+        print(path)
     return 0
 
 
@@ -123,6 +163,15 @@ def _cmd_snapshot(args: argparse.Namespace) -> int:
     h = frame.header
     print(f"{path}: camera {h.camera} seq {h.seq} tick {h.tick} t={h.sim_time_s:.3f} s {h.width_px}×{h.height_px}")
     return 0
+
+
+def _cmd_bench(args: argparse.Namespace) -> int:
+    try:
+        from benchmarks.suite import main_from_args
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        print(f"mss bench needs the server and dev extras: pip install 'mss[server,dev]' ({exc})", file=sys.stderr)
+        return 2
+    return main_from_args(args)
 
 
 def _quality(args: argparse.Namespace):
@@ -176,7 +225,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=["continuous", "on_demand"], default="continuous")
     p.add_argument("--real-time-factor", type=float, default=1.0, help="continuous mode: simulation seconds per wall second")
     p.add_argument("--lease-timeout", type=float, default=10.0, help="on demand: seconds of silence before a client leaves the barrier")
+    _add_reliability_flags(p)
     p.set_defaults(func=_cmd_serve)
+
+    p = sub.add_parser("keys", help="generate CURVE key pairs (for --curve-server-key / --curve-clients)")
+    p.add_argument("--out", required=True, help="folder to write NAME.key and NAME.key_secret into")
+    p.add_argument("--names", default="server,client", help="comma-separated key names")
+    p.set_defaults(func=_cmd_keys)
 
     for name, helptext, func in (("cameras", "list a server's cameras with requested and delivered fps", _cmd_cameras),
                                  ("snapshot", "save one frame of one camera", _cmd_snapshot)):
@@ -188,6 +243,15 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--out", required=True, help="file to write (.png; .exr for float depth)")
             p.add_argument("--pass", dest="pass_name", choices=["rgb", "semantic", "depth", "instance"], default="rgb")
         p.set_defaults(func=func)
+
+    p = sub.add_parser("bench", help="run the benchmarks: JSON results and docs/benchmarks.md (see benchmarks/README.md)")
+    p.add_argument("--quick", action="store_true", help="< 5 min on 2 cores; writes build/bench-quick/ unless --out/--docs-dir say otherwise")
+    p.add_argument("--out", help="results JSON (default docs/benchmarks.json; quick: build/bench-quick/benchmarks.json)")
+    p.add_argument("--only", help="comma-separated sections (encoding,render,server_cameras,fps_setting,latency,world_step,scene_budget,pareto)")
+    p.add_argument("--no-docs", action="store_true", help="write the JSON only")
+    p.add_argument("--docs-dir", help="where benchmarks.md and images/bench/ go (default docs/; quick: build/bench-quick/)")
+    p.add_argument("--report-only", action="store_true", help="measure nothing: regenerate the report from --out")
+    p.set_defaults(func=_cmd_bench)
     return parser
 
 

@@ -7,6 +7,8 @@
         ├── NotFound            not_found
         ├── NameTaken           name_taken
         ├── NotPermitted        not_permitted
+        │   └── NotOwner        not_owner
+        ├── QuotaExceeded       quota_exceeded
         ├── WrongMode           wrong_mode, no_streaming_camera
         ├── LeaseExpired        lease_expired
         ├── ShuttingDown        shutting_down
@@ -48,6 +50,14 @@ class NotPermitted(ServerError):
     pass
 
 
+class NotOwner(NotPermitted):
+    """The camera belongs to another client."""
+
+
+class QuotaExceeded(ServerError):
+    """The request would take this client over one of the server's per-client limits."""
+
+
 class WrongMode(ServerError):
     pass
 
@@ -70,6 +80,8 @@ _BY_CODE = {
     "not_found": NotFound,
     "name_taken": NameTaken,
     "not_permitted": NotPermitted,
+    "not_owner": NotOwner,
+    "quota_exceeded": QuotaExceeded,
     "wrong_mode": WrongMode,
     "no_streaming_camera": WrongMode,
     "lease_expired": LeaseExpired,

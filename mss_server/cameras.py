@@ -72,6 +72,8 @@ class Camera:
     capture_index: int = 0  # the next capture is at capture_index / fps on the shared clock
     frames_sent: int = 0
     dropped: int = 0
+    render_errors: int = 0
+    last_error: str | None = None
     publish_wall_times: collections.deque = field(default_factory=lambda: collections.deque(maxlen=64))
 
     # -- construction ------------------------------------------------------------------------
@@ -245,10 +247,11 @@ class Camera:
             frames_sent=self.frames_sent, next_seq=self.next_seq,
         )
 
-    def stats(self, now_wall_s: float) -> CameraStats:
+    def stats(self, now_wall_s: float, publish_dropped: int = 0) -> CameraStats:
         return CameraStats(
             name=self.name, streaming=self.params.streaming, requested_fps=self.params.fps,
             delivered_fps=self.delivered_fps(now_wall_s), frames_sent=self.frames_sent, dropped=self.dropped,
+            publish_dropped=publish_dropped, render_errors=self.render_errors, last_error=self.last_error,
         )
 
 

@@ -3,13 +3,20 @@
 The render loop hands each frame to :meth:`Publisher.submit` and goes on rendering; a
 thread encodes it, stores it in the camera's ring buffer and sends it on the PUB socket,
 which that thread alone owns (ZeroMQ sockets are not thread-safe).
+
+Nothing downstream can stall rendering: the queue to the thread is bounded and a frame that
+finds it full is dropped and counted for its camera (``dropped_frames``, reported in
+`status`); the PUB socket's high-water mark is bounded too, and ZeroMQ drops what a slow
+subscriber cannot take (that subscriber sees a gap in ``seq``; the others get everything).
 """
 
 from __future__ import annotations
 
+import collections
 import logging
 import queue
 import threading
+from typing import Callable
 
 import zmq
 
@@ -20,14 +27,20 @@ from mss_server.renderer import RenderOutput
 log = logging.getLogger(__name__)
 
 SERVER_TOPIC = b"server/"
+SNDHWM_MESSAGES = 64  # per subscriber
+_CLOSE_LINGER_MS = 1000  # time for the goodbye to leave at close
 
 
 class Publisher:
-    def __init__(self, context: zmq.Context | None, endpoint: str | None, queue_size: int = 64, threaded: bool = True) -> None:
+    def __init__(self, context: zmq.Context | None, endpoint: str | None, queue_size: int = 64, threaded: bool = True,
+                 configure: Callable[[zmq.Socket], None] | None = None) -> None:
         """With ``endpoint`` None nothing is sent (frames are only encoded and buffered);
-        with ``threaded`` False everything happens inside :meth:`submit` (tests)."""
+        with ``threaded`` False everything happens inside :meth:`submit` (tests).
+        ``configure`` sets options on the PUB socket before it binds (e.g. CURVE)."""
         self.buffer = FrameBuffer()
         self.sent = 0
+        self._configure = configure
+        self._dropped: collections.Counter = collections.Counter()  # per camera; written by the submitting thread only
         self._queue: queue.Queue = queue.Queue(maxsize=queue_size)
         self._context, self._endpoint = context, endpoint
         self.endpoint = endpoint
@@ -46,7 +59,9 @@ class Publisher:
     def _open(self):
         sock = self._context.socket(zmq.PUB)
         sock.setsockopt(zmq.LINGER, 0)
-        sock.setsockopt(zmq.SNDHWM, 64)  # a slow subscriber loses frames (seq shows gaps), never stalls us
+        sock.setsockopt(zmq.SNDHWM, SNDHWM_MESSAGES)  # a slow subscriber loses frames (seq shows gaps), never stalls us
+        if self._configure is not None:
+            self._configure(sock)
         sock.bind(self._endpoint)
         self.endpoint = sock.getsockopt_string(zmq.LAST_ENDPOINT)  # the real port when bound to *
         return sock
@@ -90,8 +105,18 @@ class Publisher:
     def submit(self, header: FrameHeader, out: RenderOutput, params: CameraParams) -> None:
         if self._thread is None:
             self._publish(header, out, params)
-        else:
-            self._queue.put(("frame", header, out, params))
+            return
+        try:
+            self._queue.put_nowait(("frame", header, out, params))
+        except queue.Full:  # encoding or sending fell behind: drop this frame, never block rendering
+            self._dropped[header.camera] += 1
+            if self._dropped[header.camera] in (1, 10, 100) or self._dropped[header.camera] % 1000 == 0:
+                log.warning("publisher queue full: dropped frame %d of camera %s (%d dropped so far)",
+                            header.seq, header.camera, self._dropped[header.camera])
+
+    def dropped_frames(self, camera: str) -> int:
+        """Frames of ``camera`` dropped because the publisher's queue was full."""
+        return self._dropped.get(camera, 0)
 
     def get(self, camera: str, seq: int | None):
         return self.buffer.get(camera, seq)
@@ -99,6 +124,7 @@ class Publisher:
     def drop(self, camera: str) -> None:
         """Forget a camera's buffer — after the frames already queued for it, so a deleted
         camera's last frames cannot come back under a new camera of the same name."""
+        self._dropped.pop(camera, None)
         if self._thread is None:
             self.buffer.drop(camera)
         else:
@@ -123,4 +149,4 @@ class Publisher:
             self._queue.put(None)
             self._thread.join(timeout=5)
         if self._socket is not None:
-            self._socket.close(linger=0)
+            self._socket.close(linger=_CLOSE_LINGER_MS)

@@ -19,6 +19,7 @@ import mss_client
 from mss_client import protocol as p
 from mss_server.publisher import Publisher
 from mss_server.renderer import Renderer
+from mss_server.security import CurveServer
 from mss_server.service import Outgoing, Service, ServiceSettings
 from scenes.spec import SceneSpec
 
@@ -48,16 +49,28 @@ def announced_endpoint(endpoint: str) -> str:
 
 class Server:
     def __init__(self, spec: SceneSpec, renderer: Renderer, bind: str, publish: str | None = None,
-                 settings: ServiceSettings | None = None) -> None:
+                 settings: ServiceSettings | None = None, curve: tuple[str, str] | None = None) -> None:
+        """``curve``: (the server's .key_secret file, a folder of allowed client .key files)
+        turns on CURVE encryption and client authentication on both sockets."""
         self.context = zmq.Context()
+        self.curve = None
+        if curve is not None:
+            try:
+                self.curve = CurveServer(self.context, *curve)
+            except Exception:
+                self.context.term()
+                raise
         self.router = self.context.socket(zmq.ROUTER)
         self.router.setsockopt(zmq.LINGER, 0)
         self.router.setsockopt(zmq.ROUTER_MANDATORY, 0)
         # A client that reconnects with its identity (a retry) takes over the old connection.
         self.router.setsockopt(zmq.ROUTER_HANDOVER, 1)
+        if self.curve is not None:
+            self.curve.configure(self.router)
         self.router.bind(bind)
         self.bind = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
-        self.publisher = Publisher(self.context, publish or default_publish_endpoint(bind))
+        self.publisher = Publisher(self.context, publish or default_publish_endpoint(bind),
+                                   configure=self.curve.configure if self.curve is not None else None)
         self.publish_endpoint = self.publisher.endpoint
         settings = settings or ServiceSettings()
         settings.publish_endpoint = announced_endpoint(self.publish_endpoint)
@@ -132,6 +145,8 @@ class Server:
         finally:
             self.publisher.close()
             self.router.close(linger=0)
+            if self.curve is not None:
+                self.curve.close()
             self.context.term()
             self.service.close()
             self.renderer.close()

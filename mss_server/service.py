@@ -289,7 +289,7 @@ class Service:
             try:
                 view = cam.view(self.state)  # a parent that left the world fails here, for this camera only
             except Exception as exc:
-                jobs.append((cam, None, exc))
+                jobs.append((cam, None, exc))  # the error where the passes would be
                 continue
             # Ground truth needs the instance pass: rendered then even when not asked for (and not sent).
             passes = frozenset(RenderPass(x) for x in cam.params.passes) | ({RenderPass.INSTANCE} if cam.params.ground_truth else set())

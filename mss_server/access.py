@@ -1,0 +1,77 @@
+"""Who may do what to which camera, and how much each client may use. Pure: no sockets.
+
+Ownership: a user camera belongs to the client that created it (``Camera.owner``, the
+client id). Only its owner may change, steer or delete it, unless the server was started
+with ``allow_foreign_control``. Scene cameras belong to the scene, not to a client: any
+client may start, stop, steer and reconfigure them (the seed's CameraScene is shared by
+everyone who connects), and none may delete them.
+
+Quotas, per client, over its own user cameras: at most ``max_cameras`` of them, and at most
+``max_pixel_rate`` pixels per second summed over the ones streaming (width × height × fps).
+Scene cameras count towards no client. A request that would go over a limit fails with
+``quota_exceeded`` and changes nothing; the message names the limit, the use and what to do.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Iterable
+
+from mss_client.protocol import CameraParams
+from mss_server.cameras import Camera, CameraError
+
+DEFAULT_MAX_CAMERAS = 32
+# Eight 1080p cameras at 30 fps: far beyond what one CPU render server delivers, so the
+# default only stops runaway clients; operators sharing a server set it lower.
+DEFAULT_MAX_PIXEL_RATE = 8 * 1920 * 1080 * 30
+
+
+@dataclass
+class AccessPolicy:
+    allow_foreign_control: bool = False
+    max_cameras: int = DEFAULT_MAX_CAMERAS  # user cameras per client
+    max_pixel_rate: float = DEFAULT_MAX_PIXEL_RATE  # pixels per second per client, streaming cameras
+
+    def check_control(self, client: str, cam: Camera, action: str) -> None:
+        """Raise ``not_owner`` when ``client`` may not ``action`` (e.g. "delete") ``cam``."""
+        if cam.kind == "scene" or cam.owner == client or self.allow_foreign_control:
+            return
+        raise CameraError(
+            "not_owner",
+            f"camera {cam.name!r} belongs to client {cam.owner}; only its owner may {action} it"
+            " (the server allows it to everyone when started with --allow-foreign-control)",
+        )
+
+    def check_new_camera(self, client: str, cameras: Iterable[Camera], params: CameraParams) -> None:
+        mine = [c for c in cameras if c.kind == "user" and c.owner == client]
+        if len(mine) + 1 > self.max_cameras:
+            raise CameraError(
+                "quota_exceeded",
+                f"client {client} has {len(mine)} cameras, the limit is {self.max_cameras} per client:"
+                " delete one first (or start the server with a larger --max-cameras)",
+            )
+        self._check_rate(client, mine, None, params)
+
+    def check_new_params(self, cam: Camera, cameras: Iterable[Camera], params: CameraParams) -> None:
+        """``cam`` (a user camera) would get ``params``: within its owner's pixel rate?"""
+        if cam.kind != "user":
+            return
+        mine = [c for c in cameras if c.kind == "user" and c.owner == cam.owner]
+        self._check_rate(cam.owner, mine, cam.name, params)
+
+    def _check_rate(self, owner: str | None, mine: list[Camera], replacing: str | None, params: CameraParams) -> None:
+        others = sum(pixel_rate(c.params) for c in mine if c.name != replacing)
+        new = pixel_rate(params)
+        if new > 0 and others + new > self.max_pixel_rate:
+            raise CameraError(
+                "quota_exceeded",
+                f"client {owner} would stream {(others + new) / 1e6:.2f} Mpx/s ({others / 1e6:.2f} Mpx/s now"
+                f" + {new / 1e6:.2f} Mpx/s for {params.width_px}×{params.height_px} at {params.fps:g} fps);"
+                f" the limit is {self.max_pixel_rate / 1e6:.2f} Mpx/s per client: lower the size or fps, stop"
+                " another camera (streaming=false), or start the server with a larger --max-pixel-rate",
+            )
+
+
+def pixel_rate(params: CameraParams) -> float:
+    """Pixels per second a camera asks for (0 when it is not streaming)."""
+    return params.width_px * params.height_px * params.fps if params.streaming else 0.0

@@ -1,0 +1,130 @@
+"""The server's camera registry and settings on disk, so a restart (even after SIGKILL) loses
+no camera.
+
+What is kept: every user camera with all its parameters, pose, PTZ targets, limits and
+presets and its owner (the client id, which a client keeps across reconnects: it is its
+socket identity); for scene cameras, what clients changed (parameters, pose, presets); the
+mode and real-time factor. What is not: the world (it starts again from its initial state,
+so ``tick`` and every camera's ``seq`` start again at 0 — a seq lower than the last one seen
+means the server restarted), frame buffers, and waiting frame requests (a waiting client
+resends its request to the new server and waits again).
+
+Writes are atomic: a temporary file in the same folder, flushed to disk, then
+``os.replace`` — a kill at any moment leaves the old state or the new one, never half of one.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+from mss_client import protocol as p
+from mss_server.cameras import Camera, CameraError
+
+if TYPE_CHECKING:
+    from mss_server.service import Service
+
+log = logging.getLogger(__name__)
+
+FORMAT_VERSION = 1
+DEFAULT_FILE_NAME = "mss_state.json"
+
+
+class StateStore:
+    """One JSON file; ``path`` may name a folder, which then holds ``mss_state.json``."""
+
+    def __init__(self, path: str | os.PathLike) -> None:
+        path = Path(path)
+        self.path = path / DEFAULT_FILE_NAME if path.is_dir() else path
+        self.writes = 0
+
+    def load(self) -> dict[str, Any] | None:
+        try:
+            text = self.path.read_text()
+        except FileNotFoundError:
+            return None
+        data = json.loads(text)
+        if data.get("format") != FORMAT_VERSION:
+            raise ValueError(f"{self.path}: state format {data.get('format')!r}, this server reads {FORMAT_VERSION}")
+        return data
+
+    def save(self, data: dict[str, Any]) -> None:
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
+        try:
+            with os.fdopen(fd, "w") as f:
+                json.dump(data, f, indent=1)
+                f.flush()
+                os.fsync(f.fileno())
+            os.replace(tmp, self.path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+        self.writes += 1
+
+
+def _camera_record(cam: Camera) -> dict[str, Any]:
+    return {
+        "name": cam.name, "kind": cam.kind, "type": cam.type, "owner": cam.owner, "parent": cam.parent, "mount": cam.mount,
+        "params": cam.params.model_dump(), "ptz": cam.ptz.model_dump(),
+        "position_m": cam.position_m.tolist(), "pan_deg": cam.pan_deg, "tilt_deg": cam.tilt_deg,
+        "target_pan_deg": cam.target_pan_deg, "target_tilt_deg": cam.target_tilt_deg, "target_fov_deg": cam.target_fov_deg,
+        "presets": {k: list(v) for k, v in cam.presets.items()},
+    }
+
+
+def snapshot(service: "Service") -> dict[str, Any]:
+    return {
+        "format": FORMAT_VERSION,
+        "scene": service.spec.name,
+        "mode": service.mode,
+        "real_time_factor": service.real_time_factor,
+        "cameras": [_camera_record(c) for c in service.cameras.values()],
+    }
+
+
+def restore(service: "Service", data: dict[str, Any]) -> list[str]:
+    """Put a snapshot's cameras and settings into a freshly started service (clock at 0).
+    Returns one line per camera that could not come back (e.g. the scene lost its parent)."""
+    if data["scene"] != service.spec.name:
+        raise ValueError(f"the state file is of scene {data['scene']!r}, this server runs {service.spec.name!r}:"
+                         " give another --state file or the same scene")
+    service.mode = data["mode"]
+    service.real_time_factor = float(data["real_time_factor"])
+    problems = []
+    for record in data["cameras"]:
+        try:
+            cam = _rebuild(service, record)
+        except (CameraError, KeyError, ValueError) as exc:
+            problems.append(f"camera {record.get('name')!r} not restored: {exc}")
+            continue
+        service.cameras[cam.name] = cam
+    for line in problems:
+        log.warning(line)
+    return problems
+
+
+def _rebuild(service: "Service", r: dict[str, Any]) -> Camera:
+    params = p.CameraParams(**r["params"])
+    if r["kind"] == "scene":
+        cam = service.cameras.get(r["name"])
+        if cam is None or cam.kind != "scene":
+            raise KeyError(f"the scene has no camera {r['name']!r} any more")
+    else:
+        spec = p.CameraSpec(name=r["name"], type=r["type"], parent=r["parent"], mount=r["mount"], ptz=p.PTZLimits(**r["ptz"]),
+                            **params.model_dump())
+        cam, _ = Camera.from_spec(spec, "user", r["owner"], service.spec, 0.0)
+    cam.params = params
+    cam.position_m = np.asarray(r["position_m"], dtype=float)
+    cam.pan_deg, cam.tilt_deg = float(r["pan_deg"]), float(r["tilt_deg"])
+    cam.target_pan_deg, cam.target_tilt_deg, cam.target_fov_deg = (
+        float(r["target_pan_deg"]), float(r["target_tilt_deg"]), float(r["target_fov_deg"]))
+    cam.presets = {k: tuple(float(x) for x in v) for k, v in r["presets"].items()}
+    cam.reschedule(0.0)
+    return cam

@@ -1,0 +1,94 @@
+"""The camera registry and settings survive a restart of the service (state file)."""
+
+import json
+
+import pytest
+
+import scenes
+from mss_client import protocol as p
+from mss_server.persistence import StateStore
+from mss_server.publisher import Publisher
+from mss_server.service import Service, ServiceSettings
+from tests.fakes import FakeRenderer
+
+
+class Run:
+    """One life of a server process: a service on the state file."""
+
+    def __init__(self, state_path, scene="test"):
+        self.svc = Service(scenes.load(scene), FakeRenderer(), Publisher(None, None, threaded=False),
+                           ServiceSettings(mode="continuous", state_path=str(state_path)), 0.0)
+        self.ids = iter(range(1, 10**6))
+
+    def one(self, client, request):
+        out = self.svc.handle(client, request.model_copy(update={"id": next(self.ids)}).model_dump_json().encode(), 0.0)
+        assert len(out) == 1
+        return out[0].reply
+
+
+def _comparable(cameras):
+    # What a restart keeps; the counters start again (docs/reliability.md).
+    return {c.name: c.model_dump(exclude={"frames_sent", "next_seq"}) for c in cameras}
+
+
+def test_every_camera_comes_back_with_its_parameters_owner_and_presets(tmp_path):
+    state = tmp_path / "state.json"
+    first = Run(state)
+    assert first.one("alice", p.CreateCamera(id=0, camera=p.CameraSpec(
+        name="rider", parent="bus", mount="front", width_px=48, height_px=32, fps=12, encoding="png", passes=["rgb", "depth"]))).type == "camera_created"
+    first.one("alice", p.CreateCamera(id=0, camera=p.CameraSpec(name="head", type="ptz", position_m=(3, 4, 5), fov_deg=50,
+                                                                ptz=p.PTZLimits(max_pan_dps=45), streaming=False)))
+    first.one("alice", p.RotateCamera(id=0, name="head", pan_deg=30, tilt_deg=-10))
+    first.one("alice", p.SavePreset(id=0, name="head", preset="door"))
+    first.one("bob", p.CreateCamera(id=0, camera=p.CameraSpec(name="walker_cam", type="mobile", position_m=(1, 1, 2), buffer_frames=5)))
+    first.one("bob", p.MoveCamera(id=0, name="walker_cam", position_m=(0.5, 0, 0), relative=True))
+    first.one("bob", p.ZoomCamera(id=0, name="walker_cam", fov_deg=75))
+    first.one("bob", p.SetCamera(id=0, name="corner", changes=p.CameraChanges(streaming=True, width_px=64, height_px=48, fps=5)))
+    first.one("bob", p.SetMode(id=0, mode="on_demand", real_time_factor=2.5))
+    before = _comparable(first.one("bob", p.ListCameras(id=0)).cameras)
+
+    second = Run(state)  # a new process on the same file
+    after = _comparable(second.one("carol", p.ListCameras(id=0)).cameras)
+    assert after == before
+    assert (second.svc.mode, second.svc.real_time_factor) == ("on_demand", 2.5)
+    assert after["head"]["owner"] == "alice" and after["walker_cam"]["owner"] == "bob"
+    assert after["head"]["presets"] == ["door"]
+    # Ownership holds across the restart, and the restored cameras work.
+    assert second.one("carol", p.DeleteCamera(id=0, name="head")).code == "not_owner"
+    assert second.one("alice", p.GotoPreset(id=0, name="head", preset="door")).type == "camera_state"
+    done = second.svc.handle("alice", p.RequestFrame(id=999).model_dump_json().encode(), 0.0)[0].reply
+    assert {f.camera for f in done.frames} == {"rider", "walker_cam", "corner"}
+    assert done.tick == 1 and all(f.seq == 0 for f in done.frames)  # the world and the seq numbers start again
+
+
+def test_the_file_is_written_on_changes_only_and_atomically(tmp_path):
+    run = Run(tmp_path)  # a folder: the file inside it
+    store = run.svc._store
+    assert store.path == tmp_path / "mss_state.json" and store.writes == 0
+    run.one("a", p.CreateCamera(id=0, camera=p.CameraSpec(name="x", width_px=16, height_px=16)))
+    assert store.writes == 1 and json.loads(store.path.read_text())["cameras"][-1]["name"] == "x"
+    run.one("a", p.ListCameras(id=0))
+    run.one("a", p.GetStatus(id=0))
+    assert run.one("a", p.MoveCamera(id=0, name="x", position_m=(1, 0, 0))).code == "not_permitted"  # fixed: refused
+    assert store.writes == 1  # reads and refused requests write nothing
+    run.one("a", p.DeleteCamera(id=0, name="x"))
+    assert store.writes == 2 and "x" not in {c["name"] for c in json.loads(store.path.read_text())["cameras"]}
+    # A write that fails half-way leaves the previous file whole and no temporary file behind.
+    good = store.path.read_text()
+    with pytest.raises(TypeError):
+        store.save({"format": 1, "cameras": [object()]})
+    assert store.path.read_text() == good and [f.name for f in tmp_path.iterdir()] == ["mss_state.json"]
+
+
+def test_a_goodbye_deletes_the_clients_cameras_from_the_file_too(tmp_path):
+    run = Run(tmp_path / "s.json")
+    run.one("a", p.CreateCamera(id=0, camera=p.CameraSpec(name="x")))
+    run.one("a", p.Goodbye(id=0))
+    assert "x" not in Run(tmp_path / "s.json").svc.cameras
+
+
+def test_a_state_file_of_another_scene_is_refused(tmp_path):
+    state = tmp_path / "s.json"
+    StateStore(state).save({"format": 1, "scene": "city", "mode": "continuous", "real_time_factor": 1.0, "cameras": []})
+    with pytest.raises(ValueError, match="of scene 'city'"):
+        Run(state)
