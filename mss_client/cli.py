@@ -52,9 +52,9 @@ def _cmd_render(args: argparse.Namespace) -> int:
 
 def _cmd_serve(args: argparse.Namespace) -> int:
     try:
-        from mss_server.blender import BlenderRenderer
         from mss_server.server import Server
         from mss_server.service import ServiceSettings
+        from mss_server.workers.serve import describe_workers, serve_renderer
     except ImportError as exc:  # pragma: no cover - depends on the install
         print(f"mss serve needs the server extra: pip install 'mss[server]' ({exc})", file=sys.stderr)
         return 2
@@ -68,13 +68,19 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         return 2
     import zmq
 
-    renderer = BlenderRenderer()
-    renderer.load_scene(spec)
+    try:  # Blender in this process (--workers 0), or render worker processes
+        renderer = serve_renderer(spec, args.bind, args.workers, args.worker_bind, verbose=args.verbose)
+    except (zmq.ZMQError, RuntimeError) as exc:
+        print(f"mss serve: render workers: {exc}", file=sys.stderr)
+        return 2
+    if (workers_line := describe_workers(renderer)) is not None:
+        print(f"mss serve: {workers_line}", flush=True)
     from mss_server.access import AccessPolicy
 
     settings = ServiceSettings(mode=args.mode, real_time_factor=args.real_time_factor, lease_timeout_s=args.lease_timeout, quality=quality,
                                access=AccessPolicy(args.allow_foreign_control, args.max_cameras, args.max_pixel_rate * 1e6),
-                               state_path=args.state)
+                               state_path=args.state, record_world=args.record_world, replay_world=args.replay_world,
+                               record_step_s=args.record_step)
     if (args.curve_server_key is None) != (args.curve_clients is None):
         renderer.close()
         print("mss serve: CURVE needs both --curve-server-key and --curve-clients", file=sys.stderr)
@@ -86,7 +92,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         renderer.close()
         print(f"mss serve: cannot bind {args.bind} / {args.publish or 'control port + 1'}: {exc}; choose others with --bind/--publish", file=sys.stderr)
         return 2
-    except (OSError, ValueError) as exc:  # a bad --state file or CURVE key
+    except (OSError, ValueError) as exc:  # a bad --state file or CURVE key, a world recording of another scene
         renderer.close()
         print(f"mss serve: {exc}", file=sys.stderr)
         return 2
@@ -97,6 +103,18 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     server.serve_forever()
     print("mss serve: stopped", flush=True)
     return 0
+
+
+def _cmd_worker(args: argparse.Namespace) -> int:
+    try:
+        from mss_server.workers.worker import main
+    except ImportError as exc:  # pragma: no cover - depends on the install
+        print(f"mss worker needs the server extra: pip install 'mss[server]' ({exc})", file=sys.stderr)
+        return 2
+    if args.heartbeat <= 0 or args.liveness < 1:
+        print("mss worker: --heartbeat must be > 0 and --liveness >= 1", file=sys.stderr)
+        return 2
+    return main(args.connect, args.heartbeat, args.liveness, args.exit_on_goodbye, args.parent_pid)
 
 
 def _add_reliability_flags(p: argparse.ArgumentParser) -> None:
@@ -225,8 +243,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--mode", choices=["continuous", "on_demand"], default="continuous")
     p.add_argument("--real-time-factor", type=float, default=1.0, help="continuous mode: simulation seconds per wall second")
     p.add_argument("--lease-timeout", type=float, default=10.0, help="on demand: seconds of silence before a client leaves the barrier")
+    world = p.add_mutually_exclusive_group()
+    world.add_argument("--record-world", metavar="FILE", help="record every world state to FILE (.jsonl.gz) to replay it later")
+    world.add_argument("--replay-world", metavar="FILE", help="serve the world recorded in FILE instead of simulating it")
+    p.add_argument("--record-step", type=float, default=1 / 30, metavar="S",
+                   help="recording grid between rendered instants (default 1/30 s: cameras at any rate dividing 30 fps replay exactly)")
     _add_reliability_flags(p)
+    p.add_argument("--workers", type=int, default=0, help="render worker processes to start (0: render in this process)")
+    p.add_argument("--worker-bind", help="where render workers connect (default: the control port + 2; "
+                                         "bind a non-loopback address to let `mss worker` join from other machines)")
     p.set_defaults(func=_cmd_serve)
+
+    p = sub.add_parser("worker", help="a render worker for a server's pool (mss serve --workers / --worker-bind)")
+    p.add_argument("--connect", default="tcp://127.0.0.1:5557", help="the server's worker endpoint (its control port + 2)")
+    p.add_argument("--heartbeat", type=float, default=1.0, help="seconds between heartbeats (as the server's)")
+    p.add_argument("--liveness", type=int, default=5, help="heartbeats missed before the server counts as gone (reconnect)")
+    p.add_argument("--exit-on-goodbye", action="store_true", help="stop when the server stops, instead of waiting for it to return")
+    p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)  # set by mss serve --workers: end with that process
+    p.set_defaults(func=_cmd_worker)
 
     p = sub.add_parser("keys", help="generate CURVE key pairs (for --curve-server-key / --curve-clients)")
     p.add_argument("--out", required=True, help="folder to write NAME.key and NAME.key_secret into")

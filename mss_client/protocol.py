@@ -86,9 +86,11 @@ CAMERA_MOTIONS: dict[str, frozenset[str]] = {
 
 
 class CameraSpec(CameraParams):
-    """Everything needed to create a camera. With ``parent`` (an entity name) the camera
-    rides that entity: ``position_m``/``pan_deg``/``tilt_deg`` are in the entity's frame
-    (x forward, y left, z up), measured from ``mount`` when one is named."""
+    """Everything needed to create a camera. ``look_at_m``, when given, aims the camera at that
+    point, in the frame of ``position_m`` (it sets pan and tilt; ``pan_deg``/``tilt_deg`` are then
+    ignored). With ``parent`` (an entity name) the camera rides that entity:
+    ``position_m``/``pan_deg``/``tilt_deg`` are in the entity's frame (x forward, y left, z up),
+    measured from ``mount`` when one is named."""
 
     name: CameraName
     type: CameraType = "fixed"
@@ -102,7 +104,9 @@ class CameraSpec(CameraParams):
 
 
 class CameraInfo(Message):
-    """A camera as the server sees it now."""
+    """A camera as the server sees it now. ``owner`` is the creating client's ``client_id``
+    (null for scene cameras); ``world_from_camera`` is null while the camera's parent entity is
+    not in the world."""
 
     name: str
     kind: CameraKind
@@ -245,6 +249,8 @@ class SavePreset(Request):
 
 
 class GotoPreset(Request):
+    """Turn a PTZ camera to a stored preset's pan, tilt and fov (at its maximum speeds)."""
+
     type: Literal["goto_preset"] = "goto_preset"
     name: CameraName
     preset: CameraName
