@@ -23,15 +23,20 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
   binary frames only for `frame_reply`. Replies carry the request's `id`; match on it and
   ignore replies to ids you have given up on. A request that is not valid JSON, has more
   than one frame, or exceeds 1 MiB gets an `error` reply (with `id` null when none could be read).
+  The server answers between renders, so a reply can wait for the instant being rendered
+  (seconds with Cycles on a CPU): choose a per-request timeout above one frame's render time.
 * Give your DEALER socket a fixed identity (`ZMQ_IDENTITY`) if you may reconnect: the server
-  answers a resent request (same identity, same `id`) with the answer it already gave,
-  without acting twice (the "Lazy Pirate" pattern: time out, reconnect, resend, give up after
-  a bounded number of tries).
+  hands that identity over to the new connection and answers a resent request (same identity,
+  same `id`) with the answer it already gave, without acting twice (the "Lazy Pirate" pattern:
+  time out, close, reconnect with the same identity, resend, give up after a bounded number of tries).
 * Every JSON message has `"v": {p.PROTOCOL_VERSION}` (optional in requests) and a `"type"`. Unknown
-  fields are errors, not ignored.
+  fields in a request are errors, not ignored. Replies and frame headers may gain fields within
+  version {p.PROTOCOL_VERSION}: a client ignores the fields it does not know.
 * **Frames**: the server binds a **PUB** socket (its endpoint is in `hello_reply.publish_endpoint`;
-  by default the control port + 1). Subscribe to the topic `frame/<camera>/` (with the trailing
-  slash) for each camera, and to `server/` for server notices. A frame is the multipart message
+  by default the control port + 1). A server bound to a wildcard address announces its host
+  name there: connect to the publish port on the host you reached the control socket on.
+  Subscribe to the topic `frame/<camera>/` (with the trailing slash) for each camera, and to
+  `server/` for server notices. A frame is the multipart message
 
   | frame | content |
   |---|---|
@@ -128,7 +133,9 @@ def _table(model) -> str:
 def _section(model) -> str:
     doc = inspect.cleandoc(model.__doc__ or "").replace("\n", " ")
     type_field = model.model_fields.get("type")
-    title = f"`{type_field.default}` ({model.__name__})" if type_field is not None else f"`{model.__name__}`"
+    # Only messages are titled by their type; a type's own `type` field (CameraSpec's) is data.
+    is_message = issubclass(model, p.Request) or model in REPLIES
+    title = f"`{type_field.default}` ({model.__name__})" if is_message and type_field is not None else f"`{model.__name__}`"
     return f"### {title}\n\n{doc}\n\n{_table(model)}\n"
 
 
