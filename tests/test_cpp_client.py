@@ -6,6 +6,7 @@ import json
 import re
 import threading
 
+import cv2
 import numpy as np
 import pytest
 import zmq
@@ -51,6 +52,22 @@ def test_example_saves_exactly_the_broadcast_frame(cpp_example, server, tmp_path
         magic, w, h, semantic = read_netpbm(tmp_path / "semantic.pgm")
         assert (magic, w, h) == (b"P5", 32, 24) and semantic == seen["semantic"].tobytes()
         assert "cpp_cam" not in {cam.name for cam in c.list_cameras()}  # the example deleted it
+
+
+@pytest.mark.parametrize("encoding, rgb_file", [("png", "frame.png"), ("jpeg", "frame.jpg")])
+def test_encoded_parts_are_saved_as_the_files_sent(cpp_example, server, tmp_path, encoding, rgb_file):
+    with Client(server.bind, timeout_s=3.0) as c:
+        watcher = c.subscribe("cpp_cam")
+        result = run_example(cpp_example, "--connect", server.bind, "--encoding", encoding, "--out", str(tmp_path))
+        assert result.returncode == 0, result.stderr
+        seq = int(LINE.fullmatch(result.stdout.strip())[2])
+        frames = {}
+        while seq not in frames and (frame := watcher.recv(5.0)) is not None:
+            frames[frame.header.seq] = frame
+        rgb = cv2.imread(str(tmp_path / rgb_file), cv2.IMREAD_UNCHANGED)[..., ::-1]
+        assert np.array_equal(rgb, frames[seq]["rgb"])  # the same bytes, decoded by the same codec
+        semantic = cv2.imread(str(tmp_path / "semantic.png"), cv2.IMREAD_UNCHANGED)  # labels are never lossy
+        assert np.array_equal(semantic, frames[seq]["semantic"])
 
 
 def test_an_error_reply_is_a_nonzero_exit_with_the_servers_code(cpp_example, server, tmp_path):

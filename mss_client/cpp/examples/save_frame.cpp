@@ -2,17 +2,18 @@
 //
 //   mss_save_frame --connect tcp://127.0.0.1:5555 --camera cpp_cam --width 32 --height 24 --out DIR
 //
-// Writes DIR/frame.ppm (rgb) and DIR/semantic.pgm (class ids) and prints one line:
+// Writes DIR/frame.ppm (rgb) and DIR/semantic.pgm (class ids) and prints one line (with
+// --encoding png or jpeg: frame.png / frame.jpg and semantic.png, the files as the server sent them):
 //   camera=cpp_cam seq=0 tick=4 sim_time_s=0.4 size=32x24
 // Exit code 0 on success, 1 on a server error (its code is printed) or no frame, 2 on bad arguments.
 #include <array>
-#include <cstdio>
-#include <cstring>
 #include <exception>
 #include <filesystem>
 #include <iostream>
+#include <optional>
 #include <sstream>
 #include <string>
+#include <utility>
 
 #include "mss/client.hpp"
 
@@ -20,7 +21,7 @@ namespace {
 
 constexpr const char* kUsage =
     "usage: mss_save_frame --out DIR [--connect ENDPOINT] [--camera NAME] [--width PX] [--height PX]\n"
-    "                      [--position X,Y,Z] [--look-at X,Y,Z] [--timeout S]\n";
+    "                      [--position X,Y,Z] [--look-at X,Y,Z] [--encoding raw|png|jpeg] [--timeout S]\n";
 
 std::array<double, 3> parse_vec3(const std::string& text) {
   std::array<double, 3> v{};
@@ -57,6 +58,7 @@ int main(int argc, char** argv) {
       else if (arg == "--height") spec.height_px = std::stoi(value);
       else if (arg == "--position") spec.position_m = parse_vec3(value);
       else if (arg == "--look-at") spec.look_at_m = parse_vec3(value);
+      else if (arg == "--encoding") spec.encoding = value;
       else if (arg == "--timeout") timeout_s = std::stod(value);
       else if (arg == "--out") out_dir = value;
       else throw std::invalid_argument("unknown option " + arg);
@@ -82,8 +84,10 @@ int main(int argc, char** argv) {
     }
     std::filesystem::create_directories(out_dir);
     const std::filesystem::path dir(out_dir);
-    mss::save_part(frame->part("rgb"), (dir / "frame.ppm").string());
-    mss::save_part(frame->part("semantic"), (dir / "semantic.pgm").string());
+    for (const auto& [pass, stem] : {std::pair{"rgb", "frame"}, std::pair{"semantic", "semantic"}}) {
+      const mss::Part& part = frame->part(pass);
+      mss::save_part(part, (dir / (stem + mss::file_extension(part))).string());
+    }
     client.delete_camera(camera);
     std::cout << "camera=" << frame->camera << " seq=" << frame->seq << " tick=" << frame->tick
               << " sim_time_s=" << frame->sim_time_s << " size=" << frame->width_px << "x" << frame->height_px << std::endl;

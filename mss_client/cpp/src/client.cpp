@@ -174,6 +174,12 @@ void save_part(const Part& part, const std::string& path) {
   throw std::invalid_argument("cannot save the " + part.encoding + " " + part.dtype + " part '" + part.name + "' as PPM/PGM");
 }
 
+std::string file_extension(const Part& part) {
+  if (part.encoding == "jpeg") return ".jpg";
+  if (part.encoding == "png") return ".png";
+  return part.shape.size() == 3 ? ".ppm" : ".pgm";
+}
+
 std::string substitute_host(const std::string& publish_endpoint, const std::string& control_endpoint) {
   const std::string tcp = "tcp://";
   if (publish_endpoint.rfind(tcp, 0) != 0 || control_endpoint.rfind(tcp, 0) != 0) return publish_endpoint;

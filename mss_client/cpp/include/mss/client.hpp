@@ -94,6 +94,8 @@ Frame decode_frame(const Json& header, std::vector<Bytes> parts);
 // Writes a part to a file: raw uint8 H×W×3 as binary PPM (P6), raw uint8 H×W as PGM (P5),
 // jpeg/png as the encoded file. Other raw parts (uint32, float32) throw std::invalid_argument.
 void save_part(const Part& part, const std::string& path);
+// The file name extension save_part's output should have: ".ppm", ".pgm", ".png" or ".jpg".
+std::string file_extension(const Part& part);
 
 struct Options {
   double timeout_s = 5.0;  // per try
