@@ -6,9 +6,6 @@ silence, close the socket, reconnect with the same identity and resend the same 
 times, then raise :class:`~mss_client.errors.TransportError`. The same retries carry a
 client across a server restart (its identity, hence its cameras' ownership, stays).
 
-While a frame request waits on the on-demand barrier the client resends it every third of
-the server's lease, so the server can tell a waiting client from a killed one.
-
 With ``curve_server_public_key`` and ``curve_client_keys`` both sockets use CURVE
 (encryption, and the server admits only known client keys; see mss_client/security.py).
 """
@@ -113,10 +110,9 @@ class Client:
         sock.connect(self.endpoint)
         return sock
 
-    def call(self, request: p.Request, timeout_s: float | None = None, keepalive_s: float | None = None) -> tuple[p.Reply, list]:
+    def call(self, request: p.Request, timeout_s: float | None = None) -> tuple[p.Reply, list]:
         """Send a request, return (reply, binary parts); raise the matching ServerError for an
-        error reply and TransportError when the server stays silent. ``keepalive_s``: resend
-        the request that often while waiting (the server answers a resend only once)."""
+        error reply and TransportError when the server stays silent."""
         request = request.model_copy(update={"id": next(self._ids)})
         payload = request.model_dump_json().encode()
         timeout_s = self.timeout_s if timeout_s is None else timeout_s
@@ -125,13 +121,7 @@ class Client:
                 self.reconnects += 1
             self._socket.send(payload)
             deadline = time.monotonic() + timeout_s
-            resend_at = time.monotonic() + keepalive_s if keepalive_s else float("inf")
-            while (remaining := deadline - time.monotonic()) > 0:
-                if not self._socket.poll(min(remaining, max(0.0, resend_at - time.monotonic())) * 1000.0):
-                    if time.monotonic() >= resend_at:
-                        self._socket.send(payload)
-                        resend_at += keepalive_s
-                    continue
+            while (remaining := deadline - time.monotonic()) > 0 and self._socket.poll(remaining * 1000.0):
                 frames = self._socket.recv_multipart(copy=False)
                 reply = p.REPLY_ADAPTER.validate_json(frames[0].bytes)
                 if reply.id != request.id:
@@ -215,7 +205,7 @@ class Client:
 
     def request_frame(self, timeout_s: float = 60.0) -> p.FrameDone:
         """On demand: advance the world one capture instant; returns when its frames are out."""
-        return self.call(p.RequestFrame(id=0), timeout_s=timeout_s, keepalive_s=self.server.lease_timeout_s / 3)[0]
+        return self.call(p.RequestFrame(id=0), timeout_s=timeout_s)[0]
 
     def step(self, timeout_s: float = 60.0) -> p.FrameDone:
         """On demand: advance the world by one capture instant (the seed's frame-on-demand step)."""

@@ -358,7 +358,7 @@ class HelloReply(Reply):
     publish_endpoint: str
     mode: Mode
     real_time_factor: float
-    lease_timeout_s: float = 10.0  # a client silent for longer leaves the on-demand barrier; waiting clients resend sooner
+    lease_timeout_s: float = 10.0  # an on-demand client silent for longer (and not waiting) leaves the barrier
 
 
 class CameraCreated(Reply):

@@ -354,26 +354,20 @@ class Service:
         return replies
 
     def _expire_leases(self, now_s: float) -> list[Outgoing]:
-        """A barrier member silent for longer than the lease leaves the barrier — also one whose
-        frame request is waiting: a live waiting client resends it (the client library does so
-        every lease/3, see HelloReply.lease_timeout_s), a killed one does not, and must not hold
-        the others up. Its waiting request is answered with `lease_expired` in case it lives."""
+        """A barrier member that has not asked and stayed silent for longer than the lease
+        leaves the barrier. One whose request waits is never held against the others: its
+        request counts as asked, so a client killed while waiting lets the next instant
+        through and then, silent, leaves after one lease."""
         lease = self.settings.lease_timeout_s
-        expired = [c for c, s in self.clients.items() if s.in_barrier and now_s - s.last_seen_s > lease]
-        out = []
+        expired = [c for c, s in self.clients.items() if s.in_barrier and s.pending_id is None and now_s - s.last_seen_s > lease]
         for c in expired:
             log.info("client %s left the on-demand barrier: silent for more than %.1f s", c, lease)
-            state = self.clients[c]
-            state.in_barrier = False
-            if state.pending_id is not None:
-                out.append(Outgoing(c, p.ErrorReply(id=state.pending_id, code="lease_expired",
-                                                    message=f"silent for more than the {lease:g} s lease while waiting: left the barrier; ask again")))
-                state.pending_id = state.pending_digest = None
+            self.clients[c].in_barrier = False
         # Clients long gone without a goodbye: forget their bookkeeping (their cameras stay).
         for c in [c for c, s in self.clients.items() if s.pending_id is None and now_s - s.last_seen_s > max(60.0, 6 * lease)]:
             del self.clients[c]
             self._last_reply.pop(c, None)
-        return out + self._try_barrier(now_s) if expired else []
+        return self._try_barrier(now_s) if expired else []
 
     # -- handlers ------------------------------------------------------------------------------
     def _camera(self, name: str, client: str | None = None, action: str = "") -> Camera:

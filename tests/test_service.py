@@ -241,31 +241,11 @@ def test_barrier_waits_for_every_on_demand_client_and_a_silent_one_leaves_it():
     out = h.send("c1", p.RequestFrame(id=0))
     assert {o.client for o in out} == {"c1", "c2"} and all(isinstance(o.reply, p.FrameDone) for o in out)
     assert out[0].reply.tick == out[1].reply.tick
-    # c2 asks again and, waiting, resends its request (as the client library does every lease/3);
-    # c1 goes silent past the lease: c1 leaves and c2 is served.
-    raw = p.RequestFrame(id=5000).model_dump_json().encode()
-    assert h.send("c2", None, raw) == []
-    h.now += 3.0
-    assert h.send("c2", None, raw) == []  # the keep-alive resend: no second answer
-    h.now += 3.0
+    # c2 asks again; c1 goes silent past the lease: c1 leaves and c2 is served.
+    assert h.frame("c2") == []
+    h.now += 6.0
     out = h.svc.poll(h.now)
     assert [o.client for o in out] == ["c2"] and isinstance(out[0].reply, p.FrameDone)
-
-
-def test_a_waiting_client_that_stops_resending_leaves_the_barrier_and_is_told_so():
-    h = Harness(lease_timeout_s=5.0)
-    h.create(name="a", fps=10)
-    h.frame("c1")
-    assert h.frame("c2") == []  # c2 joins the barrier
-    h.now += 2.0
-    assert h.frame("c1") and h.frame("c1") == []  # both served at 2 s; c1 asks again and waits for c2
-    h.now += 2.0
-    h.one("c2", p.GetStatus(id=0))  # c2 is busy but alive (seen at 4 s)
-    h.now += 4.0  # 8 s: c1's request waits since 2 s and was never resent (its process was killed)
-    out = h.svc.poll(h.now)
-    assert [(o.client, o.reply.code) for o in out] == [("c1", "lease_expired")]
-    assert not h.svc.clients["c1"].in_barrier and h.svc.clients["c2"].in_barrier
-    assert len(h.frame("c2")) == 1  # c2 alone in the barrier now: served at once
 
 
 def test_goodbye_deletes_the_clients_cameras_and_leaves_the_barrier(h):

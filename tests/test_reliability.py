@@ -1,0 +1,301 @@
+"""Reliability over real loopback sockets with the fake renderer: faults, slow subscribers,
+render failures, CURVE, load, shutdown. (Restart after SIGKILL and the signals of a real
+`mss serve` process are in tests/blender/test_serve_cli.py.)"""
+
+import inspect
+import subprocess
+import sys
+import textwrap
+import threading
+import time
+
+import pytest
+import zmq
+
+import scenes
+from benchmarks.load import run_load
+from mss_client import protocol as p
+from mss_client.cli import build_parser
+from mss_client.client import Client
+from mss_client.errors import ShuttingDown, TransportError
+from mss_client.security import generate_keys
+from mss_server.publisher import Publisher
+from mss_server.server import Server, default_publish_endpoint
+from mss_server.service import Service, ServiceSettings
+from tests.fakes import FakeRenderer
+
+
+@pytest.fixture
+def serve():
+    started = []
+
+    def start(renderer=None, curve=None, **settings):
+        server = Server(scenes.load("test"), renderer or FakeRenderer(), "tcp://127.0.0.1:*",
+                        settings=ServiceSettings(**settings), curve=curve)
+        thread = threading.Thread(target=server.serve_forever, daemon=True)
+        thread.start()
+        started.append((server, thread))
+        return server
+
+    yield start
+    for server, thread in started:
+        server.stop()
+        thread.join(timeout=10)
+        assert not thread.is_alive(), "server did not stop"
+
+
+def _wait_for(predicate, what: str, timeout_s: float = 20.0):
+    """Poll until ``predicate()`` is truthy; the timeout only bounds a failing test."""
+    deadline = time.monotonic() + timeout_s
+    while time.monotonic() < deadline:
+        if value := predicate():
+            return value
+        time.sleep(0.02)
+    raise AssertionError(f"timed out waiting for {what}")
+
+
+def _stats(client, name):
+    return next(s for s in client.status().cameras if s.name == name)
+
+
+# -- access --------------------------------------------------------------------------------
+
+
+def test_the_default_bind_is_loopback():
+    args = build_parser().parse_args(["serve"])
+    assert args.bind.startswith("tcp://127.0.0.1:")
+    assert default_publish_endpoint(args.bind).startswith("tcp://127.0.0.1:")
+    assert (args.curve_server_key, args.curve_clients, args.allow_foreign_control) == (None, None, False)
+    assert inspect.signature(Client).parameters["endpoint"].default == "tcp://127.0.0.1:5555"
+
+
+def test_ownership_over_the_wire(serve):
+    server = serve()
+    with Client(server.bind, timeout_s=3.0) as alice, Client(server.bind, timeout_s=3.0) as bob:
+        alice.create_camera("a_cam", type="mobile", width_px=16, height_px=16)
+        with pytest.raises(Exception) as caught:
+            bob.move_camera("a_cam", (1, 2, 3))
+        assert caught.value.code == "not_owner" and alice.server.client_id in caught.value.message
+        assert bob.get_camera("a_cam").position_m == (0, 0, 0)
+
+
+# -- CURVE ---------------------------------------------------------------------------------
+
+
+@pytest.fixture
+def keys(tmp_path):
+    generate_keys(tmp_path / "server", ["server"])
+    generate_keys(tmp_path / "clients", ["alice"])  # the folder the server admits
+    generate_keys(tmp_path / "others", ["mallory"])  # a valid key pair the server does not know
+    return tmp_path
+
+
+def test_curve_admits_known_clients_only(serve, keys):
+    server = serve(curve=(str(keys / "server" / "server.key_secret"), str(keys / "clients")))
+    server_key = keys / "server" / "server.key"
+    with Client(server.bind, timeout_s=3.0, curve_server_public_key=str(server_key),
+                curve_client_keys=str(keys / "clients" / "alice.key_secret")) as alice:
+        alice.create_camera("enc", width_px=32, height_px=24, fps=20)
+        sub = alice.subscribe("enc")  # the frame socket is CURVE too
+        frame = _wait_for(lambda: sub.recv(0.2), "an encrypted frame")
+        assert frame["rgb"].shape == (24, 32, 3)
+        # A plaintext subscriber on the frame socket gets nothing.
+        plain_sub = zmq.Context.instance().socket(zmq.SUB)
+        plain_sub.setsockopt(zmq.LINGER, 0)
+        plain_sub.setsockopt(zmq.SUBSCRIBE, b"")
+        plain_sub.connect(alice.publish_endpoint)
+        try:
+            assert not plain_sub.poll(1000)
+        finally:
+            plain_sub.close()
+    with pytest.raises(TransportError):  # an unknown key: the handshake is refused, no answer comes
+        Client(server.bind, timeout_s=0.5, retries=1, curve_server_public_key=str(server_key),
+               curve_client_keys=str(keys / "others" / "mallory.key_secret"))
+    with pytest.raises(TransportError):  # plaintext against a CURVE server
+        Client(server.bind, timeout_s=0.5, retries=1)
+
+
+def test_a_client_needs_both_curve_keys():
+    with pytest.raises(ValueError, match="both"):
+        Client("tcp://127.0.0.1:1", curve_server_public_key=b"x" * 40)
+
+
+# -- faults ----------------------------------------------------------------------------------
+
+_STREAMING_CLIENT = textwrap.dedent("""
+    import sys
+    from mss_client.client import Client
+    c = Client(sys.argv[1], timeout_s=5.0)
+    sub = c.subscribe("shared")
+    while True:
+        if sub.recv(5.0) is not None:
+            print("frame", flush=True)
+""")
+
+
+_TWO_WAITERS = textwrap.dedent("""
+    import sys
+    from mss_client.client import Client
+    c = Client(sys.argv[1], timeout_s=5.0)
+    c.request_frame(timeout_s=60.0)  # served with the test's client: joins the barrier
+    print("asking", flush=True)
+    c.request_frame(timeout_s=60.0)  # waits for the test's client
+""")
+
+
+def test_a_client_killed_with_its_request_waiting_does_not_block_the_barrier(serve):
+    server = serve(mode="on_demand", lease_timeout_s=1.0)
+    with Client(server.bind, timeout_s=5.0) as a:
+        a.create_camera("cam", width_px=16, height_px=16, fps=10)
+        a.request_frame()
+        b = subprocess.Popen([sys.executable, "-c", _TWO_WAITERS, server.bind], stdout=subprocess.PIPE, text=True)
+        try:
+            _wait_for(lambda: a.status().on_demand_waiting == 1, "b's first request waiting for a")
+            assert a.request_frame().tick == 2  # a and b served together; b asks again and waits
+            assert b.stdout.readline().strip() == "asking"
+            _wait_for(lambda: a.status().on_demand_waiting == 1, "b's second request waiting for a")
+            b.kill()  # SIGKILL, its request waiting in the barrier
+            b.wait(timeout=10)
+            # A waiting request counts as asked: a's request completes the barrier at once…
+            assert a.request_frame().tick == 3
+            # …after which the dead b is a member that never asks again: a's next request waits
+            # until b's lease (1 s of silence) runs out, then a goes on alone, held up no more.
+            assert a.request_frame().tick == 4
+            assert a.request_frame().tick == 5
+            assert a.status().on_demand_waiting == 0
+        finally:
+            if b.poll() is None:
+                b.kill()
+
+
+def test_a_subscriber_killed_mid_stream_stalls_nothing(serve):
+    server = serve()
+    with Client(server.bind, timeout_s=5.0) as a:
+        a.create_camera("shared", width_px=64, height_px=48, fps=20)
+        b = subprocess.Popen([sys.executable, "-c", _STREAMING_CLIENT, server.bind], stdout=subprocess.PIPE, text=True)
+        try:
+            assert b.stdout.readline().strip() == "frame"
+            b.kill()
+            b.wait(timeout=10)
+        finally:
+            if b.poll() is None:
+                b.kill()
+        sent = _stats(a, "shared").frames_sent
+        sub = a.subscribe("shared")
+        seqs = {f.header.seq for _ in range(10) if (f := sub.recv(5.0)) is not None}
+        assert len(seqs) == 10 and min(seqs) >= sent - 2
+        assert _stats(a, "shared").frames_sent >= sent + 10
+
+
+def test_a_subscriber_that_never_reads_does_not_stall_rendering(serve):
+    server = serve()
+    with Client(server.bind, timeout_s=5.0) as a:
+        names = ["big0", "big1", "big2"]
+        for name in names:  # raw 640×480 RGB: 0.9 MB a frame, the slow pipe fills after ~70 of them
+            a.create_camera(name, width_px=640, height_px=480, fps=30)
+        stuck = zmq.Context.instance().socket(zmq.SUB)
+        stuck.setsockopt(zmq.LINGER, 0)
+        stuck.setsockopt(zmq.RCVHWM, 1)
+        stuck.setsockopt(zmq.RCVBUF, 64 * 1024)
+        stuck.setsockopt(zmq.SUBSCRIBE, b"")
+        stuck.connect(a.publish_endpoint)  # …and never reads
+        try:
+            good = a.subscribe("big0")
+            start = {n: _stats(a, n).frames_sent for n in names}
+            # Far more frames than the stuck subscriber's pipe holds (SNDHWM 64 + its HWM + TCP buffers).
+            _wait_for(lambda: sum(_stats(a, n).frames_sent - start[n] for n in names) > 400, "400 more frames rendered")
+            last = _stats(a, "big0").frames_sent
+            frame = _wait_for(lambda: good.recv(1.0), "a recent frame on the good subscription")
+            while (newer := good.recv(0.5)) is not None and newer.header.seq < last:
+                frame = newer
+            assert (newer or frame).header.seq >= last - 1  # the good subscriber is current
+        finally:
+            stuck.close()
+
+
+def test_the_publishers_queue_is_bounded_and_its_drops_are_reported_per_camera():
+    entered, release = threading.Event(), threading.Event()
+    sink = Publisher(None, None, queue_size=4)
+    encode = sink._publish
+
+    def slow(*args):  # encoding that has stalled
+        entered.set()
+        release.wait(10)
+        encode(*args)
+
+    sink._publish = slow
+    svc = Service(scenes.load("test"), FakeRenderer(), sink, ServiceSettings(mode="continuous"), 100.0)
+    try:
+        for name in ("a", "b"):
+            svc.handle("c", p.CreateCamera(id=1 if name == "a" else 2, camera=p.CameraSpec(
+                name=name, width_px=16, height_px=16, fps=10, streaming=name == "a")).model_dump_json().encode(), 100.0)
+        svc.poll(100.0)  # renders a at t=0; the publisher thread takes it and stalls
+        assert entered.wait(10)
+        for k in range(1, 10):
+            svc.poll(100.0 + k / 10)  # 9 more frames of a: 4 fit in the queue, 5 are dropped — at once
+        status = svc.handle("c", p.GetStatus(id=3).model_dump_json().encode(), 101.0)[0].reply
+        stats = {s.name: s for s in status.cameras}
+        assert stats["a"].frames_sent == 10 and stats["a"].publish_dropped == 5 and stats["b"].publish_dropped == 0
+    finally:
+        release.set()
+        sink.flush()
+        sink.close()
+    assert sink.buffer.seqs("a") == [0, 1, 2, 3, 4]  # the dropped ones never reached the buffer: seq gaps show them
+
+
+def test_a_render_failure_is_reported_and_the_other_cameras_go_on(serve):
+    server = serve(renderer=FakeRenderer(fail_for={"broken"}))
+    with Client(server.bind, timeout_s=5.0) as a:
+        sub = a.subscribe("fine")
+        a.create_camera("broken", width_px=16, height_px=16, fps=10)
+        a.create_camera("fine", width_px=16, height_px=16, fps=10)
+        frames = [f for _ in range(5) if (f := sub.recv(5.0)) is not None]
+        assert len(frames) == 5 and {f.header.camera for f in frames} == {"fine"}
+        errors = [e for e in sub.events if e["type"] == "render_error"]
+        assert errors and errors[0]["camera"] == "broken" and "fake failure for broken" in errors[0]["message"]
+        broken, fine = _stats(a, "broken"), _stats(a, "fine")
+        assert broken.render_errors >= 5 and broken.frames_sent == 0 and "fake failure for broken" in broken.last_error
+        assert fine.render_errors == 0 and fine.last_error is None and fine.frames_sent >= 5
+
+
+# -- load ------------------------------------------------------------------------------------
+
+
+def test_eight_clients_at_once_get_every_reply_matched(serve):
+    server = serve()
+    result = run_load(server.bind, clients=8, seconds=2.0)
+    assert result["all_finished"], result
+    assert result["requests"] >= 8 * 5 and result["frames_received"] > 0, result
+    assert (result["mismatches"], result["lost"], result["unexpected_errors"]) == (0, 0, 0), result["problems"]
+    with Client(server.bind) as c:  # every client cleaned up after itself
+        assert {cam.kind for cam in c.list_cameras()} == {"scene"}
+
+
+# -- shutdown --------------------------------------------------------------------------------
+
+
+def test_stopping_answers_waiting_clients_and_says_goodbye_to_subscribers(serve):
+    server = serve(mode="on_demand")
+    # Short timeouts: their goodbyes at the end go to a stopped server.
+    with Client(server.bind, timeout_s=1.0, retries=0) as a, Client(server.bind, timeout_s=1.0, retries=0) as b:
+        a.create_camera("cam", width_px=16, height_px=16, fps=10)
+        sub = b.subscribe("cam")
+        a.request_frame()  # a is in the barrier now; b's request will wait for a
+        waiting = {}
+        t = threading.Thread(target=lambda: waiting.update(error=_catch(lambda: b.request_frame(timeout_s=30))))
+        t.start()
+        _wait_for(lambda: a.status().on_demand_waiting == 1, "b waiting for a")
+        server.stop()
+        t.join(timeout=20)
+        assert isinstance(waiting["error"], ShuttingDown)
+        while sub.recv(2.0) is not None:  # frames already sent, then the goodbye
+            pass
+        assert sub.server_gone
+
+
+def _catch(fn):
+    try:
+        fn()
+    except Exception as exc:
+        return exc
+    return None
