@@ -1,10 +1,13 @@
-"""`mss serve` with Blender, driven by `mss cameras` and `mss snapshot` as a user would."""
+"""`mss serve` with Blender, driven by `mss cameras` and `mss snapshot` as a user would; its
+process life: signals, SIGKILL and a restart from its state file."""
 
 import json
+import os
 import signal
 import socket
 import subprocess
 import sys
+import threading
 import time
 
 import cv2
@@ -12,6 +15,7 @@ import numpy as np
 import pytest
 
 from mss_client.client import Client
+from mss_client.errors import NotOwner, ShuttingDown
 from mss_client.semantics import PALETTE_RGB
 
 pytestmark = pytest.mark.blender
@@ -30,12 +34,43 @@ def _free_port_pair() -> int:
     raise RuntimeError("no free pair of ports")
 
 
+def _serve(endpoint: str, *args: str) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _descendants(pid: int) -> list[int]:
+    """Every process below ``pid`` (from /proc)."""
+    children: dict[int, list[int]] = {}
+    for entry in os.listdir("/proc"):
+        if entry.isdigit():
+            try:
+                with open(f"/proc/{entry}/stat") as f:
+                    ppid = int(f.read().rsplit(")", 1)[1].split()[1])
+            except OSError:
+                continue
+            children.setdefault(ppid, []).append(int(entry))
+    found, todo = [], [pid]
+    while todo:
+        kids = children.get(todo.pop(), [])
+        found += kids
+        todo += kids
+    return found
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
 @pytest.fixture
 def served():
     port = _free_port_pair()
     endpoint = f"tcp://127.0.0.1:{port}"
-    proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = _serve(endpoint)
     yield endpoint, proc
     if proc.poll() is None:
         proc.kill()
@@ -66,10 +101,120 @@ def test_serve_snapshot_cameras_and_a_clean_shutdown(served, tmp_path):
         assert listing.returncode == 0, listing.stderr
         lines = {line.split()[0]: line.split() for line in listing.stdout.splitlines()[1:]}
         assert lines["user_cam"][1:4] == ["user", "mobile", "64×48"] and lines["corner"][1] == "scene"
-    proc.send_signal(signal.SIGTERM)
-    out, err = proc.communicate(timeout=20)
-    assert proc.returncode == 0, err
-    assert "stopped" in out
+        sub = c.subscribe("user_cam")
+        assert sub.recv(20.0) is not None
+        children = _descendants(proc.pid)
+        proc.send_signal(signal.SIGTERM)
+        out, err = proc.communicate(timeout=20)
+        assert proc.returncode == 0, err
+        assert "stopped" in out
+        while sub.recv(5.0) is not None:  # the frames still on their way, then the goodbye
+            pass
+        assert sub.server_gone
+        assert not [pid for pid in children if _alive(pid)], "a child process outlived the server"
+
+
+def test_sigint_answers_the_waiting_client_says_goodbye_and_leaves_no_process():
+    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    proc = _serve(endpoint, "--mode", "on_demand")
+    try:
+        with Client(endpoint, timeout_s=20.0) as a, Client(endpoint, timeout_s=20.0, retries=0) as b:
+            a.create_camera("cam", width_px=32, height_px=24, fps=5)
+            sub = b.subscribe("cam")
+            a.request_frame()  # a is in the barrier: b's request waits for it
+            result = {}
+
+            def wait():
+                try:
+                    b.request_frame(timeout_s=60.0)
+                except Exception as exc:
+                    result["error"] = exc
+
+            t = threading.Thread(target=wait)
+            t.start()
+            deadline = time.monotonic() + 20
+            while a.status().on_demand_waiting != 1 and time.monotonic() < deadline:
+                time.sleep(0.05)
+            children = _descendants(proc.pid)
+            proc.send_signal(signal.SIGINT)
+            t.join(timeout=30)
+            assert isinstance(result.get("error"), ShuttingDown), result
+            out, err = proc.communicate(timeout=20)
+            assert proc.returncode == 0 and "stopped" in out, err
+            assert "Traceback" not in err, err
+            while sub.recv(5.0) is not None:
+                pass
+            assert sub.server_gone
+            assert not [pid for pid in children if _alive(pid)], "a child process outlived the server"
+            a.timeout_s = b.timeout_s = 0.2  # their goodbyes go to a stopped server
+            a.retries = 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+        proc.wait(timeout=10)
+
+
+def _comparable(cameras):
+    # What a restart keeps: everything but the frame counters (the world starts again).
+    return {c.name: c.model_dump(exclude={"frames_sent", "next_seq", "world_from_camera"}) for c in cameras}
+
+
+def test_sigkill_and_restart_restore_every_camera_and_the_client_goes_on(tmp_path):
+    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    state = tmp_path / "state.json"
+    proc = _serve(endpoint, "--state", str(state))
+    try:
+        # Retries that outlast a restart: 6 tries of 5 s.
+        c = Client(endpoint, timeout_s=5.0, retries=5)
+        other = Client(endpoint, timeout_s=5.0, retries=5)
+        c.create_camera("walker", type="mobile", position_m=(-20, -12, 5), look_at_m=(0, 0, 1), width_px=32, height_px=24, fps=5)
+        c.move_camera("walker", (1, 0, 0), relative=True)
+        c.create_camera("rider", parent="bus", mount="front", width_px=24, height_px=16, fps=5, encoding="png", passes=["rgb", "depth"])
+        c.create_camera("head", type="ptz", position_m=(0, -15, 6), width_px=16, height_px=16, fps=2, streaming=False)
+        c.rotate_camera("head", pan_deg=40, tilt_deg=-20)
+        deadline = time.monotonic() + 20
+        while abs((head := c.get_camera("head")).pan_deg - head.target_pan_deg) > 1e-6 and time.monotonic() < deadline:
+            time.sleep(0.1)  # the head turns at its speed limit; let it arrive
+        c.save_preset("head", "gate")
+        other.set_camera("corner", streaming=True, width_px=32, height_px=24, fps=2)
+        c.set_mode("continuous", real_time_factor=0.5)
+        before = _comparable(c.list_cameras())
+        sub = c.subscribe("walker")
+        first = sub.recv(20.0)
+        assert first is not None
+
+        proc.kill()  # SIGKILL: no goodbye, no chance to save anything more
+        proc.wait(timeout=10)
+        proc = _serve(endpoint, "--state", str(state))
+
+        after = _comparable(c.list_cameras())  # the same Client: its retries carry it over the restart
+        assert after == before
+        assert c.status().real_time_factor == 0.5
+        assert c.get_camera("walker").owner == c.server.client_id
+        with pytest.raises(NotOwner):
+            other.delete_camera("walker")  # ownership survived the restart too
+        c.goto_preset("head", "gate")
+        c.move_camera("walker", (0, 1, 0), relative=True)
+        # The subscription reconnects by itself. Frames still queued from the old server come
+        # first; then seq starts again from 0 with the new world (docs/reliability.md).
+        last_seq, restarted = first.header.seq, False
+        for _ in range(300):
+            frame = sub.recv(30.0)
+            assert frame is not None and frame.header.camera == "walker"
+            if frame.header.seq < last_seq:
+                restarted = True
+                break
+            last_seq = frame.header.seq
+        assert restarted, "no frame of the restarted server"
+        assert frame["rgb"].shape == (24, 32, 3)
+        saved = {cam["name"]: cam for cam in json.loads(state.read_text())["cameras"]}
+        assert saved["walker"]["owner"] == c.server.client_id and saved["head"]["presets"] == {"gate": [40.0, -20.0, 60.0]}
+        c.close()
+        other.close()
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGTERM)
+            proc.communicate(timeout=20)
 
 
 def test_snapshot_of_a_missing_camera_is_a_clear_error(served, tmp_path):
