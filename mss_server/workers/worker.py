@@ -1,0 +1,232 @@
+"""A render worker: a process holding the scene in a renderer, rendering the cameras the
+server's pool gives it, tick by tick (``mss worker --connect tcp://HOST:PORT``).
+
+The ZeroMQ guide's Paranoid Pirate worker (ch. 4): a DEALER that says hello, heartbeats, and
+when the server has been silent for ``liveness`` heartbeats closes its socket and reconnects
+with a backoff (1 s doubling to 32 s). The renderer stays loaded across reconnects: a server
+that comes back with the same scene gets the worker back at once.
+
+Two threads. The I/O thread owns the DEALER: it heartbeats (also while a render runs — Blender
+releases the GIL while it renders) and forwards the server's messages to the main thread over
+an inproc pair. The main thread owns the renderer (bpy wants the main thread) and sends its
+results back the same way.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import logging
+import os
+import signal
+import socket
+import threading
+import time
+from typing import Callable
+
+import zmq
+
+from mss_server.renderer import Renderer
+from mss_server.workers import wire
+from scenes.spec import SceneSpec
+
+log = logging.getLogger(__name__)
+
+_BACKOFF_MAX_S = 32.0
+_PR_SET_PDEATHSIG = 1
+
+
+class Worker:
+    """``make_renderer`` is called once, in :meth:`run` (the main thread)."""
+
+    def __init__(self, endpoint: str, make_renderer: Callable[[], Renderer], heartbeat_s: float = 1.0, liveness: int = 5,
+                 exit_on_goodbye: bool = False, parent_pid: int | None = None) -> None:
+        self.endpoint = endpoint
+        self.make_renderer = make_renderer
+        self.heartbeat_s = heartbeat_s
+        self.liveness = liveness
+        self.exit_on_goodbye = exit_on_goodbye
+        self.parent_pid = parent_pid
+        self.context = zmq.Context()
+        self._stop = threading.Event()
+        self._pipe_address = f"inproc://mss-worker-{id(self)}"
+        self.exit_code = 0
+        self.batches_rendered = 0
+        self.cameras_rendered: set[str] = set()  # camera names the renderer holds now
+
+    def stop(self, *_signal_args) -> None:
+        self._stop.set()
+
+    # -- the main thread: rendering ------------------------------------------------------------
+    def run(self) -> int:
+        """Serve until stopped, told to go, or the parent process is gone. Returns an exit code."""
+        pipe = self.context.socket(zmq.PAIR)
+        pipe.setsockopt(zmq.LINGER, 0)
+        pipe.bind(self._pipe_address)
+        io = threading.Thread(target=self._io, name="mss-worker-io", daemon=True)
+        io.start()
+        renderer = self.make_renderer()
+        spec: SceneSpec | None = None
+        digest = None
+        try:
+            while not self._stop.is_set():
+                if not pipe.poll(200):
+                    continue
+                header, buffers = wire.parse(pipe.recv_multipart(copy=False))
+                kind = header["type"]
+                if kind == "exit":
+                    break
+                if kind == "reconnected":  # a new identity: the server assigns cameras afresh
+                    for name in sorted(self.cameras_rendered):
+                        renderer.drop_camera(name)
+                    self.cameras_rendered.clear()
+                elif kind == "scene":
+                    if header["digest"] != digest:
+                        spec = SceneSpec.model_validate_json(header["spec"])
+                        if wire.spec_digest(spec) != header["digest"]:
+                            log.error("the scene the server sent does not match its digest: different MSS versions?")
+                        t0 = time.perf_counter()
+                        renderer.load_scene(spec)
+                        digest = header["digest"]
+                        self.cameras_rendered.clear()
+                        log.info("loaded scene %r in %.1f s", spec.name, time.perf_counter() - t0)
+                    pipe.send_multipart(wire.message("ready", digest=digest, scene=spec.name))
+                elif kind == "render":
+                    self._render(renderer, pipe, header, buffers)
+                elif kind == "drop":
+                    renderer.drop_camera(header["camera"])
+                    self.cameras_rendered.discard(header["camera"])
+        finally:
+            self._stop.set()
+            io.join(timeout=5)
+            pipe.close(linger=0)
+            renderer.close()
+            self.context.term()
+        return self.exit_code
+
+    def _render(self, renderer: Renderer, pipe, header: dict, buffers: list) -> None:
+        batch = header["batch"]
+        try:
+            state = wire.decode_state(header["state"], buffers)
+            jobs = wire.decode_jobs(header)
+            renderer.set_world_state(state)
+        except Exception as exc:  # the whole batch is unusable: say so for each camera
+            log.exception("batch %d could not be set up", batch)
+            for job in header.get("jobs", []):
+                pipe.send_multipart(wire.message("failed", batch=batch, camera=job["view"]["name"], error=f"{type(exc).__name__}: {exc}"))
+            return
+        for view, passes, quality in jobs:
+            try:
+                out = renderer.render(view, passes, quality)
+                self.cameras_rendered.add(view.name)
+                reply = wire.result_message(batch, out)
+            except Exception as exc:  # one camera fails, the others go on
+                log.exception("render failed for camera %s (batch %d)", view.name, batch)
+                reply = wire.message("failed", batch=batch, camera=view.name, error=f"{type(exc).__name__}: {exc}")
+            pipe.send_multipart(reply, copy=False)
+        self.batches_rendered += 1
+
+    # -- the I/O thread: the Paranoid Pirate's socket --------------------------------------------
+    def _connect(self) -> zmq.Socket:
+        sock = self.context.socket(zmq.DEALER)
+        sock.setsockopt(zmq.LINGER, 0)
+        sock.connect(self.endpoint)
+        return sock
+
+    def _io(self) -> None:
+        pipe = self.context.socket(zmq.PAIR)
+        pipe.setsockopt(zmq.LINGER, 0)
+        pipe.connect(self._pipe_address)
+        held: dict | None = None  # the last ready: what the renderer holds, told on reconnect
+        sock = self._connect()
+        hello = {"pid": os.getpid(), "host": socket.gethostname()}
+        sock.send_multipart(wire.message("hello", held=held, **hello))
+        poller = zmq.Poller()
+        poller.register(pipe, zmq.POLLIN)
+        poller.register(sock, zmq.POLLIN)
+        heard_s = next_beat_s = time.monotonic()
+        backoff_s = 1.0
+        try:
+            while not self._stop.is_set():
+                events = dict(poller.poll(self.heartbeat_s * 1000 / 4))
+                now = time.monotonic()
+                if events.get(sock):
+                    frames = sock.recv_multipart(copy=False)
+                    heard_s, backoff_s = now, 1.0
+                    try:
+                        header, _ = wire.parse(frames)
+                    except wire.WireError as exc:
+                        log.warning("ignoring a malformed message from the server: %s", exc)
+                        continue
+                    if header["type"] == "goodbye":
+                        log.info("the server said goodbye (%s)", header.get("reason", ""))
+                        if self.exit_on_goodbye or header.get("fatal"):
+                            if header.get("fatal"):
+                                log.error("the server refused this worker: %s", header.get("reason"))
+                                self.exit_code = 2
+                            break
+                        heard_s = now - self.heartbeat_s * self.liveness  # reconnect now (with backoff)
+                    elif header["type"] != "heartbeat":
+                        pipe.send_multipart(frames, copy=False)
+                if events.get(pipe):
+                    frames = pipe.recv_multipart(copy=False)
+                    header, _ = wire.parse([frames[0]])
+                    if header["type"] == "ready":
+                        held = {"digest": header["digest"], "scene": header["scene"]}
+                    sock.send_multipart(frames, copy=False)
+                    next_beat_s = now + self.heartbeat_s  # any message is a heartbeat
+                if now >= next_beat_s:
+                    sock.send_multipart(wire.message("heartbeat"))
+                    next_beat_s = now + self.heartbeat_s
+                    if self.parent_pid is not None and os.getppid() != self.parent_pid:
+                        log.warning("the server process %d is gone: stopping", self.parent_pid)
+                        break
+                if now - heard_s > self.heartbeat_s * self.liveness:
+                    log.warning("server silent for %.1f s: reconnecting in %.0f s", now - heard_s, backoff_s)
+                    poller.unregister(sock)
+                    sock.close(linger=0)
+                    if self._stop.wait(backoff_s):
+                        return
+                    backoff_s = min(backoff_s * 2, _BACKOFF_MAX_S)
+                    sock = self._connect()
+                    poller.register(sock, zmq.POLLIN)
+                    pipe.send_multipart(wire.message("reconnected"))
+                    sock.send_multipart(wire.message("hello", held=held, **hello))
+                    heard_s = next_beat_s = time.monotonic()
+            if not self._stop.is_set() or self.exit_code == 0:
+                try:
+                    sock.send_multipart(wire.message("goodbye"), zmq.NOBLOCK)
+                except zmq.ZMQError:
+                    pass
+        finally:
+            self._stop.set()
+            try:
+                pipe.send_multipart(wire.message("exit"), zmq.NOBLOCK)
+            except zmq.ZMQError:
+                pass
+            sock.close(linger=100)  # let the goodbye out
+            pipe.close(linger=0)
+
+
+def die_with_parent(parent_pid: int) -> None:
+    """Linux: the kernel sends SIGTERM when the server dies, even by SIGKILL (no orphans).
+    Strictly, when the server's thread that started this process ends: the main thread, or
+    for a restarted worker the supervisor thread, which lives as long as the server."""
+    try:
+        libc = ctypes.CDLL(None, use_errno=True)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+    except (OSError, AttributeError):  # not Linux: the heartbeat's getppid check remains
+        pass
+    if os.getppid() != parent_pid:  # it died before prctl took effect
+        os.kill(os.getpid(), signal.SIGTERM)
+
+
+def main(endpoint: str, heartbeat_s: float = 1.0, liveness: int = 5, exit_on_goodbye: bool = False, parent_pid: int | None = None) -> int:
+    """``mss worker``: a Blender renderer behind the worker loop (bpy is loaded here only)."""
+    if parent_pid is not None:
+        die_with_parent(parent_pid)
+    from mss_server.blender import BlenderRenderer
+
+    worker = Worker(endpoint, BlenderRenderer, heartbeat_s=heartbeat_s, liveness=liveness, exit_on_goodbye=exit_on_goodbye, parent_pid=parent_pid)
+    signal.signal(signal.SIGTERM, worker.stop)
+    signal.signal(signal.SIGINT, worker.stop)
+    return worker.run()

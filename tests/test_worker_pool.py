@@ -1,0 +1,349 @@
+"""The worker pool over real loopback sockets, with fake workers: the real worker loop around
+a FakeRenderer, in threads (or processes, where a test kills one)."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+import pytest
+import zmq
+
+import scenes
+from mss_client.client import Client
+from mss_server.renderer import CameraView, RenderError, RenderPass, RenderQuality
+from mss_server.server import Server
+from mss_server.service import ServiceSettings
+from mss_server.workers import WorkerPool, wire
+from mss_server.workers.serve import default_worker_endpoint
+from mss_server.workers.worker import Worker
+from mss_server.world import EntityState, World, WorldState
+from tests.fakes import FakeRenderer
+
+HEARTBEAT_S = 0.1
+LIVENESS = 3
+PASSES = frozenset({RenderPass.RGB, RenderPass.INSTANCE, RenderPass.DEPTH})
+QUALITY = RenderQuality()
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def _wait(predicate, timeout_s: float = 10.0, what: str = "condition") -> None:
+    """Poll until ``predicate()``; the timeout only bounds a hang (no speed is asserted)."""
+    deadline = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > deadline:
+            raise AssertionError(f"timed out waiting for {what}")
+        time.sleep(0.01)
+
+
+def _views(n: int, size=(32, 24)) -> list[CameraView]:
+    poses = [np.eye(4) for _ in range(n)]
+    for k, pose in enumerate(poses):
+        pose[:3, 3] = (k, -10.0, 2.0)
+    return [CameraView(f"c{k}", size[0], size[1], 60.0, pose) for k, pose in enumerate(poses)]
+
+
+def _jobs(views):
+    return [(v, PASSES, QUALITY) for v in views]
+
+
+class ThreadWorker:
+    """A worker in a thread of this process; ``renderers`` keeps what it rendered with."""
+
+    def __init__(self, endpoint: str, renderer_factory=FakeRenderer, **kw) -> None:
+        self.renderers: list[FakeRenderer] = []
+
+        def make():
+            r = renderer_factory()
+            self.renderers.append(r)
+            return r
+
+        self.worker = Worker(endpoint, make, heartbeat_s=HEARTBEAT_S, liveness=LIVENESS, **kw)
+        self.thread = threading.Thread(target=self.worker.run, daemon=True)
+        self.thread.start()
+
+    @property
+    def renderer(self) -> FakeRenderer:
+        _wait(lambda: self.renderers, what="the worker's renderer")
+        return self.renderers[0]
+
+    def stop(self) -> None:
+        self.worker.stop()
+        self.thread.join(timeout=10)
+        assert not self.thread.is_alive()
+
+
+@pytest.fixture
+def pool_factory():
+    made: list = []
+
+    def make(bind="tcp://127.0.0.1:*", **kw):
+        pool = WorkerPool(bind, heartbeat_s=HEARTBEAT_S, liveness=LIVENESS, **kw)
+        pool.load_scene(scenes.load("test"))
+        made.append(pool)
+        return pool
+
+    yield make
+    for pool in made:
+        pool.close()
+
+
+@pytest.fixture
+def workers():
+    started: list[ThreadWorker] = []
+
+    def start(endpoint, **kw) -> ThreadWorker:
+        w = ThreadWorker(endpoint, **kw)
+        started.append(w)
+        return w
+
+    yield start
+    for w in started:
+        w.stop()
+
+
+def _state(sim_time_s: float = 1.25, tick: int = 7) -> WorldState:
+    world = World(scenes.load("test"))
+    try:
+        return world.state_at(tick, sim_time_s)
+    finally:
+        world.close()
+
+
+def _pid_of(pool: WorkerPool, worker_id: str) -> int:
+    return next(w.pid for w in pool.workers() if w.id == worker_id)
+
+
+# -- the wire -------------------------------------------------------------------------------------
+def test_world_state_and_views_cross_the_wire_bit_exact():
+    state = _state()
+    state.entities["extra"] = EntityState("extra", 99, "person", np.random.default_rng(1).normal(size=(4, 4)), np.array([0.1, 1 / 3, -2e-9]),
+                                          template="person", joints={"knee_l": 0.123456789012345})
+    meta, buffers = wire.encode_state(state)
+    header, frames = wire.parse(wire.message("render", buffers, batch=1, state=meta, jobs=[]))
+    back = wire.decode_state(header["state"], frames)
+    assert (back.tick, back.sim_time_s, back.signals) == (state.tick, state.sim_time_s, state.signals)
+    assert back.entities.keys() == state.entities.keys() and len(state.entities) > 1
+    for name, e in state.entities.items():
+        b = back.entities[name]
+        assert np.array_equal(b.world_from_entity, e.world_from_entity) and np.array_equal(b.velocity_mps, e.velocity_mps)
+        assert (b.instance_id, b.class_name, b.template, b.joints) == (e.instance_id, e.class_name, e.template, e.joints)
+    view = CameraView("v", 64, 48, 47.123456789, np.linalg.qr(np.random.default_rng(2).normal(size=(4, 4)))[0], near_m=0.1)
+    again = wire.decode_view(wire.encode_view(view))
+    assert np.array_equal(again.world_from_camera, view.world_from_camera) and again.fov_deg == view.fov_deg and again.near_m == 0.1
+
+
+def test_malformed_worker_messages_are_typed_errors():
+    with pytest.raises(wire.WireError, match="not JSON"):
+        wire.parse([b"\xff"])
+    with pytest.raises(wire.WireError, match="wire version"):
+        wire.parse([b'{"v": 99, "type": "hello"}'])
+    meta, buffers = wire.encode_state(_state())
+    with pytest.raises(wire.WireError, match="does not hold"):
+        wire.decode_state(meta, [buffers[0][:1], buffers[1]])
+
+
+def test_worker_endpoint_is_the_control_port_plus_two():
+    assert default_worker_endpoint("tcp://127.0.0.1:5555") == "tcp://127.0.0.1:5557"
+    assert default_worker_endpoint("tcp://*:*") == "tcp://*:*"
+    assert default_worker_endpoint("ipc:///tmp/mss") == "ipc:///tmp/mss.workers"
+
+
+# -- assignment -----------------------------------------------------------------------------------
+def test_two_workers_render_disjoint_complete_shares_of_one_world_state(pool_factory, workers):
+    pool = pool_factory()
+    a, b = workers(pool.endpoint), workers(pool.endpoint)
+    assert pool.wait_for_workers(2, 10)
+    state = _state()
+    pool.set_world_state(state)
+    views = _views(7)
+    outs = pool.render_many(_jobs(views))
+    assert all(not isinstance(o, Exception) for o in outs)
+    # Complete and disjoint: every camera on exactly one worker, shares within one camera.
+    shares = {w.id: set(w.cameras) for w in pool.workers()}
+    assert set().union(*shares.values()) == {v.name for v in views} and sum(map(len, shares.values())) == len(views)
+    assert sorted(map(len, shares.values())) == [3, 4]
+    rendered = {w: {v.name for v, _, _ in r.calls} for w, r in ((a, a.renderer), (b, b.renderer))}
+    assert rendered[a].isdisjoint(rendered[b]) and rendered[a] | rendered[b] == {v.name for v in views}
+    # Each worker drew the same world state, the one the server holds, bit for bit.
+    for r in (a.renderer, b.renderer):
+        seen = r.calls[0][2]
+        assert seen.tick == state.tick and seen.sim_time_s == state.sim_time_s
+        for name, e in state.entities.items():
+            assert np.array_equal(seen.entities[name].world_from_entity, e.world_from_entity)
+    # The frames are what one renderer gives for the same views and state.
+    single = FakeRenderer()
+    single.set_world_state(state)
+    for view, out in zip(views, outs):
+        ref = single.render(view, PASSES, QUALITY)
+        assert out.view is view
+        for p in PASSES:
+            got, want = getattr(out, p.value), getattr(ref, p.value)
+            assert got.dtype == want.dtype and np.array_equal(got, want)
+
+
+def test_cameras_stay_on_their_worker_and_rebalance_when_one_joins(pool_factory, workers):
+    pool = pool_factory()
+    first = workers(pool.endpoint)
+    assert pool.wait_for_workers(1, 10)
+    pool.set_world_state(_state())
+    views = _views(6)
+    pool.render_many(_jobs(views))
+    assert set(pool.last_rendered_by.values()) == {pool.workers()[0].id}
+    second = workers(pool.endpoint)
+    assert pool.wait_for_workers(2, 10)
+    shares = {w.id: set(w.cameras) for w in pool.workers()}
+    assert sorted(map(len, shares.values())) == [3, 3]
+    moved = shares[[i for i in shares if i != pool.last_rendered_by["c0"]][0]]
+    # The first worker forgets the cameras that moved (its Blender cameras go).
+    _wait(lambda: set(first.renderer.dropped) == moved, what="drops on the first worker")
+    pool.set_world_state(_state(1.5, 8))
+    pool.render_many(_jobs(views))
+    assert {v.name for v, _, _ in second.renderer.calls} == moved
+    # Sticky: a third tick keeps every camera where it was.
+    before = pool.assignment()
+    pool.render_many(_jobs(views))
+    assert pool.assignment() == before == pool.last_rendered_by
+
+
+def test_a_deleted_camera_is_dropped_by_its_worker(pool_factory, workers):
+    pool = pool_factory()
+    w = workers(pool.endpoint)
+    assert pool.wait_for_workers(1, 10)
+    pool.set_world_state(_state())
+    pool.render_many(_jobs(_views(2)))
+    pool.drop_camera("c1")
+    _wait(lambda: w.renderer.dropped == ["c1"], what="the drop")
+    assert "c1" not in pool.assignment()
+
+
+def test_a_failing_camera_fails_alone(pool_factory, workers):
+    pool = pool_factory()
+    workers(pool.endpoint, renderer_factory=lambda: FakeRenderer(fail_for={"c1"}))
+    assert pool.wait_for_workers(1, 10)
+    pool.set_world_state(_state())
+    outs = pool.render_many(_jobs(_views(3)))
+    assert isinstance(outs[1], RenderError) and "fake failure for c1" in str(outs[1])
+    assert outs[0].rgb is not None and outs[2].rgb is not None
+    with pytest.raises(RenderError, match="fake failure"):
+        pool.render(_views(2)[1], PASSES, QUALITY)
+
+
+def test_without_workers_the_jobs_fail_with_a_clear_error(pool_factory):
+    pool = pool_factory()
+    pool.set_world_state(_state())
+    outs = pool.render_many(_jobs(_views(2)))
+    assert all(isinstance(o, RenderError) and "no render worker" in str(o) for o in outs)
+
+
+# -- failures -------------------------------------------------------------------------------------
+def _fake_worker_process(endpoint: str, delay_s: float) -> subprocess.Popen:
+    return subprocess.Popen([sys.executable, "-m", "tests.fake_worker", endpoint, "--render-delay-s", str(delay_s),
+                             "--heartbeat-s", str(HEARTBEAT_S), "--liveness", str(LIVENESS)], cwd=ROOT)
+
+
+def test_a_worker_killed_mid_tick_loses_no_frame(pool_factory):
+    pool = pool_factory()
+    procs = [_fake_worker_process(pool.endpoint, 0.15) for _ in range(2)]
+    try:
+        assert pool.wait_for_workers(2, 30)
+        pool.set_world_state(_state())
+        views = _views(6)
+        pool.render_many(_jobs(views))  # assigns 3 + 3
+        before = pool.assignment()
+        victim_id = before["c0"]
+        victim = _pid_of(pool, victim_id)
+        survivor_id = next(w.id for w in pool.workers() if w.id != victim_id)
+        pool.set_world_state(_state(1.5, 8))
+        # SIGKILL while the tick is being rendered (each worker needs 3 × 0.15 s for it).
+        killer = threading.Timer(0.2, os.kill, (victim, signal.SIGKILL))
+        killer.start()
+        outs = pool.render_many(_jobs(views))
+        killer.join()
+        assert all(not isinstance(o, Exception) for o in outs), outs
+        assert all(o.rgb[0, 0, 1] == 8 for o in outs)  # every frame of the tick shows tick 8's state
+        # What the victim had not answered when it died, the survivor rendered for this tick.
+        by_victim = {c for c, w in pool.last_rendered_by.items() if w == victim_id}
+        assert len(by_victim) < 3 and by_victim <= {c for c, w in before.items() if w == victim_id}
+        assert set(pool.last_rendered_by) == {v.name for v in views}
+        assert pool.assignment() == {v.name: survivor_id for v in views}
+        assert [w.id for w in pool.workers()] == [survivor_id]
+    finally:
+        for p in procs:
+            p.kill()
+            p.wait(timeout=10)
+
+
+def test_a_silent_worker_expires_and_its_cameras_move(pool_factory, workers):
+    pool = pool_factory()
+    live = workers(pool.endpoint)
+    ctx = zmq.Context()
+    silent = ctx.socket(zmq.DEALER)
+    silent.setsockopt(zmq.LINGER, 0)
+    silent.connect(pool.endpoint)
+    try:
+        silent.send_multipart(wire.message("hello", pid=1, host="nowhere"))
+        header, _ = wire.parse(silent.recv_multipart())
+        assert header["type"] == "scene"
+        silent.send_multipart(wire.message("ready", digest=header["digest"]))
+        assert pool.wait_for_workers(2, 10)
+        pool.set_world_state(_state())
+        # The silent one takes its share and never answers: the pool expires it after
+        # LIVENESS heartbeats and its cameras of this very tick go to the live worker.
+        outs = pool.render_many(_jobs(_views(4)))
+        assert all(not isinstance(o, Exception) for o in outs)
+        assert [w.pid for w in pool.workers()] == [os.getpid()]  # the silent one (pid 1) is gone
+        assert len({v.name for v, _, _ in live.renderer.calls}) == 4
+    finally:
+        silent.close()
+        ctx.term()
+
+
+def test_a_worker_rejoins_a_restarted_server(pool_factory, workers):
+    pool = pool_factory()
+    endpoint = pool.endpoint
+    w = workers(endpoint)  # not exit_on_goodbye: it waits for the server to come back
+    assert pool.wait_for_workers(1, 10)
+    pool.close()
+    again = pool_factory(bind=endpoint)
+    assert again.wait_for_workers(1, 20)  # reconnected with a backoff, the scene still loaded
+    assert len(w.renderers) == 1
+    again.set_world_state(_state())
+    assert all(not isinstance(o, Exception) for o in again.render_many(_jobs(_views(2))))
+
+
+# -- through the server ---------------------------------------------------------------------------
+def test_a_server_on_a_pool_publishes_every_camera_of_each_tick(pool_factory, workers):
+    pool = pool_factory()
+    for _ in range(2):
+        workers(pool.endpoint)
+    assert pool.wait_for_workers(2, 10)
+    server = Server(scenes.load("test"), pool, "tcp://127.0.0.1:*", settings=ServiceSettings(mode="on_demand"))
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        with Client(server.bind, timeout_s=10) as c:
+            names = [f"u{k}" for k in range(5)]
+            for k, name in enumerate(names):
+                c.create_camera(name, type="fixed", position_m=(k, -10, 3), look_at_m=(0, 0, 0), width_px=32, height_px=24, fps=10,
+                                passes=["rgb", "instance"])
+            sub = c.subscribe(*names)
+            time.sleep(0.3)  # the subscription reaches the PUB socket
+            for _ in range(3):
+                done = c.request_frame()
+                got = {}
+                while len(got) < len(names):
+                    frame = sub.recv(10)
+                    assert frame is not None
+                    if frame.header.tick == done.tick:
+                        got[frame.header.camera] = frame
+                assert {f.header.tick for f in got.values()} == {done.tick}
+                assert set(pool.last_rendered_by) == set(names) and len(set(pool.last_rendered_by.values())) == 2
+    finally:
+        server.stop()
+        thread.join(timeout=10)
