@@ -70,7 +70,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
 
     try:  # Blender in this process (--workers 0), or render worker processes
         renderer = serve_renderer(spec, args.bind, args.workers, args.worker_bind, verbose=args.verbose)
-    except (zmq.ZMQError, RuntimeError) as exc:
+    except (zmq.ZMQError, RuntimeError, ValueError) as exc:
         print(f"mss serve: render workers: {exc}", file=sys.stderr)
         return 2
     if (workers_line := describe_workers(renderer)) is not None:
@@ -118,12 +118,15 @@ def _cmd_worker(args: argparse.Namespace) -> int:
 
 
 def _add_reliability_flags(p: argparse.ArgumentParser) -> None:
-    from mss_server.access import DEFAULT_MAX_CAMERAS, DEFAULT_MAX_PIXEL_RATE
+    try:
+        from mss_server.access import DEFAULT_MAX_CAMERAS, DEFAULT_MAX_PIXEL_RATE
+    except ImportError:  # a client-only install (the GUI's): `mss serve` itself says it needs the server extra
+        DEFAULT_MAX_CAMERAS = DEFAULT_MAX_PIXEL_RATE = None
 
     p.add_argument("--state", help="file (or folder) where the cameras and settings persist; restored at start")
     p.add_argument("--allow-foreign-control", action="store_true", help="let any client change or delete any client's cameras")
     p.add_argument("--max-cameras", type=int, default=DEFAULT_MAX_CAMERAS, help="user cameras per client")
-    p.add_argument("--max-pixel-rate", type=float, default=DEFAULT_MAX_PIXEL_RATE / 1e6,
+    p.add_argument("--max-pixel-rate", type=float, default=DEFAULT_MAX_PIXEL_RATE and DEFAULT_MAX_PIXEL_RATE / 1e6,
                    help="megapixels per second per client, summed over its streaming cameras (width × height × fps)")
     p.add_argument("--curve-server-key", help="CURVE: the server's .key_secret file (mss keys); needs --curve-clients")
     p.add_argument("--curve-clients", help="CURVE: folder of the public keys (.key) of the clients allowed to connect")
@@ -181,6 +184,41 @@ def _cmd_snapshot(args: argparse.Namespace) -> int:
     h = frame.header
     print(f"{path}: camera {h.camera} seq {h.seq} tick {h.tick} t={h.sim_time_s:.3f} s {h.width_px}×{h.height_px}")
     return 0
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from mss_client.dataset import DatasetError
+    from mss_client.errors import MSSError
+    from mss_client.record import record
+
+    cameras = [c for c in (args.cameras or "").split(",") if c]
+    try:
+        with _connect(args) as client:
+            counts = record(client, args.out, args.frames, cameras=cameras, rig=args.rig, passes=args.passes.split(","),
+                            depth_format=args.depth_format, timeout_s=max(args.timeout, 60.0))
+    except KeyboardInterrupt:
+        print(f"mss record: interrupted; the frames so far are in {args.out} with their ground truth: "
+              "run the same command again to record the rest", file=sys.stderr)
+        return 130
+    except (MSSError, DatasetError, ValueError) as exc:
+        print(f"mss record: {exc}", file=sys.stderr)
+        return 1
+    frames = ", ".join(f"{cam} {n}" for cam, n in counts["frames"].items())
+    print(f"{args.out}: frames {frames}; {counts['coco_annotations']} boxes, {counts['world_events']} world events, "
+          f"{counts['view_events']} view events, {counts['handovers']} hand-overs")
+    return 0
+
+
+def _cmd_control(args: argparse.Namespace) -> int:
+    from mss_client.gui.commands import control
+
+    return control(args)
+
+
+def _cmd_insert(args: argparse.Namespace) -> int:
+    from mss_client.gui.commands import insert
+
+    return insert(args)
 
 
 def _cmd_bench(args: argparse.Namespace) -> int:
@@ -277,6 +315,33 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--out", required=True, help="file to write (.png; .exr for float depth)")
             p.add_argument("--pass", dest="pass_name", choices=["rgb", "semantic", "depth", "instance"], default="rgb")
         p.set_defaults(func=func)
+
+    p = sub.add_parser("record", help="record a dataset: every pass of every frame of some cameras, with ground truth (docs/datasets.md)")
+    p.add_argument("--connect", default="tcp://127.0.0.1:5555")
+    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+    which = p.add_mutually_exclusive_group(required=True)
+    which.add_argument("--cameras", help="comma-separated names of existing cameras")
+    which.add_argument("--rig", help="a camera rig file (TOML): its cameras are created for the recording and deleted after")
+    p.add_argument("--frames", type=int, required=True, help="frames per camera (an interrupted recording resumes to this count)")
+    p.add_argument("--out", required=True, help="dataset folder")
+    p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
+    p.add_argument("--depth-format", choices=["png", "exr"], default="png", help="png: uint16 mm; exr: float32 m")
+    p.set_defaults(func=_cmd_record)
+
+    # The GUI tools (the gui extra: OpenCV with windows; docs/gui.md).
+    p = sub.add_parser("control", help="a window with a camera's live frames and keys to steer it (needs the gui extra)")
+    p.add_argument("--connect", default="tcp://127.0.0.1:5555")
+    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+    p.add_argument("--camera", action="append", help="camera to show; repeat to switch between several with n/p (default: all)")
+    p.set_defaults(func=_cmd_control)
+    p = sub.add_parser("insert", help="a top-down map of the scene: click to place a camera, drag to aim it (needs the gui extra)")
+    p.add_argument("--connect", default="tcp://127.0.0.1:5555")
+    p.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for the server (the map is rendered first)")
+    p.add_argument("--map-width", type=_size, default=512, help="map width in pixels (its height follows the scene)")
+    p.add_argument("--cut-height", type=float, help="leave out what is above this height in metres (a hall's ceiling)")
+    p.add_argument("--size", default="640x480", help="new cameras' image size, WxH")
+    p.add_argument("--fps", type=float, default=10.0, help="new cameras' frame rate")
+    p.set_defaults(func=_cmd_insert)
 
     p = sub.add_parser("bench", help="run the benchmarks: JSON results and docs/benchmarks.md (see benchmarks/README.md)")
     p.add_argument("--quick", action="store_true", help="< 5 min on 2 cores; writes build/bench-quick/ unless --out/--docs-dir say otherwise")

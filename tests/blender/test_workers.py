@@ -209,6 +209,7 @@ def test_serve_with_workers_stops_cleanly_with_its_workers():
                              "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
         assert "2 ready" in proc.stdout.readline()
+        assert "Ctrl-C stops" in proc.stdout.readline()  # serving, its signal handlers installed
         workers = _children(proc.pid)
         assert len(workers) == 2
         proc.send_signal(signal.SIGTERM)
