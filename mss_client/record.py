@@ -1,0 +1,100 @@
+"""``mss record``: every pass of every frame of some cameras into a dataset folder.
+
+On demand, so nothing is lost: the world advances only when this client asks
+(:meth:`Client.next_frames`), and each frame is written before the next is requested.
+The cameras get the passes asked for (and per-object ground truth) while recording; the
+server's mode and the cameras' settings are put back afterwards, also after Ctrl-C.
+
+Resume: the same command on the same folder continues an interrupted recording. The world
+cannot rewind: the frames already on disk stay, the new ones are the server's next
+instants, appended with the numbering continued (frame ``k`` of a camera is its ``k``-th
+frame on disk), and every ground-truth file is rebuilt from all the frames' JSON. A gap in
+world time between the runs shows in frames.jsonl (``tick``, ``sim_time_s``) and in
+dataset.json's ``runs``.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+from typing import TextIO
+
+from mss_client.client import Client
+from mss_client.dataset import DatasetWriter
+
+
+class Progress:
+    """A one-line progress bar on a stream (stderr): no dependency, redrawn in place."""
+
+    def __init__(self, total: int, stream: TextIO = sys.stderr, width: int = 30) -> None:
+        self.total, self.stream, self.width = max(total, 1), stream, width
+        self.t0 = time.monotonic()
+        self.done = 0
+
+    def update(self, done: int) -> None:
+        self.done = done
+        elapsed = time.monotonic() - self.t0
+        rate = done / elapsed if elapsed > 0 else 0.0
+        eta = (self.total - done) / rate if rate > 0 else float("nan")
+        filled = int(self.width * done / self.total)
+        eta_text = f"{eta:.0f} s" if eta == eta else "?"
+        self.stream.write(f"\rmss record: [{'#' * filled}{'.' * (self.width - filled)}] {done}/{self.total} frames, "
+                          f"{rate:.1f} frames/s, ETA {eta_text} ")
+        self.stream.flush()
+
+    def close(self) -> None:
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def record(client: Client, out: str | Path, frames: int, cameras: list[str] | None = None, rig: str | Path | None = None,
+           passes: list[str] | None = None, depth_format: str = "png", progress: TextIO | None = sys.stderr,
+           timeout_s: float = 60.0) -> dict:
+    """Record ``frames`` frames per camera into ``out`` (see the module text); returns the
+    ground-truth counts of :func:`mss_client.dataset.build_ground_truth`."""
+    passes = list(passes or ["rgb", "semantic", "instance", "depth"])
+    if rig is not None:
+        names = [cam.name for cam in client.create_rig(rig)]  # this client's: deleted when it leaves
+    else:
+        names = list(cameras or [])
+    if not names:
+        raise ValueError("no cameras to record: give --cameras or --rig")
+    infos = {name: client.get_camera(name) for name in names}
+    writer = DatasetWriter(out, names, passes, depth_format, scene=client.server.scene,
+                           fps={name: info.params.fps for name, info in infos.items()})
+    remaining = {name: max(0, frames - writer.frames[name]) for name in names}
+    status = client.status()
+    bar = Progress(sum(remaining.values()), progress) if progress is not None and any(remaining.values()) else None
+    changed: list[str] = []
+    try:
+        for name in names:
+            if remaining[name]:
+                client.set_camera(name, passes=passes, streaming=True, ground_truth=True)
+                changed.append(name)
+        if any(remaining.values()):
+            client.set_mode("on_demand")
+            subscriber = client.subscribe(*names)
+            done = 0
+            while any(remaining.values()):
+                for name, frame in sorted(client.next_frames(subscriber, timeout_s).items()):
+                    if remaining.get(name, 0) > 0:
+                        writer.add(frame)
+                        remaining[name] -= 1
+                        done += 1
+                        if remaining[name] == 0:
+                            client.set_camera(name, streaming=False)  # done: stop paying for its renders
+                if bar is not None:
+                    bar.update(done)
+    finally:
+        if bar is not None:
+            bar.close()
+        try:
+            for name in changed:
+                old = infos[name].params
+                client.set_camera(name, passes=old.passes, streaming=old.streaming, ground_truth=old.ground_truth)
+            if status.mode != "on_demand":
+                client.set_mode(status.mode, status.real_time_factor)
+        finally:
+            counts = writer.finish()
+    return counts

@@ -1,0 +1,118 @@
+"""`mss record` against a real `mss serve --scene test`: 2 tiny cameras, 3 frames, then a
+resume to 5; the files agree with each other and across cameras."""
+
+import json
+import socket
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from mss_client.client import Client
+from mss_client.images import rgb_from_instance_png
+
+pytestmark = pytest.mark.blender
+
+RIG = """
+[defaults]
+width_px = 32
+height_px = 24
+fps = 5
+type = "fixed"
+
+[[camera]]
+name = "west"
+position_m = [-14, -9, 4]
+look_at_m = [0, 0, 1]
+
+[[camera]]
+name = "east"
+position_m = [12, -10, 5]
+look_at_m = [0, 0, 1]
+"""
+
+
+def _free_port_pair() -> int:
+    for _ in range(50):
+        with socket.socket() as a, socket.socket() as b:
+            a.bind(("127.0.0.1", 0))
+            port = a.getsockname()[1]
+            try:
+                b.bind(("127.0.0.1", port + 1))
+            except OSError:
+                continue
+            return port
+    raise RuntimeError("no free pair of ports")
+
+
+@pytest.fixture
+def served():
+    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        Client(endpoint, timeout_s=30.0).close()  # waits for Blender to load
+        yield endpoint
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+
+
+def _record(endpoint, rig, out, frames):
+    return subprocess.run([sys.executable, "-m", "mss_client.cli", "record", "--connect", endpoint, "--rig", str(rig),
+                           "--frames", str(frames), "--out", str(out)], capture_output=True, text=True, timeout=300)
+
+
+def test_record_two_cameras_then_resume(served, tmp_path):
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG)
+    out = tmp_path / "data"
+    result = _record(served, rig, out, 3)
+    assert result.returncode == 0, result.stderr
+    assert "6/6 frames" in result.stderr  # the progress bar
+    for cam in ("west", "east"):
+        records = [json.loads(line) for line in (out / cam / "frames.jsonl").read_text().splitlines()]
+        assert [r["frame"] for r in records] == [0, 1, 2]
+        for pass_name in ("rgb", "semantic", "instance", "depth"):
+            assert (out / cam / pass_name / "000002.png").is_file()
+        # Every visible object's box is the box of its id in the instance image on disk.
+        for r in records:
+            instance = rgb_from_instance_png(cv2.imread(str(out / cam / "instance" / f"{r['frame']:06d}.png"))[..., ::-1])
+            for o in r["header"]["objects"]:
+                if o["box_px"] is not None:
+                    ys, xs = np.nonzero(instance == o["instance_id"])
+                    assert [xs.min(), ys.min(), xs.max() + 1, ys.max() + 1] == o["box_px"]
+    west = [json.loads(x) for x in (out / "west" / "frames.jsonl").read_text().splitlines()]
+    east = [json.loads(x) for x in (out / "east" / "frames.jsonl").read_text().splitlines()]
+    assert [r["header"]["tick"] for r in west] == [r["header"]["tick"] for r in east]  # same instants
+    # One id per entity, in every camera and file.
+    name_of = {}
+    for r in west + east:
+        for o in r["header"]["objects"]:
+            assert name_of.setdefault(o["instance_id"], o["name"]) == o["name"]
+    assert name_of, "the cameras should see the bus, the walker or the drone"
+    gt_ids = {int(line.split(",")[1]) for cam in ("west", "east") for line in (out / cam / "gt" / "gt.txt").read_text().splitlines()}
+    mtmc_ids = {int(line.split()[1]) for line in (out / "mtmc_gt.txt").read_text().splitlines()}
+    coco = json.loads((out / "coco.json").read_text())
+    coco_ids = {a["track_id"] for a in coco["annotations"]}
+    assert mtmc_ids == coco_ids and mtmc_ids <= gt_ids <= set(name_of)
+    assert {a["entity"] for a in coco["annotations"]} <= set(name_of.values())
+    cal = json.loads((out / "calibration.json").read_text())["cameras"]
+    assert set(cal) == {"west", "east"} and not cal["west"]["moving"]
+    assert json.loads((out / "events.json").read_text()).keys() == {"world_events", "view_events", "handovers"}
+    with Client(served) as c:  # the server is as it was: continuous, the rig's cameras gone
+        assert c.status().mode == "continuous"
+        assert not {"west", "east"} & {cam.name for cam in c.list_cameras()}
+
+    again = _record(served, rig, out, 5)
+    assert again.returncode == 0, again.stderr
+    west2 = [json.loads(x) for x in (out / "west" / "frames.jsonl").read_text().splitlines()]
+    assert [r["frame"] for r in west2] == [0, 1, 2, 3, 4]
+    assert west2[:3] == west
+    ticks = [r["header"]["tick"] for r in west2]
+    assert ticks == sorted(set(ticks))  # the world went on: later instants, no repeats
+    assert len((out / "west" / "gt" / "gt.txt").read_text().splitlines()) >= len(gt_ids)
+    manifest = json.loads((out / "dataset.json").read_text())
+    assert [r["first_frames"] for r in manifest["runs"]] == [{"west": 0, "east": 0}, {"west": 3, "east": 3}]
