@@ -43,21 +43,27 @@ _CORNER_BITS = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dt
 
 @dataclass(frozen=True)
 class _Shape:
-    """A model split into convex pieces: vertex indices of each convex part, and the
-    triangles of the parts that may be concave."""
+    """A model split into convex pieces: the vertex range of each convex part (a model's
+    vertices are stored part after part), and the triangles of the parts that may be concave."""
 
-    convex_parts: tuple[np.ndarray, ...]
+    starts: np.ndarray  # P, the first vertex of each convex part
+    stops: np.ndarray  # P, one past its last
     loose_triangles: np.ndarray  # K×3 vertex indices
 
 
 def _split(model: EntityModel) -> _Shape:
-    convex, loose = [], []
+    starts, stops, loose = [], [], []
     for k, part in enumerate(model.parts):
+        idx = np.nonzero(model.vertex_part == k)[0]
         if isinstance(part.shape, MeshShape):
             loose.append(model.faces[model.face_part == k])
-        else:
-            convex.append(np.nonzero(model.vertex_part == k)[0])
-    return _Shape(tuple(convex), np.concatenate(loose) if loose else np.zeros((0, 3), np.int64))
+        elif len(idx):
+            if not np.array_equal(idx, np.arange(idx[0], idx[-1] + 1)):
+                raise ValueError(f"part {k} of a model is not one vertex range")
+            starts.append(int(idx[0]))
+            stops.append(int(idx[-1]) + 1)
+    return _Shape(np.array(starts, dtype=np.intp), np.array(stops, dtype=np.intp),
+                  np.concatenate(loose) if loose else np.zeros((0, 3), np.int64))
 
 
 def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -85,34 +91,49 @@ def _project(K: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
     return xy @ K[:2, :2].T + K[:2, 2]
 
 
-def fill_convex(canvas: np.ndarray, polygon: np.ndarray, origin: tuple[int, int] = (0, 0)) -> None:
-    """Set to 1 the pixels of ``canvas`` whose centres lie inside the convex ``polygon``
-    (k×2, pixel coordinates of the full image; ``canvas[0, 0]`` is pixel ``origin``)."""
+def fill_convex(canvas: np.ndarray, polygons, origin: tuple[int, int] = (0, 0)) -> None:
+    """Set to True the pixels of the boolean ``canvas`` whose centres lie inside any of the
+    convex ``polygons`` (each k×2, in pixel coordinates of the full image; ``canvas[0, 0]``
+    is pixel ``origin``). One pass for all of them: per polygon and row, the span between
+    its edges' crossings; the spans' union by a running sum along each row."""
+    if isinstance(polygons, np.ndarray) and polygons.ndim == 2:
+        polygons = [polygons]
+    if not polygons:
+        return
     h, w = canvas.shape
-    x_org, y_org = origin
-    xs, ys = polygon[:, 0] - x_org, polygon[:, 1] - y_org
-    row0, row1 = max(0, math.ceil(ys.min())), min(h - 1, math.floor(ys.max()))
-    if row1 < row0 or xs.max() < 0 or xs.min() > w - 1:
+    k = max(len(poly) for poly in polygons)
+    # Pad every polygon to k vertices by repeating its last: the extra edges have no length.
+    pts = np.empty((len(polygons), k, 2))
+    for i, poly in enumerate(polygons):
+        n = len(poly)
+        pts[i, :n] = poly
+        pts[i, n:] = poly[n - 1]
+    ax, ay = pts[..., 0] - origin[0], pts[..., 1] - origin[1]  # P×k
+    row0 = max(0, math.ceil(ay.min()))
+    row1 = min(h - 1, math.floor(ay.max()))
+    if row1 < row0 or ax.max() < 0 or ax.min() > w - 1:
         return
-    rows = np.arange(row0, row1 + 1, dtype=float)
-    ax, ay, bx, by = xs, ys, np.roll(xs, -1), np.roll(ys, -1)
+    bx, by = np.roll(ax, -1, axis=1), np.roll(ay, -1, axis=1)
     dy = by - ay
-    with np.errstate(divide="ignore", invalid="ignore"):
-        t = (rows[:, None] - ay) / dy
-    crosses = (dy != 0) & (t >= 0) & (t <= 1)
-    x = ax + t * (bx - ax)
-    left = np.where(crosses, x, np.inf).min(axis=1)
-    right = np.where(crosses, x, -np.inf).max(axis=1)
-    ok = left <= right
-    if not ok.any():
+    rows = np.arange(row0, row1 + 1, dtype=float)
+    with np.errstate(divide="ignore", invalid="ignore"):  # level edges: t is ±inf or nan, and unused
+        t = (rows[None, :, None] - ay[:, None, :]) / dy[:, None, :]  # P×R×k
+        crosses = (dy != 0)[:, None, :] & (t >= 0) & (t <= 1)
+        x = ax[:, None, :] + t * (bx - ax)[:, None, :]
+    left = np.where(crosses, x, np.inf).min(axis=2)  # P×R
+    right = np.where(crosses, x, -np.inf).max(axis=2)
+    with np.errstate(invalid="ignore"):
+        first = np.clip(np.ceil(left), 0, w)
+        end = np.clip(np.floor(right) + 1, 0, w)
+    span = first < end  # rows a polygon does not reach have first = inf > end = -inf
+    if not span.any():
         return
-    col0 = max(0, math.ceil(left[ok].min()))
-    col1 = min(w - 1, math.floor(right[ok].max()))
-    if col1 < col0:
-        return
-    cols = np.arange(col0, col1 + 1, dtype=float)
-    inside = (cols >= left[:, None]) & (cols <= right[:, None])
-    canvas[row0:row1 + 1, col0:col1 + 1] |= inside
+    row_of = np.broadcast_to(np.arange(len(rows)), span.shape)[span]
+    width = w + 1
+    counts = (np.bincount(row_of * width + first[span].astype(np.intp), minlength=len(rows) * width)
+              - np.bincount(row_of * width + end[span].astype(np.intp), minlength=len(rows) * width))
+    covered = np.cumsum(counts.reshape(len(rows), width), axis=1)[:, :w] > 0
+    canvas[row0:row1 + 1] |= covered
 
 
 class GroundTruth:
@@ -212,8 +233,7 @@ class GroundTruth:
         box = None
         if x1 > x0 and y1 > y0:
             canvas = np.zeros((y1 - y0, x1 - x0), dtype=bool)
-            for poly in polygons:
-                fill_convex(canvas, poly, (x0, y0))
+            fill_convex(canvas, polygons, (x0, y0))
             silhouette_px = int(np.count_nonzero(canvas))
             mask = instance[y0:y1, x0:x1] == entity.instance_id
             visible_px = int(np.count_nonzero(mask))
@@ -243,8 +263,7 @@ class GroundTruth:
         entity = state.entities[name]
         canvas = np.zeros((view.height_px, view.width_px), dtype=bool)
         if self._model_of(entity) is not None:
-            for poly in self._silhouette_polygons(entity, view, view.K, view.world_from_camera[:3, :3], view.world_from_camera[:3, 3]):
-                fill_convex(canvas, poly)
+            fill_convex(canvas, self._silhouette_polygons(entity, view, view.K, view.world_from_camera[:3, :3], view.world_from_camera[:3, 3]))
         return canvas
 
     def _silhouette_polygons(self, entity: EntityState, view: CameraView, K, R_wc, C) -> list[np.ndarray]:
@@ -255,28 +274,49 @@ class GroundTruth:
         cam = (world - C) @ R_wc
         near = view.near_m
         shape = self._shapes[entity.template]
-        pieces = [cam[idx] for idx in shape.convex_parts] + [cam[tri] for tri in shape.loose_triangles]
+        z = cam[:, 2]
         polygons = []
-        for piece in pieces:
-            z = piece[:, 2]
-            if z.max() < near:
+        in_front = z >= near
+        uv = np.full((len(cam), 2), np.nan)
+        uv[in_front] = _project(K, cam[in_front])
+        uv32 = uv.astype(np.float32)
+        if len(shape.starts):
+            # Per part: its vertices are z[start:stop] (every other segment of the bounds).
+            bounds = np.column_stack([shape.starts, shape.stops]).ravel()
+            z_ext = np.append(z, 0.0)
+            z_min = np.minimum.reduceat(z_ext, bounds)[::2]
+            z_max = np.maximum.reduceat(z_ext, bounds)[::2]
+            for start, stop, lo, hi in zip(shape.starts, shape.stops, z_min, z_max):
+                if hi < near:
+                    continue
+                if lo >= near:  # the common case: all of the part in front
+                    # Hull indices (not its float32 points): keeps full precision far off the image.
+                    hull = uv[start + cv2.convexHull(uv32[start:stop], returnPoints=False).ravel()]
+                else:
+                    hull = self._clipped_hull(cam[start:stop], near, K)
+                if len(hull) >= 3:
+                    polygons.append(hull)
+        for tri in shape.loose_triangles:
+            piece = cam[tri]
+            if piece[:, 2].max() < near:
                 continue
-            if z.min() < near:
-                piece = clip_convex_to_front(piece, near)
-            uv = _project(K, piece)
-            # Hull indices (not its float32 points): keeps full precision far off the image.
-            hull = uv[cv2.convexHull(uv.astype(np.float32), returnPoints=False).ravel()]
+            hull = self._clipped_hull(piece, near, K) if piece[:, 2].min() < near else uv[tri]
             if len(hull) >= 3:
                 polygons.append(hull)
         return polygons
+
+    @staticmethod
+    def _clipped_hull(piece_cam: np.ndarray, near: float, K: np.ndarray) -> np.ndarray:
+        uv = _project(K, clip_convex_to_front(piece_cam, near))
+        return uv[cv2.convexHull(uv.astype(np.float32), returnPoints=False).ravel()]
 
 
 def _truncation(polygons: list[np.ndarray], width_px: int, height_px: int) -> float:
     """The fraction of the union of ``polygons`` outside the image (0 when all of it is in)."""
     if not polygons:
         return 0.0
-    lo = np.min([p.min(axis=0) for p in polygons], axis=0)
-    hi = np.max([p.max(axis=0) for p in polygons], axis=0)
+    points = np.concatenate(polygons)
+    lo, hi = points.min(axis=0), points.max(axis=0)
     if lo[0] >= -0.5 and lo[1] >= -0.5 and hi[0] <= width_px - 0.5 and hi[1] <= height_px - 0.5:
         return 0.0
     import shapely
