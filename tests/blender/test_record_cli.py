@@ -116,3 +116,34 @@ def test_record_two_cameras_then_resume(served, tmp_path):
     assert len((out / "west" / "gt" / "gt.txt").read_text().splitlines()) >= len(gt_ids)
     manifest = json.loads((out / "dataset.json").read_text())
     assert [r["first_frames"] for r in manifest["runs"]] == [{"west": 0, "east": 0}, {"west": 3, "east": 3}]
+
+
+def test_ctrl_c_keeps_the_frames_so_far_and_the_same_command_resumes(served, tmp_path):
+    import signal
+    import time
+
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG)
+    out = tmp_path / "data"
+    cmd = [sys.executable, "-m", "mss_client.cli", "record", "--connect", served, "--rig", str(rig), "--frames", "400", "--out", str(out)]
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    frames_file = out / "west" / "frames.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not frames_file.is_file() or len(frames_file.read_text().splitlines()) < 3):
+        time.sleep(0.05)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "run the same command again" in err and "Traceback" not in err
+    done = {cam: len((out / cam / "frames.jsonl").read_text().splitlines()) for cam in ("west", "east")}
+    assert 3 <= min(done.values()) < 400
+    gt_lines = (out / "west" / "gt" / "gt.txt").read_text().splitlines()  # written on the way out
+    assert {int(line.split(",")[0]) for line in gt_lines} <= set(range(1, done["west"] + 1))
+    with Client(served) as c:
+        assert c.status().mode == "continuous"
+    target = max(done.values()) + 2
+    again = _record(served, rig, out, target)
+    assert again.returncode == 0, again.stderr
+    for cam in ("west", "east"):
+        frames = [json.loads(x)["frame"] for x in (out / cam / "frames.jsonl").read_text().splitlines()]
+        assert frames == list(range(target))
