@@ -12,10 +12,13 @@ case "$job" in demo|test) ;; *) echo "usage: bash bootstrap.sh demo|test" >&2; e
 # System packages, installed only where missing:
 # - the libraries the bpy wheel links against (X11 client libraries, EGL/Mesa for
 #   Workbench and EEVEE without a display);
-# - the toolchain the C++ client (mss_client/cpp) builds with; its tests run in CI.
+# - the toolchain the C++ client (mss_client/cpp) builds with; its tests run in CI;
+# - a virtual X server and xwd (the lightest screenshot tool: x11-apps), so the GUI tools'
+#   window tests open real windows and photograph them without a screen.
 system_packages=(libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libxxf86vm1 libsm6 libice6
                  libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
-                 cmake g++ make pkg-config libzmq3-dev nlohmann-json3-dev)
+                 cmake g++ make pkg-config libzmq3-dev nlohmann-json3-dev
+                 xvfb x11-apps)
 missing=()
 if command -v dpkg-query >/dev/null; then
   for p in "${system_packages[@]}"; do
@@ -61,6 +64,11 @@ case "$job" in
     ;;
   test)
     # Every tier runs: unit tests, Blender render tests and the slow ones (EEVEE on CPU).
+    # The GUI tools run from their own client environment: windowed OpenCV (the gui
+    # extra) cannot share one with the server's headless OpenCV. The window tests use it.
+    if [ ! -x .venv-gui/bin/python ]; then "$python" -m venv .venv-gui; fi
+    .venv-gui/bin/python -m pip install -q --upgrade pip
+    .venv-gui/bin/python -m pip install -q -e ".[gui]"
     .venv/bin/python -m pytest
     ;;
 esac

@@ -1,0 +1,58 @@
+"""`mss control` and `mss insert`: check that windows can open, connect, run the tool."""
+
+from __future__ import annotations
+
+import sys
+
+from mss_client.gui import GuiUnavailable, require_windows
+
+
+def _client(args):
+    from mss_client.client import Client
+
+    return Client(args.connect, name=f"mss {args.command}", timeout_s=args.timeout)
+
+
+def control(args) -> int:
+    from mss_client.errors import MSSError
+    from mss_client.gui import controller
+
+    try:
+        require_windows()  # before connecting: the fix is on this side
+        with _client(args) as client:
+            names = args.camera or []
+            if not names:
+                names = [c.name for c in client.list_cameras()]
+            known = {c.name for c in client.list_cameras()}
+            missing = [n for n in names if n not in known]
+            if missing:
+                print(f"mss control: no camera {', '.join(map(repr, missing))}; cameras: {', '.join(sorted(known)) or 'none'}", file=sys.stderr)
+                return 1
+            return controller.run(client, names)
+    except GuiUnavailable as exc:
+        print(f"mss control: {exc}", file=sys.stderr)
+        return 2
+    except MSSError as exc:
+        print(f"mss control: {exc}", file=sys.stderr)
+        return 1
+
+
+def insert(args) -> int:
+    from mss_client.errors import MSSError
+    from mss_client.gui import inserter
+
+    try:
+        require_windows()
+        width, _, height = args.size.partition("x")
+        with _client(args) as client:
+            return inserter.run(client, map_width_px=args.map_width, cut_height_m=args.cut_height,
+                                camera_size_px=(int(width), int(height)), fps=args.fps)
+    except GuiUnavailable as exc:
+        print(f"mss insert: {exc}", file=sys.stderr)
+        return 2
+    except ValueError as exc:
+        print(f"mss insert: {exc}", file=sys.stderr)
+        return 2
+    except MSSError as exc:
+        print(f"mss insert: {exc}", file=sys.stderr)
+        return 1

@@ -1,0 +1,189 @@
+"""The GUI tools for real: `mss serve --scene test`, then `mss control` and `mss insert` from
+the GUI environment (.venv-gui, windowed OpenCV) on a virtual X display; a screenshot of the
+display, taken from outside the tool, must show the camera's frame with its semantic overlay
+(and the HUD), and the scene's map.
+
+In CI (CI set) a missing Xvfb/xwd or .venv-gui is a failure; elsewhere the tests skip.
+With MSS_SCREENSHOT_DIR set the screenshots are also written there (docs/images/ holds them).
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pytest
+
+from mss_client.client import Client
+from mss_client.gui import controller, drawing, inserter
+from mss_client.gui.xvfb import VirtualDisplay, missing_tools
+from tests.blender.test_serve_cli import _free_port_pair
+
+pytestmark = pytest.mark.blender
+
+REPO = Path(__file__).resolve().parents[2]
+GUI_PYTHON = REPO / ".venv-gui" / "bin" / "python"
+
+
+def _unavailable(reason: str):
+    if os.environ.get("CI"):
+        pytest.fail(f"{reason} (in CI the GUI window tests must run: bash bootstrap.sh test sets them up)")
+    pytest.skip(reason)
+
+
+@pytest.fixture(scope="module")
+def gui_env():
+    missing = missing_tools()
+    if missing:
+        _unavailable(f"no {', '.join(missing)}: apt-get install xvfb x11-apps")
+    if not GUI_PYTHON.exists():
+        _unavailable(f"no {GUI_PYTHON}: python3.11 -m venv .venv-gui && .venv-gui/bin/pip install -e '.[gui]'")
+    check = subprocess.run([str(GUI_PYTHON), "-c", "import cv2, mss_client.gui as g; assert g.gui_backend(cv2), 'headless'"],
+                           capture_output=True, text=True, cwd=REPO)
+    if check.returncode != 0:
+        _unavailable(f".venv-gui has no windowed OpenCV: {check.stderr.strip()[-300:]}")
+    with VirtualDisplay(1024, 900) as display:
+        yield display
+
+
+@pytest.fixture(scope="module")
+def server():
+    port = _free_port_pair()
+    endpoint = f"tcp://127.0.0.1:{port}"
+    proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint],
+                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        Client(endpoint, timeout_s=30.0).close()  # waits for Blender to build the scene
+        yield endpoint
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+
+
+def _gui(display, *args):
+    return subprocess.Popen([str(GUI_PYTHON), "-m", "mss_client.cli", *args], env=display.env(), cwd=REPO,
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+
+
+def _locate(screen: np.ndarray, template: np.ndarray) -> tuple[int, int]:
+    """Where ``template`` sits in ``screen`` (top-left x, y): coarse match at 1/4 size, then
+    the exact offset nearby by the least mean absolute difference."""
+    f = 4
+    small = cv2.resize(screen, None, fx=1 / f, fy=1 / f, interpolation=cv2.INTER_AREA)
+    tmpl = cv2.resize(template, None, fx=1 / f, fy=1 / f, interpolation=cv2.INTER_AREA)
+    _, _, (x0, y0), _ = cv2.minMaxLoc(cv2.matchTemplate(small, tmpl, cv2.TM_SQDIFF))
+    h, w = template.shape[:2]
+    best = None
+    for y in range(max(0, y0 * f - f), min(screen.shape[0] - h, y0 * f + f) + 1):
+        for x in range(max(0, x0 * f - f), min(screen.shape[1] - w, x0 * f + f) + 1):
+            d = _mad(screen[y:y + h, x:x + w], template)
+            if best is None or d < best[0]:
+                best = (d, x, y)
+    return best[1], best[2]
+
+
+def _mad(a, b) -> float:
+    return float(np.abs(a.astype(np.int16) - b.astype(np.int16)).mean())
+
+
+def _wait_for(display, proc, predicate, timeout_s=60.0):
+    """Screenshots until ``predicate(screen)`` holds; the last screenshot."""
+    deadline = time.monotonic() + timeout_s
+    while True:
+        if proc.poll() is not None:
+            pytest.fail(f"the GUI exited early ({proc.returncode}): {proc.stderr.read()[-2000:]}")
+        screen = display.screenshot()
+        if predicate(screen) or time.monotonic() > deadline:
+            return screen
+        time.sleep(0.5)
+
+
+def _stop(proc) -> None:
+    proc.send_signal(signal.SIGTERM)  # the tools stop cleanly on SIGTERM
+    out, err = proc.communicate(timeout=20)
+    assert proc.returncode == 0 and "Traceback" not in err, err
+
+
+def _save(screen, name):
+    target = os.environ.get("MSS_SCREENSHOT_DIR")
+    if target:
+        cv2.imwrite(str(Path(target) / name), cv2.cvtColor(screen, cv2.COLOR_RGB2BGR))
+
+
+def test_control_window_shows_the_frame_with_its_overlay_and_hud(gui_env, server, tmp_path):
+    with Client(server, timeout_s=20.0) as c:
+        c.create_camera("gui_cam", type="mobile", position_m=(-20, -12, 5), look_at_m=(0, 0, 1), width_px=64, height_px=48, fps=5,
+                        passes=["rgb", "semantic"])
+        while True:
+            try:
+                frame = c.get_frame("gui_cam")
+                break
+            except Exception:
+                time.sleep(0.1)
+        scale = controller.display_scale(64)
+        big = lambda a: np.repeat(np.repeat(a, scale, axis=0), scale, axis=1)  # noqa: E731
+        overlay = big(controller.compose_view(frame, "overlay", controller.ControllerState(cameras=["x"]).overlay_alpha)[0])
+        plain = big(frame["rgb"])
+        proc = _gui(gui_env, "control", "--connect", server, "--camera", "gui_cam")
+        try:
+            def shows_overlay(screen):
+                x, y = _locate(screen, overlay)
+                return _mad(screen[y:y + overlay.shape[0], x:x + overlay.shape[1]], overlay) < 12
+
+            screen = _wait_for(gui_env, proc, shows_overlay)
+            cv2.imwrite(str(tmp_path / "control.png"), cv2.cvtColor(screen, cv2.COLOR_RGB2BGR))
+            x, y = _locate(screen, overlay)
+            shown = screen[y:y + overlay.shape[0], x:x + overlay.shape[1]]
+            # The frame is there with the overlay, not the plain RGB (things move a little
+            # between our frame and the one on screen, so not to the pixel).
+            to_overlay, to_plain = _mad(shown, overlay), _mad(shown, plain)
+            assert to_overlay < 12 and to_overlay < 0.5 * to_plain, (to_overlay, to_plain)
+            # The HUD band above it and the hints bar below it carry text.
+            hud = screen[max(0, y - controller.frame_rect(64, 48)[1]):y, x:x + overlay.shape[1]]
+            hints = screen[y + overlay.shape[0]:y + overlay.shape[0] + 40, x:x + overlay.shape[1]]
+            band = np.array(drawing.BAND_BGR[::-1])
+            assert hud.size and (np.abs(hud.astype(int) - band).sum(axis=2) > 100).sum() > 200
+            assert (np.abs(hints.astype(int) - drawing.KEY_BGR[::-1]) < 40).all(axis=2).sum() > 50
+            _save(screen[: y + overlay.shape[0] + 80, : x + overlay.shape[1]], "gui_control.png")
+        finally:
+            if proc.poll() is None:
+                _stop(proc)
+
+
+def test_insert_window_shows_the_map(gui_env, server, tmp_path):
+    with Client(server, timeout_s=20.0) as c:
+        the_map = c.get_map(width_px=256)
+    state = inserter.InserterState(grid=the_map.grid, scale=inserter.fit_scale(the_map.grid, 720))
+    _, _, w, h = inserter.map_rect(state)
+    expected = cv2.resize(the_map["rgb"], (w, h), interpolation=cv2.INTER_NEAREST)
+    proc = _gui(gui_env, "insert", "--connect", server, "--map-width", "256")
+    try:
+        def shows_map(screen):
+            x, y = _locate(screen, expected)
+            return _mad(screen[y:y + h, x:x + w], expected) < 10
+
+        screen = _wait_for(gui_env, proc, shows_map)
+        cv2.imwrite(str(tmp_path / "insert.png"), cv2.cvtColor(screen, cv2.COLOR_RGB2BGR))
+        x, y = _locate(screen, expected)
+        shown = screen[y:y + h, x:x + w]
+        assert _mad(shown, expected) < 10  # the map (the scene cameras' frusta are drawn over it)
+        assert _mad(shown, np.zeros_like(shown)) > 30 and shown.std() > 10
+        _save(screen[: y + h + 80, : x + w], "gui_insert.png")
+    finally:
+        if proc.poll() is None:
+            _stop(proc)
+
+
+def test_gui_tools_name_the_fix_without_window_support(server):
+    """From the server's environment (headless OpenCV) the tools say what to install."""
+    import mss_client.gui as gui
+
+    if gui.gui_backend(cv2) is not None:
+        pytest.skip("this environment's OpenCV has windows")
+    result = subprocess.run([sys.executable, "-m", "mss_client.cli", "control", "--connect", server], capture_output=True, text=True,
+                            timeout=60, env={**os.environ, "DISPLAY": ":0"})
+    assert result.returncode == 2 and ".venv-gui" in result.stderr and "Traceback" not in result.stderr
