@@ -95,13 +95,21 @@ def step_cost(agents: int, step_s: float, steps: int) -> tuple[float, float]:
     return 1e3 * spent[0] / steps, 1e3 * total / steps
 
 
+def cost_rows(counts: list[int], steps: int, step_s: float = 0.01) -> list[dict]:
+    rows = []
+    for n in counts:
+        jps_ms, total_ms = step_cost(n, step_s, steps)
+        rows.append({"agents": n, "step_s": step_s, "steps": steps, "jupedsim_ms_per_step": jps_ms, "ms_per_step": total_ms,
+                     "sim_s_per_wall_s": step_s * 1000 / total_ms})
+    return rows
+
+
 def cost_table(counts: list[int], steps: int) -> None:
     print(f"### Cost of one step (full EPS hall, step_s = 0.01 s, after a 3 s warm-up, mean of {steps} steps)\n")
     print("| people | JuPedSim ms/step | with bookkeeping ms/step | simulated s per wall s |")
     print("|---:|---:|---:|---:|")
-    for n in counts:
-        jps_ms, total_ms = step_cost(n, 0.01, steps)
-        print(f"| {n} | {jps_ms:.2f} | {total_ms:.2f} | {10.0 / total_ms:.1f} |")
+    for r in cost_rows(counts, steps):
+        print(f"| {r['agents']} | {r['jupedsim_ms_per_step']:.2f} | {r['ms_per_step']:.2f} | {r['sim_s_per_wall_s']:.1f} |")
     print()
 
 

@@ -9,45 +9,57 @@ and ≤ 2 s with Cycles at 4 samples. Prints a Markdown table.
 from __future__ import annotations
 
 import argparse
-import statistics
 
 import scenes
-from benchmarks.render_paths import machine  # one machine line for all results
-from mss_server.blender import BlenderRenderer
+from benchmarks import tables
+from benchmarks.machine import describe
 from mss_server.cameras import scene_camera_view
 from mss_server.renderer import RenderPass, RenderQuality
 from mss_server.world import state_at_once
 
 CASES = [("eps_lite", "corner_sw", 50), ("eps_full", "corner_sw", 50), ("city_day", "junction_1", 100), ("city_night", "overview", 100)]
+CYCLES = {"cycles_4spp_ms": RenderQuality(engine="cycles", samples=4), "cycles_1spp_denoise_ms": RenderQuality(engine="cycles", samples=1, denoise=True)}
+
+
+def measure(cycles: bool = False, reps: int = 5) -> dict:
+    from mss_server.blender import BlenderRenderer  # here, so the tables import without Blender
+
+    rows = []
+    with BlenderRenderer() as renderer:
+        for name, camera, budget in CASES:
+            spec = scenes.load(name)
+            state = state_at_once(spec)
+            renderer.load_scene(spec)
+            renderer.set_world_state(state)
+            view = scene_camera_view(spec, spec.camera(camera), state, 640, 480)
+            quality = RenderQuality(engine="workbench", samples=1)
+            renderer.bare_render_ms(view, quality)
+            row = {"scene": name, "camera": camera, "objects": renderer.visible_mesh_objects(), "budget_ms": budget,
+                   "workbench_ms": tables.median([renderer.bare_render_ms(view, quality)[0] for _ in range(reps)]),
+                   "labels_ms": tables.median([renderer.render(view, frozenset({RenderPass.SEMANTIC}), quality).timings_ms["label_render"]
+                                               for _ in range(reps)])}
+            if cycles:
+                for key, cq in CYCLES.items():
+                    renderer.bare_render_ms(view, cq)
+                    row[key] = tables.median([renderer.bare_render_ms(view, cq)[0] for _ in range(3)])
+                row["cycles_budget_ms"] = 20 * budget
+            rows.append(row)
+    return {"width_px": 640, "height_px": 480, "repeats": reps, "cycles": cycles, "rows": rows}
+
+
+COLUMNS = [("scene", "scene", ""), ("camera", "camera", ""), ("objects", "objects", "d"), ("Workbench RGB (ms)", "workbench_ms", ".0f"),
+           ("label pass (ms)", "labels_ms", ".0f"), ("budget (ms)", "budget_ms", "d")]
+CYCLES_COLUMNS = [("Cycles 4 spp (ms)", "cycles_4spp_ms", ".0f"), ("Cycles 1 spp + denoise (ms)", "cycles_1spp_denoise_ms", ".0f"),
+                  ("Cycles budget (ms)", "cycles_budget_ms", "d")]
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--cycles", action="store_true", help="also Cycles at 4 samples (slow)")
     args = parser.parse_args()
-    print(f"Machine: {machine()}. 640×480, medians of 5 after a warm-up.\n")
-    print("| scene | camera | objects | Workbench RGB (ms) | label pass (ms) | budget (ms) |" + (" Cycles 4 spp (ms) | Cycles 1 spp + denoise (ms) | budget (ms) |" if args.cycles else ""))
-    print("|---|---|---:|---:|---:|---:|" + ("---:|---:|---:|" if args.cycles else ""))
-    renderer = BlenderRenderer()
-    for name, camera, budget in CASES:
-        spec = scenes.load(name)
-        state = state_at_once(spec)
-        renderer.load_scene(spec)
-        renderer.set_world_state(state)
-        objects = renderer.visible_mesh_objects()
-        view = scene_camera_view(spec, spec.camera(camera), state, 640, 480)
-        quality = RenderQuality(engine="workbench", samples=1)
-        renderer.bare_render_ms(view, quality)
-        rgb = statistics.median(renderer.bare_render_ms(view, quality)[0] for _ in range(5))
-        labels = statistics.median(renderer.render(view, frozenset({RenderPass.SEMANTIC}), quality).timings_ms["label_render"] for _ in range(5))
-        row = f"| {name} | {camera} | {objects} | {rgb:.0f} | {labels:.0f} | {budget} |"
-        if args.cycles:
-            for cq in (RenderQuality(engine="cycles", samples=4), RenderQuality(engine="cycles", samples=1, denoise=True)):
-                renderer.bare_render_ms(view, cq)
-                row += f" {statistics.median(renderer.bare_render_ms(view, cq)[0] for _ in range(3)):.0f} |"
-            row += f" {20 * budget} |"
-        print(row, flush=True)
-    renderer.close()
+    result = measure(args.cycles)
+    print(f"Machine: {describe('bpy')}. 640×480, medians of 5 after a warm-up.\n")
+    print(tables.markdown(result["rows"], COLUMNS + (CYCLES_COLUMNS if args.cycles else [])))
 
 
 if __name__ == "__main__":

@@ -96,32 +96,46 @@ def step_table(name: str, spec: TrafficSpec, horizon_s: float, steps: list[float
     return "\n".join(lines)
 
 
+def city_cases(quick: bool = False) -> dict[str, TrafficSpec]:
+    """Cities of growing size: the default 4×4 grid, then bigger grids with more vehicles."""
+    cases = {"4×4 grid (the city's)": TrafficSpec(warmup_s=30)}
+    scale = [(6, 5, 100)] if quick else [(6, 5, 100), (8, 12, 200)]
+    for grid, factor, pedestrians in scale:
+        cases[f"{grid}×{grid} grid, {factor}× the vehicles"] = TrafficSpec(
+            grid_x=grid, grid_y=grid, pedestrians=pedestrians, warmup_s=30,
+            vehicles=[v.model_copy(update={"count": v.count * factor}) for v in TrafficSpec().vehicles],
+        )
+    return cases
+
+
+def step_cost(spec: TrafficSpec, seconds: float) -> dict:
+    """Wall cost of one SUMO step and of one state read (30 fps) at the default step, after the warm-up."""
+    with Traffic(spec, build_network(spec)) as traffic:
+        start = time.perf_counter()
+        traffic.advance_to(seconds)
+        step_ms = (time.perf_counter() - start) * 1000 / (seconds / traffic.step_s)
+        start, n = time.perf_counter(), 0
+        for k in range(1, 31):  # 30 fps over a second: mostly new steps, some in between
+            state = traffic.state_at(seconds + k / 30)
+            n += 1
+        read_ms = (time.perf_counter() - start) * 1000 / n
+        return {"vehicles": len(state.vehicles), "persons": len(state.persons), "agents": len(state.vehicles) + len(state.persons),
+                "step_s": traffic.step_s, "ms_per_step": step_ms, "ms_per_state_at": read_ms,
+                "sim_s_per_wall_s": traffic.step_s * 1000 / step_ms}
+
+
+def cost_rows(seconds: float, quick: bool = False) -> list[dict]:
+    return [{"city": name, **step_cost(spec, seconds)} for name, spec in city_cases(quick).items()]
+
+
 def cost_table(seconds: float) -> str:
     """Wall cost of one SUMO step and of one state read, at the default step."""
-    cases = {
-        "~100 vehicles, 4×4": TrafficSpec(warmup_s=30),
-        "~1,000 vehicles, 8×8": TrafficSpec(
-            grid_x=8, grid_y=8, pedestrians=200, warmup_s=30,
-            vehicles=[v.model_copy(update={"count": v.count * 12}) for v in TrafficSpec().vehicles],
-        ),
-    }
     lines = [
         "| city | vehicles present | persons | ms per SUMO step (0.1 s) | ms per state_at | × real time |",
         "|---|---|---|---|---|---|",
     ]
-    for name, spec in cases.items():
-        with Traffic(spec, build_network(spec)) as traffic:
-            start = time.perf_counter()
-            traffic.advance_to(seconds)
-            step_ms = (time.perf_counter() - start) * 1000 / (seconds / traffic.step_s)
-            start, n = time.perf_counter(), 0
-            for k in range(1, 31):  # 30 fps over a second: mostly new steps, some in between
-                state = traffic.state_at(seconds + k / 30)
-                n += 1
-            read_ms = (time.perf_counter() - start) * 1000 / n
-            lines.append(
-                f"| {name} | {len(state.vehicles)} | {len(state.persons)} | {step_ms:.2f} | {read_ms:.2f} | {traffic.step_s * 1000 / step_ms:.0f} |"
-            )
+    for r in cost_rows(seconds):
+        lines.append(f"| {r['city']} | {r['vehicles']} | {r['persons']} | {r['ms_per_step']:.2f} | {r['ms_per_state_at']:.2f} | {r['sim_s_per_wall_s']:.0f} |")
     return "\n".join(lines)
 
 
