@@ -147,3 +147,68 @@ def test_ctrl_c_keeps_the_frames_so_far_and_the_same_command_resumes(served, tmp
     for cam in ("west", "east"):
         frames = [json.loads(x)["frame"] for x in (out / cam / "frames.jsonl").read_text().splitlines()]
         assert frames == list(range(target))
+
+
+RIG_REPLAY = RIG + """
+[[camera]]
+name = "north"
+fps = 3
+position_m = [0, 14, 6]
+look_at_m = [0, 0, 1]
+"""
+
+
+def _serve(*args):
+    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint, *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    Client(endpoint, timeout_s=30.0).close()
+    return endpoint, proc
+
+
+def test_a_recorded_world_replayed_with_another_rig_gives_the_same_frames(tmp_path):
+    import signal
+
+    world = tmp_path / "world.jsonl.gz"
+    (tmp_path / "rig.toml").write_text(RIG)
+    (tmp_path / "rig2.toml").write_text(RIG_REPLAY)
+    endpoint, proc = _serve("--record-world", str(world))
+    try:
+        result = _record(endpoint, tmp_path / "rig.toml", tmp_path / "live", 8)
+        assert result.returncode == 0, result.stderr
+    finally:
+        proc.send_signal(signal.SIGTERM)  # closes the recording
+        proc.communicate(timeout=30)
+    endpoint, proc = _serve("--replay-world", str(world))
+    try:
+        result = _record(endpoint, tmp_path / "rig2.toml", tmp_path / "replay", 4)
+        assert result.returncode == 0, result.stderr
+    finally:
+        proc.kill()
+        proc.wait(timeout=10)
+    live = [json.loads(x) for x in (tmp_path / "live" / "west" / "frames.jsonl").read_text().splitlines()]
+    replay = [json.loads(x) for x in (tmp_path / "replay" / "west" / "frames.jsonl").read_text().splitlines()]
+    assert len(replay) == 4 and (tmp_path / "replay" / "north" / "rgb" / "000003.png").is_file()
+    for a, b in zip(live, replay):
+        assert a["header"]["sim_time_s"] == b["header"]["sim_time_s"]
+        assert a["header"]["entities"] == b["header"]["entities"] and a["header"]["objects"] == b["header"]["objects"]
+        for pass_name in ("rgb", "semantic", "instance", "depth"):
+            name = f"{a['frame']:06d}.png"
+            assert (tmp_path / "live" / "west" / pass_name / name).read_bytes() == (tmp_path / "replay" / "west" / pass_name / name).read_bytes()
+
+
+def test_recording_a_scene_camera_puts_its_settings_back(served, tmp_path):
+    with Client(served) as c:
+        c.set_camera("corner", width_px=32, height_px=24)
+        before = c.get_camera("corner").params
+    out = tmp_path / "data"
+    result = subprocess.run([sys.executable, "-m", "mss_client.cli", "record", "--connect", served, "--cameras", "corner",
+                             "--frames", "2", "--passes", "rgb,instance", "--out", str(out)], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr
+    assert sorted(p.name for p in (out / "corner").iterdir()) == ["frames.jsonl", "gt", "instance", "rgb", "seqinfo.ini"]
+    with Client(served) as c:
+        after = c.get_camera("corner").params
+    assert after == before and not after.streaming and after.passes == ["rgb"]
+    missing = subprocess.run([sys.executable, "-m", "mss_client.cli", "record", "--connect", served, "--cameras", "nope",
+                              "--frames", "2", "--out", str(tmp_path / "x")], capture_output=True, text=True, timeout=60)
+    assert missing.returncode == 1 and "no camera 'nope'" in missing.stderr and "Traceback" not in missing.stderr
