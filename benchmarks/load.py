@@ -41,6 +41,7 @@ class WorkerStats:
     frame_gaps: int = 0  # frames of the streamed camera the broadcast did not bring (seq gaps)
     reconnects: int = 0
     stale_replies: int = 0
+    stream_stats: p.CameraStats | None = None  # the server's figures for the streamed camera, at the end
 
 
 def _worker(endpoint: str, index: int, seconds: float, stats: WorkerStats, start: threading.Barrier,
@@ -109,6 +110,10 @@ def _worker(endpoint: str, index: int, seconds: float, stats: WorkerStats, start
                 stats.frames += 1
     finally:
         stats.reconnects, stats.stale_replies = client.reconnects, client.stale_replies
+        try:
+            stats.stream_stats = next(s for s in client.status().cameras if s.name == stream)
+        except MSSError:
+            pass
         client.close()
 
 
@@ -142,6 +147,11 @@ def run_load(endpoint: str, clients: int, seconds: float, frame_size_px: tuple[i
         "unexpected_errors": sum(len(s.errors) for s in stats),
         "reconnects": sum(s.reconnects for s in stats),
         "stale_replies": sum(s.stale_replies for s in stats),
+        # The streamed cameras as the server saw them: frames published, capture instants it
+        # skipped because rendering fell behind, frames its publisher queue had no room for.
+        "stream_frames_sent": sum(s.stream_stats.frames_sent for s in stats if s.stream_stats),
+        "stream_dropped": sum(s.stream_stats.dropped for s in stats if s.stream_stats),
+        "stream_publish_dropped": sum(s.stream_stats.publish_dropped for s in stats if s.stream_stats),
         "problems": [m for s in stats for m in s.mismatches + s.errors][:20],
         "all_finished": not any(t.is_alive() for t in threads),
     }
@@ -165,35 +175,48 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=8)
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--connect", help="an existing server (default: start mss serve --scene test)")
+    parser.add_argument("--fake-renderer", action="store_true",
+                        help="serve from this process with the tests' fake renderer: the protocol's cost without rendering")
     args = parser.parse_args()
-    proc = None
+    proc = server = None
     endpoint = args.connect
-    if endpoint is None:
+    if args.fake_renderer:
+        import scenes
+        from mss_server.server import Server
+        from tests.fakes import FakeRenderer
+
+        server = Server(scenes.load("test"), FakeRenderer(), "tcp://127.0.0.1:*")
+        threading.Thread(target=server.serve_forever, daemon=True).start()
+        endpoint = server.bind
+    elif endpoint is None:
         endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
         proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         Client(endpoint, timeout_s=30.0).close()  # wait until it serves
+    result_rc = None
     try:
         result = run_load(endpoint, args.clients, args.seconds)
-        if proc is not None:
-            with Client(endpoint) as c:
-                result["server_status"] = {s.name: s.model_dump(include={"frames_sent", "dropped", "publish_dropped"})
-                                           for s in c.status().cameras if s.name.endswith("_stream")}
     finally:
         if proc is not None:
             proc.send_signal(signal.SIGTERM)
             proc.wait(timeout=30)
             result_rc = proc.returncode
+        if server is not None:
+            server.stop()
     from benchmarks.machine import describe
 
     print(f"**Machine:** {describe('bpy', 'pyzmq')}\n")
-    print(f"{args.clients} clients for {args.seconds:g} s against {'mss serve --scene test' if proc else endpoint}"
+    against = ("a server in this process with the fake renderer" if server else
+               "mss serve --scene test" if proc else endpoint)
+    print(f"{args.clients} clients for {args.seconds:g} s against {against}"
           f"{f' (exit code {result_rc} after SIGTERM)' if proc else ''}:\n")
-    print("| requests | requests/s | p50 ms | p99 ms | max ms | frames received | seq gaps | mismatches | lost | unexpected errors | retries |")
-    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
+    print("| requests | requests/s | p50 ms | p99 ms | max ms | frames received | seq gaps | server: sent / skipped / queue-dropped"
+          " | mismatches | lost | unexpected errors | retries |")
+    print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")
     r = result
     print(f"| {r['requests']} | {r['requests_per_s']} | {r['latency_p50_ms']} | {r['latency_p99_ms']} | {r['latency_max_ms']} | "
-          f"{r['frames_received']} | {r['frame_gaps']} | {r['mismatches']} | {r['lost']} | {r['unexpected_errors']} | {r['reconnects']} |")
+          f"{r['frames_received']} | {r['frame_gaps']} | {r['stream_frames_sent']} / {r['stream_dropped']} / {r['stream_publish_dropped']} | "
+          f"{r['mismatches']} | {r['lost']} | {r['unexpected_errors']} | {r['reconnects']} |")
     print("\n```json\n" + json.dumps(result, indent=1) + "\n```")
 
 

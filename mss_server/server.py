@@ -97,18 +97,22 @@ class Server:
                 continue
             self.router.send_multipart([identity, o.reply.model_dump_json().encode(), *o.parts], copy=False)
 
-    def _client_id(self, identity: bytes) -> str:
-        cid = identity.hex()
+    def _client_id(self, identity: bytes, curve_key: str | None = None) -> str:
+        """The socket identity (a client chooses it, so without CURVE ownership guards against
+        mistakes, not malice); with CURVE, prefixed by the client's authenticated public key,
+        so no client can pass for another by copying its identity."""
+        cid = identity.hex() if curve_key is None else f"{curve_key}:{identity.hex()}"
         self._identities[cid] = identity
         return cid
 
     def _receive(self) -> None:
         for _ in range(100):  # bounded, so a flood cannot starve rendering
             try:
-                frames = self.router.recv_multipart(zmq.NOBLOCK, copy=True)
+                parts = self.router.recv_multipart(zmq.NOBLOCK, copy=False)
             except zmq.Again:
                 return
-            client = self._client_id(frames[0])
+            frames = [f.bytes for f in parts]
+            client = self._client_id(frames[0], parts[0].get("User-Id") if self.curve is not None else None)
             body = frames[1:]
             now = time.monotonic()
             if len(body) != 1 or len(body[0]) > MAX_REQUEST_BYTES:

@@ -18,7 +18,7 @@ from mss_client import protocol as p
 from mss_client.cli import build_parser
 from mss_client.client import Client
 from mss_client.errors import ShuttingDown, TransportError
-from mss_client.security import generate_keys
+from mss_client.security import configure_client, generate_keys, load_key_pair, load_public_key
 from mss_server.publisher import Publisher
 from mss_server.server import Server, default_publish_endpoint
 from mss_server.service import Service, ServiceSettings
@@ -299,3 +299,27 @@ def _catch(fn):
     except Exception as exc:
         return exc
     return None
+
+
+def test_with_curve_a_client_cannot_pass_for_another_by_copying_its_identity(serve, keys):
+    generate_keys(keys / "clients", ["bob"])
+    server = serve(curve=(str(keys / "server" / "server.key_secret"), str(keys / "clients")))
+    server_key = str(keys / "server" / "server.key")
+    with Client(server.bind, timeout_s=3.0, curve_server_public_key=server_key,
+                curve_client_keys=str(keys / "clients" / "alice.key_secret")) as alice:
+        alice.create_camera("mine", width_px=16, height_px=16)
+        owner = alice.get_camera("mine").owner
+        assert owner == alice.server.client_id and owner.startswith(load_public_key(str(keys / "clients" / "alice.key")).decode() + ":")
+        # bob is admitted, but sends under alice's socket identity.
+        forger = zmq.Context.instance().socket(zmq.DEALER)
+        forger.setsockopt(zmq.LINGER, 0)
+        forger.setsockopt(zmq.IDENTITY, alice._identity)
+        configure_client(forger, load_public_key(server_key), load_key_pair(str(keys / "clients" / "bob.key_secret")))
+        forger.connect(server.bind)
+        try:
+            forger.send(p.DeleteCamera(id=1, name="mine").model_dump_json().encode())
+            assert forger.poll(5000)
+            reply = p.REPLY_ADAPTER.validate_json(forger.recv())
+            assert reply.code == "not_owner", reply
+        finally:
+            forger.close()
