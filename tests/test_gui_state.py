@@ -192,7 +192,8 @@ def test_draw_shows_the_frame_enlarged_and_the_overlay():
     assert np.array_equal(_frame_region(image, frame), _enlarge(frame["rgb"], s))
     state.view_mode = "overlay"
     overlay = _frame_region(controller.draw(frame, state), frame)
-    expected = np.clip(frame["rgb"] * 0.5 + colorize(frame["semantic"]) * 0.5 + 0.5, 0, 255).astype(np.uint8)
+    a = state.overlay_alpha
+    expected = np.clip(frame["rgb"] * (1 - a) + colorize(frame["semantic"]).astype(np.float32) * a + 0.5, 0, 255).astype(np.uint8)
     assert np.array_equal(overlay, _enlarge(expected, s))
     differs = np.any(overlay != _enlarge(frame["rgb"], s), axis=2)
     labelled = _enlarge(frame["semantic"], s) != 0
@@ -362,3 +363,17 @@ def test_inserter_draws_the_map_and_the_fields_of_view(svc):
     state.view_mode = "semantic"
     image = inserter.draw(map_rgb, state, semantic)
     assert tuple(image[y + 5, x + 5][::-1]) == tuple(PALETTE_RGB[5])
+
+
+def test_view_on_the_ground_of_a_camera_looking_down_and_ahead():
+    from mss_client import geometry
+
+    down = geometry.pose(geometry.rotation_from_pan_tilt_roll(0.0, -90.0), (3.0, 4.0, 10.0))
+    ground = inserter.view_on_ground_xy(down, 90.0, 100, 100, reach_m=100.0)  # 90°: as wide as it is high
+    assert {tuple(np.round(g, 6)) for g in ground} == {(13.0, 14.0), (13.0, -6.0), (-7.0, 14.0), (-7.0, -6.0)}
+    ahead = geometry.pose(geometry.rotation_from_pan_tilt_roll(90.0, 0.0), (0.0, 0.0, 2.0))  # looking north, level
+    top_left, top_right, bottom_right, bottom_left = inserter.view_on_ground_xy(ahead, 90.0, 100, 100, reach_m=15.0)
+    assert np.hypot(*top_left) == pytest.approx(15.0) and np.hypot(*top_right) == pytest.approx(15.0)  # above the horizon
+    assert top_left[0] < 0 < top_right[0] and bottom_left[1] > 0
+    # The bottom corners' rays go down 1 m per metre ahead: they meet the ground 2 m ahead of the camera.
+    assert bottom_left[1] == pytest.approx(2.0) and bottom_right[1] == pytest.approx(2.0)

@@ -82,7 +82,7 @@ class ControllerState:
     index: int = 0
     info: object | None = None  # the shown camera's CameraInfo, as the server last reported it
     view_mode: str = "overlay"
-    overlay_alpha: float = 0.5
+    overlay_alpha: float = 0.4  # weight of the label colours over the RGB
     move_step_m: float = 0.5
     turn_step_deg: float = 5.0
     zoom_step_deg: float = 5.0

@@ -34,7 +34,7 @@ log = logging.getLogger(__name__)
 WINDOW = "MSS insert"
 CAMERA_TYPES = ("mobile", "ptz", "fixed")
 DRAG_MIN_PX = 4  # a press and release closer than this is a click (placement only)
-FRUSTUM_M = 12.0  # how far the drawn field of view reaches, in metres (at least 25 px)
+FRUSTUM_M = 15.0  # how far the drawn view reaches over the ground, in metres (at least 25 px)
 
 PENDING_BGR = (0, 215, 255)
 MINE_BGR = (80, 255, 80)
@@ -63,6 +63,7 @@ class Placement:
 class InserterState:
     grid: MapGrid  # the map's pixel grid
     scale: float = 1.0  # window pixels per map pixel
+    ground_z_m: float = 0.0  # where the drawn views meet the ground
     height_m: float = 3.0
     tilt_deg: float = -20.0
     fov_deg: float = 60.0
@@ -217,22 +218,34 @@ def fit_scale(grid: MapGrid, max_side_px: int = 720) -> float:
     return max_side_px / max(grid.width_px, grid.height_px)
 
 
-def frustum_px(state: InserterState, x_m: float, y_m: float, pan_deg: float, fov_deg: float) -> np.ndarray:
-    """The field of view on the map: apex and the two edge ends, window pixels (3×2)."""
-    reach = max(FRUSTUM_M, 25.0 * state.grid.metres_per_px / state.scale)
-    half = math.radians(min(fov_deg, 170.0) / 2.0)
-    pan = math.radians(pan_deg)
-    ends = [(x_m + reach * math.cos(pan + a), y_m + reach * math.sin(pan + a)) for a in (half, -half)]
-    return state.window_from_world([(x_m, y_m), *ends])
+def view_on_ground_xy(world_from_camera: np.ndarray, fov_deg: float, width_px: int, height_px: int, ground_z_m: float = 0.0,
+                      reach_m: float = FRUSTUM_M) -> np.ndarray:
+    """Where the rays through the image's four corners meet the ground (4×2 world xy, in
+    the order top-left, top-right, bottom-right, bottom-left); a ray that meets it no nearer
+    than ``reach_m`` (or never: above the horizon) stops at ``reach_m`` horizontally."""
+    K = geometry.intrinsics_from_fov(width_px, height_px, fov_deg)
+    corners = [[-0.5, -0.5], [width_px - 0.5, -0.5], [width_px - 0.5, height_px - 0.5], [-0.5, height_px - 0.5]]
+    rays = geometry.pixel_rays(K, corners) @ world_from_camera[:3, :3].T
+    centre = world_from_camera[:3, 3]
+    out = []
+    for d in rays:
+        horizontal = float(np.hypot(d[0], d[1]))
+        t = (ground_z_m - centre[2]) / d[2] if d[2] < -1e-9 else math.inf
+        if not math.isfinite(t) or t * horizontal > reach_m:
+            t = reach_m / horizontal if horizontal > 1e-9 else 0.0
+        out.append(centre[:2] + t * d[:2])
+    return np.array(out)
 
 
-def _camera_pose_xy(info) -> tuple[float, float, float, float] | None:
-    """(x, y, pan, fov) of a listed camera from its world pose; None while it has none."""
+def _pose_of(info) -> tuple[np.ndarray, float, int, int] | None:
+    """(world_from_camera, fov, width, height) of a listed camera; None while it has no pose."""
     if getattr(info, "world_from_camera", None) is None:
         return None
-    T = np.asarray(info.world_from_camera)
-    pan, _, _ = geometry.pan_tilt_roll_from_rotation(T[:3, :3])
-    return float(T[0, 3]), float(T[1, 3]), pan, info.params.fov_deg
+    return np.asarray(info.world_from_camera), info.params.fov_deg, info.params.width_px, info.params.height_px
+
+
+def placement_pose(pl: Placement) -> np.ndarray:
+    return geometry.pose(geometry.rotation_from_pan_tilt_roll(pl.pan_deg, pl.tilt_deg), (pl.x_m, pl.y_m, pl.height_m))
 
 
 def draw(map_rgb: np.ndarray, state: InserterState, map_semantic: np.ndarray | None = None) -> np.ndarray:
@@ -244,13 +257,13 @@ def draw(map_rgb: np.ndarray, state: InserterState, map_semantic: np.ndarray | N
     w, h = round(picture.shape[1] * state.scale), round(picture.shape[0] * state.scale)
     canvas = cv2.cvtColor(cv2.resize(np.ascontiguousarray(picture), (w, h), interpolation=cv2.INTER_NEAREST), cv2.COLOR_RGB2BGR)
     for info in state.cameras:
-        pose = _camera_pose_xy(info)
+        pose = _pose_of(info)
         if pose is not None:
             color = MINE_BGR if info.name in state.mine else OTHER_BGR
             _draw_camera(canvas, state, *pose, color, info.name)
     if state.pending is not None:
         pl = state.pending
-        _draw_camera(canvas, state, pl.x_m, pl.y_m, pl.pan_deg, pl.fov_deg, PENDING_BGR, "new", thick=2)
+        _draw_camera(canvas, state, placement_pose(pl), pl.fov_deg, state.width_px, state.height_px, PENDING_BGR, "new", thick=2)
     hud = [(f"map {state.grid.width_px}x{state.grid.height_px} px, {state.grid.metres_per_px:.2f} m/px, "
             f"x {state.grid.x_min_m:.0f}..{state.grid.x_max_m:.0f}  y {state.grid.y_min_m:.0f}..{state.grid.y_max_m:.0f} m", drawing.TEXT_BGR)]
     if state.pending is not None:
@@ -268,13 +281,16 @@ def map_rect(state: InserterState) -> tuple[int, int, int, int]:
     return 0, 2 * drawing.LINE_PX + 2 * drawing.PAD_PX, round(state.grid.width_px * state.scale), round(state.grid.height_px * state.scale)
 
 
-def _draw_camera(canvas, state, x_m, y_m, pan_deg, fov_deg, color, label, thick=1) -> None:
+def _draw_camera(canvas, state, world_from_camera, fov_deg, width_px, height_px, color, label, thick=1) -> None:
+    """The camera's centre and what it sees of the ground: lines to where its image corners meet it."""
     import cv2
 
-    apex, left, right = np.round(frustum_px(state, x_m, y_m, pan_deg, fov_deg)).astype(int)
-    cv2.line(canvas, tuple(apex), tuple(left), color, thick, cv2.LINE_AA)
-    cv2.line(canvas, tuple(apex), tuple(right), color, thick, cv2.LINE_AA)
-    cv2.line(canvas, tuple(left), tuple(right), color, 1, cv2.LINE_AA)
+    reach = max(FRUSTUM_M, 25.0 * state.grid.metres_per_px / state.scale)
+    ground = view_on_ground_xy(world_from_camera, fov_deg, width_px, height_px, state.ground_z_m, reach)
+    apex, *corners = np.round(state.window_from_world([world_from_camera[:2, 3], *ground])).astype(int)
+    cv2.polylines(canvas, [np.array(corners, np.int32)], True, color, 1, cv2.LINE_AA)
+    for c in corners:
+        cv2.line(canvas, tuple(apex), tuple(c), color, thick, cv2.LINE_AA)
     cv2.circle(canvas, tuple(apex), 4, color, -1, cv2.LINE_AA)
     drawing.put_text(canvas, label, int(apex[0]) + 6, int(apex[1]) - 6, color)
 
@@ -289,7 +305,8 @@ def run(client, map_width_px: int = 512, cut_height_m: float | None = None, came
 
     cv2 = require_windows()
     the_map = client.get_map(width_px=map_width_px, cut_height_m=cut_height_m)
-    state = InserterState(grid=the_map.grid, scale=fit_scale(the_map.grid), width_px=camera_size_px[0], height_px=camera_size_px[1], fps=fps)
+    state = InserterState(grid=the_map.grid, scale=fit_scale(the_map.grid), ground_z_m=the_map.reply.scene_bounds_m[2],
+                          width_px=camera_size_px[0], height_px=camera_size_px[1], fps=fps)
     state.cameras = client.list_cameras()
     top = map_rect(state)[1]
 
