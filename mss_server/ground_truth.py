@@ -7,15 +7,18 @@ box of that box's projection, and its foot point (conventions: :class:`ObjectTru
 
 The unoccluded silhouette is the union of the projections of the entity's parts, posed
 exactly as the renderer poses them (:class:`scenes.meshes.EntityModel`). Every template
-part is a convex primitive (box, sphere, cylinder, plane), and the projection of a convex
-body is the convex hull of its projected vertices, so each part is one convex polygon
-(a part cut by the near plane is first clipped there, which keeps it convex; explicit
-meshes, which may be concave, go triangle by triangle). Polygons are rasterised with the
-renderer's rule — a pixel belongs to a polygon when its centre does — by scanlines in
-numpy: OpenCV's ``fillConvexPoly`` also paints pixels its edges merely touch (13 % more
-pixels than the centre rule over random triangles at 80×60). Truncation compares the area
-of the polygons' union inside the image with its whole area (shapely, exact), so a
-silhouette far beyond the image costs no canvas.
+part is a convex primitive (box, sphere, cylinder, plane); explicit meshes, which may be
+concave, are split into their triangles. The projection of a convex piece is the convex
+hull of its projected vertices, and a horizontal line meets it in the span between the
+leftmost and rightmost crossings of the piece's projected edges (its outline edges are
+among them; every other edge lies inside). So each row of each piece is one span, found
+for every edge of every object of the frame in one vectorised pass, and a pixel belongs to
+the silhouette when its centre lies in a span — the renderer's rule (OpenCV's
+``fillConvexPoly`` also paints pixels its edges merely touch: 13 % more pixels than the
+centre rule over random triangles at 80×60). A piece cut by the near plane is clipped
+there first (it stays convex). Truncation compares the area of the pieces' union inside
+the image with its whole area (shapely, exact), so a silhouette far beyond the image
+costs no canvas.
 """
 
 from __future__ import annotations
@@ -43,27 +46,34 @@ _CORNER_BITS = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dt
 
 @dataclass(frozen=True)
 class _Shape:
-    """A model split into convex pieces: the vertex range of each convex part (a model's
-    vertices are stored part after part), and the triangles of the parts that may be concave."""
+    """A model as convex pieces (its convex parts, and each triangle of a part that may be
+    concave): the unique edges of every piece, grouped piece after piece, and its vertices."""
 
-    starts: np.ndarray  # P, the first vertex of each convex part
-    stops: np.ndarray  # P, one past its last
-    loose_triangles: np.ndarray  # K×3 vertex indices
+    edge_a: np.ndarray  # E, vertex indices
+    edge_b: np.ndarray  # E
+    edge_piece: np.ndarray  # E, non-decreasing
+    piece_first_edge: np.ndarray  # P
+    piece_vertices: tuple[np.ndarray, ...]  # P
 
 
 def _split(model: EntityModel) -> _Shape:
-    starts, stops, loose = [], [], []
+    pieces = []  # (vertex indices, triangles)
     for k, part in enumerate(model.parts):
-        idx = np.nonzero(model.vertex_part == k)[0]
+        faces = model.faces[model.face_part == k]
         if isinstance(part.shape, MeshShape):
-            loose.append(model.faces[model.face_part == k])
-        elif len(idx):
-            if not np.array_equal(idx, np.arange(idx[0], idx[-1] + 1)):
-                raise ValueError(f"part {k} of a model is not one vertex range")
-            starts.append(int(idx[0]))
-            stops.append(int(idx[-1]) + 1)
-    return _Shape(np.array(starts, dtype=np.intp), np.array(stops, dtype=np.intp),
-                  np.concatenate(loose) if loose else np.zeros((0, 3), np.int64))
+            pieces += [(tri, tri[None]) for tri in faces]
+        elif len(faces):
+            pieces.append((np.unique(faces), faces))
+    edge_a, edge_b, edge_piece, first = [], [], [], []
+    for p, (_, faces) in enumerate(pieces):
+        pairs = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+        pairs = np.unique(pairs, axis=0)
+        first.append(sum(len(a) for a in edge_a))
+        edge_a.append(pairs[:, 0])
+        edge_b.append(pairs[:, 1])
+        edge_piece.append(np.full(len(pairs), p, dtype=np.intp))
+    return _Shape(np.concatenate(edge_a), np.concatenate(edge_b), np.concatenate(edge_piece), np.array(first, dtype=np.intp),
+                  tuple(v for v, _ in pieces))
 
 
 def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -91,49 +101,57 @@ def _project(K: np.ndarray, points_cam: np.ndarray) -> np.ndarray:
     return xy @ K[:2, :2].T + K[:2, 2]
 
 
-def fill_convex(canvas: np.ndarray, polygons, origin: tuple[int, int] = (0, 0)) -> None:
-    """Set to True the pixels of the boolean ``canvas`` whose centres lie inside any of the
-    convex ``polygons`` (each k×2, in pixel coordinates of the full image; ``canvas[0, 0]``
-    is pixel ``origin``). One pass for all of them: per polygon and row, the span between
-    its edges' crossings; the spans' union by a running sum along each row."""
-    if isinstance(polygons, np.ndarray) and polygons.ndim == 2:
-        polygons = [polygons]
-    if not polygons:
-        return
-    h, w = canvas.shape
-    k = max(len(poly) for poly in polygons)
-    # Pad every polygon to k vertices by repeating its last: the extra edges have no length.
-    pts = np.empty((len(polygons), k, 2))
-    for i, poly in enumerate(polygons):
-        n = len(poly)
-        pts[i, :n] = poly
-        pts[i, n:] = poly[n - 1]
-    ax, ay = pts[..., 0] - origin[0], pts[..., 1] - origin[1]  # P×k
-    row0 = max(0, math.ceil(ay.min()))
-    row1 = min(h - 1, math.floor(ay.max()))
-    if row1 < row0 or ax.max() < 0 or ax.min() > w - 1:
-        return
-    bx, by = np.roll(ax, -1, axis=1), np.roll(ay, -1, axis=1)
-    dy = by - ay
-    rows = np.arange(row0, row1 + 1, dtype=float)
-    with np.errstate(divide="ignore", invalid="ignore"):  # level edges: t is ±inf or nan, and unused
-        t = (rows[None, :, None] - ay[:, None, :]) / dy[:, None, :]  # P×R×k
-        crosses = (dy != 0)[:, None, :] & (t >= 0) & (t <= 1)
-        x = ax[:, None, :] + t * (bx - ax)[:, None, :]
-    left = np.where(crosses, x, np.inf).min(axis=2)  # P×R
-    right = np.where(crosses, x, -np.inf).max(axis=2)
-    with np.errstate(invalid="ignore"):
-        first = np.clip(np.ceil(left), 0, w)
-        end = np.clip(np.floor(right) + 1, 0, w)
-    span = first < end  # rows a polygon does not reach have first = inf > end = -inf
-    if not span.any():
-        return
-    row_of = np.broadcast_to(np.arange(len(rows)), span.shape)[span]
-    width = w + 1
-    counts = (np.bincount(row_of * width + first[span].astype(np.intp), minlength=len(rows) * width)
-              - np.bincount(row_of * width + end[span].astype(np.intp), minlength=len(rows) * width))
-    covered = np.cumsum(counts.reshape(len(rows), width), axis=1)[:, :w] > 0
-    canvas[row0:row1 + 1] |= covered
+def rasterise_pieces(segments: np.ndarray, segment_piece: np.ndarray, piece_item: np.ndarray, rois) -> list[np.ndarray]:
+    """For each item (an object), the pixels of its region of interest whose centres lie in
+    any of its convex pieces. ``segments`` (S×4: u0, v0, u1, v1 in image pixel coordinates)
+    are edges of the pieces — at least their outlines, and nothing outside them — and
+    ``segment_piece`` their piece; ``piece_item`` (P) the item of each piece; ``rois`` one
+    (x0, y0, x1, y1) pixel range per item (maxima exclusive). Returns one boolean
+    (y1 - y0)×(x1 - x0) canvas per item."""
+    rois = np.asarray(rois, dtype=np.intp).reshape(-1, 4)
+    x0, y0 = rois[:, 0], rois[:, 1]
+    w, h = rois[:, 2] - x0, rois[:, 3] - y0
+    row_len = w + 1  # a spare column per row, where spans that reach the right edge end
+    item_base = np.cumsum(h * row_len) - h * row_len
+    size = int((h * row_len).sum())
+    piece_item = np.asarray(piece_item, dtype=np.intp)
+    counts = np.zeros(size + 1, dtype=np.int64)
+    if len(segments) and size:
+        piece_h = h[piece_item]
+        piece_base = np.cumsum(piece_h) - piece_h
+        u0, v0, u1, v1 = np.asarray(segments, dtype=float).T
+        item = piece_item[segment_piece]
+        # The rows whose pixel centres each segment crosses, within its item's region.
+        first_row = np.maximum(np.ceil(np.minimum(v0, v1)), y0[item])
+        last_row = np.minimum(np.floor(np.maximum(v0, v1)), y0[item] + h[item] - 1)
+        n = np.maximum(last_row - first_row + 1, 0).astype(np.intp)
+        seg = np.repeat(np.arange(len(n)), n)
+        row = first_row[seg] + (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n))
+        dv = (v1 - v0)[seg]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = u0[seg] + (row - v0[seg]) / dv * (u1 - u0)[seg]
+        level = dv == 0  # a segment along a pixel row: both its ends
+        x_left = np.where(level, np.minimum(u0, u1)[seg], x)
+        x_right = np.where(level, np.maximum(u0, u1)[seg], x)
+        key = piece_base[segment_piece[seg]] + (row - y0[item[seg]]).astype(np.intp)
+        n_rows = int(piece_h.sum())
+        left, right = np.full(n_rows, np.inf), np.full(n_rows, -np.inf)
+        np.minimum.at(left, key, x_left)
+        np.maximum.at(right, key, x_right)
+        # Each piece's span in each row → +1 where it starts, -1 after it ends; a running sum
+        # along the row is then the number of pieces covering each pixel.
+        span_piece = np.repeat(np.arange(len(piece_item)), piece_h)
+        span_row = np.arange(n_rows) - np.repeat(piece_base, piece_h)
+        span_item = piece_item[span_piece]
+        with np.errstate(invalid="ignore"):
+            start = np.clip(np.ceil(left - x0[span_item]), 0, w[span_item])
+            end = np.clip(np.floor(right - x0[span_item]) + 1, 0, w[span_item])
+        ok = start < end
+        base = item_base[span_item] + span_row * row_len[span_item]
+        counts += np.bincount((base + start)[ok].astype(np.intp), minlength=size + 1)
+        counts -= np.bincount((base + end)[ok].astype(np.intp), minlength=size + 1)
+    covered = np.cumsum(counts[:size]) > 0
+    return [covered[b:b + hi * rl].reshape(hi, rl)[:, :wi] for b, hi, rl, wi in zip(item_base, h, row_len, w)]
 
 
 class GroundTruth:
@@ -201,114 +219,128 @@ class GroundTruth:
         x, y, z = corners_cam[..., 0], corners_cam[..., 1], corners_cam[..., 2]
         outside = [z < near, z > view.far_m, fx * x + (cx + 0.5) * z < 0, (W - 0.5 - cx) * z - fx * x < 0,
                    fy * y + (cy + 0.5) * z < 0, (H - 0.5 - cy) * z - fy * y < 0]
-        culled = np.any([o.all(axis=1) for o in outside], axis=0)
+        kept = np.nonzero(~np.any([o.all(axis=1) for o in outside], axis=0))[0]
+        amodal = [_amodal_box(corners_cam[k], K, near) for k in kept]
+        # The pixels whose centres the object's silhouette (and so its pixels) can cover.
+        rois = []
+        for box in amodal:
+            x0, y0 = max(0, math.floor(box[0])), max(0, math.floor(box[1]))
+            x1, y1 = min(W, math.ceil(box[2]) + 1), min(H, math.ceil(box[3]) + 1)
+            rois.append((x0, y0, max(x0, x1), max(y0, y1)))
+        canvases = self._rasterise([entities[k] for k in kept], rois, K, R_wc, C, near)
         truths = []
-        for k in np.nonzero(~culled)[0]:
-            truth = self._object(entities[k], corners_local[k], corners_world[k], corners_cam[k], view, K, R_wc, C, instance)
-            if truth is not None:
-                truths.append(truth)
+        for k, box, roi, canvas in zip(kept, amodal, rois, canvases):
+            entity = entities[k]
+            x0, y0, x1, y1 = roi
+            silhouette_px = int(np.count_nonzero(canvas))
+            mask = instance[y0:y1, x0:x1] == entity.instance_id
+            visible_px = int(np.count_nonzero(mask))
+            if silhouette_px == 0 and visible_px == 0:
+                continue
+            tight = None
+            if visible_px:
+                rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
+                tight = (x0 + int(cols[0]), y0 + int(rows[0]), x0 + int(cols[-1]) + 1, y0 + int(rows[-1]) + 1)
+            inside = box[0] >= -0.5 and box[1] >= -0.5 and box[2] <= W - 0.5 and box[3] <= H - 0.5
+            truncation = 0.0 if inside else _truncation(self._silhouette_polygons(entity, K, R_wc, C, near), W, H)
+            lo, hi = corners_local[k][0], corners_local[k][7]
+            centre_local = (lo + hi) / 2
+            pose = entity.world_from_entity
+            centre = pose[:3, :3] @ centre_local + pose[:3, 3]
+            foot = pose[:3, :3] @ np.array([centre_local[0], centre_local[1], lo[2]]) + pose[:3, 3]
+            truths.append(ObjectTruth(
+                instance_id=entity.instance_id, name=entity.name, class_name=entity.class_name,
+                class_id=CLASS_BY_NAME[entity.class_name].id, box_px=tight, amodal_box_px=tuple(float(a) for a in box),
+                visible_px=visible_px, silhouette_px=silhouette_px,
+                visible_fraction=min(1.0, visible_px / silhouette_px) if silhouette_px else 0.0, truncation=truncation,
+                center_m=tuple(centre.tolist()), size_m=tuple((hi - lo).tolist()),
+                yaw_deg=math.degrees(math.atan2(pose[1, 0], pose[0, 0])), foot_m=tuple(foot.tolist()),
+            ))
         return truths
 
-    def _object(self, entity: EntityState, corners_local, corners_world, corners_cam, view: CameraView, K, R_wc, C,
-                instance: np.ndarray) -> ObjectTruth | None:
-        W, H, near = view.width_px, view.height_px, view.near_m
-        # Amodal box: the projection of the 3-D box, cut at the near plane.
-        front = corners_cam[corners_cam[:, 2] >= near]
+    def silhouette(self, view: CameraView, state: WorldState, name: str) -> np.ndarray:
+        """The H×W mask of the pixels entity ``name`` would cover in ``view`` if nothing hid it."""
+        self._use_state(state)
+        entity = state.entities[name]
+        if self._model_of(entity) is None:
+            return np.zeros((view.height_px, view.width_px), dtype=bool)
+        T = view.world_from_camera
+        (canvas,) = self._rasterise([entity], [(0, 0, view.width_px, view.height_px)], view.K, T[:3, :3], T[:3, 3], view.near_m)
+        return canvas
+
+    def _camera_vertices(self, entity: EntityState, R_wc, C) -> np.ndarray:
+        local, _, _ = self._posed_vertices(entity)
+        pose = entity.world_from_entity
+        return (local @ pose[:3, :3].T + (pose[:3, 3] - C)) @ R_wc
+
+    def _rasterise(self, entities: list[EntityState], rois, K, R_wc, C, near: float) -> list[np.ndarray]:
+        """Each entity's unoccluded silhouette over its region of interest."""
+        segments, segment_piece, piece_item = [], [], []
+        n_pieces = 0
+        for i, (entity, (x0, y0, x1, y1)) in enumerate(zip(entities, rois)):
+            shape = self._shapes[entity.template]
+            piece_count = len(shape.piece_first_edge)
+            piece_item.append(np.full(piece_count, i, dtype=np.intp))
+            if x1 <= x0 or y1 <= y0:
+                n_pieces += piece_count
+                continue
+            cam = self._camera_vertices(entity, R_wc, C)
+            z = cam[:, 2]
+            z_a, z_b = z[shape.edge_a], z[shape.edge_b]
+            piece_near = np.minimum.reduceat(np.minimum(z_a, z_b), shape.piece_first_edge)
+            piece_far = np.maximum.reduceat(np.maximum(z_a, z_b), shape.piece_first_edge)
+            in_front = piece_near >= near
+            uv = np.full((len(cam), 2), np.nan)
+            front_vertices = z >= near
+            uv[front_vertices] = _project(K, cam[front_vertices])
+            chosen = in_front[shape.edge_piece]
+            segments.append(np.column_stack([uv[shape.edge_a[chosen]], uv[shape.edge_b[chosen]]]))
+            segment_piece.append(shape.edge_piece[chosen] + n_pieces)
+            for p in np.nonzero(~in_front & (piece_far >= near))[0]:  # cut by the near plane
+                hull = _clipped_hull(cam[shape.piece_vertices[p]], near, K)
+                if len(hull) >= 3:
+                    segments.append(np.column_stack([hull, np.roll(hull, -1, axis=0)]))
+                    segment_piece.append(np.full(len(hull), n_pieces + p, dtype=np.intp))
+            n_pieces += piece_count
+        return rasterise_pieces(np.concatenate(segments) if segments else np.zeros((0, 4)),
+                                np.concatenate(segment_piece) if segment_piece else np.zeros(0, np.intp),
+                                np.concatenate(piece_item) if piece_item else np.zeros(0, np.intp), rois)
+
+    def _silhouette_polygons(self, entity: EntityState, K, R_wc, C, near: float) -> list[np.ndarray]:
+        """Convex polygons (pixel coordinates) whose union is the entity's unoccluded silhouette."""
+        cam = self._camera_vertices(entity, R_wc, C)
+        polygons = []
+        for vertices in self._shapes[entity.template].piece_vertices:
+            piece = cam[vertices]
+            if piece[:, 2].max() < near:
+                continue
+            hull = _clipped_hull(piece, near, K)
+            if len(hull) >= 3:
+                polygons.append(hull)
+        return polygons
+
+
+def _clipped_hull(piece_cam: np.ndarray, near: float, K: np.ndarray) -> np.ndarray:
+    """The outline (k×2 pixels) of a convex piece's projection, cut at the near plane."""
+    uv = _project(K, clip_convex_to_front(piece_cam, near))
+    # Hull indices (not its float32 points): keeps full precision far off the image.
+    return uv[cv2.convexHull(uv.astype(np.float32), returnPoints=False).ravel()]
+
+
+def _amodal_box(corners_cam: np.ndarray, K: np.ndarray, near: float) -> tuple[float, float, float, float]:
+    """The box around the projection of a 3-D box (its 8 corners in the camera frame), cut at the near plane."""
+    front = corners_cam[corners_cam[:, 2] >= near]
+    if len(front) < 8:
         edges = corners_cam[_BOX_EDGES]  # 12×2×3
         za, zb = edges[:, 0, 2], edges[:, 1, 2]
         cut = (za - near) * (zb - near) < 0
         t = (near - za[cut]) / (zb[cut] - za[cut])
         crossing = edges[cut, 0] + t[:, None] * (edges[cut, 1] - edges[cut, 0])
         crossing[:, 2] = near
-        hull_uv = _project(K, np.concatenate([front, crossing]))
-        amodal = (*hull_uv.min(axis=0), *hull_uv.max(axis=0))
-
-        polygons = self._silhouette_polygons(entity, view, K, R_wc, C)
-        # Pixels whose centres the silhouette (or, in the instance pass, the object) can cover.
-        u_lo, v_lo = np.floor(np.array(amodal[:2])) - 1
-        u_hi, v_hi = np.ceil(np.array(amodal[2:])) + 1
-        x0, y0 = int(max(0, u_lo)), int(max(0, v_lo))
-        x1, y1 = int(min(W, u_hi + 1)), int(min(H, v_hi + 1))
-        silhouette_px = visible_px = 0
-        box = None
-        if x1 > x0 and y1 > y0:
-            canvas = np.zeros((y1 - y0, x1 - x0), dtype=bool)
-            fill_convex(canvas, polygons, (x0, y0))
-            silhouette_px = int(np.count_nonzero(canvas))
-            mask = instance[y0:y1, x0:x1] == entity.instance_id
-            visible_px = int(np.count_nonzero(mask))
-            if visible_px:
-                rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
-                box = (x0 + int(cols[0]), y0 + int(rows[0]), x0 + int(cols[-1]) + 1, y0 + int(rows[-1]) + 1)
-        if silhouette_px == 0 and visible_px == 0:
-            return None
-        lo, hi = corners_local[0], corners_local[7]
-        centre_local = (lo + hi) / 2
-        pose = entity.world_from_entity
-        centre = pose[:3, :3] @ centre_local + pose[:3, 3]
-        foot = pose[:3, :3] @ np.array([centre_local[0], centre_local[1], lo[2]]) + pose[:3, 3]
-        class_name = entity.class_name
-        return ObjectTruth(
-            instance_id=entity.instance_id, name=entity.name, class_name=class_name, class_id=CLASS_BY_NAME[class_name].id,
-            box_px=box, amodal_box_px=tuple(float(a) for a in amodal), visible_px=visible_px, silhouette_px=silhouette_px,
-            visible_fraction=min(1.0, visible_px / silhouette_px) if silhouette_px else 0.0,
-            truncation=_truncation(polygons, W, H),
-            center_m=tuple(centre.tolist()), size_m=tuple((hi - lo).tolist()),
-            yaw_deg=math.degrees(math.atan2(pose[1, 0], pose[0, 0])), foot_m=tuple(foot.tolist()),
-        )
-
-    def silhouette(self, view: CameraView, state: WorldState, name: str) -> np.ndarray:
-        """The H×W mask of the pixels entity ``name`` would cover in ``view`` if nothing hid it."""
-        self._use_state(state)
-        entity = state.entities[name]
-        canvas = np.zeros((view.height_px, view.width_px), dtype=bool)
-        if self._model_of(entity) is not None:
-            fill_convex(canvas, self._silhouette_polygons(entity, view, view.K, view.world_from_camera[:3, :3], view.world_from_camera[:3, 3]))
-        return canvas
-
-    def _silhouette_polygons(self, entity: EntityState, view: CameraView, K, R_wc, C) -> list[np.ndarray]:
-        """Convex polygons (pixel coordinates) whose union is the entity's unoccluded silhouette."""
-        local, _, _ = self._posed_vertices(entity)
-        pose = entity.world_from_entity
-        world = local @ pose[:3, :3].T + pose[:3, 3]
-        cam = (world - C) @ R_wc
-        near = view.near_m
-        shape = self._shapes[entity.template]
-        z = cam[:, 2]
-        polygons = []
-        in_front = z >= near
-        uv = np.full((len(cam), 2), np.nan)
-        uv[in_front] = _project(K, cam[in_front])
-        uv32 = uv.astype(np.float32)
-        if len(shape.starts):
-            # Per part: its vertices are z[start:stop] (every other segment of the bounds).
-            bounds = np.column_stack([shape.starts, shape.stops]).ravel()
-            z_ext = np.append(z, 0.0)
-            z_min = np.minimum.reduceat(z_ext, bounds)[::2]
-            z_max = np.maximum.reduceat(z_ext, bounds)[::2]
-            for start, stop, lo, hi in zip(shape.starts, shape.stops, z_min, z_max):
-                if hi < near:
-                    continue
-                if lo >= near:  # the common case: all of the part in front
-                    # Hull indices (not its float32 points): keeps full precision far off the image.
-                    hull = uv[start + cv2.convexHull(uv32[start:stop], returnPoints=False).ravel()]
-                else:
-                    hull = self._clipped_hull(cam[start:stop], near, K)
-                if len(hull) >= 3:
-                    polygons.append(hull)
-        for tri in shape.loose_triangles:
-            piece = cam[tri]
-            if piece[:, 2].max() < near:
-                continue
-            hull = self._clipped_hull(piece, near, K) if piece[:, 2].min() < near else uv[tri]
-            if len(hull) >= 3:
-                polygons.append(hull)
-        return polygons
-
-    @staticmethod
-    def _clipped_hull(piece_cam: np.ndarray, near: float, K: np.ndarray) -> np.ndarray:
-        uv = _project(K, clip_convex_to_front(piece_cam, near))
-        return uv[cv2.convexHull(uv.astype(np.float32), returnPoints=False).ravel()]
+        front = np.concatenate([front, crossing])
+    uv = _project(K, front)
+    lo, hi = uv.min(axis=0), uv.max(axis=0)
+    return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 
 
 def _truncation(polygons: list[np.ndarray], width_px: int, height_px: int) -> float:

@@ -13,7 +13,7 @@ from mss_client import geometry
 from mss_client import protocol as p
 from mss_client.decoding import decode_frame
 from mss_client.semantics import CLASS_BY_NAME
-from mss_server.ground_truth import GroundTruth, fill_convex
+from mss_server.ground_truth import GroundTruth, rasterise_pieces
 from mss_server.renderer import CameraView, RenderPass
 from mss_server.world import EntityState, WorldState
 from scenes import templates
@@ -73,20 +73,23 @@ def _instance_of(gt: GroundTruth, view: CameraView, state: WorldState, names) ->
     return instance
 
 
-def test_polygons_fill_exactly_the_pixels_whose_centres_they_cover():
+def test_pieces_cover_exactly_the_pixels_whose_centres_they_contain():
     rng = np.random.default_rng(1)
     v, u = np.mgrid[0:H, 0:W]
-    for _ in range(200):
-        pts = rng.uniform([-8, -8], [W + 8, H + 8], (3, 2))
-        edges = [(pts[i], pts[(i + 1) % 3]) for i in range(3)]
-        sides = np.array([(b[0] - a[0]) * (v - a[1]) - (b[1] - a[1]) * (u - a[0]) for a, b in edges])
-        expected = (sides >= 0).all(axis=0) | (sides <= 0).all(axis=0)
-        canvas = np.zeros((H, W), bool)
-        fill_convex(canvas, pts)
-        assert np.array_equal(canvas, expected)
-        window = np.zeros((20, 30), bool)
-        fill_convex(window, pts, origin=(10, 7))
-        assert np.array_equal(window, expected[7:27, 10:40])
+    # 60 random triangles (pieces given by their edges) of three items, one pass for all.
+    triangles = rng.uniform([-8, -8], [W + 8, H + 8], (60, 3, 2))
+    triangles[:4] = np.round(triangles[:4])  # edges along pixel rows and through pixel centres too
+    segments = np.concatenate([np.column_stack([t, np.roll(t, -1, axis=0)]) for t in triangles])
+    piece_item = np.arange(60) % 3
+    rois = [(0, 0, W, H), (10, 7, 40, 27), (0, 0, W, H)]
+    canvases = rasterise_pieces(segments, np.repeat(np.arange(60), 3), piece_item, rois)
+    for item, (x0, y0, x1, y1) in enumerate(rois):
+        expected = np.zeros((H, W), bool)
+        for t in triangles[piece_item == item]:
+            sides = np.array([(b[0] - a[0]) * (v - a[1]) - (b[1] - a[1]) * (u - a[0]) for a, b in zip(t, np.roll(t, -1, axis=0))])
+            expected |= (sides >= 0).all(axis=0) | (sides <= 0).all(axis=0)
+        assert np.array_equal(canvases[item], expected[y0:y1, x0:x1])
+        assert 0 < canvases[item].sum() < canvases[item].size
 
 
 def test_a_box_face_on_projects_to_the_analytic_square():
