@@ -131,13 +131,18 @@ class Publisher:
             self._queue.put(("drop", camera))
 
     # -- control -------------------------------------------------------------------------------
-    def announce(self, payload: bytes) -> None:
-        """A server message (e.g. goodbye) to every subscriber of ``server/``."""
+    def announce(self, payload: bytes, block: bool = True) -> None:
+        """A server message (e.g. goodbye) to every subscriber of ``server/``. With ``block``
+        False (events from the render loop) it is dropped rather than waited for when the
+        queue is full."""
         message = [SERVER_TOPIC, payload]
         if self._thread is None:
             self._send(message)
-        else:
-            self._queue.put(("raw", message))
+            return
+        try:
+            self._queue.put(("raw", message), block=block)
+        except queue.Full:
+            log.warning("publisher queue full: server event dropped: %s", payload[:200])
 
     def flush(self) -> None:
         """Wait until every submitted frame is buffered and sent."""

@@ -324,7 +324,7 @@ class Service:
         announce = getattr(self.sink, "announce", None)
         if announce is not None:
             announce(json.dumps({"type": "render_error", "camera": cam.name, "tick": self.tick, "sim_time_s": self.sim_time_s,
-                                 "message": cam.last_error}).encode())
+                                 "message": cam.last_error}).encode(), block=False)
 
     # -- on-demand barrier ---------------------------------------------------------------------
     def _try_barrier(self, now_s: float) -> list[Outgoing]:
