@@ -98,6 +98,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         return 2
     server.install_signal_handlers()
     restored = f", state {args.state}" if args.state else ""
+    restored += f", recording the world to {args.record_world}" if args.record_world else ""
+    restored += f", replaying the world of {args.replay_world}" if args.replay_world else ""
     print(f"mss serve: scene {spec.name!r} on {server.bind}, frames on {server.publish_endpoint} ({server.service.mode}, {args.engine}"
           f"{', CURVE' if curve else ''}{restored}); Ctrl-C stops", flush=True)
     server.serve_forever()
