@@ -114,9 +114,10 @@ def test_serve_snapshot_cameras_and_a_clean_shutdown(served, tmp_path):
         assert not [pid for pid in children if _alive(pid)], "a child process outlived the server"
 
 
-def test_sigint_answers_the_waiting_client_says_goodbye_and_leaves_no_process():
+@pytest.mark.parametrize("sig, workers", [(signal.SIGINT, 0), (signal.SIGTERM, 1)], ids=["sigint", "sigterm-with-a-worker"])
+def test_a_signal_answers_the_waiting_client_says_goodbye_and_leaves_no_process(sig, workers):
     endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
-    proc = _serve(endpoint, "--mode", "on_demand")
+    proc = _serve(endpoint, "--mode", "on_demand", "--workers", str(workers))
     try:
         with Client(endpoint, timeout_s=20.0) as a, Client(endpoint, timeout_s=20.0, retries=0) as b:
             a.create_camera("cam", width_px=32, height_px=24, fps=5)
@@ -136,7 +137,8 @@ def test_sigint_answers_the_waiting_client_says_goodbye_and_leaves_no_process():
             while a.status().on_demand_waiting != 1 and time.monotonic() < deadline:
                 time.sleep(0.05)
             children = _descendants(proc.pid)
-            proc.send_signal(signal.SIGINT)
+            assert len(children) >= workers  # a render worker is a child process: the check below is not vacuous
+            proc.send_signal(sig)
             t.join(timeout=30)
             assert isinstance(result.get("error"), ShuttingDown), result
             out, err = proc.communicate(timeout=20)
