@@ -3,8 +3,11 @@
     .venv/bin/python -m benchmarks.ground_truth_cost [--quick]
 
 Cost, per camera at 640×480 (Workbench preview RGB): a frame without ground truth renders the
-RGB pass; with it the instance pass is rendered too (unless the client asked for it anyway)
-and :class:`~mss_server.ground_truth.GroundTruth` computes the objects. Medians after a warm-up.
+RGB pass; with it the instance pass is rendered too (unless the client asked for it, or for
+semantic or depth, which come from the same label render) and
+:class:`~mss_server.ground_truth.GroundTruth` computes the objects. Medians of interleaved
+repeats after a warm-up; the computation's CPU time too (numpy here is single-threaded, so
+it is what the wall time would be on an idle machine).
 
 Agreement: each entity template alone in an empty scene, seen from random poses (some cut by
 the near plane): Blender's instance mask against the rasterised silhouette, pixel by pixel.
@@ -53,17 +56,19 @@ def cost(renderer: BlenderRenderer, reps: int) -> list[dict]:
         for name in cameras:
             view = scene_camera_view(spec, spec.camera(name), state, 640, 480)
             renderer.render(view, RGB_AND_INSTANCE, quality)  # warm-up
-            plain = [_ms(lambda: renderer.render(view, RGB, quality))[0] for _ in range(reps)]
-            both, truth = [], []
-            for _ in range(reps):
+            plain, both, truth, truth_cpu = [], [], [], []
+            for _ in range(reps):  # interleaved, so a change in the machine's load hits both alike
+                plain.append(_ms(lambda: renderer.render(view, RGB, quality))[0])
                 ms, out = _ms(lambda: renderer.render(view, RGB_AND_INSTANCE, quality))
                 both.append(ms)
                 gt._state_key = None  # the posed models are computed once per tick: count them in every frame
+                cpu0 = time.process_time()
                 ms, objects = _ms(lambda: gt.objects(view, state, out.instance))
+                truth_cpu.append((time.process_time() - cpu0) * 1e3)
                 truth.append(ms)
             row = {"scene": scene, "camera": name, "entities": len(state.entities), "objects": len(objects),
                    "visible": sum(o.visible_px > 0 for o in objects), "rgb_ms": tables.median(plain),
-                   "rgb_instance_ms": tables.median(both), "truth_ms": tables.median(truth)}
+                   "rgb_instance_ms": tables.median(both), "truth_ms": tables.median(truth), "truth_cpu_ms": tables.median(truth_cpu)}
             row["with_ms"] = row["rgb_instance_ms"] + row["truth_ms"]
             row["extra_pct"] = 100 * (row["with_ms"] / row["rgb_ms"] - 1)
             rows.append(row)
@@ -117,7 +122,7 @@ def agreement(renderer: BlenderRenderer, views: int, sizes) -> list[dict]:
 
 COST_COLUMNS = [("scene", "scene", ""), ("camera", "camera", ""), ("entities", "entities", "d"), ("in view", "objects", "d"),
                 ("visible", "visible", "d"), ("RGB only (ms)", "rgb_ms", ".1f"), ("RGB + instance (ms)", "rgb_instance_ms", ".1f"),
-                ("ground truth (ms)", "truth_ms", ".2f"), ("with ground truth (ms)", "with_ms", ".1f"), ("extra", lambda r: f"+{r['extra_pct']:.0f} %", "")]
+                ("ground truth (ms)", "truth_ms", ".1f"), ("its CPU time (ms)", "truth_cpu_ms", ".1f"), ("with ground truth (ms)", "with_ms", ".1f"), ("extra", lambda r: f"{r['extra_pct']:+.0f} %", "")]
 AGREE_COLUMNS = [("template", "template", ""), ("size", tables.size, ""), ("views", "views", "d"), ("cut by near plane", "near_cut", "d"),
                  ("mask pixels", "mask_px", "d"), ("pixels that differ", "xor_px", "d"), ("differ (%)", "xor_pct", ".3f"),
                  ("worst view (%)", "worst_pct", ".2f")]

@@ -41,6 +41,7 @@ log = logging.getLogger(__name__)
 
 # The 12 edges of a box whose corners are numbered by bits (x, y, z) = (i & 1, i >> 1 & 1, i >> 2 & 1).
 _BOX_EDGES = np.array([(a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit])
+_BATCH_PX = 2**22
 _CORNER_BITS = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=bool)
 
 
@@ -274,7 +275,17 @@ class GroundTruth:
         return (local @ pose[:3, :3].T + (pose[:3, 3] - C)) @ R_wc
 
     def _rasterise(self, entities: list[EntityState], rois, K, R_wc, C, near: float) -> list[np.ndarray]:
-        """Each entity's unoccluded silhouette over its region of interest."""
+        """Each entity's unoccluded silhouette over its region of interest: in batches of about
+        _BATCH_PX pixels of regions, which bounds the memory of a frame full of large objects."""
+        canvases, start, area = [], 0, 0
+        for end, (x0, y0, x1, y1) in enumerate(rois, start=1):
+            area += max(0, x1 - x0) * max(0, y1 - y0)
+            if area >= _BATCH_PX or end == len(rois):
+                canvases += self._rasterise_batch(entities[start:end], rois[start:end], K, R_wc, C, near)
+                start, area = end, 0
+        return canvases
+
+    def _rasterise_batch(self, entities: list[EntityState], rois, K, R_wc, C, near: float) -> list[np.ndarray]:
         segments, segment_piece, piece_item = [], [], []
         n_pieces = 0
         for i, (entity, (x0, y0, x1, y1)) in enumerate(zip(entities, rois)):

@@ -256,3 +256,15 @@ def test_every_template_and_scene_entity_has_a_model():
 
 def _spec_with_all_templates() -> SceneSpec:
     return SceneSpec(name="all", description="every template", objects=[], templates=[t() for t in templates.ALL])
+
+
+def test_objects_rasterised_in_small_batches_are_the_same(monkeypatch):
+    from mss_server import ground_truth
+
+    gt = GroundTruth(_spec())
+    state = _state({"box": ((9.0, 1.0, 0.0), 35.0), "walker": ((6.0, -1.5, 0.0), -60.0, {"left_hip": 0.4})})
+    view = _view(position=(0.0, 0.0, 1.2))
+    instance = _instance_of(gt, view, state, ["box", "walker"])
+    whole = gt.objects(view, state, instance)
+    monkeypatch.setattr(ground_truth, "_BATCH_PX", 10)  # one object per batch
+    assert gt.objects(view, state, instance) == whole and len(whole) == 2
