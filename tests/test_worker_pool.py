@@ -304,6 +304,46 @@ def test_a_silent_worker_expires_and_its_cameras_move(pool_factory, workers):
         ctx.term()
 
 
+def test_a_worker_that_heartbeats_but_never_answers_loses_its_jobs(pool_factory, workers):
+    from tests.fake_worker import SlowFakeRenderer
+
+    pool = pool_factory(render_timeout_s=0.3)
+    good = workers(pool.endpoint)
+    assert pool.wait_for_workers(1, 10)
+    pool.set_world_state(_state())
+    pool.render_many(_jobs(_views(2)))  # both cameras on the good worker...
+    workers(pool.endpoint, renderer_factory=lambda: SlowFakeRenderer(1.0))
+    assert pool.wait_for_workers(2, 10)  # ...and one of them moves to the slow one
+    outs = pool.render_many(_jobs(_views(2)))
+    assert all(not isinstance(o, Exception) for o in outs)
+    good_id = next(w.id for w in pool.workers() if w.pid == os.getpid() and len(w.cameras) == 2)
+    assert set(pool.last_rendered_by.values()) == {good_id}
+    assert len({v.name for v, _, _ in good.renderer.calls}) == 2
+
+
+def test_a_misbehaving_worker_does_not_stop_the_pool(pool_factory, workers):
+    pool = pool_factory()
+    workers(pool.endpoint)
+    ctx = zmq.Context()
+    rogue = ctx.socket(zmq.DEALER)
+    rogue.setsockopt(zmq.LINGER, 0)
+    rogue.connect(pool.endpoint)
+    try:
+        rogue.send_multipart([b"\xff not json"])
+        header, _ = wire.parse(rogue.recv_multipart())
+        assert header["type"] == "goodbye" and header["fatal"]
+        rogue.send_multipart(wire.message("hello", pid=2, host="rogue"))
+        rogue.send_multipart(wire.message("result", batch=[1], camera={"x": 1}, arrays="no"))
+        rogue.send_multipart(wire.message("ready", digest=None))
+        assert pool.wait_for_workers(1, 10)
+        pool.set_world_state(_state())
+        outs = pool.render_many(_jobs(_views(3)))
+        assert all(not isinstance(o, Exception) for o in outs)
+    finally:
+        rogue.close()
+        ctx.term()
+
+
 def test_a_worker_rejoins_a_restarted_server(pool_factory, workers):
     pool = pool_factory()
     endpoint = pool.endpoint

@@ -62,6 +62,7 @@ class _Worker:
     next_beat_s: float = 0.0
     cameras: set[str] = field(default_factory=set)
     pending: set[str] = field(default_factory=set)  # cameras of the batch in flight it holds
+    progress_s: float = 0.0  # when it was last sent jobs or last answered one
 
     @property
     def id(self) -> str:
@@ -84,7 +85,10 @@ class _Batch:
 
 class WorkerPool:
     def __init__(self, bind: str = "tcp://127.0.0.1:*", heartbeat_s: float = 1.0, liveness: int = 5,
-                 no_worker_timeout_s: float = 5.0) -> None:
+                 no_worker_timeout_s: float = 5.0, render_timeout_s: float = 300.0) -> None:
+        """``render_timeout_s``: a worker that heartbeats but answers none of its jobs for this
+        long (a hung Blender) is dropped like a dead one and its jobs go elsewhere."""
+        self.render_timeout_s = render_timeout_s
         self.heartbeat_s = heartbeat_s
         self.liveness = liveness
         self.no_worker_timeout_s = no_worker_timeout_s
@@ -225,7 +229,10 @@ class WorkerPool:
                             frames = self._router.recv_multipart(zmq.NOBLOCK, copy=False)
                         except zmq.Again:
                             break
-                        self._on_message(frames[0].bytes, frames[1:])
+                        try:
+                            self._on_message(frames[0].bytes, frames[1:])
+                        except Exception:  # a worker's odd message must not stop the pool
+                            log.exception("handling a message from worker %s failed", frames[0].bytes.hex())
                 self._housekeeping(time.monotonic())
         except Exception:  # a bug of ours: never leave a caller waiting on a batch forever
             log.exception("the worker pool's I/O thread failed")
@@ -318,6 +325,7 @@ class WorkerPool:
         if batch is None or header.get("batch") != batch.id or camera not in worker.pending:
             return  # a late answer for a batch finished or re-sent elsewhere
         worker.pending.discard(camera)
+        worker.progress_s = time.monotonic()
         k = batch.index[camera]
         if header["type"] == "failed":
             batch.results[k] = RenderError(f"worker {worker.id} (pid {worker.pid}): {header.get('error')}")
@@ -373,6 +381,7 @@ class WorkerPool:
             owner.pending.add(camera)
         batch.unsent.clear()
         for identity, jobs in shares.items():
+            self._workers[identity].progress_s = now
             self._send(self._workers[identity], wire.render_message(batch.id, batch.state, jobs))
         self._publish()
 
@@ -423,6 +432,9 @@ class WorkerPool:
         for w in list(self._workers.values()):
             if now - w.last_seen_s > self.heartbeat_s * self.liveness:
                 self._lose(w, f"silent for {now - w.last_seen_s:.1f} s")
+            elif w.pending and now - w.progress_s > self.render_timeout_s:
+                self._send(w, wire.message("goodbye", reason=f"no result for {self.render_timeout_s:g} s"))
+                self._lose(w, f"alive but no result for {now - w.progress_s:.1f} s (a hung render?)")
             elif now >= w.next_beat_s:
                 self._send(w, wire.message("heartbeat"))
                 w.next_beat_s = now + self.heartbeat_s

@@ -32,6 +32,11 @@ from scenes.spec import SceneSpec
 log = logging.getLogger(__name__)
 
 _BACKOFF_MAX_S = 32.0
+
+
+class _Stopping(Exception):
+    pass
+
 _PR_SET_PDEATHSIG = 1
 
 
@@ -61,6 +66,7 @@ class Worker:
         """Serve until stopped, told to go, or the parent process is gone. Returns an exit code."""
         pipe = self.context.socket(zmq.PAIR)
         pipe.setsockopt(zmq.LINGER, 0)
+        pipe.setsockopt(zmq.SNDTIMEO, 500)  # see _to_io
         pipe.bind(self._pipe_address)
         io = threading.Thread(target=self._io, name="mss-worker-io", daemon=True)
         io.start()
@@ -89,12 +95,14 @@ class Worker:
                         digest = header["digest"]
                         self.cameras_rendered.clear()
                         log.info("loaded scene %r in %.1f s", spec.name, time.perf_counter() - t0)
-                    pipe.send_multipart(wire.message("ready", digest=digest, scene=spec.name))
+                    self._to_io(pipe, wire.message("ready", digest=digest, scene=spec.name))
                 elif kind == "render":
                     self._render(renderer, pipe, header, buffers)
                 elif kind == "drop":
                     renderer.drop_camera(header["camera"])
                     self.cameras_rendered.discard(header["camera"])
+        except _Stopping:
+            pass
         finally:
             self._stop.set()
             io.join(timeout=5)
@@ -102,6 +110,17 @@ class Worker:
             renderer.close()
             self.context.term()
         return self.exit_code
+
+    def _to_io(self, pipe, frames: list, copy: bool = True) -> None:
+        """To the I/O thread; gives up when stopping (the I/O thread may be gone already, and a
+        PAIR without its peer would block the send for ever)."""
+        while True:
+            try:
+                pipe.send_multipart(frames, copy=copy)
+                return
+            except zmq.Again:
+                if self._stop.is_set():
+                    raise _Stopping from None
 
     def _render(self, renderer: Renderer, pipe, header: dict, buffers: list) -> None:
         batch = header["batch"]
@@ -112,7 +131,7 @@ class Worker:
         except Exception as exc:  # the whole batch is unusable: say so for each camera
             log.exception("batch %d could not be set up", batch)
             for job in header.get("jobs", []):
-                pipe.send_multipart(wire.message("failed", batch=batch, camera=job["view"]["name"], error=f"{type(exc).__name__}: {exc}"))
+                self._to_io(pipe, wire.message("failed", batch=batch, camera=job["view"]["name"], error=f"{type(exc).__name__}: {exc}"))
             return
         for view, passes, quality in jobs:
             try:
@@ -122,7 +141,7 @@ class Worker:
             except Exception as exc:  # one camera fails, the others go on
                 log.exception("render failed for camera %s (batch %d)", view.name, batch)
                 reply = wire.message("failed", batch=batch, camera=view.name, error=f"{type(exc).__name__}: {exc}")
-            pipe.send_multipart(reply, copy=False)
+            self._to_io(pipe, reply, copy=False)
         self.batches_rendered += 1
 
     # -- the I/O thread: the Paranoid Pirate's socket --------------------------------------------
@@ -192,11 +211,10 @@ class Worker:
                     pipe.send_multipart(wire.message("reconnected"))
                     sock.send_multipart(wire.message("hello", held=held, **hello))
                     heard_s = next_beat_s = time.monotonic()
-            if not self._stop.is_set() or self.exit_code == 0:
-                try:
-                    sock.send_multipart(wire.message("goodbye"), zmq.NOBLOCK)
-                except zmq.ZMQError:
-                    pass
+            try:  # leaving on purpose: the pool moves our cameras now, not after the heartbeat timeout
+                sock.send_multipart(wire.message("goodbye"), zmq.NOBLOCK)
+            except zmq.ZMQError:
+                pass
         finally:
             self._stop.set()
             try:
