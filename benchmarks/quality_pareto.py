@@ -33,6 +33,11 @@ CANDIDATES = [
     ("eevee 1 sample", RenderQuality(engine="eevee", samples=1)),
     ("eevee 16 samples", RenderQuality(engine="eevee", samples=16)),
 ]
+# The stiff case: the enclosed, lamp-lit hall, where every path bounces (~4× the city's cost
+# per sample); fewer settings, so the full run stays within its time.
+STIFF = ("eps_lite", "corner_sw")
+STIFF_CANDIDATES = [(k, q) for k, q in CANDIDATES if q.engine == "workbench" and q.samples == 1
+                    or q.engine == "cycles" and q.samples in (1, 4, 16) or k == "cycles 64 spp + denoise"]
 
 
 def psnr_ssim(reference: np.ndarray, image: np.ndarray) -> tuple[float, float]:
@@ -46,15 +51,15 @@ def pareto_front(rows: list[dict]) -> set[str]:
 
 
 def measure(quick: bool = False, scene: str = "city_day", camera: str = "junction_1", size: tuple[int, int] | None = None,
-            reference_spp: int | None = None) -> dict:
-    """Quick: 160×120, a 128-spp reference, no EEVEE (its first frame compiles shaders for ~35 s),
-    one timing each. Full: 320×240 against 256 spp, the median of 3 (2 for EEVEE)."""
+            reference_spp: int | None = None, candidates: list | None = None) -> dict:
+    """Quick: 160×120, a 128-spp reference, up to 16 spp, no EEVEE (its first frame compiles
+    shaders for ~35 s), one timing each. Full: 320×240 against 256 spp, the median of 3 (2 for EEVEE)."""
     w, h = size or ((160, 120) if quick else (320, 240))
     reference_spp = reference_spp or (128 if quick else 256)
     # Cycles is deterministic: a candidate with the reference's samples would be the reference.
     from mss_server.blender import BlenderRenderer  # here, so the tables import without Blender
 
-    candidates = [(k, q) for k, q in CANDIDATES if not (quick and q.engine == "eevee")
+    candidates = [(k, q) for k, q in (candidates or CANDIDATES) if not (quick and (q.engine == "eevee" or q.samples > 16))
                   and not (q.engine == "cycles" and q.samples >= reference_spp)]
     spec = scenes.load(scene)
     state = state_at_once(spec)

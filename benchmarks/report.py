@@ -179,6 +179,9 @@ What this shows:
 - Our path costs Blender's render plus the file write and read: with Workbench without AA
   (where the render itself is cheapest) {overhead}. With anything heavier the overhead
   disappears in the render (ratios {_range(heavy) if heavy else '–'}).
+- EEVEE runs on this CPU through software GL only: seconds a frame whatever the size, and its
+  first render compiles shaders (~35 s, not in the table: each size gets a warm-up render). It
+  is for machines with a GPU, where it should be re-measured.
 - Rejected readbacks (probes, same machine): the compositor's Viewer node and `Render Result`
   (no pixels in background mode); `bpy.data.images.load` + `pixels.foreach_get` (13 ms for a VGA
   float EXR against 2–3 ms with OpenCV); a single-channel EXR for depth (OpenCV cannot read its
@@ -186,8 +189,9 @@ What this shows:
 
 ### Label pass (semantic, instance, depth)
 
-One Workbench render with flat id colours (AA off); depth adds the compositor writing the Z
-pass as an uncompressed float EXR. Readback includes decoding ids and the class lookup.
+One Workbench render with flat id colours (AA off), whatever the RGB engine: exact labels cost
+one more cheap render. Depth adds the compositor writing the Z pass as an uncompressed float EXR.
+Readback includes decoding ids and the class lookup.
 
 {tables.markdown(d['labels'], LABEL_COLUMNS)}
 
@@ -405,7 +409,7 @@ denoising) or a GPU bring it near 1 s.
 {d['reference_spp']} spp; PSNR over the three channels and SSIM (mean of R, G, B) from OpenCV's quality
 module; time is the median of Blender's own render call. ● marks the Pareto front (nothing both
 faster and closer by PSNR). The full run measures at 320×240 (at VGA the study takes ~16 min on
-2 cores); a quick run at 160×120 against 64 spp, without EEVEE.
+2 cores); a quick run at 160×120 against 128 spp, up to 16 spp, without EEVEE.
 
 {self.about('pareto', 'bpy', 'opencv-contrib-python-headless')}
 
@@ -423,9 +427,33 @@ Reading it, and the presets chosen from it (`mss_server/renderer.py` `PRESETS`):
   reference's global illumination. Workbench (`preview`, `workbench`) is the fast preview for
   geometry and labels, which are exact in every engine; EEVEE (`eevee`) is for GPU machines,
   where it should be re-measured.
-- Stiff and extreme cases: the path-traced error is measured on a street camera; the enclosed,
-  lamp-lit hall converges slower per sample (see the scene budget) and is not in this study yet.
+""" + self._stiff(d.get("stiff"), rows)
+
+    def _stiff(self, st: dict | None, city_rows: list[dict]) -> str:
+        if not st:
+            return """- The stiff case — the enclosed, lamp-lit hall, where every path bounces — is measured by the
+  full run only (not in these results).
 """
+        pairs = []
+        for r in st["rows"]:
+            c = _find(city_rows, setting=r["setting"])
+            if c and r["quality"]["engine"] == "cycles":
+                pairs.append(f"{r['setting']}: {r['psnr_db']:.1f} dB in {r['ms']:.0f} ms (city {c['psnr_db']:.1f} dB in {c['ms']:.0f} ms)")
+        fast = _find(st["rows"], setting="cycles 4 spp + denoise")
+        return f"""
+### The stiff case: the enclosed hall
+
+The same study on `{st['scene']}` (camera `{st['camera']}`, {st['width_px']}×{st['height_px']}, against Cycles
+{st['reference_spp']} spp), fewer settings: the enclosed, lamp-lit hall, where every path bounces and
+lamps light most of what the camera sees — the hardest frame for a path tracer in these scenes.
+
+{tables.markdown(st['rows'], PARETO_COLUMNS)}
+
+Against the street camera: {'; '.join(pairs) or '–'}. """ + (
+            f"The `cycles_fast` preset gives {fast['psnr_db']:.1f} dB here: "
+            + ("still at 30 dB or more, so the presets hold in the hard case too." if fast["psnr_db"] >= 30 else
+               "below 30 dB — in enclosed, lamp-lit scenes use `cycles` (16 spp + denoise) for converged-looking frames.")
+            if fast else "") + "\n"
 
     def pytest_benchmark(self) -> str:
         return """## pytest-benchmark suite

@@ -260,7 +260,7 @@ def fps_setting_sweep(quick: bool, seconds: float | None = None) -> dict:
 def latency_sweep(quick: bool) -> dict:
     """Render end → client, per encoding and size, one camera at a rate the server keeps up with."""
     sizes = [(320, 240), (640, 480)] if quick else [(320, 240), (640, 480), (1280, 720), (1920, 1080)]
-    frames = 10 if quick else 30
+    frames = 10 if quick else 20
     plan = [{"kind": "latency", "encoding": enc, "width_px": w, "height_px": h, "fps": 5 if w * h <= 640 * 480 else 2, "frames": frames}
             for w, h in sizes for enc in ("raw", "jpeg", "png")]
     spec, renderer = _renderer()

@@ -74,7 +74,11 @@ def _scene_budget(quick: bool) -> dict:
 def _pareto(quick: bool) -> dict:
     from benchmarks import quality_pareto
 
-    return quality_pareto.measure(quick)
+    result = quality_pareto.measure(quick)
+    if not quick:  # the stiff case beside the street camera
+        scene, camera = quality_pareto.STIFF
+        result["stiff"] = quality_pareto.measure(False, scene, camera, candidates=quality_pareto.STIFF_CANDIDATES)
+    return result
 
 
 # In run order: the cheap sections first, so a run cut short still has them.
