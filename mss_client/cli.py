@@ -75,10 +75,8 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         return 2
     if (workers_line := describe_workers(renderer)) is not None:
         print(f"mss serve: {workers_line}", flush=True)
-    from mss_server.access import AccessPolicy
-
     settings = ServiceSettings(mode=args.mode, real_time_factor=args.real_time_factor, lease_timeout_s=args.lease_timeout, quality=quality,
-                               access=AccessPolicy(args.allow_foreign_control, args.max_cameras, args.max_pixel_rate * 1e6),
+                               access=access_policy(args),
                                state_path=args.state, record_world=args.record_world, replay_world=args.replay_world,
                                record_step_s=args.record_step)
     if (args.curve_server_key is None) != (args.curve_clients is None):
@@ -134,6 +132,14 @@ def _add_reliability_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--curve-clients", help="CURVE: folder of the public keys (.key) of the clients allowed to connect")
 
 
+def access_policy(args: argparse.Namespace):
+    """The ownership and quota settings of `mss serve`'s flags (--max-pixel-rate is in Mpx/s)."""
+    from mss_server.access import AccessPolicy
+
+    return AccessPolicy(allow_foreign_control=args.allow_foreign_control, max_cameras=args.max_cameras,
+                        max_pixel_rate=args.max_pixel_rate * 1e6)
+
+
 def _cmd_keys(args: argparse.Namespace) -> int:
     from mss_client.security import generate_keys
 
@@ -150,7 +156,14 @@ def _cmd_keys(args: argparse.Namespace) -> int:
 def _connect(args):
     from mss_client.client import Client
 
-    return Client(args.connect, name=f"mss {args.command}", timeout_s=args.timeout)
+    server_key, client_keys = getattr(args, "curve_server_public_key", None), getattr(args, "curve_client_keys", None)
+    return Client(args.connect, name=f"mss {args.command}", timeout_s=args.timeout,
+                  curve_server_public_key=server_key, curve_client_keys=client_keys)
+
+
+def _add_curve_client_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--curve-server-public-key", help="CURVE: the server's .key file (with --curve-client-keys)")
+    p.add_argument("--curve-client-keys", help="CURVE: this client's .key_secret file")
 
 
 def _cmd_cameras(args: argparse.Namespace) -> int:
@@ -312,6 +325,7 @@ def build_parser() -> argparse.ArgumentParser:
         p = sub.add_parser(name, help=helptext)
         p.add_argument("--connect", default="tcp://127.0.0.1:5555")
         p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+        _add_curve_client_flags(p)
         if name == "snapshot":
             p.add_argument("--camera", required=True)
             p.add_argument("--out", required=True, help="file to write (.png; .exr for float depth)")

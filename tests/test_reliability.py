@@ -11,11 +11,13 @@ import time
 
 import pytest
 import zmq
+import zmq.auth
 
 import scenes
 from benchmarks.load import run_load
 from mss_client import protocol as p
-from mss_client.cli import build_parser
+from mss_client.cli import access_policy, build_parser
+from mss_client.cli import main as cli_main
 from mss_client.client import Client
 from mss_client.errors import ShuttingDown, TransportError
 from mss_client.security import configure_client, generate_keys, load_key_pair, load_public_key
@@ -69,6 +71,24 @@ def test_the_default_bind_is_loopback():
     assert inspect.signature(Client).parameters["endpoint"].default == "tcp://127.0.0.1:5555"
 
 
+def test_serve_flags_give_the_access_policy():
+    args = build_parser().parse_args(["serve", "--allow-foreign-control", "--max-cameras", "3", "--max-pixel-rate", "2.5"])
+    policy = access_policy(args)
+    assert (policy.allow_foreign_control, policy.max_cameras, policy.max_pixel_rate) == (True, 3, 2.5e6)
+    defaults = access_policy(build_parser().parse_args(["serve"]))
+    assert (defaults.allow_foreign_control, defaults.max_cameras, defaults.max_pixel_rate) == (False, 32, 8 * 1920 * 1080 * 30)
+
+
+def test_mss_keys_writes_key_pairs_and_never_overwrites(tmp_path, capsys):
+    assert cli_main(["keys", "--out", str(tmp_path), "--names", "server,alice"]) == 0
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["alice.key", "alice.key_secret", "server.key", "server.key_secret"]
+    assert (tmp_path / "alice.key_secret").stat().st_mode & 0o077 == 0  # the secret is its owner's only
+    public, secret = zmq.auth.load_certificate(str(tmp_path / "alice.key_secret"))
+    assert len(public) == len(secret) == 40
+    assert cli_main(["keys", "--out", str(tmp_path), "--names", "alice"]) == 2
+    assert "exists already" in capsys.readouterr().err
+
+
 def test_ownership_over_the_wire(serve):
     server = serve()
     with Client(server.bind, timeout_s=3.0) as alice, Client(server.bind, timeout_s=3.0) as bob:
@@ -108,6 +128,9 @@ def test_curve_admits_known_clients_only(serve, keys):
             assert not plain_sub.poll(1000)
         finally:
             plain_sub.close()
+    # The command-line clients take the keys too.
+    assert cli_main(["cameras", "--connect", server.bind, "--curve-server-public-key", str(server_key),
+                     "--curve-client-keys", str(keys / "clients" / "alice.key_secret")]) == 0
     with pytest.raises(TransportError):  # an unknown key: the handshake is refused, no answer comes
         Client(server.bind, timeout_s=0.5, retries=1, curve_server_public_key=str(server_key),
                curve_client_keys=str(keys / "others" / "mallory.key_secret"))
