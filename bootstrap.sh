@@ -13,12 +13,12 @@ case "$job" in demo|test) ;; *) echo "usage: bash bootstrap.sh demo|test" >&2; e
 # - the libraries the bpy wheel links against (X11 client libraries, EGL/Mesa for
 #   Workbench and EEVEE without a display);
 # - the toolchain the C++ client (mss_client/cpp) builds with; its tests run in CI;
-# - a virtual X server and xwd (the lightest screenshot tool: x11-apps), so the GUI tools'
-#   window tests open real windows and photograph them without a screen.
+# - a virtual X server, xwd (the lightest screenshot tool: x11-apps) and xdotool (types
+#   keys into a window), so the GUI tools' window tests open real windows without a screen.
 system_packages=(libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libxxf86vm1 libsm6 libice6
                  libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
                  cmake g++ make pkg-config libzmq3-dev nlohmann-json3-dev
-                 xvfb x11-apps)
+                 xvfb x11-apps xdotool)
 missing=()
 if command -v dpkg-query >/dev/null; then
   for p in "${system_packages[@]}"; do

@@ -8,6 +8,7 @@ With MSS_SCREENSHOT_DIR set the screenshots are also written there (docs/images/
 """
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -187,3 +188,55 @@ def test_gui_tools_name_the_fix_without_window_support(server):
     result = subprocess.run([sys.executable, "-m", "mss_client.cli", "control", "--connect", server], capture_output=True, text=True,
                             timeout=60, env={**os.environ, "DISPLAY": ":0"})
     assert result.returncode == 2 and ".venv-gui" in result.stderr and "Traceback" not in result.stderr
+
+
+def _type(display, window_name, key, applied=None, timeout_s=20.0):
+    """Type ``key`` into the tool's window (xdotool: focus it, send the key), then wait until
+    ``applied()`` holds. One key at a time: cv2.waitKey keeps only the last key pressed
+    between two calls, so keys typed while the tool waits on a request would be lost."""
+    found = subprocess.run(["xdotool", "search", "--sync", "--name", f"^{window_name}$"], env=display.env(), capture_output=True,
+                           text=True, timeout=30)
+    window = found.stdout.split()[0]
+    subprocess.run(["xdotool", "windowfocus", "--sync", window], env=display.env(), check=True, timeout=30)
+    subprocess.run(["xdotool", "key", key], env=display.env(), check=True, timeout=30)
+    deadline = time.monotonic() + timeout_s
+    while applied is not None and not applied():
+        assert time.monotonic() < deadline, f"key {key!r} had no effect within {timeout_s:g} s"
+        time.sleep(0.1)
+    if applied is None:
+        time.sleep(1.0)  # nothing to watch on the server: give the tool time to take it
+
+
+def test_keys_typed_into_the_control_window_steer_the_cameras(gui_env, server):
+    if shutil.which("xdotool") is None:
+        _unavailable("no xdotool (to type into the window): apt-get install xdotool")
+    with Client(server, timeout_s=20.0) as c:
+        top0, street0 = c.get_camera("top"), c.get_camera("street")  # scene cameras: mobile and PTZ, anyone may steer them
+        proc = _gui(gui_env, "control", "--connect", server, "--camera", "top", "--camera", "street")
+        win = controller.WINDOW
+        top = lambda: np.subtract(c.get_camera("top").position_m, top0.position_m)  # noqa: E731
+        street = lambda: c.get_camera("street")  # noqa: E731
+        turned = lambda deg: abs((street().target_pan_deg - street0.target_pan_deg - deg + 180) % 360 - 180) < 1e-6  # noqa: E731
+        try:
+            _wait_for(gui_env, proc, lambda screen: c.get_camera("top").params.streaming)  # the controller started it
+            # top looks north (pan 90): w goes 0.5 m north, r 0.5 m up, a 0.5 m west.
+            _type(gui_env, win, "w", lambda: np.allclose(top(), (0, 0.5, 0), atol=1e-9))
+            _type(gui_env, win, "r", lambda: np.allclose(top(), (0, 0.5, 0.5), atol=1e-9))
+            _type(gui_env, win, "a", lambda: np.allclose(top(), (-0.5, 0.5, 0.5), atol=1e-9))
+            _type(gui_env, win, "n")  # to street, a PTZ head
+            _type(gui_env, win, "j", lambda: turned(5.0))
+            _type(gui_env, win, "j", lambda: turned(10.0))
+            _type(gui_env, win, "plus", lambda: street().target_fov_deg == pytest.approx(street0.target_fov_deg - 5.0))
+            _type(gui_env, win, "w")  # a PTZ head never moves: not even asked
+            assert street().position_m == street0.position_m and np.allclose(top(), (-0.5, 0.5, 0.5), atol=1e-9)
+            # The refusal is on screen, in red, in the bar under the frame (the window sits at
+            # the display's top-left corner: the tool puts it there and Xvfb has no window manager).
+            _, y, _, h = controller.frame_rect(street0.params.width_px, street0.params.height_px)
+            bar = gui_env.screenshot()[y + h:y + h + 60]
+            red = (np.abs(bar.astype(int) - drawing.ERROR_BGR[::-1]) < 40).all(axis=2)
+            assert red.sum() > 30
+        finally:
+            if proc.poll() is None:
+                _stop(proc)
+        # It let go of the cameras as it found them: stopped again.
+        assert not c.get_camera("top").params.streaming and not c.get_camera("street").params.streaming

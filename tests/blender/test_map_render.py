@@ -80,3 +80,23 @@ def test_map_grid_is_exact_at_the_pixel_level(renderer, test_scene):
     assert inside.sum() > 100 and (m["semantic"][inside & ~near_edge] == CLASS_BY_NAME["car"].id).all()
     grown, _ = _footprint(m.grid, car.model_copy(update={"shape": car.shape.model_copy(update={"size_m": (4.8, 2.3, 0.9)})}), m["semantic"].shape)
     assert not (m["semantic"][grown & ~inside & ~near_edge] == CLASS_BY_NAME["car"].id).any()
+
+
+def test_map_of_a_blend_file_uses_the_box_blender_measured(renderer, tmp_path):
+    from mss_server.blender.blend_import import describe
+    from tests.blender.test_blend_and_weather import _make_blend
+
+    path = tmp_path / "street.blend"
+    _make_blend(path)  # a 40 m road plane and a 2 m car cube at the origin
+    spec = describe(path)
+    lo, hi = spec.blend.bounds_m
+    assert np.allclose(lo, (-20, -20, 0)) and np.allclose(hi, (20, 20, 2))
+    renderer.load_scene(spec)
+    renderer.set_world_state(state_at_once(spec, 0.0))
+    reply, parts = render_map(spec, renderer, p.GetMap(id=3, width_px=42, margin_m=1.0, passes=["semantic"]))  # 1 m per pixel
+    m = decode_map(reply, parts)
+    assert reply.bounds_m == pytest.approx((-21, -21, 21, 21)) and m.grid.metres_per_px == pytest.approx(1.0)
+    semantic = m["semantic"]
+    assert (semantic[20:22, 20:22] == CLASS_BY_NAME["car"].id).all()  # the cube, ±1 m around the centre
+    assert semantic[5, 5] == CLASS_BY_NAME["road"].id and semantic[0, 0] == CLASS_BY_NAME["sky"].id
+    assert (semantic == CLASS_BY_NAME["car"].id).sum() == 4
