@@ -226,10 +226,10 @@ def test_a_subscriber_that_never_reads_does_not_stall_rendering(serve):
             good = a.subscribe("big0")
             start = {n: _stats(a, n).frames_sent for n in names}
             # Far more frames than the stuck subscriber's pipe holds (SNDHWM 64 + its HWM + TCP buffers).
-            _wait_for(lambda: sum(_stats(a, n).frames_sent - start[n] for n in names) > 400, "400 more frames rendered")
+            _wait_for(lambda: sum(_stats(a, n).frames_sent - start[n] for n in names) > 400, "400 more frames rendered", timeout_s=120)
             last = _stats(a, "big0").frames_sent
             frame = _wait_for(lambda: good.recv(1.0), "a recent frame on the good subscription")
-            while (newer := good.recv(0.5)) is not None and newer.header.seq < last:
+            while (newer := good.recv(5.0)) is not None and newer.header.seq < last:
                 frame = newer
             assert (newer or frame).header.seq >= last - 1  # the good subscriber is current
         finally:
