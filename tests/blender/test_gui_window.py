@@ -155,7 +155,7 @@ def test_control_window_shows_the_frame_with_its_overlay_and_hud(gui_env, server
                 _stop(proc)
 
 
-def test_insert_window_shows_the_map(gui_env, server, tmp_path):
+def test_insert_window_shows_the_map_and_a_click_places_a_camera(gui_env, server, tmp_path):
     with Client(server, timeout_s=20.0) as c:
         the_map = c.get_map(width_px=256)
     state = inserter.InserterState(grid=the_map.grid, scale=inserter.fit_scale(the_map.grid, 720))
@@ -173,7 +173,31 @@ def test_insert_window_shows_the_map(gui_env, server, tmp_path):
         shown = screen[y:y + h, x:x + w]
         assert _mad(shown, expected) < 10  # the map (the scene cameras' frusta are drawn over it)
         assert _mad(shown, np.zeros_like(shown)) > 30 and shown.std() > 10
-        _save(screen[: y + h + 80, : x + w], "gui_insert.png")
+        if shutil.which("xdotool") is None:
+            _unavailable("no xdotool (to click into the window): apt-get install xdotool")
+        # Click on the world point (10, 5), drag 40 px east (aim east), Enter: the server has
+        # the camera there, 3 m up, looking east.
+        (u, v), = np.round(state.window_from_world([[10.0, 5.0]])).astype(int)
+        cx, cy = x + u, y + v
+        env = gui_env.env()
+        window = subprocess.run(["xdotool", "search", "--sync", "--name", f"^{inserter.WINDOW}$"], env=env, capture_output=True,
+                                text=True, timeout=30).stdout.split()[0]
+        subprocess.run(["xdotool", "windowfocus", "--sync", window], env=env, check=True, timeout=30)
+        for step in (["mousemove", str(cx), str(cy)], ["mousedown", "1"], ["mousemove", str(cx + 20), str(cy)],
+                     ["mousemove", str(cx + 40), str(cy)], ["mouseup", "1"], ["key", "Return"]):
+            subprocess.run(["xdotool", *step], env=env, check=True, timeout=30)
+            time.sleep(0.2)
+        with Client(server, timeout_s=20.0) as c:
+            deadline = time.monotonic() + 20
+            while "user_1" not in {cam.name for cam in c.list_cameras()}:
+                assert time.monotonic() < deadline, "the click and Enter created no camera"
+                time.sleep(0.2)
+            cam = c.get_camera("user_1")
+        tolerance_m = 1.0 * state.grid.metres_per_px / state.scale  # a window pixel
+        assert np.allclose(cam.position_m, (10.0, 5.0, 3.0), atol=tolerance_m), cam.position_m
+        assert cam.pan_deg == pytest.approx(0.0, abs=1.0) and cam.type == "mobile" and cam.params.fov_deg == 60.0
+        time.sleep(1.0)  # the new camera drawn on the map
+        _save(_wait_for(gui_env, proc, lambda screen: True)[: y + h + 80, : x + w], "gui_insert.png")
     finally:
         if proc.poll() is None:
             _stop(proc)
