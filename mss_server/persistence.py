@@ -7,7 +7,9 @@ socket identity); for scene cameras, what clients changed (parameters, pose, pre
 mode and real-time factor. What is not: the world (it starts again from its initial state,
 so ``tick`` and every camera's ``seq`` start again at 0 — a seq lower than the last one seen
 means the server restarted), frame buffers, and waiting frame requests (a waiting client
-resends its request to the new server and waits again).
+resends its request to the new server and waits again). Kept: each client's last answer, so
+a request the old server carried out but whose reply was lost in the kill is answered again
+when the client resends it, not carried out twice.
 
 Writes are atomic: a temporary file in the same folder, flushed to disk, then
 ``os.replace`` — a kill at any moment leaves the old state or the new one, never half of one.
@@ -86,6 +88,9 @@ def snapshot(service: "Service") -> dict[str, Any]:
         "mode": service.mode,
         "real_time_factor": service.real_time_factor,
         "cameras": [_camera_record(c) for c in service.cameras.values()],
+        # Each client's last answer (request id, digest of its bytes, reply): the resend cache.
+        "replies": {c: [rid, digest, o.reply.model_dump(mode="json")] for c, (rid, digest, o) in service._last_reply.items()
+                    if not o.parts},
     }
 
 
@@ -105,6 +110,10 @@ def restore(service: "Service", data: dict[str, Any]) -> list[str]:
             problems.append(f"camera {record.get('name')!r} not restored: {exc}")
             continue
         service.cameras[cam.name] = cam
+    from mss_server.service import Outgoing
+
+    for client, (rid, digest, reply) in data.get("replies", {}).items():
+        service._last_reply[client] = (rid, digest, Outgoing(client, p.REPLY_ADAPTER.validate_python(reply)))
     for line in problems:
         log.warning(line)
     return problems

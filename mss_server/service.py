@@ -15,6 +15,7 @@ a client silent for longer than the lease leaves the barrier.
 from __future__ import annotations
 
 import copy
+import hashlib
 import json
 import logging
 import math
@@ -139,7 +140,7 @@ class Service:
         if state is None:
             state = self.clients[client] = _Client(name="", last_seen_s=now_s)
         state.last_seen_s = now_s
-        digest = hash(raw)
+        digest = _digest(raw)
         last = self._last_reply.get(client)
         if last is not None and last[:2] == (request.id, digest):
             return [last[2]]  # a resend (the client timed out and retried): same answer
@@ -159,14 +160,16 @@ class Service:
         except Exception as exc:  # a bug of ours: report it, keep serving
             log.exception("internal error on %s", request.type)
             out = [Outgoing(client, p.ErrorReply(id=request.id, code="internal", message=f"{type(exc).__name__}: {exc}"))]
-        if request.type in _CHANGES_STATE and self._store is not None and not any(
-                o.client == client and o.reply.id == request.id and isinstance(o.reply, p.ErrorReply) for o in out):
-            self._persist()
         for o in out:
             # Only this request's own answer (barrier answers to others are kept by _try_barrier);
             # frames fetched from a buffer are not cached: a resend reads the buffer again.
             if o.client == client and o.reply.id == request.id and client in self.clients and not isinstance(o.reply, p.FrameReply):
                 self._last_reply[client] = (request.id, digest, o)
+        # After the cache: the state file keeps this answer, so a resend to a restarted server
+        # (the reply was lost in the crash) is answered again, not carried out twice.
+        if request.type in _CHANGES_STATE and self._store is not None and not any(
+                o.client == client and o.reply.id == request.id and isinstance(o.reply, p.ErrorReply) for o in out):
+            self._persist()
         return out
 
     def _persist(self) -> None:
@@ -525,6 +528,12 @@ def _details(exc: ValidationError) -> list[dict]:
     """pydantic's error list as plain JSON. Without the offending input: it may be bytes
     that are not even UTF-8 (found by the fuzz test), and the client has it anyway."""
     return json.loads(json.dumps(exc.errors(include_url=False, include_input=False), default=str))
+
+
+def _digest(raw: bytes) -> int:
+    """Of a request's bytes, the same in every process (``hash`` is salted per process, and
+    the resend cache outlives one in the state file)."""
+    return int.from_bytes(hashlib.blake2b(raw, digest_size=8).digest(), "big")
 
 
 def _best_effort_id(raw: bytes) -> int | None:

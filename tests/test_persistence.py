@@ -92,3 +92,15 @@ def test_a_state_file_of_another_scene_is_refused(tmp_path):
     StateStore(state).save({"format": 1, "scene": "city", "mode": "continuous", "real_time_factor": 1.0, "cameras": []})
     with pytest.raises(ValueError, match="of scene 'city'"):
         Run(state)
+
+
+def test_a_request_resent_to_the_restarted_server_is_answered_not_carried_out_twice(tmp_path):
+    # The server created the camera and saved it, then died before its reply left: the client
+    # resends the same request (same id, same bytes) to the restarted server.
+    raw = p.CreateCamera(id=77, camera=p.CameraSpec(name="once", width_px=16, height_px=16)).model_dump_json().encode()
+    (first,) = Run(tmp_path / "s.json").svc.handle("alice", raw, 0.0)
+    (again,) = Run(tmp_path / "s.json").svc.handle("alice", raw, 0.0)
+    assert isinstance(again.reply, p.CameraCreated) and again.reply == first.reply
+    # A new request with that name is a new request: refused as usual.
+    second = Run(tmp_path / "s.json")
+    assert second.one("alice", p.CreateCamera(id=0, camera=p.CameraSpec(name="once"))).code == "name_taken"
