@@ -230,6 +230,12 @@ def test_fps_meter_and_missing_passes():
     frame = _frame(passes=("rgb",))
     picture, note = controller.compose_view(frame, "overlay", 0.5)
     assert np.array_equal(picture, frame["rgb"]) and "no semantic pass" in note
+    picture, note = controller.compose_view(_frame(passes=("semantic",)), "rgb", 0.5)  # rgb asked, only labels sent
+    assert np.array_equal(picture, colorize(_frame()["semantic"])) and note == ""
+    depth_only = _frame(passes=())
+    picture, note = controller.compose_view(depth_only, "overlay", 0.5)
+    assert picture.shape == (24, 32, 3) and not picture.any() and "neither" in note
+    assert controller.draw(depth_only, controller.ControllerState(cameras=["cam"])).shape[1] == 640
     waiting = controller.draw_waiting(controller.ControllerState(cameras=["cam"]))
     assert waiting.shape[1] == 640
 

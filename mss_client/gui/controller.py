@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mss_client import geometry
+from mss_client import protocol as p
 from mss_client.errors import MSSError, ServerError
 from mss_client.gui import drawing
 from mss_client.semantics import colorize
@@ -80,7 +81,7 @@ class FpsMeter:
 class ControllerState:
     cameras: list[str]  # the cameras to switch between; the first is shown first
     index: int = 0
-    info: object | None = None  # the shown camera's CameraInfo, as the server last reported it
+    info: p.CameraInfo | None = None  # the shown camera, as the server last reported it
     view_mode: str = "overlay"
     overlay_alpha: float = 0.4  # weight of the label colours over the RGB
     move_step_m: float = 0.5
@@ -189,11 +190,11 @@ def compose_view(frame, view_mode: str, alpha: float) -> tuple[np.ndarray, str]:
     """The frame's picture in RGB for a view mode, and a note when the mode cannot be honoured."""
     rgb = frame.passes.get("rgb")
     semantic = frame.passes.get("semantic")
-    if semantic is None or view_mode == "rgb":
-        note = "" if view_mode == "rgb" or rgb is None else "no semantic pass: showing rgb"
-        if rgb is None:
-            return colorize(semantic), "" if semantic is not None else "no rgb or semantic pass"
-        return np.asarray(rgb), note
+    if rgb is None and semantic is None:
+        h = frame.header
+        return np.zeros((h.height_px, h.width_px, 3), np.uint8), "the camera sends neither rgb nor semantic"
+    if rgb is not None and (semantic is None or view_mode == "rgb"):
+        return np.asarray(rgb), "" if view_mode == "rgb" else "no semantic pass: showing rgb"
     labels = colorize(np.asarray(semantic))
     if view_mode == "semantic" or rgb is None:
         return labels, ""
