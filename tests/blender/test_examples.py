@@ -67,3 +67,20 @@ def test_recorder_writes_every_camera_of_every_instant(test_scene_server, tmp_pa
     for cam in ("north", "south", "east"):
         assert len(list((tmp_path / cam).glob("*_rgb.png"))) == 3
         assert len(list((tmp_path / cam).glob("*_depth.png"))) == 3
+
+
+def test_people_detector_is_scored_against_ground_truth_boxes(tmp_path):
+    endpoint, proc = _serve("eps_lite")
+    try:
+        out = _run("detect_people.py", endpoint, "--frames", "2", "--size", "320x240", "--min-height-px", "32",
+                   "--out", str(tmp_path))
+    finally:
+        proc.terminate()
+        proc.wait(timeout=20)
+    m = re.search(r"people seen (\d+); scored: TP (\d+) FP (\d+) FN (\d+); precision (\S+) recall (\S+)", out)
+    assert m, out
+    seen, tp, fp, fn = (int(g) for g in m.groups()[:4])
+    assert seen > 0 and tp + fn > 0  # the hall's crowd is in view and some of it is scored
+    for value in m.groups()[4:]:
+        assert value == "nan" or 0.0 <= float(value) <= 1.0
+    assert len(list(tmp_path.glob("*.png"))) == 2
