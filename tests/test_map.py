@@ -135,3 +135,14 @@ def test_bad_map_requests_are_typed_errors():
     svc, _ = _service(long)
     reply = _get_map(svc, width_px=64, margin_m=0).reply
     assert reply.code == "bad_request" and "height_px" in reply.message
+
+
+def test_the_orthographic_view_survives_the_trip_to_a_render_worker():
+    from mss_server.workers.wire import decode_view, encode_view
+
+    svc, renderer = _service()
+    _get_map(svc, width_px=64)
+    view = renderer.calls[-1][0]
+    back = decode_view(encode_view(view))
+    assert back.ortho_width_m == view.ortho_width_m == pytest.approx(84.0)
+    assert np.array_equal(back.world_from_camera, view.world_from_camera)
