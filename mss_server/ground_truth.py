@@ -41,7 +41,7 @@ log = logging.getLogger(__name__)
 
 # The 12 edges of a box whose corners are numbered by bits (x, y, z) = (i & 1, i >> 1 & 1, i >> 2 & 1).
 _BOX_EDGES = np.array([(a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit])
-_BATCH_PX = 2**22
+_BATCH_PX = 2**22  # pixels of regions of interest rasterised in one pass (bounds the memory)
 _CORNER_BITS = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=bool)
 
 
