@@ -168,3 +168,27 @@ def test_the_city_and_its_events_come_back_with_the_replay(tmp_path):
     assert replay.interpolated == 0
     with gzip.open(path, "rt") as f:
         assert sum(1 for _ in f) == 1 + 20 * 30 + 1  # header, the grid, t = 0 twice
+
+
+@pytest.mark.slow
+def test_the_city_is_the_same_whichever_instants_it_is_asked_for():
+    """What makes a recording grid harmless: asking for more instants changes nothing at the
+    others (SUMO's steps, the pedestrians' gait summed per step)."""
+    spec = scenes.load("city_day")
+    coarse_instants = [k / 2 for k in range(21)]
+    fine_instants = sorted(set(coarse_instants) | {k / 7 for k in range(71)})
+    world = World(spec)
+    try:
+        coarse = {t: world.state_at(0, t) for t in coarse_instants}
+    finally:
+        world.close()
+    world = World(spec)
+    try:
+        fine = {t: world.state_at(0, t) for t in fine_instants}
+    finally:
+        world.close()
+    walkers = 0
+    for t in coarse_instants:
+        assert_same_world(coarse[t], fine[t])
+        walkers += sum(1 for e in coarse[t].entities.values() if e.joints and any(e.joints.values()))
+    assert walkers > 0

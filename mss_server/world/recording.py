@@ -10,7 +10,8 @@ What is recorded. Every instant the service rendered (exactly the state the rend
 and, between them, every instant of a fixed grid ``k · step_s`` (default 1/30 s), so that a
 replay with cameras at other rates finds its instants: every rate that divides 30 fps lands
 on recorded instants. The world is stepped at the grid instants too, which is cheap (about
-1 ms per state for the city, docs/world_steps.md).
+1 ms per state for the city, docs/world_steps.md) and changes nothing at the rendered ones
+(the world at an instant does not depend on the other instants asked for).
 
 Replay. An instant that was recorded (within 1 µs) is served exactly as recorded: same
 poses, joints, lanes and signals, bit for bit, so a camera of the live run renders the same

@@ -265,6 +265,7 @@ class PersonState:
     yaw_rad: float
     speed_mps: float
     lane_id: str = ""  # the sidewalk, walking area or crossing lane it is on (":…_c0_0": a crossing)
+    walked_m: float = 0.0  # distance walked since it appeared, summed over SUMO steps (drives the gait)
 
 
 @dataclass(frozen=True)
@@ -322,11 +323,13 @@ def _blend(a: dict, b: dict, w: float) -> list:
         if sa is None or sb is None:
             out.append(sa or sb)
         else:
+            walked = {"walked_m": (1.0 - w) * sa.walked_m + w * sb.walked_m} if isinstance(sa, PersonState) else {}
             out.append(replace(
                 sa,
                 position_m=_lerp(sa.position_m, sb.position_m, w),
                 yaw_rad=_lerp_yaw(sa.yaw_rad, sb.yaw_rad, w),
                 speed_mps=(1.0 - w) * sa.speed_mps + w * sb.speed_mps,
+                **walked,
             ))
     return out
 
@@ -416,6 +419,7 @@ class Traffic:
         self._walk_end: dict[str, str] = {}
         self._walk_legs: dict[str, int] = {}
         self._persons_live = 0
+        self._walked: dict[str, float] = {}  # person → metres walked
         self._next_person = 0
         self._cur: _Snapshot | None = None
         self._prev: _Snapshot | None = None
@@ -517,7 +521,13 @@ class Traffic:
                     self._live[cls.name] -= 1
                 self._routes.pop(vid, None)
                 self._legs.pop(vid, None)
+        # Distance walked per SUMO step, not per query: the gait is then the same whichever
+        # instants the world is asked for (a recording's grid, other cameras).
+        dt_s = (self._now_ms() - before_ms) / 1000
+        for pid in ls.person.getIDList():
+            self._walked[pid] = self._walked.get(pid, 0.0) + ls.person.getSpeed(pid) * dt_s
         for pid in ls.simulation.getArrivedPersonIDList():
+            self._walked.pop(pid, None)
             if self._walk_end.pop(pid, None) is not None:
                 self._walk_legs.pop(pid, None)
                 self._persons_live -= 1
@@ -677,7 +687,7 @@ class Traffic:
             yaw = _yaw_from_sumo_angle(ls.person.getAngle(pid))
             # Like vehicles, a person is placed by its front.
             centre = _readonly(np.array([x - self._person_half_m * math.cos(yaw), y - self._person_half_m * math.sin(yaw), z]))
-            persons[pid] = PersonState(pid, centre, yaw, ls.person.getSpeed(pid), ls.person.getLaneID(pid))
+            persons[pid] = PersonState(pid, centre, yaw, ls.person.getSpeed(pid), ls.person.getLaneID(pid), self._walked.get(pid, 0.0))
         signals = {tl: ls.trafficlight.getRedYellowGreenState(tl) for tl in self._tl_ids}
         return _Snapshot(now_ms, vehicles, persons, signals)
 

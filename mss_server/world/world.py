@@ -83,7 +83,6 @@ class World:
         self._ids = InstanceIds(max(fixed, default=0) + 1)
         self._traffic = self._crowd = None
         self._named_vehicles: dict[str, str] = {}  # SUMO vehicle id → scene entity name
-        self._walked_m: dict[str, tuple[float, float]] = {}  # pedestrian → (t, distance walked)
         if spec.traffic is not None:
             from mss_server.world.traffic import Traffic, build_network
 
@@ -129,20 +128,15 @@ class World:
                 states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template,
                                            lane_id=v.lane_id)
             for person in traffic.persons:
-                states.update(self._pedestrian(f"pedestrian.{person.id}", person, sim_time_s, lift_m=KERB_HEIGHT_M))
-            # SUMO never reuses an id: what left the city can be forgotten.
-            self._walked_m = {n: w for n, w in self._walked_m.items() if n in states}
+                states.update(self._pedestrian(f"pedestrian.{person.id}", person, lift_m=KERB_HEIGHT_M))
         if self._crowd is not None:
             for person in self._crowd.state_at(sim_time_s):
-                states.update(self._pedestrian(f"person.{person.id}", person, sim_time_s, phase=person.walk_phase_rad))
+                states.update(self._pedestrian(f"person.{person.id}", person, phase=person.walk_phase_rad))
         return WorldState(tick=tick, sim_time_s=sim_time_s, entities=states, signals=signals)
 
-    def _pedestrian(self, name, person, t_s: float, phase: float | None = None, lift_m: float = 0.0) -> dict[str, EntityState]:
-        if phase is None:  # SUMO gives no gait: integrate the distance walked ourselves
-            t0, walked = self._walked_m.get(name, (t_s, 0.0))
-            walked += max(0.0, t_s - t0) * person.speed_mps
-            self._walked_m[name] = (t_s, walked)
-            phase = 2 * math.pi * walked / GAIT_CYCLE_M
+    def _pedestrian(self, name, person, phase: float | None = None, lift_m: float = 0.0) -> dict[str, EntityState]:
+        if phase is None:  # SUMO gives no gait: from the distance Traffic sums per SUMO step
+            phase = 2 * math.pi * person.walked_m / GAIT_CYCLE_M
         heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
         position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
         return {name: EntityState(name, self._ids.of(name), "person", _yaw_pose(position, person.yaw_rad), heading * person.speed_mps,
