@@ -53,6 +53,8 @@ def record(client: Client, out: str | Path, frames: int, cameras: list[str] | No
            timeout_s: float = 60.0) -> dict:
     """Record ``frames`` frames per camera into ``out`` (see the module text); returns the
     ground-truth counts of :func:`mss_client.dataset.build_ground_truth`."""
+    if frames < 1:
+        raise ValueError(f"--frames must be at least 1, got {frames}")
     passes = list(passes or ["rgb", "semantic", "instance", "depth"])
     if rig is not None:
         names = [cam.name for cam in client.create_rig(rig)]  # this client's: deleted when it leaves
