@@ -43,7 +43,9 @@ def render_map(spec: SceneSpec, renderer: Renderer, request: p.GetMap) -> tuple[
                       world_from_camera=grid.world_from_camera(height_m), near_m=0.01, far_m=height_m - z_min + 1.0,
                       ortho_width_m=grid.ortho_width_m)
     passes = [RenderPass(x) for x in request.passes]
-    out = renderer.render(view, frozenset(passes), PRESETS["workbench"])
+    # Workbench without anti-aliasing: the map stalls every camera while it renders, and AA 8
+    # costs ten times as much (512² on the test scene: 1.5 s against 0.15 s on 2 loaded cores).
+    out = renderer.render(view, frozenset(passes), PRESETS["preview"])
     infos, parts = [], []
     for name in passes:
         info, data = encode_pass(name, getattr(out, name.value), _RAW)
