@@ -234,6 +234,7 @@ class Client:
         """On demand, losing nothing: request the next instant, then take its frames from the
         broadcast, fetching any the broadcast missed from the cameras' buffers."""
         done = self.request_frame(timeout_s)
+        self.last_frame_done = done  # the instant's tick, time and world events
         wanted = {(f.camera, f.seq) for f in done.frames if f.camera in subscriber.cameras}
         got: dict[str, Frame] = {}
         deadline = time.monotonic() + 1.0

@@ -12,6 +12,7 @@ Layout (docs/datasets.md)::
     DIR/coco.json                       COCO instances (bbox, area, polygons)
     DIR/calibration.json                per camera K, distortion, pose (per frame if it moves)
     DIR/mtmc_gt.txt                     AI City Challenge MTMC ground truth, all cameras
+    DIR/world_events.jsonl              per tick stepped: the world events since the last one
     DIR/events.json                     world events, per-camera enter/leave, hand-overs
 
 A frame is on disk once its line is in ``frames.jsonl``: images are written first, the line
@@ -36,6 +37,7 @@ log = logging.getLogger(__name__)
 
 DATASET_FILE = "dataset.json"
 FRAMES_FILE = "frames.jsonl"
+WORLD_EVENTS_FILE = "world_events.jsonl"  # per recorded tick: its world events (also of ticks no camera here rendered)
 PASSES = ("rgb", "semantic", "instance", "depth")
 # MOT-Challenge class ids (MOT17/MOT20) where one fits; the others are above MOT's 1…12, so
 # MOT tools ignore them (the exact class is in coco.json and frames.jsonl).
@@ -167,6 +169,15 @@ class DatasetWriter:
         self.frames[h.camera] = index + 1
         return index
 
+    def add_world_events(self, tick: int, sim_time_s: float, events: list) -> None:
+        """The world events of one stepped instant (``FrameDone.events``): they reach the
+        dataset even when none of its cameras rendered that tick."""
+        if not events:
+            return
+        line = {"tick": tick, "sim_time_s": sim_time_s, "events": [e if isinstance(e, dict) else e.model_dump(mode="json") for e in events]}
+        with open(self.root / WORLD_EVENTS_FILE, "a", encoding="utf-8") as f:
+            f.write(json.dumps(line, separators=(",", ":")) + "\n")
+
     def finish(self) -> dict:
         """Rebuild every ground-truth file from the frames on disk; returns their counts."""
         self.manifest["runs"][-1]["last_frames"] = dict(self.frames)
@@ -268,18 +279,33 @@ def mtmc_lines(frames: dict[str, list[dict]]) -> list[str]:
     return [line for *_key, line in sorted(out)]
 
 
-def events(frames: dict[str, list[dict]]) -> dict:
-    """World events (each once, though every camera's frames carry them), per-camera
+def _world_event_lines(root: Path | None) -> list[dict]:
+    path = root / WORLD_EVENTS_FILE if root is not None else None
+    if path is None or not path.is_file():
+        return []
+    lines = []
+    for text in path.read_text(encoding="utf-8").splitlines():
+        try:
+            lines.append(json.loads(text))
+        except json.JSONDecodeError:
+            break  # a torn last line of an interrupted run
+    return lines
+
+
+def events(frames: dict[str, list[dict]], root: Path | None = None) -> dict:
+    """World events (each once, though every camera's frames carry them, and with those of
+    ``world_events.jsonl`` under ``root``), per-camera
     ``enter_view``/``leave_view`` (an object's visible box appears / disappears between two
     consecutive frames of the camera) and hand-overs between cameras."""
     world, seen = [], set()
-    for records in frames.values():
-        for r in records:
-            for e in r["header"].get("events", []):
-                key = (e["type"], e["sim_time_s"], e["entity"], e.get("other"))
-                if key not in seen:
-                    seen.add(key)
-                    world.append({**e, "tick": r["header"]["tick"]})
+    delivered = [(line["tick"], line["events"]) for line in _world_event_lines(root)]
+    delivered += [(r["header"]["tick"], r["header"].get("events", [])) for records in frames.values() for r in records]
+    for tick, evs in delivered:
+        for e in evs:
+            key = (e["type"], e["sim_time_s"], e["entity"], e.get("other"))
+            if key not in seen:
+                seen.add(key)
+                world.append({**e, "tick": tick})
     world.sort(key=lambda e: (e["sim_time_s"], e["type"], e["entity"]))
     view = []
     for cam, records in frames.items():
@@ -356,7 +382,7 @@ def build_ground_truth(root: str | Path) -> dict:
     _write_text(root / "calibration.json", json.dumps(calibration(frames), indent=1))
     mtmc = mtmc_lines(frames)
     _write_text(root / "mtmc_gt.txt", "".join(line + "\n" for line in mtmc))
-    ev = events(frames)
+    ev = events(frames, root)
     _write_text(root / "events.json", json.dumps(ev, indent=1))
     return {"frames": {cam: len(r) for cam, r in frames.items()}, "coco_annotations": len(c["annotations"]), "mtmc_lines": len(mtmc),
             "world_events": len(ev["world_events"]), "view_events": len(ev["view_events"]), "handovers": len(ev["handovers"])}

@@ -407,12 +407,13 @@ class PublishedFrame(Message):
 
 
 class FrameDone(Reply):
-    """On demand: the instant rendered and the frames published for it (they are in the cameras' buffers too)."""
+    """On demand: the instant rendered and the frames published for it (they are in the cameras' buffers too), and the world events since the previous instant (every on-demand client gets every tick's events, whichever cameras were due)."""
 
     type: Literal["frame_done"] = "frame_done"
     tick: int
     sim_time_s: float
     frames: list[PublishedFrame]
+    events: list["WorldEvent"] = []
 
 
 class FrameReply(Reply):
@@ -592,3 +593,4 @@ class FrameHeader(Message):
 
 FrameReply.model_rebuild()
 MapImage.model_rebuild()
+FrameDone.model_rebuild()

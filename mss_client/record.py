@@ -79,7 +79,10 @@ def record(client: Client, out: str | Path, frames: int, cameras: list[str] | No
             subscriber = client.subscribe(*names)
             done = 0
             while any(remaining.values()):
-                for name, frame in sorted(client.next_frames(subscriber, timeout_s).items()):
+                got = client.next_frames(subscriber, timeout_s)
+                done_reply = client.last_frame_done
+                writer.add_world_events(done_reply.tick, done_reply.sim_time_s, done_reply.events)
+                for name, frame in sorted(got.items()):
                     if remaining.get(name, 0) > 0:
                         writer.add(frame)
                         remaining[name] -= 1

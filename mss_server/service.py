@@ -342,7 +342,8 @@ class Service:
         else:
             try:
                 published = self._render_instant(due_at)
-                replies = [Outgoing(c, p.FrameDone(id=s.pending_id, tick=self.tick, sim_time_s=self.sim_time_s, frames=published))
+                replies = [Outgoing(c, p.FrameDone(id=s.pending_id, tick=self.tick, sim_time_s=self.sim_time_s, frames=published,
+                                                         events=list(self.state.events)))
                            for c, s in members.items()]
             except Exception as exc:  # every waiting client hears about it, not just the last to ask
                 log.exception("stepping the world to %.3f s failed", due_at)

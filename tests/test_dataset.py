@@ -189,3 +189,19 @@ def test_ground_truth_rebuilds_from_the_frames_alone(tmp_path):
         (tmp_path / name).unlink()
     build_ground_truth(tmp_path)
     assert (tmp_path / "a" / "gt" / "gt.txt").read_text().startswith("1,5,")
+
+
+def test_world_events_of_ticks_no_camera_rendered_reach_events_json(tmp_path):
+    a, b = _scenario()
+    w = DatasetWriter(tmp_path, ["a", "b"], PASSES, scene="test")
+    for f in a + b:
+        w.add(f)
+    lane_change = p.WorldEvent(type="lane_change", sim_time_s=0.15, entity="vehicle.car.0", instance_id=7,
+                               details={"edge": "E", "from_lane": "E_0", "to_lane": "E_1", "direction": "left"})
+    w.add_world_events(1, 0.1, [OVERTAKE])  # also in the headers: once
+    w.add_world_events(15, 1.5, [lane_change])  # a tick between this dataset's frames
+    w.add_world_events(16, 1.6, [])
+    w.finish()
+    ev = json.loads((tmp_path / "events.json").read_text())["world_events"]
+    assert [(e["type"], e["tick"]) for e in ev] == [("overtake", 1), ("lane_change", 15)]
+    assert len((tmp_path / "world_events.jsonl").read_text().splitlines()) == 2

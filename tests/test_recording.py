@@ -192,3 +192,29 @@ def test_the_city_is_the_same_whichever_instants_it_is_asked_for():
         assert_same_world(coarse[t], fine[t])
         walkers += sum(1 for e in coarse[t].entities.values() if e.joints and any(e.joints.values()))
     assert walkers > 0
+
+
+def test_world_events_reach_frame_done_and_the_frame_headers(test_spec):
+    from mss_server.world.world import WorldState
+
+    class WithEvent:
+        def __init__(self, world):
+            self.world = world
+
+        def state_at(self, tick, t):
+            s = self.world.state_at(tick, t)
+            event = {"type": "crossing_start", "sim_time_s": t, "entity": "walker", "instance_id": 2, "details": {"crossing": ":J_c0_0"}}
+            return WorldState(tick=s.tick, sim_time_s=s.sim_time_s, entities=s.entities, signals=s.signals, events=(event,))
+
+        def close(self):
+            self.world.close()
+
+    sink = Publisher(None, None, threaded=False)
+    svc = Service(test_spec, FakeRenderer(), sink, ServiceSettings(mode="on_demand"), 0.0)
+    svc.world = WithEvent(svc.world)
+    _camera(svc, "x", 5.0, (-20, -12, 5))
+    done = _frames(svc, 2)[-1]
+    assert [(e.type, e.entity, e.sim_time_s) for e in done.events] == [("crossing_start", "walker", done.sim_time_s)]
+    header, _ = sink.get("x", None)
+    assert header.events == done.events
+    svc.close()
