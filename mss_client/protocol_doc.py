@@ -52,7 +52,12 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
 * `seq` counts each camera's published frames from 0: a gap is a frame you lost (slow
   subscriber). Fetch it from the camera's buffer with `get_frame` while it is still there.
 * `server/` messages are one JSON frame after the topic; `{{"type": "server_goodbye"}}` means the
-  server is stopping.
+  server is stopping; `{{"type": "render_error", "camera", "tick", "sim_time_s", "message"}}` says a
+  camera's render failed at that tick (the other cameras went on; see `render_errors` in `status`).
+* After a server restart (`mss serve --state`) `tick` and `seq` start again at 0: a seq lower
+  than the last one seen means the server restarted (docs/reliability.md).
+* Without CURVE a client's id (camera `owner`) is its socket identity; with CURVE it also
+  carries the client's public key. Only a camera's owner may change or delete it (`not_owner`).
 
 ## Conventions
 
