@@ -21,12 +21,14 @@ from mss_server.publisher import Publisher
 from mss_server.renderer import Renderer
 from mss_server.security import CurveServer
 from mss_server.service import Outgoing, Service, ServiceSettings
+from mss_server.service import _best_effort_id as best_effort_id
 from scenes.spec import SceneSpec
 
 log = logging.getLogger(__name__)
 
 MAX_REQUEST_BYTES = 1 << 20
 _POLL_MAX_S = 0.05
+_CLOSE_LINGER_MS = 500
 
 
 def default_publish_endpoint(bind: str) -> str:
@@ -138,17 +140,31 @@ class Server:
         finally:
             self.close()
 
+    def _refuse_unread(self) -> list[Outgoing]:
+        """Requests that arrived while the server was stopping: each gets `shutting_down`."""
+        out = []
+        for _ in range(10_000):
+            try:
+                parts = self.router.recv_multipart(zmq.NOBLOCK, copy=False)
+            except zmq.Again:
+                break
+            client = self._client_id(parts[0].bytes, parts[0].get("User-Id") if self.curve is not None else None)
+            request_id = best_effort_id(parts[1].bytes) if len(parts) == 2 else None
+            out.append(Outgoing(client, p.ErrorReply(id=request_id, code="shutting_down", message="the server is shutting down")))
+        return out
+
     def close(self) -> None:
         if self._closed:
             return
         self._closed = True
         try:
+            self._send(self._refuse_unread())
             self._send(self.service.shutdown())
             self.publisher.announce(json.dumps({"type": "server_goodbye", "reason": "shutting down"}).encode())
             self.publisher.flush()
         finally:
             self.publisher.close()
-            self.router.close(linger=0)
+            self.router.close(linger=_CLOSE_LINGER_MS)  # time for the last answers to leave
             if self.curve is not None:
                 self.curve.close()
             self.context.term()

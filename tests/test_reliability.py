@@ -346,3 +346,19 @@ def test_with_curve_a_client_cannot_pass_for_another_by_copying_its_identity(ser
             assert reply.code == "not_owner", reply
         finally:
             forger.close()
+
+
+def test_a_request_that_arrives_as_the_server_stops_is_answered_shutting_down():
+    server = Server(scenes.load("test"), FakeRenderer(), "tcp://127.0.0.1:*", settings=ServiceSettings())
+    sock = zmq.Context.instance().socket(zmq.DEALER)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.connect(server.bind)
+    try:
+        sock.send(p.ListCameras(id=41).model_dump_json().encode())
+        assert server.router.poll(5000)  # it is there, unread (the serving loop is not running)
+        server.close()
+        assert sock.poll(5000)
+        reply = p.REPLY_ADAPTER.validate_json(sock.recv())
+        assert (reply.id, reply.code) == (41, "shutting_down")
+    finally:
+        sock.close()
