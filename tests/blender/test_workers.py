@@ -132,6 +132,27 @@ def test_a_killed_worker_s_cameras_are_rendered_by_the_other(pool_of):
     assert len(set(owners[0].values())) == 2 and survivor.id in owners[0].values()
 
 
+def test_mss_worker_joins_a_pool_and_leaves_it_cleanly():
+    pool = WorkerPool(heartbeat_s=0.5, liveness=100)  # 50 s: only its goodbye can make the pool forget it sooner
+    proc = None
+    try:
+        pool.load_scene(scenes.load("test"))
+        proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "worker", "--connect", pool.endpoint, "--heartbeat", "0.5"],
+                                stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        assert pool.wait_for_workers(1, 120)
+        assert [w.pid for w in pool.workers()] == [proc.pid]
+        frames, _ = _render_ticks(pool, _states((1,)), _views())
+        assert len(frames) == N_CAMERAS
+        proc.send_signal(signal.SIGTERM)  # it says goodbye: the pool forgets it at once
+        assert proc.wait(timeout=30) == 0
+        _wait(lambda: not pool.workers(), 30, "the pool to forget the worker")
+    finally:
+        if proc is not None and proc.poll() is None:
+            proc.kill()
+            proc.wait(timeout=10)
+        pool.close()
+
+
 # -- mss serve --workers ---------------------------------------------------------------------------
 def _free_ports(n: int) -> int:
     for _ in range(50):

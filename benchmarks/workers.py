@@ -1,0 +1,192 @@
+"""Aggregate delivered fps with render workers: 0 (Blender in the server process), 1 and 2
+worker processes, for 10 and 30 cameras.
+
+    .venv/bin/python -m benchmarks.workers [--seconds 4] [--repeat 2] [--sizes 320x240,640x480]
+
+A real server (``Server`` on loopback, continuous mode, Workbench without AA, RGB raw, scene
+`test`) runs in this process; its renderer is this process's Blender (0 workers) or a
+WorkerPool with N local worker processes. A client in its own process creates N cameras on a
+ring, each asking for 30 fps, subscribes to all and counts the frames it receives. Beside the
+fps, the CPU time each process used per second of the run (from /proc): where the cores went.
+Worker counts are interleaved and repeated, so drift in the machine's load biases none.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import statistics
+import subprocess
+import sys
+import threading
+import time
+
+import numpy as np
+
+import scenes
+from benchmarks.machine import describe
+from mss_client import geometry
+from mss_client.client import Client
+from mss_server.renderer import RenderQuality
+from mss_server.server import Server
+from mss_server.service import ServiceSettings
+from mss_server.workers import WorkerPool
+
+QUALITY = RenderQuality(engine="workbench", samples=1)
+_TICKS_PER_S = os.sysconf("SC_CLK_TCK")
+
+
+def ring(n: int) -> list[np.ndarray]:
+    return [geometry.look_at([30 * math.cos(2 * math.pi * k / n), 30 * math.sin(2 * math.pi * k / n), 8], [0, 0, 1]) for k in range(n)]
+
+
+def run_client(endpoint: str, n: int, w: int, h: int, seconds: float) -> dict:
+    """The measuring client (its own process, as a user's would be). Frames of a tick arrive
+    in a burst, so the rate is taken between the first arrivals of whole ticks — at least
+    ``seconds`` and at least 3 tick starts (at most 120 s), not over a window that cuts bursts."""
+    with Client(endpoint, timeout_s=60) as c:
+        names = [f"c{k}" for k in range(n)]
+        for name, T in zip(names, ring(n)):
+            pan, tilt, _ = geometry.pan_tilt_roll_from_rotation(T[:3, :3])
+            c.create_camera(name, type="mobile", position_m=tuple(T[:3, 3]), pan_deg=pan, tilt_deg=tilt, width_px=w, height_px=h, fps=30)
+        sub = c.subscribe(*names)
+        time.sleep(1.0)  # warm-up: subscriptions propagate, every worker has made its cameras
+        while sub.recv(0.001) is not None:
+            pass
+        print(json.dumps({"start": True}), flush=True)  # the server side starts its CPU clocks
+        arrivals: list[tuple[float, int]] = []  # (time, tick) per frame
+        t0 = time.monotonic()
+        while time.monotonic() - t0 < 120:
+            frame = sub.recv(0.2)
+            if frame is not None:
+                arrivals.append((time.monotonic(), frame.header.tick))
+            starts = sorted({tick for _, tick in arrivals})
+            if time.monotonic() - t0 >= seconds and len(starts) >= 3:
+                break
+        first_at = {}
+        for t, tick in arrivals:
+            first_at.setdefault(tick, t)
+        ticks = sorted(first_at)
+        if len(ticks) < 2:
+            return {"fps": 0.0, "ticks": len(ticks), "elapsed_s": time.monotonic() - t0}
+        # Ticks after the first whole one (the first seen may have started before the window).
+        counted = [tick for _, tick in arrivals if ticks[1] <= tick < ticks[-1]]
+        span = first_at[ticks[-1]] - first_at[ticks[1]]
+        if not counted or span <= 0:
+            counted, span = [tick for _, tick in arrivals if tick < ticks[-1]], first_at[ticks[-1]] - first_at[ticks[0]]
+        return {"fps": len(counted) / span, "ticks": len(ticks), "elapsed_s": time.monotonic() - t0}
+
+
+def cpu_s(pid: int) -> float:
+    """User + system CPU seconds of a process so far (all its threads)."""
+    with open(f"/proc/{pid}/stat") as f:
+        fields = f.read().rsplit(")", 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / _TICKS_PER_S
+
+
+class _Keep:
+    """The renderer for one server run; not closed when that server stops."""
+
+    def __init__(self, renderer):
+        self._r = renderer
+
+    def __getattr__(self, name):
+        return getattr(self._r, name)
+
+    def close(self):
+        pass
+
+
+def measure(spec, renderer, worker_pids: list[int], n: int, w: int, h: int, seconds: float) -> dict:
+    server = Server(spec, _Keep(renderer), "tcp://127.0.0.1:*", settings=ServiceSettings(quality=QUALITY))
+    result: dict = {}
+
+    def drive():
+        proc = subprocess.Popen([sys.executable, "-m", "benchmarks.workers", "--client", server.bind, str(n), str(w), str(h), str(seconds)],
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        try:
+            started = json.loads(proc.stdout.readline() or "{}")
+            if started.get("start"):
+                pids = {"server": os.getpid(), "client": proc.pid, **{f"worker{k}": p for k, p in enumerate(worker_pids)}}
+                before, t0 = {k: cpu_s(p) for k, p in pids.items()}, time.monotonic()
+                line = proc.stdout.readline()
+                elapsed = time.monotonic() - t0
+                result["cpu"] = {k: (cpu_s(p) - before[k]) / elapsed for k, p in pids.items()}
+                result.update(json.loads(line))
+            out, err = proc.communicate(timeout=60)
+            if proc.returncode != 0 or "fps" not in result:
+                result["error"] = err[-2000:]
+        finally:
+            server.stop()
+
+    thread = threading.Thread(target=drive)
+    thread.start()
+    server.serve_forever()  # bpy (0 workers) stays on the main thread
+    thread.join()
+    if "error" in result:
+        raise RuntimeError(result["error"])
+    return result
+
+
+def main() -> None:
+    if len(sys.argv) > 1 and sys.argv[1] == "--client":
+        endpoint, n, w, h, seconds = sys.argv[2], *map(int, sys.argv[3:6]), float(sys.argv[6])
+        print(json.dumps(run_client(endpoint, n, w, h, seconds)), flush=True)
+        return
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--seconds", type=float, default=4.0)
+    parser.add_argument("--repeat", type=int, default=2)
+    parser.add_argument("--sizes", default="320x240,640x480")
+    parser.add_argument("--cameras", default="10,30")
+    parser.add_argument("--workers", default="0,1,2", help="worker counts (0: Blender in the server process)")
+    args = parser.parse_args()
+    sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")]
+    counts = [int(x) for x in args.cameras.split(",")]
+    worker_counts = [int(x) for x in args.workers.split(",")]
+    spec = scenes.load("test")
+    renderers = {}
+    for k in worker_counts:
+        if k == 0:
+            from mss_server.blender import BlenderRenderer
+
+            r = BlenderRenderer()
+            r.load_scene(spec)
+        else:
+            r = WorkerPool()
+            r.load_scene(spec)
+            r.spawn(k)
+            if not r.wait_for_workers(k, 300):
+                raise RuntimeError(f"{k} workers did not start")
+        renderers[k] = r
+    print(f"Machine: {describe('bpy', 'pyzmq')}. Load average at start: {os.getloadavg()[0]:.2f}.\n")
+    print("Scene `test`, Workbench without AA, RGB raw, every camera asking for 30 fps, continuous mode; "
+          f"{args.seconds:g} s per run, {args.repeat} runs per row (worker counts interleaved), mean (min–max).\n")
+    head = " | ".join(f"{k} worker{'s' if k != 1 else ''} (frames/s)" if k else "in-process (frames/s)" for k in worker_counts)
+    print(f"| cameras | size | {head} | 2 workers / 1 worker | CPU used with {max(worker_counts)} workers (cores: server, client, each worker) | load average |")
+    print("|---:|---|" + "---:|" * len(worker_counts) + "---:|---|---:|")
+    rows = []
+    for w, h in sizes:
+        for n in counts:
+            runs: dict[int, list[dict]] = {k: [] for k in worker_counts}
+            for _ in range(args.repeat):
+                for k in worker_counts:
+                    pids = [info.pid for info in renderers[k].workers()] if k else []
+                    runs[k].append(measure(spec, renderers[k], pids, n, w, h, args.seconds))
+            fps = {k: [r["fps"] for r in v] for k, v in runs.items()}
+            cells = " | ".join(f"{statistics.mean(v):.1f} ({min(v):.1f}–{max(v):.1f})" for v in fps.values())
+            ratio = statistics.mean(fps[2]) / statistics.mean(fps[1]) if 1 in fps and 2 in fps else float("nan")
+            top = max(worker_counts)
+            cpu = {k: statistics.mean(r["cpu"][k] for r in runs[top]) for k in runs[top][0]["cpu"]}
+            workers_cpu = ", ".join(f"{v:.2f}" for k, v in cpu.items() if k.startswith("worker"))
+            print(f"| {n} | {w}×{h} | {cells} | {ratio:.2f} | {cpu['server']:.2f}, {cpu['client']:.2f}"
+                  f"{', ' + workers_cpu if workers_cpu else ''} (total {sum(cpu.values()):.2f}) | {os.getloadavg()[0]:.1f} |", flush=True)
+            rows.append({"cameras": n, "size": [w, h], "fps": fps, "cpu": {k: [r["cpu"] for r in v] for k, v in runs.items()}})
+    for r in renderers.values():
+        r.close()
+    print("\n" + json.dumps(rows))
+
+
+if __name__ == "__main__":
+    main()
