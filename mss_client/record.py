@@ -56,26 +56,32 @@ def record(client: Client, out: str | Path, frames: int, cameras: list[str] | No
     if frames < 1:
         raise ValueError(f"--frames must be at least 1, got {frames}")
     passes = list(passes or ["rgb", "semantic", "instance", "depth"])
-    if rig is not None:
-        names = [cam.name for cam in client.create_rig(rig)]  # this client's: deleted when it leaves
-    else:
-        names = list(cameras or [])
-    if not names:
-        raise ValueError("no cameras to record: give --cameras or --rig")
-    infos = {name: client.get_camera(name) for name in names}
-    writer = DatasetWriter(out, names, passes, depth_format, scene=client.server.scene,
-                           fps={name: info.params.fps for name, info in infos.items()})
-    remaining = {name: max(0, frames - writer.frames[name]) for name in names}
     status = client.status()
-    bar = Progress(sum(remaining.values()), progress) if progress is not None and any(remaining.values()) else None
+    # On demand first: from here on the world waits, so setting the cameras up renders
+    # nothing and the recording starts at the instant the server is at.
+    if status.mode != "on_demand":
+        client.set_mode("on_demand")
+    infos: dict = {}
     changed: list[str] = []
+    writer = bar = None
     try:
+        if rig is not None:
+            names = [cam.name for cam in client.create_rig(rig)]  # this client's: deleted when it leaves
+        else:
+            names = list(cameras or [])
+        if not names:
+            raise ValueError("no cameras to record: give --cameras or --rig")
+        infos = {name: client.get_camera(name) for name in names}
+        writer = DatasetWriter(out, names, passes, depth_format, scene=client.server.scene,
+                               fps={name: info.params.fps for name, info in infos.items()})
+        remaining = {name: max(0, frames - writer.frames[name]) for name in names}
+        if progress is not None and any(remaining.values()):
+            bar = Progress(sum(remaining.values()), progress)
         for name in names:
             if remaining[name]:
                 client.set_camera(name, passes=passes, streaming=True, ground_truth=True)
                 changed.append(name)
         if any(remaining.values()):
-            client.set_mode("on_demand")
             subscriber = client.subscribe(*names)
             done = 0
             while any(remaining.values()):
@@ -101,5 +107,5 @@ def record(client: Client, out: str | Path, frames: int, cameras: list[str] | No
             if status.mode != "on_demand":
                 client.set_mode(status.mode, status.real_time_factor)
         finally:
-            counts = writer.finish()
+            counts = writer.finish() if writer is not None else None
     return counts

@@ -167,19 +167,21 @@ def _serve(*args):
 
 
 def test_a_recorded_world_replayed_with_another_rig_gives_the_same_frames(tmp_path):
+    """Both servers on demand, so both recordings start at t = 0 (in continuous mode the
+    clock runs from the server's start)."""
     import signal
 
     world = tmp_path / "world.jsonl.gz"
     (tmp_path / "rig.toml").write_text(RIG)
     (tmp_path / "rig2.toml").write_text(RIG_REPLAY)
-    endpoint, proc = _serve("--record-world", str(world))
+    endpoint, proc = _serve("--mode", "on_demand", "--record-world", str(world))
     try:
         result = _record(endpoint, tmp_path / "rig.toml", tmp_path / "live", 8)
         assert result.returncode == 0, result.stderr
     finally:
         proc.send_signal(signal.SIGTERM)  # closes the recording
         proc.communicate(timeout=30)
-    endpoint, proc = _serve("--replay-world", str(world))
+    endpoint, proc = _serve("--mode", "on_demand", "--replay-world", str(world))
     try:
         result = _record(endpoint, tmp_path / "rig2.toml", tmp_path / "replay", 4)
         assert result.returncode == 0, result.stderr
