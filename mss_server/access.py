@@ -6,9 +6,10 @@ with ``allow_foreign_control``. Scene cameras belong to the scene, not to a clie
 client may start, stop, steer and reconfigure them (the seed's CameraScene is shared by
 everyone who connects), and none may delete them.
 
-Quotas, per client, over its own user cameras: at most ``max_cameras`` of them, and at most
-``max_pixel_rate`` pixels per second summed over the ones streaming (width × height × fps).
-Scene cameras count towards no client. A request that would go over a limit fails with
+Quotas, per client: at most ``max_cameras`` user cameras, and at most ``max_pixel_rate``
+pixels per second (width × height × fps) summed over the streaming cameras it pays for: its
+own user cameras (whoever changed them), and the scene cameras it started or last changed
+while streaming (``Camera.charged_to``). A request that would go over a limit fails with
 ``quota_exceeded`` and changes nothing; the message names the limit, the use and what to do.
 """
 
@@ -43,6 +44,7 @@ class AccessPolicy:
         )
 
     def check_new_camera(self, client: str, cameras: Iterable[Camera], params: CameraParams) -> None:
+        cameras = list(cameras)
         mine = [c for c in cameras if c.kind == "user" and c.owner == client]
         if len(mine) + 1 > self.max_cameras:
             raise CameraError(
@@ -50,14 +52,13 @@ class AccessPolicy:
                 f"client {client} has {len(mine)} cameras, the limit is {self.max_cameras} per client:"
                 " delete one first (or start the server with a larger --max-cameras)",
             )
-        self._check_rate(client, mine, None, params)
+        self._check_rate(client, [c for c in cameras if charged(c, client)], None, params)
 
-    def check_new_params(self, cam: Camera, cameras: Iterable[Camera], params: CameraParams) -> None:
-        """``cam`` (a user camera) would get ``params``: within its owner's pixel rate?"""
-        if cam.kind != "user":
-            return
-        mine = [c for c in cameras if c.kind == "user" and c.owner == cam.owner]
-        self._check_rate(cam.owner, mine, cam.name, params)
+    def check_new_params(self, client: str, cam: Camera, cameras: Iterable[Camera], params: CameraParams) -> None:
+        """``client`` would give ``cam`` these ``params``: within the pixel rate of whoever pays
+        for it (a user camera's owner; for a scene camera, ``client``)?"""
+        payer = payer_of(client, cam)
+        self._check_rate(payer, [c for c in cameras if charged(c, payer)], cam.name, params)
 
     def _check_rate(self, owner: str | None, mine: list[Camera], replacing: str | None, params: CameraParams) -> None:
         others = sum(pixel_rate(c.params) for c in mine if c.name != replacing)
@@ -70,6 +71,15 @@ class AccessPolicy:
                 f" the limit is {self.max_pixel_rate / 1e6:.2f} Mpx/s per client: lower the size or fps, stop"
                 " another camera (streaming=false), or start the server with a larger --max-pixel-rate",
             )
+
+
+def payer_of(client: str, cam: Camera) -> str | None:
+    """Who pays for ``cam``'s stream after ``client`` changes it."""
+    return cam.owner if cam.kind == "user" else client
+
+
+def charged(cam: Camera, client: str | None) -> bool:
+    return cam.owner == client if cam.kind == "user" else cam.charged_to == client
 
 
 def pixel_rate(params: CameraParams) -> float:

@@ -74,6 +74,7 @@ class Camera:
     dropped: int = 0
     render_errors: int = 0
     last_error: str | None = None
+    charged_to: str | None = None  # a scene camera's stream counts towards this client's quota (mss_server/access.py)
     publish_wall_times: collections.deque = field(default_factory=lambda: collections.deque(maxlen=64))
 
     # -- construction ------------------------------------------------------------------------

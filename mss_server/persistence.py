@@ -78,6 +78,7 @@ def _camera_record(cam: Camera) -> dict[str, Any]:
         "position_m": cam.position_m.tolist(), "pan_deg": cam.pan_deg, "tilt_deg": cam.tilt_deg,
         "target_pan_deg": cam.target_pan_deg, "target_tilt_deg": cam.target_tilt_deg, "target_fov_deg": cam.target_fov_deg,
         "presets": {k: list(v) for k, v in cam.presets.items()},
+        "charged_to": cam.charged_to,
     }
 
 
@@ -135,5 +136,6 @@ def _rebuild(service: "Service", r: dict[str, Any]) -> Camera:
     cam.target_pan_deg, cam.target_tilt_deg, cam.target_fov_deg = (
         float(r["target_pan_deg"]), float(r["target_tilt_deg"]), float(r["target_fov_deg"]))
     cam.presets = {k: tuple(float(x) for x in v) for k, v in r["presets"].items()}
+    cam.charged_to = r.get("charged_to")
     cam.reschedule(0.0)
     return cam

@@ -433,8 +433,10 @@ class Service:
         cam = self._camera(request.name, client, "change")
         trial = copy.copy(cam)  # apply to a copy first: a change over the owner's quota changes nothing
         trial.apply_changes(request.changes.model_dump(exclude_none=True), self.sim_time_s, self._include_now())
-        self.settings.access.check_new_params(cam, self.cameras.values(), trial.params)
+        self.settings.access.check_new_params(client, cam, self.cameras.values(), trial.params)
         notes = cam.apply_changes(request.changes.model_dump(exclude_none=True), self.sim_time_s, self._include_now())
+        if cam.kind == "scene":  # whoever last set a scene camera streaming pays for its pixels
+            cam.charged_to = client if cam.params.streaming else None
         return self._state_reply(client, request, cam, notes)
 
     def _on_move_camera(self, client, request: p.MoveCamera, now_s):

@@ -103,3 +103,23 @@ def test_foreign_changes_count_against_the_owners_quota():
     h.create("bob", name="b1", width_px=100, height_px=100, fps=10)
     reply = h.one("bob", p.SetCamera(id=0, name="a1", changes=p.CameraChanges(fps=20)))
     assert reply.code == "quota_exceeded" and "client alice" in reply.message
+
+
+def test_a_scene_camera_counts_towards_the_client_that_started_it():
+    # 100×100 at 10 fps = 0.1 Mpx/s; the limit allows 0.25 Mpx/s.
+    h = _harness(max_pixel_rate=250_000)
+    h.create("alice", name="a1", width_px=100, height_px=100, fps=10)
+    corner = p.CameraChanges(streaming=True, width_px=100, height_px=100, fps=10)
+    assert h.one("alice", p.SetCamera(id=0, name="corner", changes=corner)).type == "camera_state"  # alice: 0.2
+    reply = h.create("alice", name="a2", width_px=100, height_px=100, fps=10)
+    assert reply.code == "quota_exceeded" and "0.20 Mpx/s now" in reply.message
+    big = p.CameraChanges(streaming=True, width_px=200, height_px=200, fps=10)  # 0.4 Mpx/s
+    before = h.svc.cameras["drone_down"].params
+    assert h.one("bob", p.SetCamera(id=0, name="drone_down", changes=big)).code == "quota_exceeded"
+    assert h.svc.cameras["drone_down"].params == before
+    # bob takes the corner over (changes it while it streams): it is now his to pay for, not alice's.
+    assert h.one("bob", p.SetCamera(id=0, name="corner", changes=p.CameraChanges(fps=15))).type == "camera_state"
+    assert h.create("alice", name="a2", width_px=100, height_px=100, fps=10).type == "camera_created"
+    # Stopping it frees the rate.
+    assert h.one("bob", p.SetCamera(id=0, name="corner", changes=p.CameraChanges(streaming=False))).type == "camera_state"
+    assert h.svc.cameras["corner"].charged_to is None
