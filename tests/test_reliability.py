@@ -19,7 +19,7 @@ from mss_client import protocol as p
 from mss_client.cli import access_policy, build_parser
 from mss_client.cli import main as cli_main
 from mss_client.client import Client
-from mss_client.errors import ShuttingDown, TransportError
+from mss_client.errors import NotOwner, ShuttingDown, TransportError
 from mss_client.security import configure_client, generate_keys, load_key_pair, load_public_key
 from mss_server.publisher import Publisher
 from mss_server.server import Server, default_publish_endpoint
@@ -93,9 +93,9 @@ def test_ownership_over_the_wire(serve):
     server = serve()
     with Client(server.bind, timeout_s=3.0) as alice, Client(server.bind, timeout_s=3.0) as bob:
         alice.create_camera("a_cam", type="mobile", width_px=16, height_px=16)
-        with pytest.raises(Exception) as caught:
+        with pytest.raises(NotOwner) as caught:
             bob.move_camera("a_cam", (1, 2, 3))
-        assert caught.value.code == "not_owner" and alice.server.client_id in caught.value.message
+        assert alice.server.client_id in caught.value.message
         assert bob.get_camera("a_cam").position_m == (0, 0, 0)
 
 
