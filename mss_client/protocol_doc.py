@@ -53,7 +53,9 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
   subscriber). Fetch it from the camera's buffer with `get_frame` while it is still there.
 * `server/` messages are one JSON frame after the topic; `{{"type": "server_goodbye"}}` means the
   server is stopping; `{{"type": "render_error", "camera", "tick", "sim_time_s", "message"}}` says a
-  camera's render failed at that tick (the other cameras went on; see `render_errors` in `status`).
+  camera's render failed at that tick (the other cameras went on; see `render_errors` in `status`);
+  `{{"type": "world_events", "tick", "sim_time_s", "events": [WorldEvent, …]}}` carries a tick's
+  world events to every subscriber, whichever cameras it follows (best effort, like all of PUB).
 * After a server restart (`mss serve --state`) `tick` and `seq` start again at 0: a seq lower
   than the last one seen means the server restarted (docs/reliability.md).
 * Without CURVE a client's id (camera `owner`) is its socket identity; with CURVE it also

@@ -260,6 +260,10 @@ class Service:
         self._last_instant_s = t_s
         self.state = self.world.state_at(self.tick, t_s)
         self.renderer.set_world_state(self.state)
+        announce = getattr(self.sink, "announce", None)
+        if self.state.events and announce is not None:  # every tick's events, whichever cameras one subscribes to
+            announce(json.dumps({"type": "world_events", "tick": self.tick, "sim_time_s": t_s, "events": list(self.state.events)}).encode(),
+                     block=False)
         entities = [e.to_json() for e in self.state.entities.values()]
         published = []
         for cam, view, out in self._render_cameras([c for c in self.cameras.values() if c.is_due(t_s)]):

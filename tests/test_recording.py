@@ -3,6 +3,7 @@ interpolated, the end of a recording is an error, and a replayed service gives a
 same world as the live run."""
 
 import gzip
+import json
 
 import numpy as np
 import pytest
@@ -217,4 +218,34 @@ def test_world_events_reach_frame_done_and_the_frame_headers(test_spec):
     assert [(e.type, e.entity, e.sim_time_s) for e in done.events] == [("crossing_start", "walker", done.sim_time_s)]
     header, _ = sink.get("x", None)
     assert header.events == done.events
+    svc.close()
+
+
+def test_world_events_are_announced_on_the_server_topic(test_spec):
+    from mss_server.world.world import WorldState
+
+    class Sink(Publisher):
+        announced: list = []
+
+        def announce(self, payload, block=True):
+            self.announced.append(json.loads(payload))
+
+    class WithEvent:
+        def __init__(self, world):
+            self.world = world
+
+        def state_at(self, tick, t):
+            s = self.world.state_at(tick, t)
+            event = {"type": "lane_change", "sim_time_s": t, "entity": "bus", "instance_id": 1, "details": {}}
+            return WorldState(tick=s.tick, sim_time_s=s.sim_time_s, entities=s.entities, signals=s.signals, events=(event,) if tick == 2 else ())
+
+        def close(self):
+            self.world.close()
+
+    sink = Sink(None, None, threaded=False)
+    svc = Service(test_spec, FakeRenderer(), sink, ServiceSettings(mode="on_demand"), 0.0)
+    svc.world = WithEvent(svc.world)
+    _camera(svc, "x", 5.0, (-20, -12, 5))
+    _frames(svc, 3)
+    assert [(m["type"], m["tick"], [e["entity"] for e in m["events"]]) for m in sink.announced] == [("world_events", 2, ["bus"])]
     svc.close()
