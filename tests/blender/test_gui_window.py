@@ -92,14 +92,18 @@ def _mad(a, b) -> float:
 
 
 def _wait_for(display, proc, predicate, timeout_s=60.0):
-    """Screenshots until ``predicate(screen)`` holds; the last screenshot."""
+    """Screenshots until ``predicate(screen)`` holds; that screenshot."""
     deadline = time.monotonic() + timeout_s
     while True:
         if proc.poll() is not None:
             pytest.fail(f"the GUI exited early ({proc.returncode}): {proc.stderr.read()[-2000:]}")
         screen = display.screenshot()
-        if predicate(screen) or time.monotonic() > deadline:
+        if predicate(screen):
             return screen
+        if time.monotonic() > deadline:
+            proc.terminate()
+            _, err = proc.communicate(timeout=20)
+            pytest.fail(f"the screen did not show it within {timeout_s:g} s; the tool said: {err[-2000:]}")
         time.sleep(0.5)
 
 
@@ -251,14 +255,24 @@ def test_keys_typed_into_the_control_window_steer_the_cameras(gui_env, server):
             _type(gui_env, win, "j", lambda: turned(5.0))
             _type(gui_env, win, "j", lambda: turned(10.0))
             _type(gui_env, win, "plus", lambda: street().target_fov_deg == pytest.approx(street0.target_fov_deg - 5.0))
-            _type(gui_env, win, "w")  # a PTZ head never moves: not even asked
-            assert street().position_m == street0.position_m and np.allclose(top(), (-0.5, 0.5, 0.5), atol=1e-9)
-            # The refusal is on screen, in red, in the bar under the frame (the window sits at
-            # the display's top-left corner: the tool puts it there and Xvfb has no window manager).
+            # A PTZ head never moves: `w` is not even sent; the refusal is shown in red in the
+            # bar under the frame (the window sits at the display's top-left corner: the tool
+            # puts it there and Xvfb has no window manager).
             _, y, _, h = controller.frame_rect(street0.params.width_px, street0.params.height_px)
-            bar = gui_env.screenshot()[y + h:y + h + 60]
-            red = (np.abs(bar.astype(int) - drawing.ERROR_BGR[::-1]) < 40).all(axis=2)
-            assert red.sum() > 30
+
+            def refusal_shown():
+                r, g, b = np.moveaxis(gui_env.screenshot()[y + h:y + h + 60].astype(int), 2, 0)
+                return ((r > 150) & (r > g + 80) & (r > b + 80)).sum() > 30  # red text (the key names are amber)
+
+            assert not refusal_shown()
+            for attempt in range(3):  # a key typed while the tool waits on the server can be lost (cv2.waitKey)
+                try:
+                    _type(gui_env, win, "w", refusal_shown, timeout_s=5.0)
+                    break
+                except AssertionError:
+                    if attempt == 2:
+                        raise
+            assert street().position_m == street0.position_m and np.allclose(top(), (-0.5, 0.5, 0.5), atol=1e-9)
         finally:
             if proc.poll() is None:
                 _stop(proc)
