@@ -77,7 +77,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         print(f"mss serve: {workers_line}", flush=True)
     settings = ServiceSettings(mode=args.mode, real_time_factor=args.real_time_factor, lease_timeout_s=args.lease_timeout, quality=quality,
                                access=access_policy(args),
-                               state_path=args.state, record_world=args.record_world, replay_world=args.replay_world,
+                               state_path=args.state, state_fsync=args.state_fsync, record_world=args.record_world, replay_world=args.replay_world,
                                record_step_s=args.record_step)
     if (args.curve_server_key is None) != (args.curve_clients is None):
         renderer.close()
@@ -124,6 +124,7 @@ def _add_reliability_flags(p: argparse.ArgumentParser) -> None:
         DEFAULT_MAX_CAMERAS = DEFAULT_MAX_PIXEL_RATE = None
 
     p.add_argument("--state", help="file (or folder) where the cameras and settings persist; restored at start")
+    p.add_argument("--state-fsync", action="store_true", help="fsync every state write (survives power loss; ~10× slower writes)")
     p.add_argument("--allow-foreign-control", action="store_true", help="let any client change or delete any client's cameras")
     p.add_argument("--max-cameras", type=int, default=DEFAULT_MAX_CAMERAS, help="user cameras per client")
     p.add_argument("--max-pixel-rate", type=float, default=DEFAULT_MAX_PIXEL_RATE and DEFAULT_MAX_PIXEL_RATE / 1e6,
@@ -309,8 +310,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("worker", help="a render worker for a server's pool (mss serve --workers / --worker-bind)")
     p.add_argument("--connect", default="tcp://127.0.0.1:5557", help="the server's worker endpoint (its control port + 2)")
-    p.add_argument("--heartbeat", type=float, default=1.0, help="seconds between heartbeats (as the server's)")
-    p.add_argument("--liveness", type=int, default=5, help="heartbeats missed before the server counts as gone (reconnect)")
+    p.add_argument("--heartbeat", type=float, default=1.0, help="seconds between heartbeats until the server tells its own")
+    p.add_argument("--liveness", type=int, default=5, help="heartbeats missed before the server counts as gone (reconnect); "
+                                                          "the server's value once it told it")
     p.add_argument("--exit-on-goodbye", action="store_true", help="stop when the server stops, instead of waiting for it to return")
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)  # set by mss serve --workers: end with that process
     p.set_defaults(func=_cmd_worker)

@@ -321,6 +321,19 @@ def test_a_worker_that_heartbeats_but_never_answers_loses_its_jobs(pool_factory,
     assert len({v.name for v, _, _ in good.renderer.calls}) == 2
 
 
+def test_a_worker_takes_the_pool_s_heartbeat(pool_factory):
+    pool = pool_factory()
+    worker = Worker(pool.endpoint, FakeRenderer, heartbeat_s=0.05, liveness=200)
+    thread = threading.Thread(target=worker.run, daemon=True)
+    thread.start()
+    try:
+        assert pool.wait_for_workers(1, 10)
+        _wait(lambda: (worker.heartbeat_s, worker.liveness) == (HEARTBEAT_S, LIVENESS), what="the worker to adopt the pool's heartbeat")
+    finally:
+        worker.stop()
+        thread.join(timeout=10)
+
+
 def test_a_misbehaving_worker_does_not_stop_the_pool(pool_factory, workers):
     pool = pool_factory()
     workers(pool.endpoint)

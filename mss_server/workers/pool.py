@@ -179,6 +179,8 @@ class WorkerPool:
         """Start ``n`` worker processes on this machine, connected to this pool and ended with it."""
         from mss_server.workers.local import LocalWorkers
 
+        kwargs.setdefault("heartbeat_s", self.heartbeat_s)
+        kwargs.setdefault("liveness", self.liveness)
         self.local = LocalWorkers(self.endpoint, n, on_exit=self.process_exited, **kwargs)
 
     def process_exited(self, pid: int) -> None:
@@ -258,7 +260,8 @@ class WorkerPool:
                     self._fail_open(self._batch, "the worker pool is closing")
                 return True
             if kind == "scene":
-                self._scene = wire.message("scene", spec=command[1], digest=command[2])
+                # The pool's heartbeat goes with it: the worker adopts it (one setting, both sides).
+                self._scene = wire.message("scene", spec=command[1], digest=command[2], heartbeat_s=self.heartbeat_s, liveness=self.liveness)
                 self._digest = command[2]
                 self._assigned.clear()
                 for w in self._workers.values():

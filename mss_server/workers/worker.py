@@ -185,6 +185,8 @@ class Worker:
                             break
                         heard_s = now - self.heartbeat_s * self.liveness  # reconnect now (with backoff)
                     elif header["type"] != "heartbeat":
+                        if header["type"] == "scene" and "heartbeat_s" in header:  # the server's pace
+                            self.heartbeat_s, self.liveness = float(header["heartbeat_s"]), int(header["liveness"])
                         pipe.send_multipart(frames, copy=False)
                 if events.get(pipe):
                     frames = pipe.recv_multipart(copy=False)
