@@ -3,6 +3,8 @@ so the server's permission rules answer), the images the windows show, the inser
 geometry and placement."""
 
 import math
+import os
+import subprocess
 import sys
 
 import numpy as np
@@ -383,3 +385,15 @@ def test_view_on_the_ground_of_a_camera_looking_down_and_ahead():
     assert top_left[0] < 0 < top_right[0] and bottom_left[1] > 0
     # The bottom corners' rays go down 1 m per metre ahead: they meet the ground 2 m ahead of the camera.
     assert bottom_left[1] == pytest.approx(2.0) and bottom_right[1] == pytest.approx(2.0)
+
+
+def test_the_commands_name_the_fix_without_window_support():
+    """From an environment with the headless OpenCV (the server's) the tools say what to install."""
+    import cv2
+
+    if gui_backend(cv2) is not None:
+        pytest.skip("this environment's OpenCV has windows")
+    for tool in ("control", "insert"):
+        result = subprocess.run([sys.executable, "-m", "mss_client.cli", tool, "--connect", "tcp://127.0.0.1:1"], capture_output=True,
+                                text=True, timeout=60, env={**os.environ, "DISPLAY": ":0"})
+        assert result.returncode == 2 and ".venv-gui" in result.stderr and "Traceback" not in result.stderr, result.stderr

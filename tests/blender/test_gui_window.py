@@ -207,17 +207,6 @@ def test_insert_window_shows_the_map_and_a_click_places_a_camera(gui_env, server
             _stop(proc)
 
 
-def test_gui_tools_name_the_fix_without_window_support(server):
-    """From the server's environment (headless OpenCV) the tools say what to install."""
-    import mss_client.gui as gui
-
-    if gui.gui_backend(cv2) is not None:
-        pytest.skip("this environment's OpenCV has windows")
-    result = subprocess.run([sys.executable, "-m", "mss_client.cli", "control", "--connect", server], capture_output=True, text=True,
-                            timeout=60, env={**os.environ, "DISPLAY": ":0"})
-    assert result.returncode == 2 and ".venv-gui" in result.stderr and "Traceback" not in result.stderr
-
-
 def _type(display, window_name, key, applied=None, timeout_s=20.0):
     """Type ``key`` into the tool's window (xdotool: focus it, send the key), then wait until
     ``applied()`` holds. One key at a time: cv2.waitKey keeps only the last key pressed
