@@ -24,7 +24,7 @@ from mss_client.gui import controller, drawing, inserter
 from mss_client.gui.xvfb import VirtualDisplay, missing_tools
 from tests.blender.test_serve_cli import _free_port_pair
 
-pytestmark = pytest.mark.blender
+pytestmark = [pytest.mark.blender, pytest.mark.slow]  # a server, a virtual display and a GUI process each
 
 REPO = Path(__file__).resolve().parents[2]
 GUI_PYTHON = REPO / ".venv-gui" / "bin" / "python"
