@@ -173,7 +173,8 @@ def _cmd_cameras(args: argparse.Namespace) -> int:
     try:
         with _connect(args) as client:
             cameras = client.list_cameras()
-            stats = {s.name: s for s in client.status().cameras}
+            status = client.status()
+            stats = {s.name: s for s in status.cameras}
     except MSSError as exc:
         print(f"mss cameras: {exc}", file=sys.stderr)
         return 1
@@ -182,6 +183,8 @@ def _cmd_cameras(args: argparse.Namespace) -> int:
         s = stats[cam.name]
         size = f"{cam.params.width_px}×{cam.params.height_px}"
         print(f"{cam.name:<16} {cam.kind:<6} {cam.type:<7} {size:>10} {cam.params.fps:>5g} {s.delivered_fps:>9.1f} {s.frames_sent:>6} {s.dropped:>7}  {'yes' if s.streaming else 'no'}")
+    for w in status.workers:  # render worker processes (mss serve --workers / mss worker)
+        print(f"worker {w.id} pid {w.pid} on {w.host}{'' if w.ready else ' (loading)'}: {', '.join(w.cameras) or 'no cameras'}")
     return 0
 
 

@@ -143,6 +143,16 @@ class CameraStats(Message):
     last_error: str | None = None  # the latest render failure, with its tick
 
 
+class WorkerStats(Message):
+    """A render worker process in `status` (a server started with workers: docs/scale_out.md)."""
+
+    id: str  # the worker's socket identity (hex), as the server's log names it
+    host: str
+    pid: int
+    ready: bool  # false while it loads the scene
+    cameras: list[str]  # the cameras it renders
+
+
 # -- requests ---------------------------------------------------------------------------------
 
 
@@ -453,6 +463,7 @@ class Status(Reply):
     clients: int
     on_demand_waiting: int
     cameras: list[CameraStats]
+    workers: list[WorkerStats] = []  # render workers; empty when the server renders in its own process
 
 
 class Bye(Reply):

@@ -71,6 +71,7 @@ class ServiceSettings:
     server_version: str = "0"
     access: AccessPolicy = field(default_factory=AccessPolicy)  # ownership and per-client quotas
     state_path: str | None = None  # where the camera registry and settings persist (mss_server/persistence.py)
+    state_fsync: bool = False  # fsync each state write: survives power loss, not only a killed process
     record_world: str | None = None  # write every world state here (mss_server/world/recording.py)
     replay_world: str | None = None  # serve the world from this recording instead of simulating it
     record_step_s: float = 1.0 / 30.0  # the recording's grid between rendered instants
@@ -109,7 +110,7 @@ class Service:
         self._last_instant_s: float | None = None  # the last simulation instant rendered
         self.renderer.set_world_state(self.state)
         self.ground_truth = GroundTruth(spec)
-        self._store = persistence.StateStore(settings.state_path) if settings.state_path else None
+        self._store = persistence.StateStore(settings.state_path, settings.state_fsync) if settings.state_path else None
         if self._store is not None and (saved := self._store.load()) is not None:
             persistence.restore(self, saved)
             log.info("restored %d cameras and %s mode from %s", len(saved["cameras"]), self.mode, self._store.path)
@@ -508,6 +509,8 @@ class Service:
             id=request.id, tick=self.tick, sim_time_s=self.sim_time_s, mode=self.mode, real_time_factor=self.real_time_factor,
             clients=len(self.clients), on_demand_waiting=sum(s.pending_id is not None for s in self.clients.values()),
             cameras=[c.stats(wall, self._publish_dropped(c.name)) for c in self.cameras.values()],
+            workers=[p.WorkerStats(id=w.id, host=w.host, pid=w.pid, ready=w.ready, cameras=w.cameras)
+                     for w in getattr(self.renderer, "workers", list)()],  # a WorkerPool's (mss_server/workers)
         ))]
 
     def _publish_dropped(self, camera: str) -> int:

@@ -397,6 +397,9 @@ def test_a_server_on_a_pool_publishes_every_camera_of_each_tick(pool_factory, wo
                         got[frame.header.camera] = frame
                 assert {f.header.tick for f in got.values()} == {done.tick}
                 assert set(pool.last_rendered_by) == set(names) and len(set(pool.last_rendered_by.values())) == 2
+            workers = c.status().workers  # who renders what, as a client sees it
+            assert len(workers) == 2 and all(w.ready and w.pid == os.getpid() for w in workers)
+            assert sorted(n for w in workers for n in w.cameras) == sorted(names)
     finally:
         server.stop()
         thread.join(timeout=10)
