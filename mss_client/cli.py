@@ -195,6 +195,8 @@ def _cmd_snapshot(args: argparse.Namespace) -> int:
 
     try:
         with _connect(args) as client:
+            if args.rig:
+                client.create_rig(args.rig)
             frame = snapshot(client, args.camera, args.pass_name, timeout_s=args.timeout)
     except MSSError as exc:
         print(f"mss snapshot: {exc}", file=sys.stderr)
@@ -333,6 +335,7 @@ def build_parser() -> argparse.ArgumentParser:
         _add_curve_client_flags(p)
         if name == "snapshot":
             p.add_argument("--camera", required=True)
+            p.add_argument("--rig", help="a camera rig file (TOML): create its cameras first (deleted afterwards); --camera names one")
             p.add_argument("--out", required=True, help="file to write (.png; .exr for float depth)")
             p.add_argument("--pass", dest="pass_name", choices=["rgb", "semantic", "depth", "instance"], default="rgb")
         p.set_defaults(func=func)
@@ -354,6 +357,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--connect", default="tcp://127.0.0.1:5555")
     p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
     p.add_argument("--camera", action="append", help="camera to show; repeat to switch between several with n/p (default: all)")
+    p.add_argument("--rig", help="a camera rig file (TOML): its cameras are created, shown, and deleted when the window closes")
     p.set_defaults(func=_cmd_control)
     p = sub.add_parser("insert", help="a top-down map of the scene: click to place a camera, drag to aim it (needs the gui extra)")
     p.add_argument("--connect", default="tcp://127.0.0.1:5555")

@@ -131,3 +131,16 @@ def test_rig_is_created_all_or_nothing(server_factory, tmp_path):
         with pytest.raises(Exception, match="exists already"):
             c.create_rig(rig)
         assert "gate" not in {i.name for i in c.list_cameras()}  # the first was taken back
+
+
+def test_snapshot_takes_a_rig_and_a_bad_rig_names_its_line(server_factory, tmp_path, capsys):
+    from mss_client.cli import main
+
+    server = server_factory()
+    rig = tmp_path / "rig.toml"
+    rig.write_text(RIG)
+    assert main(["snapshot", "--connect", server.bind, "--rig", str(rig), "--camera", "gate", "--out", str(tmp_path / "g.png")]) == 0
+    assert (tmp_path / "g.png").exists() and "camera gate" in capsys.readouterr().out
+    rig.write_text(RIG.replace("fps = 10", "fps = 0"))
+    assert main(["snapshot", "--connect", server.bind, "--rig", str(rig), "--camera", "gate", "--out", str(tmp_path / "h.png")]) == 1
+    assert f"{rig}:18: camera 'head', field fps" in capsys.readouterr().err

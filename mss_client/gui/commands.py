@@ -21,6 +21,9 @@ def control(args) -> int:
         require_windows()  # before connecting: the fix is on this side
         with _client(args) as client:
             names = args.camera or []
+            if getattr(args, "rig", None):  # the rig's cameras are this client's: deleted when it leaves
+                made = [c.name for c in client.create_rig(args.rig)]
+                names = names or made
             if not names:
                 names = [c.name for c in client.list_cameras()]
             known = {c.name for c in client.list_cameras()}
