@@ -96,7 +96,7 @@ def test_centres_project_into_their_masks_and_tight_boxes_are_the_masks_boxes(se
 def test_the_silhouette_agrees_with_blender_where_nothing_hides_the_object(served):
     # From 45 m above nothing stands between the camera and the bus, walker or drone (the
     # drone flies over the south side, away from the bus's lane at these instants).
-    _camera(served, "top_view", (0.0, 0.0, 45.0), pan_tilt=(90.0, -90.0), width_px=320, height_px=240)
+    _camera(served, "top_view", (0.0, 0.0, 45.0), pan_tilt=(90.0, -90.0))
     counts = []
     for instant in served.frames(4):
         for o in instant["top_view"].objects:
