@@ -8,7 +8,9 @@ A real server (``Server`` on loopback, continuous mode, Workbench without AA, RG
 WorkerPool with N local worker processes. A client in its own process creates N cameras on a
 ring, each asking for 30 fps, subscribes to all and counts the frames it receives. Beside the
 fps, the CPU time each process used per second of the run (from /proc): where the cores went.
-Worker counts are interleaved and repeated, so drift in the machine's load biases none.
+Beside them, the machine's own ceiling at that moment: 1 and 2 independent Blender processes
+(no server) rendering the same cameras in a loop at the same time. Everything is interleaved
+and repeated, so drift in the machine's load biases none.
 """
 
 from __future__ import annotations
@@ -79,6 +81,50 @@ def run_client(endpoint: str, n: int, w: int, h: int, seconds: float) -> dict:
         return {"fps": len(counted) / span, "ticks": len(ticks), "elapsed_s": time.monotonic() - t0}
 
 
+def run_alone(n: int, w: int, h: int, seconds: float) -> None:
+    """``--alone``: this process's own Blender renders ``n`` cameras in a loop (our full
+    render + readback path, no server), from when it reads "go" on stdin."""
+    from mss_server.blender import BlenderRenderer
+    from mss_server.renderer import CameraView, RenderPass
+    from mss_server.world import state_at_once
+
+    spec = scenes.load("test")
+    views = [CameraView(f"a{k}", w, h, 60.0, T) for k, T in enumerate(ring(n))]
+    with BlenderRenderer() as renderer:
+        renderer.load_scene(spec)
+        renderer.set_world_state(state_at_once(spec))
+        for v in views:
+            renderer.render(v, frozenset({RenderPass.RGB}), QUALITY)
+        print("ready", flush=True)
+        sys.stdin.readline()
+        frames, t0 = 0, time.perf_counter()
+        while time.perf_counter() - t0 < seconds:
+            for v in views:
+                renderer.render(v, frozenset({RenderPass.RGB}), QUALITY)
+                frames += 1
+        print(json.dumps({"fps": frames / (time.perf_counter() - t0)}), flush=True)
+
+
+def alone_fps(k: int, n: int, w: int, h: int, seconds: float) -> float:
+    """The machine's own ceiling for k processes: k independent Blender processes, no server,
+    sharing the n cameras, rendering at the same time; their summed fps."""
+    share = [n // k + (i < n % k) for i in range(k)]
+    procs = [subprocess.Popen([sys.executable, "-m", "benchmarks.workers", "--alone", str(m), str(w), str(h), str(seconds)],
+                              stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True) for m in share]
+    try:
+        for proc in procs:
+            if proc.stdout.readline().strip() != "ready":
+                raise RuntimeError("a Blender process did not start")
+        for proc in procs:
+            proc.stdin.write("go\n")
+            proc.stdin.flush()
+        return sum(json.loads(proc.stdout.readline())["fps"] for proc in procs)
+    finally:
+        for proc in procs:
+            proc.kill()
+            proc.wait(timeout=10)
+
+
 def cpu_s(pid: int) -> float:
     """User + system CPU seconds of a process so far (all its threads)."""
     with open(f"/proc/{pid}/stat") as f:
@@ -135,12 +181,16 @@ def main() -> None:
         endpoint, n, w, h, seconds = sys.argv[2], *map(int, sys.argv[3:6]), float(sys.argv[6])
         print(json.dumps(run_client(endpoint, n, w, h, seconds)), flush=True)
         return
+    if len(sys.argv) > 1 and sys.argv[1] == "--alone":
+        run_alone(*map(int, sys.argv[2:5]), float(sys.argv[5]))
+        return
     parser = argparse.ArgumentParser()
     parser.add_argument("--seconds", type=float, default=4.0)
     parser.add_argument("--repeat", type=int, default=2)
     parser.add_argument("--sizes", default="320x240,640x480")
     parser.add_argument("--cameras", default="10,30")
     parser.add_argument("--workers", default="0,1,2", help="worker counts (0: Blender in the server process)")
+    parser.add_argument("--no-alone", action="store_true", help="skip the independent Blender processes (the machine's ceiling)")
     args = parser.parse_args()
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")]
     counts = [int(x) for x in args.cameras.split(",")]
@@ -163,26 +213,44 @@ def main() -> None:
     print(f"Machine: {describe('bpy', 'pyzmq')}. Load average at start: {os.getloadavg()[0]:.2f}.\n")
     print("Scene `test`, Workbench without AA, RGB raw, every camera asking for 30 fps, continuous mode; "
           f"{args.seconds:g} s per run, {args.repeat} runs per row (worker counts interleaved), mean (min–max).\n")
-    head = " | ".join(f"{k} worker{'s' if k != 1 else ''} (frames/s)" if k else "in-process (frames/s)" for k in worker_counts)
-    print(f"| cameras | size | {head} | 2 workers / 1 worker | CPU used with {max(worker_counts)} workers (cores: server, client, each worker) | load average |")
-    print("|---:|---|" + "---:|" * len(worker_counts) + "---:|---|---:|")
+    print("| cameras | size | renderer | delivered (frames/s) | CPU used (cores: all; server / client / workers) | frames per CPU-second | load average |")
+    print("|---:|---|---|---:|---|---:|---:|")
     rows = []
     for w, h in sizes:
         for n in counts:
             runs: dict[int, list[dict]] = {k: [] for k in worker_counts}
+            alone: dict[int, list[float]] = {k: [] for k in (1, 2)}
             for _ in range(args.repeat):
                 for k in worker_counts:
                     pids = [info.pid for info in renderers[k].workers()] if k else []
                     runs[k].append(measure(spec, renderers[k], pids, n, w, h, args.seconds))
-            fps = {k: [r["fps"] for r in v] for k, v in runs.items()}
-            cells = " | ".join(f"{statistics.mean(v):.1f} ({min(v):.1f}–{max(v):.1f})" for v in fps.values())
-            ratio = statistics.mean(fps[2]) / statistics.mean(fps[1]) if 1 in fps and 2 in fps else float("nan")
-            top = max(worker_counts)
-            cpu = {k: statistics.mean(r["cpu"][k] for r in runs[top]) for k in runs[top][0]["cpu"]}
-            workers_cpu = ", ".join(f"{v:.2f}" for k, v in cpu.items() if k.startswith("worker"))
-            print(f"| {n} | {w}×{h} | {cells} | {ratio:.2f} | {cpu['server']:.2f}, {cpu['client']:.2f}"
-                  f"{', ' + workers_cpu if workers_cpu else ''} (total {sum(cpu.values()):.2f}) | {os.getloadavg()[0]:.1f} |", flush=True)
-            rows.append({"cameras": n, "size": [w, h], "fps": fps, "cpu": {k: [r["cpu"] for r in v] for k, v in runs.items()}})
+                if not args.no_alone:
+                    for k in alone:
+                        alone[k].append(alone_fps(k, n, w, h, args.seconds))
+            load = os.getloadavg()[0]
+            if not args.no_alone:
+                for k, fps in alone.items():
+                    print(f"| {n} | {w}×{h} | {k} Blender process{'es' if k > 1 else ''} alone (no server) | "
+                          f"{statistics.mean(fps):.1f} ({min(fps):.1f}–{max(fps):.1f}) | | | {load:.1f} |", flush=True)
+            for k in worker_counts:
+                fps = [r["fps"] for r in runs[k]]
+                cpu = {name: statistics.mean(r["cpu"][name] for r in runs[k]) for name in runs[k][0]["cpu"]}
+                total = sum(cpu.values())
+                parts = f"{cpu['server']:.2f} / {cpu['client']:.2f}" + "".join(f" / {v:.2f}" for name, v in cpu.items() if name.startswith("worker"))
+                label = f"{k} worker{'s' if k != 1 else ''}" if k else "in-process"
+                print(f"| {n} | {w}×{h} | {label} | {statistics.mean(fps):.1f} ({min(fps):.1f}–{max(fps):.1f}) | {total:.2f}; {parts} "
+                      f"| {statistics.mean(fps) / total:.1f} | {load:.1f} |", flush=True)
+            rows.append({"cameras": n, "size": [w, h], "load_average": load, "alone": alone,
+                         "runs": {k: [{"fps": r["fps"], "cpu": r["cpu"]} for r in v] for k, v in runs.items()}})
+    print()
+    for row in rows:  # the ratio 2 workers / 1 worker, in delivered fps and in frames per CPU-second
+        fps = {k: statistics.mean(r["fps"] for r in v) for k, v in row["runs"].items()}
+        eff = {k: statistics.mean(r["fps"] / sum(r["cpu"].values()) for r in v) for k, v in row["runs"].items()}
+        if 1 in fps and 2 in fps:
+            ceiling = (f"; 2 Blender processes alone / 1 alone = {statistics.mean(row['alone'][2]) / statistics.mean(row['alone'][1]):.2f}"
+                       if row["alone"][1] else "")
+            print(f"{row['cameras']} cameras {row['size'][0]}×{row['size'][1]}: 2 workers / 1 worker = {fps[2] / fps[1]:.2f} in fps, "
+                  f"{eff[2] / eff[1]:.2f} in frames per CPU-second{ceiling}")
     for r in renderers.values():
         r.close()
     print("\n" + json.dumps(rows))
