@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import time
 
 import numpy as np
@@ -133,10 +134,12 @@ def main() -> None:
     parser.add_argument("--quick", action="store_true", help="fewer repeats and views")
     args = parser.parse_args()
     reps, views = (3, 8) if args.quick else (7, 40)
+    load_before = os.getloadavg()[0]
     with BlenderRenderer() as renderer:
         cost_rows = cost(renderer, reps)
         agree_rows = agreement(renderer, views, [(160, 120), (640, 480)])
-    print(f"Machine: {machine()}.\n")
+    # Other work on the machine slows every figure; say how busy it was.
+    print(f"Machine: {machine()}; load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after.\n")
     print(f"Ground truth cost per frame at 640×480, Workbench preview, medians of {reps} after a warm-up:\n")
     print(tables.markdown(cost_rows, COST_COLUMNS))
     print("\nSilhouette against Blender's instance mask, each template alone, random views:\n")
