@@ -1,7 +1,7 @@
 """Load: N clients at once, each creating, moving, rotating, reading and deleting cameras
 while streaming one, for S seconds; every reply is checked against its request.
 
-    .venv/bin/python -m benchmarks.load [--clients 8] [--seconds 30] [--connect tcp://127.0.0.1:5555]
+    .venv/bin/python -m benchmarks.load [--clients 8] [--seconds 30] [--connect tcp://127.0.0.1:5555 | --state FILE | --fake-renderer]
 
 Without ``--connect`` it starts ``mss serve --scene test`` (real Blender, Workbench) on a
 free loopback port and stops it with SIGTERM at the end. The clients are threads of this
@@ -175,6 +175,7 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=8)
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--connect", help="an existing server (default: start mss serve --scene test)")
+    parser.add_argument("--state", help="start mss serve with --state FILE (every change is then written to it)")
     parser.add_argument("--fake-renderer", action="store_true",
                         help="serve from this process with the tests' fake renderer: the protocol's cost without rendering")
     args = parser.parse_args()
@@ -190,7 +191,8 @@ def main() -> None:
         endpoint = server.bind
     elif endpoint is None:
         endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
-        proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint],
+        state = ["--state", args.state] if args.state else []
+        proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint, *state],
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
         Client(endpoint, timeout_s=30.0).close()  # wait until it serves
     result_rc = None
@@ -207,7 +209,7 @@ def main() -> None:
 
     print(f"**Machine:** {describe('bpy', 'pyzmq')}\n")
     against = ("a server in this process with the fake renderer" if server else
-               "mss serve --scene test" if proc else endpoint)
+               f"mss serve --scene test{' --state ' + args.state if args.state else ''}" if proc else endpoint)
     print(f"{args.clients} clients for {args.seconds:g} s against {against}"
           f"{f' (exit code {result_rc} after SIGTERM)' if proc else ''}:\n")
     print("| requests | requests/s | p50 ms | p99 ms | max ms | frames received | seq gaps | server: sent / skipped / queue-dropped"

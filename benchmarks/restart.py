@@ -66,14 +66,14 @@ def restart_cycles(cameras: int, cycles: int) -> list[dict]:
     return rows
 
 
-def write_cost_ms(cameras: int, repeats: int = 50) -> float:
+def write_cost_ms(cameras: int, fsync: bool, repeats: int = 50) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         settings = ServiceSettings(access=AccessPolicy(max_cameras=cameras + 1, max_pixel_rate=float("inf")))
         svc = Service(scenes.load("test"), FakeRenderer(), Publisher(None, None, threaded=False), settings, 0.0)
         for k in range(cameras):
             svc.handle("c", p.CreateCamera(id=k + 1, camera=p.CameraSpec(name=f"c{k}", type="ptz")).model_dump_json().encode(), 0.0)
         assert len(svc.cameras) == cameras + len(svc.spec.cameras)
-        store = persistence.StateStore(Path(tmp) / "s.json")
+        store = persistence.StateStore(Path(tmp) / "s.json", fsync=fsync)
         times = []
         for _ in range(repeats):
             t0 = time.perf_counter()
@@ -94,11 +94,11 @@ def main() -> None:
     print("|---:|---:|---:|---:|")
     for k, r in enumerate(rows, 1):
         print(f"| {k} | {r['seconds_to_all_cameras']:.1f} | {r['restored']} / {r['expected']} | {r['client_retries']} |")
-    print("\nOne state-file write (snapshot + temp file + fsync + os.replace), median of 50:\n")
-    print("| user cameras | ms |")
-    print("|---:|---:|")
+    print("\nOne state-file write (snapshot + temp file + os.replace; with --state-fsync also fsync of file and folder), median of 50:\n")
+    print("| user cameras | ms | ms with fsync |")
+    print("|---:|---:|---:|")
     for n in (0, 10, 100, 1000):
-        print(f"| {n} | {write_cost_ms(n):.2f} |")
+        print(f"| {n} | {write_cost_ms(n, False):.2f} | {write_cost_ms(n, True):.2f} |")
 
 
 if __name__ == "__main__":

@@ -11,8 +11,11 @@ resends its request to the new server and waits again). Kept: each client's last
 a request the old server carried out but whose reply was lost in the kill is answered again
 when the client resends it, not carried out twice.
 
-Writes are atomic: a temporary file in the same folder, flushed to disk, then
-``os.replace`` — a kill at any moment leaves the old state or the new one, never half of one.
+Writes are atomic: a temporary file in the same folder, then ``os.replace`` — a kill at any
+moment leaves the old state or the new one, never half of one. A killed process loses nothing
+the kernel already has; ``fsync`` (``mss serve --state-fsync``) also survives a power failure
+or a kernel crash, at about ten times the cost of a write (docs/reliability.md), which the
+request that made the change pays.
 """
 
 from __future__ import annotations
@@ -41,9 +44,10 @@ DEFAULT_FILE_NAME = "mss_state.json"
 class StateStore:
     """One JSON file; ``path`` may name a folder, which then holds ``mss_state.json``."""
 
-    def __init__(self, path: str | os.PathLike) -> None:
+    def __init__(self, path: str | os.PathLike, fsync: bool = False) -> None:
         path = Path(path)
         self.path = path / DEFAULT_FILE_NAME if path.is_dir() else path
+        self.fsync = fsync
         self.writes = 0
 
     def load(self) -> dict[str, Any] | None:
@@ -61,10 +65,17 @@ class StateStore:
         fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
         try:
             with os.fdopen(fd, "w") as f:
-                json.dump(data, f, indent=1)
-                f.flush()
-                os.fsync(f.fileno())
+                json.dump(data, f, separators=(",", ":"))
+                if self.fsync:
+                    f.flush()
+                    os.fsync(f.fileno())
             os.replace(tmp, self.path)
+            if self.fsync:  # the rename itself, too
+                dir_fd = os.open(self.path.parent, os.O_RDONLY)
+                try:
+                    os.fsync(dir_fd)
+                finally:
+                    os.close(dir_fd)
         except BaseException:
             Path(tmp).unlink(missing_ok=True)
             raise

@@ -108,11 +108,14 @@ class Server:
         return cid
 
     def _receive(self) -> None:
-        for _ in range(100):  # bounded, so a flood cannot starve rendering
+        """Handle the requests waiting (at most 100, so a flood cannot starve rendering); the
+        state file is written once for all of them, before any of their answers leaves."""
+        outgoing: list[Outgoing] = []
+        for _ in range(100):
             try:
                 parts = self.router.recv_multipart(zmq.NOBLOCK, copy=False)
             except zmq.Again:
-                return
+                break
             frames = [f.bytes for f in parts]
             client = self._client_id(frames[0], parts[0].get("User-Id") if self.curve is not None else None)
             body = frames[1:]
@@ -120,9 +123,11 @@ class Server:
             if len(body) != 1 or len(body[0]) > MAX_REQUEST_BYTES:
                 why = (f"a request is one frame of JSON, got {len(body)} frames" if len(body) != 1
                        else f"request of {len(body[0])} bytes exceeds {MAX_REQUEST_BYTES}")
-                self._send([Outgoing(client, p.ErrorReply(id=None, code="bad_request", message=why))])
+                outgoing.append(Outgoing(client, p.ErrorReply(id=None, code="bad_request", message=why)))
                 continue
-            self._send(self.service.handle(client, body[0], now))
+            outgoing += self.service.handle(client, body[0], now, save_state=False)
+        self.service.save_state()
+        self._send(outgoing)
 
     def serve_forever(self) -> None:
         poller = zmq.Poller()

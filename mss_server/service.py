@@ -111,20 +111,36 @@ class Service:
         self.renderer.set_world_state(self.state)
         self.ground_truth = GroundTruth(spec)
         self._store = persistence.StateStore(settings.state_path, settings.state_fsync) if settings.state_path else None
+        self._state_dirty = False
         if self._store is not None and (saved := self._store.load()) is not None:
             persistence.restore(self, saved)
             log.info("restored %d cameras and %s mode from %s", len(saved["cameras"]), self.mode, self._store.path)
 
     # -- entry points --------------------------------------------------------------------------
-    def handle(self, client: str, raw: bytes, now_s: float) -> list[Outgoing]:
+    def handle(self, client: str, raw: bytes, now_s: float, save_state: bool = True) -> list[Outgoing]:
         """Answer one request. Never raises: every request gets exactly one reply (an
-        on-demand frame request gets it when its frame is published)."""
+        on-demand frame request gets it when its frame is published). With ``save_state``
+        False a change is written to the state file only by the next :meth:`save_state` (the
+        server writes once per batch of requests, before sending their answers)."""
         request_id = _best_effort_id(raw)
         try:
             return self._handle(client, raw, request_id, now_s)
         except Exception as exc:  # a bug of ours: report it, keep serving
             log.exception("internal error handling a request from %s", client)
             return [Outgoing(client, p.ErrorReply(id=request_id, code="internal", message=f"{type(exc).__name__}: {exc}"))]
+        finally:
+            if save_state:
+                self.save_state()
+
+    def save_state(self) -> None:
+        """Write the state file if a request changed something since the last write."""
+        if self._state_dirty and self._store is not None:
+            self._state_dirty = False
+            try:
+                self._store.save(persistence.snapshot(self))
+            except Exception:  # the change stands; the next one tries again
+                self._state_dirty = True
+                log.exception("could not write the state file %s", self._store.path)
 
     def _handle(self, client: str, raw: bytes, request_id: int | None, now_s: float) -> list[Outgoing]:
         try:
@@ -170,14 +186,8 @@ class Service:
         # (the reply was lost in the crash) is answered again, not carried out twice.
         if request.type in _CHANGES_STATE and self._store is not None and not any(
                 o.client == client and o.reply.id == request.id and isinstance(o.reply, p.ErrorReply) for o in out):
-            self._persist()
+            self._state_dirty = True
         return out
-
-    def _persist(self) -> None:
-        try:
-            self._store.save(persistence.snapshot(self))
-        except Exception:  # the change stands; the next one tries again
-            log.exception("could not write the state file %s", self._store.path)
 
     def _include_now(self) -> bool:
         """Whether the current simulation instant can still be captured (not rendered yet)."""

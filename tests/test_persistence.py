@@ -104,3 +104,22 @@ def test_a_request_resent_to_the_restarted_server_is_answered_not_carried_out_tw
     # A new request with that name is a new request: refused as usual.
     second = Run(tmp_path / "s.json")
     assert second.one("alice", p.CreateCamera(id=0, camera=p.CameraSpec(name="once"))).code == "name_taken"
+
+
+def test_with_fsync_the_file_is_the_same(tmp_path):
+    data = {"format": 1, "scene": "test", "mode": "continuous", "real_time_factor": 1.0, "cameras": []}
+    store = StateStore(tmp_path / "s.json", fsync=True)
+    store.save(data)
+    assert StateStore(tmp_path / "s.json").load() == data and [f.name for f in tmp_path.iterdir()] == ["s.json"]
+
+
+def test_the_server_writes_once_per_batch_of_requests(tmp_path):
+    run = Run(tmp_path / "s.json")
+    store = run.svc._store
+    for k in range(5):
+        raw = p.CreateCamera(id=k + 1, camera=p.CameraSpec(name=f"c{k}", width_px=16, height_px=16)).model_dump_json().encode()
+        run.svc.handle("a", raw, 0.0, save_state=False)
+    assert store.writes == 0
+    run.svc.save_state()
+    run.svc.save_state()  # nothing changed since: no write
+    assert store.writes == 1 and {f"c{k}" for k in range(5)} <= set(Run(tmp_path / "s.json").svc.cameras)
