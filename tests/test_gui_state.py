@@ -195,8 +195,8 @@ def test_draw_shows_the_frame_enlarged_and_the_overlay():
     state.view_mode = "overlay"
     overlay = _frame_region(controller.draw(frame, state), frame)
     a = state.overlay_alpha
-    expected = np.clip(frame["rgb"] * (1 - a) + colorize(frame["semantic"]).astype(np.float32) * a + 0.5, 0, 255).astype(np.uint8)
-    assert np.array_equal(overlay, _enlarge(expected, s))
+    expected = frame["rgb"] * (1 - a) + colorize(frame["semantic"]) * a
+    assert np.abs(overlay.astype(float) - _enlarge(expected, s)).max() <= 0.5 + 1e-6  # the blend, rounded
     differs = np.any(overlay != _enlarge(frame["rgb"], s), axis=2)
     labelled = _enlarge(frame["semantic"], s) != 0
     assert differs[labelled].all()
@@ -222,6 +222,13 @@ def test_draw_has_hud_and_hints_bands():
     with_error = controller.draw(frame, state)[y + h:]
     red = np.all(np.abs(with_error.astype(int) - drawing.ERROR_BGR) < 40, axis=2)
     assert red.sum() > 30 and with_error.shape[0] > hints.shape[0]
+
+
+def test_label_colours_are_the_palette():
+    semantic = np.random.default_rng(1).integers(0, len(PALETTE_RGB), (37, 53)).astype(np.uint8)
+    assert np.array_equal(controller.label_colours(semantic), colorize(semantic))
+    with pytest.raises(ValueError, match="not a class id"):
+        controller.label_colours(np.full((2, 2), 12, np.uint8))
 
 
 def test_fps_meter_and_missing_passes():
