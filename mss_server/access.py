@@ -62,8 +62,11 @@ class AccessPolicy:
 
     def _check_rate(self, owner: str | None, mine: list[Camera], replacing: str | None, params: CameraParams) -> None:
         others = sum(pixel_rate(c.params) for c in mine if c.name != replacing)
+        now = sum(pixel_rate(c.params) for c in mine)
         new = pixel_rate(params)
-        if new > 0 and others + new > self.max_pixel_rate:
+        # Over the limit and more than now: a change that lowers the use always passes (a
+        # server restarted with a lower limit must not trap clients above it).
+        if others + new > self.max_pixel_rate and others + new > now:
             raise CameraError(
                 "quota_exceeded",
                 f"client {owner} would stream {(others + new) / 1e6:.2f} Mpx/s ({others / 1e6:.2f} Mpx/s now"

@@ -123,3 +123,12 @@ def test_a_scene_camera_counts_towards_the_client_that_started_it():
     # Stopping it frees the rate.
     assert h.one("bob", p.SetCamera(id=0, name="corner", changes=p.CameraChanges(streaming=False))).type == "camera_state"
     assert h.svc.cameras["corner"].charged_to is None
+
+
+def test_a_client_over_a_lowered_limit_may_still_lower_its_use():
+    h = _harness(max_pixel_rate=10**9)
+    h.create("alice", name="a1", width_px=100, height_px=100, fps=30)  # 0.3 Mpx/s
+    h.svc.settings.access.max_pixel_rate = 100_000  # e.g. restarted with a lower --max-pixel-rate
+    assert h.one("alice", p.SetCamera(id=0, name="a1", changes=p.CameraChanges(fps=20))).type == "camera_state"
+    assert h.one("alice", p.SetCamera(id=0, name="a1", changes=p.CameraChanges(fps=25))).code == "quota_exceeded"
+    assert h.one("alice", p.SetCamera(id=0, name="a1", changes=p.CameraChanges(encoding="png"))).type == "camera_state"
