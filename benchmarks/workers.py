@@ -38,6 +38,7 @@ from mss_server.workers import WorkerPool
 
 QUALITY = RenderQuality(engine="workbench", samples=1)
 _TICKS_PER_S = os.sysconf("SC_CLK_TCK")
+STATIC = "2s"  # the 2-worker pool with stealing off: each worker renders exactly its own cameras
 
 
 def ring(n: int) -> list[np.ndarray]:
@@ -190,11 +191,13 @@ def main() -> None:
     parser.add_argument("--sizes", default="320x240,640x480")
     parser.add_argument("--cameras", default="10,30")
     parser.add_argument("--workers", default="0,1,2", help="worker counts (0: Blender in the server process)")
+    parser.add_argument("--no-static", action="store_true", help="skip 2 workers without work stealing")
     parser.add_argument("--no-alone", action="store_true", help="skip the independent Blender processes (the machine's ceiling)")
     args = parser.parse_args()
     sizes = [tuple(int(x) for x in s.split("x")) for s in args.sizes.split(",")]
     counts = [int(x) for x in args.cameras.split(",")]
     worker_counts = [int(x) for x in args.workers.split(",")]
+    configs = worker_counts + ([STATIC] if 2 in worker_counts and not args.no_static else [])
     spec = scenes.load("test")
     renderers = {}
     for k in worker_counts:
@@ -218,12 +221,15 @@ def main() -> None:
     rows = []
     for w, h in sizes:
         for n in counts:
-            runs: dict[int, list[dict]] = {k: [] for k in worker_counts}
+            runs: dict = {k: [] for k in configs}
             alone: dict[int, list[float]] = {k: [] for k in (1, 2)}
             for _ in range(args.repeat):
-                for k in worker_counts:
-                    pids = [info.pid for info in renderers[k].workers()] if k else []
-                    runs[k].append(measure(spec, renderers[k], pids, n, w, h, args.seconds))
+                for k in configs:
+                    r = renderers[k if k != STATIC else 2]
+                    if k in (2, STATIC):
+                        r.steal = k == 2
+                    pids = [info.pid for info in r.workers()] if k else []
+                    runs[k].append(measure(spec, r, pids, n, w, h, args.seconds))
                 if not args.no_alone:
                     for k in alone:
                         alone[k].append(alone_fps(k, n, w, h, args.seconds))
@@ -232,12 +238,12 @@ def main() -> None:
                 for k, fps in alone.items():
                     print(f"| {n} | {w}×{h} | {k} Blender process{'es' if k > 1 else ''} alone (no server) | "
                           f"{statistics.mean(fps):.1f} ({min(fps):.1f}–{max(fps):.1f}) | | | {load:.1f} |", flush=True)
-            for k in worker_counts:
+            for k in configs:
                 fps = [r["fps"] for r in runs[k]]
                 cpu = {name: statistics.mean(r["cpu"][name] for r in runs[k]) for name in runs[k][0]["cpu"]}
                 total = sum(cpu.values())
                 parts = f"{cpu['server']:.2f} / {cpu['client']:.2f}" + "".join(f" / {v:.2f}" for name, v in cpu.items() if name.startswith("worker"))
-                label = f"{k} worker{'s' if k != 1 else ''}" if k else "in-process"
+                label = "2 workers, static shares (no stealing)" if k == STATIC else f"{k} worker{'s' if k != 1 else ''}" if k else "in-process"
                 print(f"| {n} | {w}×{h} | {label} | {statistics.mean(fps):.1f} ({min(fps):.1f}–{max(fps):.1f}) | {total:.2f}; {parts} "
                       f"| {statistics.mean(fps) / total:.1f} | {load:.1f} |", flush=True)
             rows.append({"cameras": n, "size": [w, h], "load_average": load, "alone": alone,
@@ -247,9 +253,10 @@ def main() -> None:
         fps = {k: statistics.mean(r["fps"] for r in v) for k, v in row["runs"].items()}
         eff = {k: statistics.mean(r["fps"] / sum(r["cpu"].values()) for r in v) for k, v in row["runs"].items()}
         if 1 in fps and 2 in fps:
+            static = f" ({fps[STATIC] / fps[1]:.2f} without stealing)" if STATIC in fps else ""
             ceiling = (f"; 2 Blender processes alone / 1 alone = {statistics.mean(row['alone'][2]) / statistics.mean(row['alone'][1]):.2f}"
                        if row["alone"][1] else "")
-            print(f"{row['cameras']} cameras {row['size'][0]}×{row['size'][1]}: 2 workers / 1 worker = {fps[2] / fps[1]:.2f} in fps, "
+            print(f"{row['cameras']} cameras {row['size'][0]}×{row['size'][1]}: 2 workers / 1 worker = {fps[2] / fps[1]:.2f}{static} in fps, "
                   f"{eff[2] / eff[1]:.2f} in frames per CPU-second{ceiling}")
     for r in renderers.values():
         r.close()

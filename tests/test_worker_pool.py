@@ -188,7 +188,7 @@ def test_two_workers_render_disjoint_complete_shares_of_one_world_state(pool_fac
 
 
 def test_cameras_stay_on_their_worker_and_rebalance_when_one_joins(pool_factory, workers):
-    pool = pool_factory()
+    pool = pool_factory(steal=False)  # who renders what is then exactly the assignment
     first = workers(pool.endpoint)
     assert pool.wait_for_workers(1, 10)
     pool.set_world_state(_state())
@@ -209,6 +209,26 @@ def test_cameras_stay_on_their_worker_and_rebalance_when_one_joins(pool_factory,
     before = pool.assignment()
     pool.render_many(_jobs(views))
     assert pool.assignment() == before == pool.last_rendered_by
+
+
+def test_an_idle_worker_takes_cameras_not_yet_sent_to_a_slow_one(pool_factory, workers):
+    from tests.fake_worker import SlowFakeRenderer
+
+    pool = pool_factory()
+    fast = workers(pool.endpoint)
+    slow = workers(pool.endpoint, renderer_factory=lambda: SlowFakeRenderer(0.3))
+    assert pool.wait_for_workers(2, 10)
+    pool.set_world_state(_state())
+    views = _views(6)
+    outs = pool.render_many(_jobs(views))
+    assert all(not isinstance(o, Exception) for o in outs)
+    shares = {w.id: set(w.cameras) for w in pool.workers()}
+    assert sorted(map(len, shares.values())) == [3, 3]  # the assignment stays as it was
+    # The slow one had 2 of its 3 cameras in hand (the credit); the fast one took the third.
+    slow_id = next(i for i, cams in shares.items() if {v.name for v, _, _ in slow.renderer.calls} <= cams)
+    by_slow = [c for c, w in pool.last_rendered_by.items() if w == slow_id]
+    assert len(by_slow) == 2 and len(fast.renderer.calls) == 4
+    assert {v.name for v, _, _ in fast.renderer.calls}.isdisjoint(v.name for v, _, _ in slow.renderer.calls)
 
 
 def test_a_deleted_camera_is_dropped_by_its_worker(pool_factory, workers):
@@ -269,7 +289,7 @@ def test_a_worker_killed_mid_tick_loses_no_frame(pool_factory):
         assert all(o.rgb[0, 0, 1] == 8 for o in outs)  # every frame of the tick shows tick 8's state
         # What the victim had not answered when it died, the survivor rendered for this tick.
         by_victim = {c for c, w in pool.last_rendered_by.items() if w == victim_id}
-        assert len(by_victim) < 3 and by_victim <= {c for c, w in before.items() if w == victim_id}
+        assert len(by_victim) < 3
         assert set(pool.last_rendered_by) == {v.name for v in views}
         assert pool.assignment() == {v.name: survivor_id for v in views}
         assert [w.id for w in pool.workers()] == [survivor_id]
@@ -312,11 +332,11 @@ def test_a_worker_that_heartbeats_but_never_answers_loses_its_jobs(pool_factory,
     assert pool.wait_for_workers(1, 10)
     pool.set_world_state(_state())
     pool.render_many(_jobs(_views(2)))  # both cameras on the good worker...
+    good_id = pool.workers()[0].id
     workers(pool.endpoint, renderer_factory=lambda: SlowFakeRenderer(1.0))
     assert pool.wait_for_workers(2, 10)  # ...and one of them moves to the slow one
     outs = pool.render_many(_jobs(_views(2)))
     assert all(not isinstance(o, Exception) for o in outs)
-    good_id = next(w.id for w in pool.workers() if w.pid == os.getpid() and len(w.cameras) == 2)
     assert set(pool.last_rendered_by.values()) == {good_id}
     assert len({v.name for v, _, _ in good.renderer.calls}) == 2
 

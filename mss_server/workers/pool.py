@@ -39,6 +39,7 @@ from scenes.spec import SceneSpec
 log = logging.getLogger(__name__)
 
 Job = tuple[CameraView, frozenset[RenderPass], RenderQuality]
+_CREDIT = 2  # jobs outstanding per worker
 
 
 @dataclass
@@ -61,7 +62,10 @@ class _Worker:
     last_seen_s: float = 0.0
     next_beat_s: float = 0.0
     cameras: set[str] = field(default_factory=set)
-    pending: set[str] = field(default_factory=set)  # cameras of the batch in flight it holds
+    pending: set[str] = field(default_factory=set)  # cameras of the batch in flight sent to it, not answered
+    queue: list[str] = field(default_factory=list)  # its cameras of the batch in flight not sent yet
+    state_batch: int | None = None  # the batch whose world state it has
+    holds: set[str] = field(default_factory=set)  # cameras it has a Blender camera for
     progress_s: float = 0.0  # when it was last sent jobs or last answered one
 
     @property
@@ -85,10 +89,12 @@ class _Batch:
 
 class WorkerPool:
     def __init__(self, bind: str = "tcp://127.0.0.1:*", heartbeat_s: float = 1.0, liveness: int = 5,
-                 no_worker_timeout_s: float = 5.0, render_timeout_s: float = 300.0) -> None:
+                 no_worker_timeout_s: float = 5.0, render_timeout_s: float = 300.0, steal: bool = True) -> None:
         """``render_timeout_s``: a worker that heartbeats but answers none of its jobs for this
-        long (a hung Blender) is dropped like a dead one and its jobs go elsewhere."""
+        long (a hung Blender) is dropped like a dead one and its jobs go elsewhere. ``steal``:
+        a worker done with its own cameras of a tick takes cameras not yet sent to another."""
         self.render_timeout_s = render_timeout_s
+        self.steal = steal
         self.heartbeat_s = heartbeat_s
         self.liveness = liveness
         self.no_worker_timeout_s = no_worker_timeout_s
@@ -273,11 +279,13 @@ class WorkerPool:
                 self._dispatch(self._batch, time.monotonic())
             elif kind == "drop":
                 self._cost.pop(command[1], None)
-                owner = self._workers.get(self._assigned.pop(command[1], b""))
-                if owner is not None:
-                    owner.cameras.discard(command[1])
-                    self._send(owner, wire.message("drop", camera=command[1]))
-                    self._publish()
+                self._assigned.pop(command[1], None)
+                for w in self._workers.values():  # its owner, and any that rendered it for another
+                    if command[1] in w.cameras or command[1] in w.holds:
+                        w.cameras.discard(command[1])
+                        w.holds.discard(command[1])
+                        self._send(w, wire.message("drop", camera=command[1]))
+                self._publish()
             elif kind == "exited":
                 for w in [w for w in self._workers.values() if w.pid == command[1]]:
                     self._lose(w, f"its process {w.pid} exited")
@@ -338,9 +346,12 @@ class WorkerPool:
             except (wire.WireError, KeyError, ValueError, TypeError) as exc:
                 batch.results[k] = RenderError(f"worker {worker.id} sent an unreadable result for {camera}: {exc}")
         batch.rendered_by[camera] = worker.id
+        worker.holds.add(camera)
         batch.open.discard(camera)
         if not batch.open:
             self._finish(batch)
+        else:
+            self._feed(batch, worker, time.monotonic())
 
     def _finish(self, batch: _Batch) -> None:
         self._batch = None
@@ -371,7 +382,6 @@ class WorkerPool:
                                 f"no render worker ready for {self.no_worker_timeout_s:g} s")
             return
         batch.waiting_since_s = None
-        shares: dict[bytes, list[Job]] = {}
         for camera in sorted(batch.unsent, key=batch.index.__getitem__):
             view, passes, quality = batch.jobs[batch.index[camera]]
             self._cost[camera] = view.width_px * view.height_px * ((RenderPass.RGB in passes) + bool(passes & LABEL_PASSES))
@@ -380,13 +390,30 @@ class WorkerPool:
                 owner = min(ready, key=lambda w: (self._load(w), w.identity))
                 self._assigned[camera] = owner.identity
                 owner.cameras.add(camera)
-            shares.setdefault(owner.identity, []).append(batch.jobs[batch.index[camera]])
-            owner.pending.add(camera)
+            owner.queue.append(camera)
         batch.unsent.clear()
-        for identity, jobs in shares.items():
-            self._workers[identity].progress_s = now
-            self._send(self._workers[identity], wire.render_message(batch.id, batch.state, jobs))
+        for w in ready:
+            self._feed(batch, w, now)
         self._publish()
+
+    def _feed(self, batch: _Batch, worker: _Worker, now: float) -> None:
+        """Keep ``_CREDIT`` jobs outstanding at ``worker`` (credit-based flow, ZeroMQ guide ch. 7):
+        one rendering, the next already there. Its own cameras first; then, with ``steal``,
+        the last unsent camera of the worker with the most left (the load-balancing broker of
+        ch. 3, at the end of a tick only: a slow or descheduled worker does not hold the tick)."""
+        while len(worker.pending) < _CREDIT:
+            if worker.queue:
+                camera = worker.queue.pop(0)
+            else:
+                others = [w for w in self._ready() if w is not worker and w.queue]
+                if not self.steal or not others:
+                    return
+                camera = max(others, key=lambda w: (len(w.queue), w.identity)).queue.pop()
+            state = batch.state if worker.state_batch != batch.id else None  # once per worker and tick
+            worker.state_batch = batch.id
+            worker.pending.add(camera)
+            worker.progress_s = now
+            self._send(worker, wire.render_message(batch.id, [batch.jobs[batch.index[camera]]], state))
 
     def _rebalance(self) -> None:
         """Give cameras without a worker to the lightest; then move cameras from the heaviest to
@@ -412,6 +439,7 @@ class WorkerPool:
             heavy.cameras.discard(camera)
             light.cameras.add(camera)
             self._assigned[camera] = light.identity
+            heavy.holds.discard(camera)
             self._send(heavy, wire.message("drop", camera=camera))
             log.info("camera %s moves from worker %s to %s", camera, heavy.id, light.id)
 
@@ -422,9 +450,10 @@ class WorkerPool:
         for camera in worker.cameras:
             self._assigned.pop(camera, None)
         batch = self._batch
-        if batch is not None and worker.pending:
-            batch.unsent |= worker.pending & batch.open
+        if batch is not None and (worker.pending or worker.queue):
+            batch.unsent |= (worker.pending | set(worker.queue)) & batch.open
             worker.pending.clear()
+            worker.queue.clear()
         self._rebalance()
         if batch is not None and batch.unsent:
             self._dispatch(batch, time.monotonic())

@@ -16,8 +16,8 @@ worker → server
 server → worker
   ``scene``      load this scene (a name or a .blend path) and check its ``digest``
   ``heartbeat``  the server is alive
-  ``render``     a batch: the world state of the tick (JSON + pose buffers) and this
-                 worker's cameras of it
+  ``render``     cameras of a batch (a tick) for this worker; the first message of a batch
+                 carries the tick's world state (JSON + pose buffers), later ones reuse it
   ``drop``       forget a camera (deleted, or moved to another worker)
   ``goodbye``    the server is stopping
 
@@ -118,11 +118,13 @@ def decode_view(d: dict) -> CameraView:
     return CameraView(**{**d, "world_from_camera": np.array(d["world_from_camera"], dtype=np.float64)})
 
 
-def render_message(batch: int, state: WorldState, jobs: list[tuple[CameraView, frozenset[RenderPass], RenderQuality]]) -> list:
-    """One tick's world state and this worker's cameras of it."""
-    meta, buffers = encode_state(state)
+def render_message(batch: int, jobs: list[tuple[CameraView, frozenset[RenderPass], RenderQuality]], state: WorldState | None = None) -> list:
+    """Cameras of one tick for a worker; the tick's world state goes with the first of them
+    (a worker keeps the state of the batch it was last sent one)."""
+    meta, buffers = encode_state(state) if state is not None else (None, [])
     encoded = [{"view": encode_view(v), "passes": sorted(p.value for p in passes), "quality": q.model_dump()} for v, passes, q in jobs]
-    return message("render", buffers, batch=batch, state=meta, jobs=encoded)
+    fields = {"state": meta} if meta is not None else {}
+    return message("render", buffers, batch=batch, jobs=encoded, **fields)
 
 
 def decode_jobs(header: dict) -> list[tuple[CameraView, frozenset[RenderPass], RenderQuality]]:

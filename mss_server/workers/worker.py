@@ -57,6 +57,7 @@ class Worker:
         self.exit_code = 0
         self.batches_rendered = 0
         self.cameras_rendered: set[str] = set()  # camera names the renderer holds now
+        self._state_batch: int | None = None  # the batch whose world state the renderer shows
 
     def stop(self, *_signal_args) -> None:
         self._stop.set()
@@ -82,6 +83,7 @@ class Worker:
                 if kind == "exit":
                     break
                 if kind == "reconnected":  # a new identity: the server assigns cameras afresh
+                    self._state_batch = None
                     for name in sorted(self.cameras_rendered):
                         renderer.drop_camera(name)
                     self.cameras_rendered.clear()
@@ -125,10 +127,13 @@ class Worker:
     def _render(self, renderer: Renderer, pipe, header: dict, buffers: list) -> None:
         batch = header["batch"]
         try:
-            state = wire.decode_state(header["state"], buffers)
             jobs = wire.decode_jobs(header)
-            renderer.set_world_state(state)
-        except Exception as exc:  # the whole batch is unusable: say so for each camera
+            if "state" in header:  # the first cameras of a tick bring its world state
+                renderer.set_world_state(wire.decode_state(header["state"], buffers))
+                self._state_batch = batch
+            elif batch != self._state_batch:
+                raise wire.WireError(f"batch {batch} came without its world state")
+        except Exception as exc:  # the whole message is unusable: say so for each camera
             log.exception("batch %d could not be set up", batch)
             for job in header.get("jobs", []):
                 self._to_io(pipe, wire.message("failed", batch=batch, camera=job["view"]["name"], error=f"{type(exc).__name__}: {exc}"))

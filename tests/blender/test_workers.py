@@ -97,10 +97,9 @@ def test_two_workers_render_disjoint_shares_and_the_same_frames_as_one(pool_of, 
     one.close()
     two = pool_of(2)
     double, owners = _render_ticks(two, states, views)
-    for tick_owners in owners:  # every camera on one worker; both workers busy; sticky
+    for tick_owners in owners:  # every camera rendered once, by one worker; both workers busy
         assert set(tick_owners) == {v.name for v in views}
         assert len(set(tick_owners.values())) == 2
-        assert tick_owners == owners[0]
     shares = [set(w.cameras) for w in two.workers()]
     assert shares[0].isdisjoint(shares[1]) and shares[0] | shares[1] == {v.name for v in views}
     _assert_same(single, double)
