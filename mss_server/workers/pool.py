@@ -1,9 +1,9 @@
 """WorkerPool: a Renderer whose renders happen in worker processes (the server side).
 
 The server keeps the world, the cameras and the protocol; each tick the service hands the
-pool every due camera at once (:meth:`WorkerPool.render_many`). The pool sends each worker
-that has cameras in the tick one ``render`` message: the tick's world state and its share of
-the cameras. Frames of one tick, whichever worker drew them, show the same world state.
+pool every due camera at once (:meth:`WorkerPool.render_many`). Each worker gets its cameras
+of the tick two at a time (credit-based flow); its first message of the tick carries the
+tick's world state. Frames of one tick, whichever worker drew them, show the same world state.
 
 Reliability is the ZeroMQ guide's Paranoid Pirate (ch. 4): workers are DEALERs that connect
 to this ROUTER, say hello, load the scene they are sent, say ready and heartbeat; the pool
@@ -12,9 +12,10 @@ local process that exited is gone: its cameras move to the others, and the jobs 
 the tick in flight are sent again to another worker, so no camera loses that frame. Only when
 no worker is left are the jobs failed (after ``no_worker_timeout_s``) and counted as dropped.
 
-Instead of the guide's load-balancing queue (any idle worker takes the next job) cameras are
-sticky: a camera stays on its worker, which keeps its Blender camera object, and cameras move
-only when workers join or leave, lightest-first by pixels rendered per frame.
+Cameras are sticky: a camera has an owner, which keeps its Blender camera object, and moves
+only when workers join or leave, balanced by pixels rendered per frame. The guide's
+load-balancing broker (any idle worker takes the next job) applies only at the end of a tick:
+a worker done with its own cameras takes the unsent ones of the worker with the most left.
 
 One I/O thread owns the ROUTER (sockets are not thread-safe); the caller's thread only queues
 commands and waits for a batch to complete.
@@ -325,6 +326,8 @@ class WorkerPool:
             self._rebalance()
             if self._batch is not None and self._batch.unsent:
                 self._dispatch(self._batch, now)
+            elif self._batch is not None:  # it can help with the tick in flight at once
+                self._feed(self._batch, worker, now)
             self._publish()
         elif kind in ("result", "failed"):
             self._on_result(worker, header, buffers)
