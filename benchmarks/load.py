@@ -1,7 +1,8 @@
 """Load: N clients at once, each creating, moving, rotating, reading and deleting cameras
 while streaming one, for S seconds; every reply is checked against its request.
 
-    .venv/bin/python -m benchmarks.load [--clients 8] [--seconds 30] [--connect tcp://127.0.0.1:5555 | --state FILE | --fake-renderer]
+    .venv/bin/python -m benchmarks.load [--clients 8] [--seconds 30] [--kill-every S]
+                                        [--connect tcp://127.0.0.1:5555 | --state FILE | --fake-renderer]
 
 Without ``--connect`` it starts ``mss serve --scene test`` (real Blender, Workbench) on a
 free loopback port and stops it with SIGTERM at the end. The clients are threads of this
@@ -117,8 +118,36 @@ def _worker(endpoint: str, index: int, seconds: float, stats: WorkerStats, start
         client.close()
 
 
-def run_load(endpoint: str, clients: int, seconds: float, frame_size_px: tuple[int, int] = (32, 24)) -> dict:
-    """Run the load against a server; returns the figures (and the problems, if any)."""
+_VICTIM = """
+import sys
+from mss_client.client import Client
+c = Client(sys.argv[1], timeout_s=5.0)
+sub = c.subscribe("w0_stream")
+print("up", flush=True)
+while True:  # requests and frames until it is killed
+    c.status()
+    sub.recv(0.05)
+"""
+
+
+def _kill_clients(endpoint: str, every_s: float, stop: threading.Event, kills: list) -> None:
+    """A client process after another, each SIGKILLed ``every_s`` after it started streaming
+    and asking: mid-request, mid-stream."""
+    while not stop.is_set():
+        proc = subprocess.Popen([sys.executable, "-c", _VICTIM, endpoint], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+        try:
+            if proc.stdout.readline().strip() == "up":
+                stop.wait(every_s)
+        finally:
+            proc.kill()
+            proc.wait(timeout=10)
+        kills.append(proc.returncode)
+
+
+def run_load(endpoint: str, clients: int, seconds: float, frame_size_px: tuple[int, int] = (32, 24),
+             kill_every_s: float = 0.0) -> dict:
+    """Run the load against a server; returns the figures (and the problems, if any). With
+    ``kill_every_s`` a further client process is killed (SIGKILL) that often meanwhile."""
     stats = [WorkerStats() for _ in range(clients)]
     start = threading.Barrier(clients + 1)
     threads = [threading.Thread(target=_worker, args=(endpoint, i, seconds, stats[i], start, frame_size_px), daemon=True)
@@ -127,9 +156,16 @@ def run_load(endpoint: str, clients: int, seconds: float, frame_size_px: tuple[i
         t.start()
     start.wait(timeout=120)
     t0 = time.monotonic()
+    stop, kills = threading.Event(), []
+    killer = threading.Thread(target=_kill_clients, args=(endpoint, kill_every_s, stop, kills), daemon=True)
+    if kill_every_s > 0:
+        killer.start()
     for t in threads:
         t.join(timeout=seconds + 120)
     elapsed_s = time.monotonic() - t0
+    stop.set()
+    if killer.is_alive():
+        killer.join(timeout=30)
     latencies = np.array([x for s in stats for x in s.latencies_s]) * 1000
     requests = sum(s.requests for s in stats)
     return {
@@ -152,6 +188,7 @@ def run_load(endpoint: str, clients: int, seconds: float, frame_size_px: tuple[i
         "stream_frames_sent": sum(s.stream_stats.frames_sent for s in stats if s.stream_stats),
         "stream_dropped": sum(s.stream_stats.dropped for s in stats if s.stream_stats),
         "stream_publish_dropped": sum(s.stream_stats.publish_dropped for s in stats if s.stream_stats),
+        "clients_killed": len(kills),
         "problems": [m for s in stats for m in s.mismatches + s.errors][:20],
         "all_finished": not any(t.is_alive() for t in threads),
     }
@@ -175,6 +212,8 @@ def main() -> None:
     parser.add_argument("--clients", type=int, default=8)
     parser.add_argument("--seconds", type=float, default=30.0)
     parser.add_argument("--connect", help="an existing server (default: start mss serve --scene test)")
+    parser.add_argument("--kill-every", type=float, default=0.0,
+                        help="meanwhile start a further client process and SIGKILL it every S seconds (mid-request, mid-stream)")
     parser.add_argument("--state", help="start mss serve with --state FILE (every change is then written to it)")
     parser.add_argument("--fake-renderer", action="store_true",
                         help="serve from this process with the tests' fake renderer: the protocol's cost without rendering")
@@ -197,7 +236,7 @@ def main() -> None:
         Client(endpoint, timeout_s=30.0).close()  # wait until it serves
     result_rc = None
     try:
-        result = run_load(endpoint, args.clients, args.seconds)
+        result = run_load(endpoint, args.clients, args.seconds, kill_every_s=args.kill_every)
     finally:
         if proc is not None:
             proc.send_signal(signal.SIGTERM)
@@ -210,8 +249,9 @@ def main() -> None:
     print(f"**Machine:** {describe('bpy', 'pyzmq')}\n")
     against = ("a server in this process with the fake renderer" if server else
                f"mss serve --scene test{' --state ' + args.state if args.state else ''}" if proc else endpoint)
+    killed = f", {result['clients_killed']} further client processes SIGKILLed meanwhile" if args.kill_every else ""
     print(f"{args.clients} clients for {args.seconds:g} s against {against}"
-          f"{f' (exit code {result_rc} after SIGTERM)' if proc else ''}:\n")
+          f"{f' (exit code {result_rc} after SIGTERM)' if proc else ''}{killed}:\n")
     print("| requests | requests/s | p50 ms | p99 ms | max ms | frames received | seq gaps | server: sent / skipped / queue-dropped"
           " | mismatches | lost | unexpected errors | retries |")
     print("|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|---:|")

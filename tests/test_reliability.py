@@ -284,10 +284,10 @@ def test_a_render_failure_is_reported_and_the_other_cameras_go_on(serve):
 # -- load ------------------------------------------------------------------------------------
 
 
-def test_eight_clients_at_once_get_every_reply_matched(serve):
+def test_eight_clients_at_once_get_every_reply_matched_while_others_are_killed(serve):
     server = serve()
-    result = run_load(server.bind, clients=8, seconds=2.0)
-    assert result["all_finished"], result
+    result = run_load(server.bind, clients=8, seconds=3.0, kill_every_s=0.5)  # and client processes killed meanwhile
+    assert result["all_finished"] and result["clients_killed"] >= 1, result
     assert result["requests"] >= 8 * 5 and result["frames_received"] > 0, result
     assert (result["mismatches"], result["lost"], result["unexpected_errors"]) == (0, 0, 0), result["problems"]
     with Client(server.bind) as c:  # every client cleaned up after itself
