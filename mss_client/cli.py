@@ -178,11 +178,13 @@ def _cmd_cameras(args: argparse.Namespace) -> int:
     except MSSError as exc:
         print(f"mss cameras: {exc}", file=sys.stderr)
         return 1
-    print(f"{'name':<16} {'kind':<6} {'type':<7} {'size':>10} {'fps':>5} {'delivered':>9} {'sent':>6} {'dropped':>7}  streaming")
+    print(f"{'name':<16} {'kind':<6} {'type':<7} {'size':>10} {'fps':>5} {'delivered':>9} {'sent':>6} {'dropped':>7} {'q-drop':>6} {'errors':>6}  streaming")
     for cam in cameras:
         s = stats[cam.name]
         size = f"{cam.params.width_px}×{cam.params.height_px}"
-        print(f"{cam.name:<16} {cam.kind:<6} {cam.type:<7} {size:>10} {cam.params.fps:>5g} {s.delivered_fps:>9.1f} {s.frames_sent:>6} {s.dropped:>7}  {'yes' if s.streaming else 'no'}")
+        print(f"{cam.name:<16} {cam.kind:<6} {cam.type:<7} {size:>10} {cam.params.fps:>5g} {s.delivered_fps:>9.1f} {s.frames_sent:>6} {s.dropped:>7} {s.publish_dropped:>6} {s.render_errors:>6}  {'yes' if s.streaming else 'no'}")
+        if s.last_error:
+            print(f"{'':<16} last render error: {s.last_error}")
     for w in status.workers:  # render worker processes (mss serve --workers / mss worker)
         print(f"worker {w.id} pid {w.pid} on {w.host}{'' if w.ready else ' (loading)'}: {', '.join(w.cameras) or 'no cameras'}")
     return 0

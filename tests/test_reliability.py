@@ -362,3 +362,15 @@ def test_a_request_that_arrives_as_the_server_stops_is_answered_shutting_down():
         assert (reply.id, reply.code) == (41, "shutting_down")
     finally:
         sock.close()
+
+
+def test_mss_cameras_shows_render_errors(serve, capsys):
+    server = serve(renderer=FakeRenderer(fail_for={"broken"}))
+    with Client(server.bind, timeout_s=5.0) as a:
+        a.create_camera("broken", width_px=16, height_px=16, fps=10)
+        _wait_for(lambda: _stats(a, "broken").render_errors >= 2, "two render errors")
+        assert cli_main(["cameras", "--connect", server.bind]) == 0
+    out = capsys.readouterr().out
+    row = next(line.split() for line in out.splitlines() if line.startswith("broken "))
+    header = out.splitlines()[0].split()
+    assert int(row[header.index("errors")]) >= 2 and "last render error: tick" in out and "fake failure for broken" in out
