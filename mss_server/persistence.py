@@ -125,7 +125,10 @@ def restore(service: "Service", data: dict[str, Any]) -> list[str]:
     from mss_server.service import Outgoing
 
     for client, (rid, digest, reply) in data.get("replies", {}).items():
-        service._last_reply[client] = (rid, digest, Outgoing(client, p.REPLY_ADAPTER.validate_python(reply)))
+        try:
+            service._last_reply[client] = (rid, digest, Outgoing(client, p.REPLY_ADAPTER.validate_python(reply)))
+        except ValueError as exc:  # e.g. written by another version: only a resend would have needed it
+            log.warning("client %s's last reply not restored: %s", client, exc)
     for line in problems:
         log.warning(line)
     return problems

@@ -123,3 +123,16 @@ def test_the_server_writes_once_per_batch_of_requests(tmp_path):
     run.svc.save_state()
     run.svc.save_state()  # nothing changed since: no write
     assert store.writes == 1 and {f"c{k}" for k in range(5)} <= set(Run(tmp_path / "s.json").svc.cameras)
+
+
+def test_a_camera_or_reply_that_no_longer_fits_is_skipped_not_fatal(tmp_path):
+    state = tmp_path / "s.json"
+    run = Run(state)
+    run.one("a", p.CreateCamera(id=0, camera=p.CameraSpec(name="good", width_px=16, height_px=16)))
+    run.one("a", p.CreateCamera(id=0, camera=p.CameraSpec(name="gone", parent="bus", width_px=16, height_px=16)))
+    data = json.loads(state.read_text())
+    next(c for c in data["cameras"] if c["name"] == "gone")["parent"] = "no_such_bus"  # e.g. the scene changed
+    data["replies"]["a"][2]["surprise"] = 1  # e.g. another version's reply
+    state.write_text(json.dumps(data))
+    again = Run(state).svc
+    assert "good" in again.cameras and "gone" not in again.cameras and "a" not in again._last_reply
