@@ -69,7 +69,14 @@ class Server:
         self.router.setsockopt(zmq.ROUTER_HANDOVER, 1)
         if self.curve is not None:
             self.curve.configure(self.router)
-        self.router.bind(bind)
+        try:
+            self.router.bind(bind)
+        except zmq.ZMQError:  # e.g. the port is taken: leave no authenticator thread behind
+            self.router.close(linger=0)
+            if self.curve is not None:
+                self.curve.close()
+            self.context.term()
+            raise
         self.bind = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
         self.publisher = Publisher(self.context, publish or default_publish_endpoint(bind),
                                    configure=self.curve.configure if self.curve is not None else None)

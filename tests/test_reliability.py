@@ -374,3 +374,12 @@ def test_mss_cameras_shows_render_errors(serve, capsys):
     row = next(line.split() for line in out.splitlines() if line.startswith("broken "))
     header = out.splitlines()[0].split()
     assert int(row[header.index("errors")]) >= 2 and "last render error: tick" in out and "fake failure for broken" in out
+
+
+def test_a_curve_server_that_cannot_bind_leaves_no_thread_behind(serve, keys):
+    first = serve()
+    before = threading.active_count()
+    with pytest.raises(zmq.ZMQError):
+        Server(scenes.load("test"), FakeRenderer(), first.bind, settings=ServiceSettings(),
+               curve=(str(keys / "server" / "server.key_secret"), str(keys / "clients")))
+    assert threading.active_count() == before
