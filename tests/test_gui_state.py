@@ -404,3 +404,21 @@ def test_the_commands_name_the_fix_without_window_support():
         result = subprocess.run([sys.executable, "-m", "mss_client.cli", tool, "--connect", "tcp://127.0.0.1:1"], capture_output=True,
                                 text=True, timeout=60, env={**os.environ, "DISPLAY": ":0"})
         assert result.returncode == 2 and ".venv-gui" in result.stderr and "Traceback" not in result.stderr, result.stderr
+
+
+def test_sigterm_reaches_the_controller_and_the_inserter_under_it():
+    import signal
+
+    before = signal.getsignal(signal.SIGTERM)
+    outer, inner = [], []
+    try:
+        first = controller.stop_on_sigterm(outer)  # the inserter
+        second = controller.stop_on_sigterm(inner)  # the controller it opened
+        signal.raise_signal(signal.SIGTERM)
+        assert inner == [True] and outer == [True]
+        signal.signal(signal.SIGTERM, second)  # the controller closes: the inserter's handler again
+        signal.raise_signal(signal.SIGTERM)
+        assert inner == [True] and outer == [True, True]
+        assert first is before
+    finally:
+        signal.signal(signal.SIGTERM, before)

@@ -325,7 +325,7 @@ def run(client, cameras: list[str]) -> int:
     cv2 = require_windows()
     state = ControllerState(cameras=list(cameras))
     stop = []
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.append(True)) if _main_thread() else None
+    previous = stop_on_sigterm(stop)
     cv2.namedWindow(WINDOW, cv2.WINDOW_AUTOSIZE | cv2.WINDOW_GUI_NORMAL)
     cv2.moveWindow(WINDOW, 0, 0)
     feed = _Feed(client, state)
@@ -354,7 +354,20 @@ def run(client, cameras: list[str]) -> int:
     return 0
 
 
-def _main_thread() -> bool:
+def stop_on_sigterm(stop: list):
+    """SIGTERM appends to ``stop`` (the window loop then ends cleanly) and reaches the handler
+    installed before (the inserter's, when it opened this controller); returns that handler,
+    for putting it back. Signals can only be handled on the main thread: elsewhere, None."""
     import threading
 
-    return threading.current_thread() is threading.main_thread()
+    if threading.current_thread() is not threading.main_thread():
+        return None
+    previous = signal.getsignal(signal.SIGTERM)
+
+    def handler(signum, frame):
+        stop.append(True)
+        if callable(previous):
+            previous(signum, frame)
+
+    signal.signal(signal.SIGTERM, handler)
+    return previous

@@ -320,7 +320,7 @@ def run(client, map_width_px: int = 512, cut_height_m: float | None = None, came
             state.release(x, y)
 
     stop = []
-    previous = signal.signal(signal.SIGTERM, lambda *_: stop.append(True)) if controller._main_thread() else None
+    previous = controller.stop_on_sigterm(stop)
     cv2.namedWindow(WINDOW, cv2.WINDOW_AUTOSIZE | cv2.WINDOW_GUI_NORMAL)
     cv2.moveWindow(WINDOW, 0, 0)
     cv2.setMouseCallback(WINDOW, on_mouse)
