@@ -404,6 +404,8 @@ def test_the_commands_name_the_fix_without_window_support():
         result = subprocess.run([sys.executable, "-m", "mss_client.cli", tool, "--connect", "tcp://127.0.0.1:1"], capture_output=True,
                                 text=True, timeout=60, env={**os.environ, "DISPLAY": ":0"})
         assert result.returncode == 2 and ".venv-gui" in result.stderr and "Traceback" not in result.stderr, result.stderr
+    result = subprocess.run([sys.executable, "-m", "mss_client.cli", "insert", "--size", "big"], capture_output=True, text=True, timeout=60)
+    assert result.returncode == 2 and "WxH, e.g. 640x480" in result.stderr and "Traceback" not in result.stderr
 
 
 def test_sigterm_reaches_the_controller_and_the_inserter_under_it():

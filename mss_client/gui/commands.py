@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import re
 import sys
 
 from mss_client.gui import GuiUnavailable, require_windows
@@ -45,11 +46,13 @@ def insert(args) -> int:
     from mss_client.gui import inserter
 
     try:
+        size = re.fullmatch(r"(\d+)[x×](\d+)", args.size.strip())
+        if size is None:
+            raise ValueError(f"--size {args.size!r}: give the new cameras' image size as WxH, e.g. 640x480")
         require_windows()
-        width, _, height = args.size.partition("x")
         with _client(args) as client:
             return inserter.run(client, map_width_px=args.map_width, cut_height_m=args.cut_height,
-                                camera_size_px=(int(width), int(height)), fps=args.fps)
+                                camera_size_px=(int(size[1]), int(size[2])), fps=args.fps)
     except GuiUnavailable as exc:
         print(f"mss insert: {exc}", file=sys.stderr)
         return 2
