@@ -84,24 +84,26 @@ def run_client(endpoint: str, n: int, w: int, h: int, seconds: float) -> dict:
 
 def run_alone(n: int, w: int, h: int, seconds: float) -> None:
     """``--alone``: this process's own Blender renders ``n`` cameras in a loop (our full
-    render + readback path, no server), from when it reads "go" on stdin."""
+    render + readback path, no server), from when it reads "go" on stdin. The passes the
+    server renders for such a camera: RGB, and the instance pass for its ground truth."""
     from mss_server.blender import BlenderRenderer
     from mss_server.renderer import CameraView, RenderPass
     from mss_server.world import state_at_once
 
+    PASSES = frozenset({RenderPass.RGB, RenderPass.INSTANCE})
     spec = scenes.load("test")
     views = [CameraView(f"a{k}", w, h, 60.0, T) for k, T in enumerate(ring(n))]
     with BlenderRenderer() as renderer:
         renderer.load_scene(spec)
         renderer.set_world_state(state_at_once(spec))
         for v in views:
-            renderer.render(v, frozenset({RenderPass.RGB}), QUALITY)
+            renderer.render(v, PASSES, QUALITY)
         print("ready", flush=True)
         sys.stdin.readline()
         frames, t0 = 0, time.perf_counter()
         while time.perf_counter() - t0 < seconds:
             for v in views:
-                renderer.render(v, frozenset({RenderPass.RGB}), QUALITY)
+                renderer.render(v, PASSES, QUALITY)
                 frames += 1
         print(json.dumps({"fps": frames / (time.perf_counter() - t0)}), flush=True)
 
@@ -214,7 +216,8 @@ def main() -> None:
                 raise RuntimeError(f"{k} workers did not start")
         renderers[k] = r
     print(f"Machine: {describe('bpy', 'pyzmq')}. Load average at start: {os.getloadavg()[0]:.2f}.\n")
-    print("Scene `test`, Workbench without AA, RGB raw, every camera asking for 30 fps, continuous mode; "
+    print("Scene `test`, Workbench without AA, RGB raw (and the instance pass rendered for the frames' ground truth, "
+          "the cameras' default), every camera asking for 30 fps, continuous mode; "
           f"{args.seconds:g} s per run, {args.repeat} runs per row (worker counts interleaved), mean (min–max).\n")
     print("| cameras | size | renderer | delivered (frames/s) | CPU used (cores: all; server / client / workers) | frames per CPU-second | load average |")
     print("|---:|---|---|---:|---|---:|---:|")
