@@ -109,8 +109,8 @@ def test_two_workers_render_disjoint_shares_and_the_same_frames_as_one(pool_of, 
         renderer.set_world_state(state)
         for v in views:
             ref = renderer.render(v, PASSES, QUALITY)
-            for p in (RenderPass.RGB, RenderPass.INSTANCE):
-                assert np.array_equal(getattr(ref, p.value), getattr(double[(v.name, state.tick)], p.value))
+            for p in PASSES:
+                assert np.array_equal(getattr(ref, p.value), getattr(double[(v.name, state.tick)], p.value)), (v.name, p.value)
     assert any(double[(v.name, 3)].rgb.std() > 5 for v in views)  # not blank frames agreeing
 
 
