@@ -102,9 +102,15 @@ class Publisher:
         self.sent += 1
 
     # -- FrameSink -----------------------------------------------------------------------------
-    def submit(self, header: FrameHeader, out: RenderOutput, params: CameraParams) -> None:
+    def submit(self, header: FrameHeader, out: RenderOutput, params: CameraParams, block: bool = False) -> None:
+        """Queue a frame for encoding and publishing. ``block``: wait for room instead of
+        dropping it (on demand there is no wall clock to keep up with, and a frame named in a
+        frame_done must be buffered)."""
         if self._thread is None:
             self._publish(header, out, params)
+            return
+        if block:
+            self._queue.put(("frame", header, out, params))
             return
         try:
             self._queue.put_nowait(("frame", header, out, params))

@@ -51,7 +51,7 @@ class Outgoing(NamedTuple):
 
 
 class FrameSink(Protocol):
-    def submit(self, header: p.FrameHeader, out: RenderOutput, params: p.CameraParams) -> None:
+    def submit(self, header: p.FrameHeader, out: RenderOutput, params: p.CameraParams, block: bool = False) -> None:
         """Encode, buffer and publish a frame (the server does it off the bpy thread)."""
 
     def get(self, camera: str, seq: int | None):
@@ -291,7 +291,7 @@ class Service:
                 width_px=view.width_px, height_px=view.height_px, fov_deg=view.fov_deg, K=view.K.tolist(),
                 world_from_camera=view.world_from_camera.tolist(), passes=[], entities=entities, objects=objects, events=list(self.state.events),
             )
-            self.sink.submit(header, out, cam.params)
+            self.sink.submit(header, out, cam.params, block=self.mode == "on_demand")  # on demand: never dropped
             cam.next_seq += 1
             cam.frames_sent += 1
             cam.publish_wall_times.append(time.monotonic())
@@ -500,9 +500,13 @@ class Service:
         if self.mode != "on_demand":
             raise CameraError("wrong_mode", "request_frame needs on_demand mode: send set_mode mode=on_demand first")
         state = self.clients[client]
+        out = []
+        if state.pending_id is not None:  # a new frame request replaces a waiting one: the old id still gets its one reply
+            out.append(Outgoing(client, p.ErrorReply(id=state.pending_id, code="bad_request",
+                                                     message=f"frame request {state.pending_id} superseded by request {request.id}")))
         state.in_barrier = True
         state.pending_id, state.pending_digest = request.id, state.request_digest
-        return self._try_barrier(now_s)
+        return out + self._try_barrier(now_s)
 
     def _on_get_frame(self, client, request: p.GetFrame, now_s):
         cam = self._camera(request.name)

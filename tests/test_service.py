@@ -419,3 +419,34 @@ def test_a_reused_id_for_a_different_request_is_answered_not_mistaken_for_a_rese
 def test_non_utf8_bytes_get_a_bad_request_not_an_internal_error(h):
     reply = h.one("c1", None, raw=b"\xff\xfe{\x00")
     assert reply.code == "bad_request" and reply.details
+
+
+def test_a_new_frame_request_supersedes_a_waiting_one_and_both_ids_get_one_reply(h):
+    h.create("c1", name="a")
+    h.create("c2", name="b")
+    h.frame("c2")  # c2 alone in the barrier: done at once; from now on c1 waits for c2
+    first = p.RequestFrame(id=501)
+    assert h.send("c1", first, first.model_dump_json().encode()) == []
+    second = p.RequestFrame(id=502)
+    replies = h.send("c1", second, second.model_dump_json().encode())
+    assert [(o.reply.id, o.reply.type) for o in replies] == [(501, "error")] and "superseded" in replies[0].reply.message
+    out = h.send("c2", p.RequestFrame(id=0))  # the barrier completes: c1's newer request is answered
+    assert [(o.client, o.reply.type) for o in out if o.client == "c1"] == [("c1", "frame_done")]
+    assert [o.reply.id for o in out if o.client == "c1"] == [502]
+
+
+def test_on_demand_frames_wait_for_room_in_the_publisher_queue_instead_of_dropping():
+    sink = Publisher(None, None, queue_size=2)  # threaded; a tiny queue
+    try:
+        svc = Service(scenes.load("test"), FakeRenderer(), sink, ServiceSettings(mode="on_demand"), 0.0)
+        for i in range(8):
+            raw = p.CreateCamera(id=i + 1, camera=p.CameraSpec(name=f"c{i}", width_px=16, height_px=16)).model_dump_json().encode()
+            svc.handle("me", raw, 0.0)
+        out = svc.handle("me", p.RequestFrame(id=99).model_dump_json().encode(), 0.0)
+        done = out[0].reply
+        assert isinstance(done, p.FrameDone) and len(done.frames) == 8
+        sink.flush()
+        assert all(sink.get(f.camera, f.seq) is not None for f in done.frames)  # every frame named is buffered
+        assert sum(sink.dropped_frames(f"c{i}") for i in range(8)) == 0
+    finally:
+        sink.close()

@@ -16,7 +16,7 @@ class CaptureSink:
     def __init__(self):
         self.frames: list[tuple[p.FrameHeader, object]] = []
 
-    def submit(self, header, out, params):
+    def submit(self, header, out, params, block=False):
         self.frames.append((header, out))
 
     def get(self, camera, seq):
