@@ -14,11 +14,12 @@ case "$job" in demo|test) ;; *) echo "usage: bash bootstrap.sh demo|test" >&2; e
 #   Workbench and EEVEE without a display);
 # - the toolchain the C++ client (mss_client/cpp) builds with; its tests run in CI;
 # - a virtual X server, xwd (the lightest screenshot tool: x11-apps) and xdotool (types
-#   keys into a window), so the GUI tools' window tests open real windows without a screen.
+#   keys into a window), so the GUI tools' window tests open real windows without a screen;
+#   GLib, which the windowed OpenCV of the GUI tools links against.
 system_packages=(libx11-6 libxrender1 libxfixes3 libxi6 libxkbcommon0 libxxf86vm1 libsm6 libice6
                  libegl1 libgl1 libegl-mesa0 libgl1-mesa-dri
                  cmake g++ make pkg-config libzmq3-dev nlohmann-json3-dev
-                 xvfb x11-apps xdotool)
+                 xvfb x11-apps xdotool libglib2.0-0)
 missing=()
 if command -v dpkg-query >/dev/null; then
   for p in "${system_packages[@]}"; do
@@ -43,6 +44,16 @@ for candidate in python3.11 python3 python; do
   fi
 done
 [ -n "$python" ] || { echo "MSS needs Python 3.11 (the bpy 5.0.1 wheel is built for CPython 3.11 only)" >&2; exit 1; }
+# Debian's own python3.11 comes without ensurepip: venv needs python3.11-venv.
+if ! "$python" -c 'import ensurepip' 2>/dev/null; then
+  if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null; then
+    echo "== installing python3.11-venv (this Python has no ensurepip)"
+    DEBIAN_FRONTEND=noninteractive apt-get update -qq
+    DEBIAN_FRONTEND=noninteractive apt-get install -y -qq --no-install-recommends python3.11-venv >/dev/null
+  else
+    echo "== $python has no ensurepip: install python3.11-venv as root" >&2; exit 1
+  fi
+fi
 
 if [ ! -x .venv/bin/python ]; then
   echo "== creating .venv with $("$python" --version)"
