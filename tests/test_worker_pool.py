@@ -423,3 +423,9 @@ def test_a_server_on_a_pool_publishes_every_camera_of_each_tick(pool_factory, wo
     finally:
         server.stop()
         thread.join(timeout=10)
+
+
+def test_a_bad_endpoint_is_an_error_of_run_not_a_hang():
+    worker = Worker("tcp://no port here", FakeRenderer)
+    with pytest.raises(zmq.ZMQError):
+        worker.run()

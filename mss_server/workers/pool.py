@@ -375,7 +375,8 @@ class WorkerPool:
         return sum(self._cost.get(c, 1) for c in worker.cameras)
 
     def _dispatch(self, batch: _Batch, now: float) -> None:
-        """Send each worker its unsent share of ``batch`` (one message: state + its cameras)."""
+        """Queue the unsent cameras of ``batch`` on their owners (a camera without one goes to
+        the lightest ready worker) and start every ready worker on its queue."""
         ready = self._ready()
         if not ready:
             if batch.waiting_since_s is None:

@@ -19,6 +19,7 @@ import logging
 import os
 import signal
 import socket
+import sys
 import threading
 import time
 from typing import Callable
@@ -55,7 +56,6 @@ class Worker:
         self._stop = threading.Event()
         self._pipe_address = f"inproc://mss-worker-{id(self)}"
         self.exit_code = 0
-        self.batches_rendered = 0
         self.cameras_rendered: set[str] = set()  # camera names the renderer holds now
         self._state_batch: int | None = None  # the batch whose world state the renderer shows
 
@@ -69,7 +69,13 @@ class Worker:
         pipe.setsockopt(zmq.LINGER, 0)
         pipe.setsockopt(zmq.SNDTIMEO, 500)  # see _to_io
         pipe.bind(self._pipe_address)
-        io = threading.Thread(target=self._io, name="mss-worker-io", daemon=True)
+        try:
+            sock = self._connect()  # here, so that a bad endpoint is an error of run(); the I/O thread owns it after
+        except zmq.ZMQError:
+            pipe.close(linger=0)
+            self.context.term()
+            raise
+        io = threading.Thread(target=self._io, args=(sock,), name="mss-worker-io", daemon=True)
         io.start()
         renderer = self.make_renderer()
         spec: SceneSpec | None = None
@@ -147,81 +153,26 @@ class Worker:
                 log.exception("render failed for camera %s (batch %d)", view.name, batch)
                 reply = wire.message("failed", batch=batch, camera=view.name, error=f"{type(exc).__name__}: {exc}")
             self._to_io(pipe, reply, copy=False)
-        self.batches_rendered += 1
 
     # -- the I/O thread: the Paranoid Pirate's socket --------------------------------------------
     def _connect(self) -> zmq.Socket:
         sock = self.context.socket(zmq.DEALER)
         sock.setsockopt(zmq.LINGER, 0)
-        sock.connect(self.endpoint)
+        try:
+            sock.connect(self.endpoint)
+        except zmq.ZMQError:
+            sock.close()  # an open socket would keep the context from terminating
+            raise
         return sock
 
-    def _io(self) -> None:
+    def _io(self, sock: zmq.Socket) -> None:
         pipe = self.context.socket(zmq.PAIR)
         pipe.setsockopt(zmq.LINGER, 0)
         pipe.connect(self._pipe_address)
-        held: dict | None = None  # the last ready: what the renderer holds, told on reconnect
-        sock = self._connect()
-        hello = {"pid": os.getpid(), "host": socket.gethostname()}
-        sock.send_multipart(wire.message("hello", held=held, **hello))
-        poller = zmq.Poller()
-        poller.register(pipe, zmq.POLLIN)
-        poller.register(sock, zmq.POLLIN)
-        heard_s = next_beat_s = time.monotonic()
-        backoff_s = 1.0
         try:
-            while not self._stop.is_set():
-                events = dict(poller.poll(self.heartbeat_s * 1000 / 4))
-                now = time.monotonic()
-                if events.get(sock):
-                    frames = sock.recv_multipart(copy=False)
-                    heard_s, backoff_s = now, 1.0
-                    try:
-                        header, _ = wire.parse(frames)
-                    except wire.WireError as exc:
-                        log.warning("ignoring a malformed message from the server: %s", exc)
-                        continue
-                    if header["type"] == "goodbye":
-                        log.info("the server said goodbye (%s)", header.get("reason", ""))
-                        if self.exit_on_goodbye or header.get("fatal"):
-                            if header.get("fatal"):
-                                log.error("the server refused this worker: %s", header.get("reason"))
-                                self.exit_code = 2
-                            break
-                        heard_s = now - self.heartbeat_s * self.liveness  # reconnect now (with backoff)
-                    elif header["type"] != "heartbeat":
-                        if header["type"] == "scene" and "heartbeat_s" in header:  # the server's pace
-                            self.heartbeat_s, self.liveness = float(header["heartbeat_s"]), int(header["liveness"])
-                        pipe.send_multipart(frames, copy=False)
-                if events.get(pipe):
-                    frames = pipe.recv_multipart(copy=False)
-                    header, _ = wire.parse([frames[0]])
-                    if header["type"] == "ready":
-                        held = {"digest": header["digest"], "scene": header["scene"]}
-                    sock.send_multipart(frames, copy=False)
-                    next_beat_s = now + self.heartbeat_s  # any message is a heartbeat
-                if now >= next_beat_s:
-                    sock.send_multipart(wire.message("heartbeat"))
-                    next_beat_s = now + self.heartbeat_s
-                    if self.parent_pid is not None and os.getppid() != self.parent_pid:
-                        log.warning("the server process %d is gone: stopping", self.parent_pid)
-                        break
-                if now - heard_s > self.heartbeat_s * self.liveness:
-                    log.warning("server silent for %.1f s: reconnecting in %.0f s", now - heard_s, backoff_s)
-                    poller.unregister(sock)
-                    sock.close(linger=0)
-                    if self._stop.wait(backoff_s):
-                        return
-                    backoff_s = min(backoff_s * 2, _BACKOFF_MAX_S)
-                    sock = self._connect()
-                    poller.register(sock, zmq.POLLIN)
-                    pipe.send_multipart(wire.message("reconnected"))
-                    sock.send_multipart(wire.message("hello", held=held, **hello))
-                    heard_s = next_beat_s = time.monotonic()
-            try:  # leaving on purpose: the pool moves our cameras now, not after the heartbeat timeout
-                sock.send_multipart(wire.message("goodbye"), zmq.NOBLOCK)
-            except zmq.ZMQError:
-                pass
+            sock = self._pirate(sock, pipe)
+        except Exception:  # a bug of ours: stop the worker rather than leave it deaf
+            log.exception("the worker's I/O thread failed")
         finally:
             self._stop.set()
             try:
@@ -230,6 +181,71 @@ class Worker:
                 pass
             sock.close(linger=100)  # let the goodbye out
             pipe.close(linger=0)
+
+    def _pirate(self, sock: zmq.Socket, pipe: zmq.Socket) -> zmq.Socket:
+        """Forward, heartbeat, reconnect; returns the socket in use when it stops."""
+        held: dict | None = None  # the last ready: what the renderer holds, told on reconnect
+        hello = {"pid": os.getpid(), "host": socket.gethostname()}
+        sock.send_multipart(wire.message("hello", held=held, **hello))
+        poller = zmq.Poller()
+        poller.register(pipe, zmq.POLLIN)
+        poller.register(sock, zmq.POLLIN)
+        heard_s = next_beat_s = time.monotonic()
+        backoff_s = 1.0
+        while not self._stop.is_set():
+            events = dict(poller.poll(self.heartbeat_s * 1000 / 4))
+            now = time.monotonic()
+            if events.get(sock):
+                frames = sock.recv_multipart(copy=False)
+                heard_s, backoff_s = now, 1.0
+                try:
+                    header, _ = wire.parse(frames)
+                except wire.WireError as exc:
+                    log.warning("ignoring a malformed message from the server: %s", exc)
+                    continue
+                if header["type"] == "goodbye":
+                    log.info("the server said goodbye (%s)", header.get("reason", ""))
+                    if header.get("fatal"):
+                        log.error("the server refused this worker: %s", header.get("reason"))
+                        self.exit_code = 2
+                        break
+                    if self.exit_on_goodbye:
+                        break
+                    heard_s = now - self.heartbeat_s * self.liveness  # reconnect now (with backoff)
+                elif header["type"] != "heartbeat":
+                    if header["type"] == "scene" and "heartbeat_s" in header:  # the server's pace
+                        self.heartbeat_s, self.liveness = float(header["heartbeat_s"]), int(header["liveness"])
+                    pipe.send_multipart(frames, copy=False)
+            if events.get(pipe):
+                frames = pipe.recv_multipart(copy=False)
+                header, _ = wire.parse([frames[0]])
+                if header["type"] == "ready":
+                    held = {"digest": header["digest"], "scene": header["scene"]}
+                sock.send_multipart(frames, copy=False)
+                next_beat_s = now + self.heartbeat_s  # any message is a heartbeat
+            if now >= next_beat_s:
+                sock.send_multipart(wire.message("heartbeat"))
+                next_beat_s = now + self.heartbeat_s
+                if self.parent_pid is not None and os.getppid() != self.parent_pid:
+                    log.warning("the server process %d is gone: stopping", self.parent_pid)
+                    break
+            if now - heard_s > self.heartbeat_s * self.liveness:
+                log.warning("server silent for %.1f s: reconnecting in %.0f s", now - heard_s, backoff_s)
+                poller.unregister(sock)
+                sock.close(linger=0)
+                sock = self._connect()  # a fresh identity; the pool starts it afresh
+                if self._stop.wait(backoff_s):
+                    return sock
+                backoff_s = min(backoff_s * 2, _BACKOFF_MAX_S)
+                poller.register(sock, zmq.POLLIN)
+                pipe.send_multipart(wire.message("reconnected"))
+                sock.send_multipart(wire.message("hello", held=held, **hello))
+                heard_s = next_beat_s = time.monotonic()
+        try:  # leaving on purpose: the pool moves our cameras now, not after the heartbeat timeout
+            sock.send_multipart(wire.message("goodbye"), zmq.NOBLOCK)
+        except zmq.ZMQError:
+            pass
+        return sock
 
 
 def die_with_parent(parent_pid: int) -> None:
@@ -254,4 +270,8 @@ def main(endpoint: str, heartbeat_s: float = 1.0, liveness: int = 5, exit_on_goo
     worker = Worker(endpoint, BlenderRenderer, heartbeat_s=heartbeat_s, liveness=liveness, exit_on_goodbye=exit_on_goodbye, parent_pid=parent_pid)
     signal.signal(signal.SIGTERM, worker.stop)
     signal.signal(signal.SIGINT, worker.stop)
-    return worker.run()
+    try:
+        return worker.run()
+    except zmq.ZMQError as exc:  # e.g. a malformed --connect endpoint
+        print(f"mss worker: cannot connect to {endpoint}: {exc}", file=sys.stderr)
+        return 2
