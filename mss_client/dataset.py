@@ -4,7 +4,7 @@ built from the frames' headers. Pure file work: no sockets (``mss record`` feeds
 Layout (docs/datasets.md)::
 
     DIR/dataset.json                    what was recorded: scene, cameras, passes, runs
-    DIR/<camera>/<pass>/<frame:06d>.png rgb, semantic (palette), instance (R·65536+G·256+B),
+    DIR/<camera>/<pass>/<frame+1:06d>.png rgb, semantic (palette), instance (R·65536+G·256+B),
                                         depth (uint16 mm PNG, or float32 m EXR)
     DIR/<camera>/frames.jsonl           one line per frame: its index, header, polygons
     DIR/<camera>/gt/gt.txt              MOT-Challenge ground truth
@@ -49,9 +49,15 @@ class DatasetError(ValueError):
     """A folder that holds another recording than the one asked for."""
 
 
+def image_stem(index: int) -> str:
+    """Images are numbered from 1, like MOT-Challenge frames: frame index 0 is 000001.png, the
+    frame that gt.txt calls 1 (MOT tools open ``<imDir>/<frame:06d><imExt>``)."""
+    return f"{index + 1:06d}"
+
+
 def _image_path(root: Path, camera: str, pass_name: str, index: int, depth_format: str) -> Path:
     suffix = ".exr" if pass_name == "depth" and depth_format == "exr" else ".png"
-    return root / camera / pass_name / f"{index:06d}{suffix}"
+    return root / camera / pass_name / f"{image_stem(index)}{suffix}"
 
 
 def _read_frames(path: Path, repair: bool = False) -> list[dict]:
@@ -222,7 +228,7 @@ def coco(frames: dict[str, list[dict]]) -> dict:
         for r in records:
             h = r["header"]
             image_id = len(images) + 1
-            images.append({"id": image_id, "file_name": f"{cam}/rgb/{r['frame']:06d}.png", "width": h["width_px"],
+            images.append({"id": image_id, "file_name": f"{cam}/rgb/{image_stem(r['frame'])}.png", "width": h["width_px"],
                            "height": h["height_px"], "camera": cam, "frame": r["frame"], "tick": h["tick"], "sim_time_s": h["sim_time_s"]})
             for o in h["objects"]:
                 if o["box_px"] is None:
@@ -288,7 +294,7 @@ def _world_event_lines(root: Path | None) -> list[dict]:
         try:
             lines.append(json.loads(text))
         except json.JSONDecodeError:
-            break  # a torn last line of an interrupted run
+            continue  # a line torn by an interrupted run; later runs appended after it
     return lines
 
 

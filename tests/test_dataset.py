@@ -78,10 +78,10 @@ def _write(root, frames, **kw):
 def test_images_and_headers_of_every_pass(tmp_path):
     a, b = _scenario()
     _write(tmp_path, [x for pair in zip(a, b) for x in pair])
-    assert (tmp_path / "a" / "rgb" / "000002.png").is_file()
-    instance = rgb_from_instance_png(cv2.imread(str(tmp_path / "a" / "instance" / "000001.png"))[..., ::-1])
+    assert (tmp_path / "a" / "rgb" / "000003.png").is_file()
+    instance = rgb_from_instance_png(cv2.imread(str(tmp_path / "a" / "instance" / "000002.png"))[..., ::-1])
     assert np.array_equal(instance, a[1]["instance"])
-    depth = cv2.imread(str(tmp_path / "a" / "depth" / "000000.png"), cv2.IMREAD_UNCHANGED)
+    depth = cv2.imread(str(tmp_path / "a" / "depth" / "000001.png"), cv2.IMREAD_UNCHANGED)
     assert depth.dtype == np.uint16 and depth[1, 1] == 7250 and depth[0, 0] == 0
     lines = (tmp_path / "b" / "frames.jsonl").read_text().splitlines()
     assert [json.loads(x)["frame"] for x in lines] == [0, 1, 2]
@@ -108,7 +108,7 @@ def test_coco_boxes_areas_polygons_and_categories(tmp_path):
     _write(tmp_path, a + b)
     c = json.loads((tmp_path / "coco.json").read_text())
     assert [x["name"] for x in c["categories"]][:3] == ["sky", "road", "sidewalk"] and len(c["categories"]) == 12
-    assert len(c["images"]) == 6 and c["images"][3]["file_name"] == "b/rgb/000000.png"
+    assert len(c["images"]) == 6 and c["images"][3]["file_name"] == "b/rgb/000001.png"
     first = c["annotations"][0]
     assert first["bbox"] == [2, 3, 8, 9] and first["area"] == 72 and first["iscrowd"] == 0 and first["category_id"] == 6
     assert first["track_id"] == 5 and first["image_id"] == c["images"][0]["id"]

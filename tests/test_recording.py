@@ -249,3 +249,14 @@ def test_world_events_are_announced_on_the_server_topic(test_spec):
     _frames(svc, 3)
     assert [(m["type"], m["tick"], [e["entity"] for e in m["events"]]) for m in sink.announced] == [("world_events", 2, ["bus"])]
     svc.close()
+
+
+def test_a_recording_is_never_overwritten(tmp_path):
+    from mss_server.world.recording import _unused_path
+
+    first = tmp_path / "city.rec.gz"
+    assert _unused_path(first) == first
+    first.write_bytes(b"x")
+    assert _unused_path(first) == tmp_path / "city.2.rec.gz"
+    (tmp_path / "city.2.rec.gz").write_bytes(b"y")
+    assert _unused_path(first) == tmp_path / "city.3.rec.gz"

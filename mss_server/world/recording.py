@@ -78,12 +78,26 @@ def _static(e: EntityState) -> list:
     return [e.instance_id, e.class_name, e.template, sorted(e.joints)]
 
 
+def _unused_path(path: Path) -> Path:
+    """``path``, or ``name.2.ext``, ``name.3.ext`` … when it exists: a recording is never overwritten."""
+    if not path.exists():
+        return path
+    suffixes = "".join(path.suffixes)
+    stem = path.name[: len(path.name) - len(suffixes)] if suffixes else path.name
+    n = 2
+    while (candidate := path.with_name(f"{stem}.{n}{suffixes}")).exists():
+        n += 1
+    return candidate
+
+
 class WorldWriter:
     """Writes states as lines of changes (see the module text)."""
 
     def __init__(self, path: Path, spec: SceneSpec, step_s: float, crossing_lane_ids: frozenset[str]) -> None:
-        self.path = Path(path)
-        self._file = gzip.open(self.path, "wt", encoding="utf-8", compresslevel=6)
+        self.path = _unused_path(Path(path))
+        if self.path != Path(path):  # e.g. a server restarted with the same flags: keep the first run's world
+            log.warning("%s exists: recording the world to %s instead", path, self.path)
+        self._file = gzip.open(self.path, "xt", encoding="utf-8", compresslevel=6)
         header = {"format": FORMAT, "version": VERSION, "scene": spec.name, "scene_hash": scene_hash(spec),
                   "step_s": step_s, "crossing_lane_ids": sorted(crossing_lane_ids)}
         self._file.write(json.dumps(header) + "\n")

@@ -79,7 +79,7 @@ def test_record_two_cameras_then_resume(served, tmp_path):
             assert (out / cam / pass_name / "000002.png").is_file()
         # Every visible object's box is the box of its id in the instance image on disk.
         for r in records:
-            instance = rgb_from_instance_png(cv2.imread(str(out / cam / "instance" / f"{r['frame']:06d}.png"))[..., ::-1])
+            instance = rgb_from_instance_png(cv2.imread(str(out / cam / "instance" / f"{r['frame'] + 1:06d}.png"))[..., ::-1])
             for o in r["header"]["objects"]:
                 if o["box_px"] is not None:
                     ys, xs = np.nonzero(instance == o["instance_id"])
@@ -190,12 +190,12 @@ def test_a_recorded_world_replayed_with_another_rig_gives_the_same_frames(tmp_pa
         proc.wait(timeout=10)
     live = [json.loads(x) for x in (tmp_path / "live" / "west" / "frames.jsonl").read_text().splitlines()]
     replay = [json.loads(x) for x in (tmp_path / "replay" / "west" / "frames.jsonl").read_text().splitlines()]
-    assert len(replay) == 4 and (tmp_path / "replay" / "north" / "rgb" / "000003.png").is_file()
+    assert len(replay) == 4 and (tmp_path / "replay" / "north" / "rgb" / "000004.png").is_file()
     for a, b in zip(live, replay):
         assert a["header"]["sim_time_s"] == b["header"]["sim_time_s"]
         assert a["header"]["entities"] == b["header"]["entities"] and a["header"]["objects"] == b["header"]["objects"]
         for pass_name in ("rgb", "semantic", "instance", "depth"):
-            name = f"{a['frame']:06d}.png"
+            name = f"{a['frame'] + 1:06d}.png"
             assert (tmp_path / "live" / "west" / pass_name / name).read_bytes() == (tmp_path / "replay" / "west" / pass_name / name).read_bytes()
 
 
