@@ -429,3 +429,16 @@ def test_a_bad_endpoint_is_an_error_of_run_not_a_hang():
     worker = Worker("tcp://no port here", FakeRenderer)
     with pytest.raises(zmq.ZMQError):
         worker.run()
+
+
+def test_local_workers_are_restarted_and_reported_when_they_exit():
+    from mss_server.workers.local import LocalWorkers
+
+    exited: list[int] = []
+    local = LocalWorkers("tcp://127.0.0.1:1", 2, on_exit=exited.append, command=[sys.executable, "-c", "raise SystemExit(3)"])
+    try:
+        _wait(lambda: local.restarts >= 2 and local.quick_deaths >= 4, 30, "restarts of the failing workers")
+        assert set(local.started_pids[:2]) <= set(exited)  # each exit reported to the pool (its cameras move at once)
+    finally:
+        local.close()
+    assert local.pids() == [] and len(local.started_pids) == 2 + local.restarts

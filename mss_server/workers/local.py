@@ -24,12 +24,16 @@ _BACKOFF_MAX_S = 30.0
 
 class LocalWorkers:
     def __init__(self, endpoint: str, n: int, on_exit: Callable[[int], None], heartbeat_s: float = 1.0, liveness: int = 5,
-                 restart: bool = True, verbose: bool = False) -> None:
-        self.command = [sys.executable, "-m", "mss_client.cli", *(["-v"] if verbose else []), "worker", "--connect", endpoint,
-                        "--exit-on-goodbye", "--parent-pid", str(os.getpid()), "--heartbeat", str(heartbeat_s), "--liveness", str(liveness)]
+                 restart: bool = True, verbose: bool = False, command: list[str] | None = None) -> None:
+        """``command``: the worker command line (tests); by default ``mss worker`` for ``endpoint``."""
+        self.command = command or [sys.executable, "-m", "mss_client.cli", *(["-v"] if verbose else []), "worker", "--connect", endpoint,
+                                   "--exit-on-goodbye", "--parent-pid", str(os.getpid()), "--heartbeat", str(heartbeat_s),
+                                   "--liveness", str(liveness)]
         self.on_exit = on_exit
         self.restart = restart
         self.restarts = 0
+        self.quick_deaths = 0  # exits within _QUICK_DEATH_S of a start: a worker that cannot start
+        self.started_pids: list[int] = []
         self._closing = threading.Event()
         self._lock = threading.Lock()
         self._slots: list[dict] = [self._start({"backoff_s": 1.0}) for _ in range(n)]
@@ -41,6 +45,7 @@ class LocalWorkers:
         # in order (the supervisor would otherwise restart workers that a Ctrl-C stopped).
         slot["proc"] = subprocess.Popen(self.command, stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, start_new_session=True)
         slot["started_s"] = time.monotonic()
+        self.started_pids.append(slot["proc"].pid)
         slot["restart_at_s"] = None
         log.info("started render worker pid %d", slot["proc"].pid)
         return slot
@@ -60,6 +65,7 @@ class LocalWorkers:
                         log.warning("render worker pid %d exited with %s", proc.pid, proc.returncode)
                         self.on_exit(proc.pid)
                         quick = now - slot["started_s"] < _QUICK_DEATH_S
+                        self.quick_deaths += quick
                         slot["backoff_s"] = min(slot["backoff_s"] * 2, _BACKOFF_MAX_S) if quick else 1.0
                         slot["restart_at_s"] = now + slot["backoff_s"] if self.restart else float("inf")
                     if slot["restart_at_s"] is not None and now >= slot["restart_at_s"] and not self._closing.is_set():

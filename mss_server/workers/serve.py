@@ -6,6 +6,7 @@ Blender."""
 from __future__ import annotations
 
 import logging
+import time
 
 from mss_server.renderer import Renderer
 from mss_server.workers.pool import WorkerPool
@@ -39,7 +40,11 @@ def serve_renderer(spec: SceneSpec, control_bind: str, workers: int = 0, worker_
         pool.load_scene(spec)
         if workers:
             pool.spawn(workers, heartbeat_s=heartbeat_s, liveness=liveness, verbose=verbose)
-            if not pool.wait_for_workers(workers, start_timeout_s):
+            deadline = time.monotonic() + start_timeout_s
+            while not pool.wait_for_workers(workers, 0.5) and time.monotonic() < deadline:
+                if pool.local.quick_deaths >= 2 * workers and not any(w.ready for w in pool.workers()):
+                    raise RuntimeError("the render workers exit as soon as they start (their errors are above)")
+            if not pool.wait_for_workers(workers, 0):
                 ready = sum(w.ready for w in pool.workers())
                 if ready == 0:
                     raise RuntimeError(f"no render worker became ready in {start_timeout_s:g} s (see the workers' errors above)")
