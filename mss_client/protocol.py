@@ -111,7 +111,7 @@ class CameraInfo(Message):
     name: str
     kind: CameraKind
     type: CameraType
-    owner: str | None  # the client that created it; None for scene cameras
+    owner: str | None  # the client that created it; None for scene cameras and orphans (their client left without a goodbye)
     parent: str | None
     mount: str | None
     position_m: Vec3

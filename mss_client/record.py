@@ -48,6 +48,25 @@ class Progress:
         self.stream.flush()
 
 
+def _create_rig(client: Client, rig, progress: TextIO | None) -> list:
+    """The rig's cameras, taking over orphans of the same names (a recording killed before
+    its goodbye leaves its cameras behind until the server forgets it; see docs/reliability.md)."""
+    from mss_client.errors import NotFound
+    from mss_client.rig import load_rig
+
+    specs = load_rig(rig)
+    for spec in specs:
+        try:
+            existing = client.get_camera(spec.name)
+        except NotFound:
+            continue
+        if existing.kind == "user" and existing.owner is None:
+            if progress is not None:
+                print(f"mss record: taking over camera {spec.name!r}, left behind by a client that did not say goodbye", file=progress)
+            client.delete_camera(spec.name)
+    return client.create_rig(specs)
+
+
 def record(client: Client, out: str | Path, frames: int, cameras: list[str] | None = None, rig: str | Path | None = None,
            passes: list[str] | None = None, depth_format: str = "png", progress: TextIO | None = sys.stderr,
            timeout_s: float = 60.0) -> dict:
@@ -66,7 +85,7 @@ def record(client: Client, out: str | Path, frames: int, cameras: list[str] | No
     writer = bar = None
     try:
         if rig is not None:
-            names = [cam.name for cam in client.create_rig(rig)]  # this client's: deleted when it leaves
+            names = [cam.name for cam in _create_rig(client, rig, progress)]  # this client's: deleted when it leaves
         else:
             names = list(cameras or [])
         if not names:

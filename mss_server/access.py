@@ -4,7 +4,9 @@ Ownership: a user camera belongs to the client that created it (``Camera.owner``
 client id). Only its owner may change, steer or delete it, unless the server was started
 with ``allow_foreign_control``. Scene cameras belong to the scene, not to a client: any
 client may start, stop, steer and reconfigure them (the seed's CameraScene is shared by
-everyone who connects), and none may delete them.
+everyone who connects), and none may delete them. A user camera whose client went silent
+for long and was forgotten (no goodbye: killed, say) is an orphan (owner None): any client
+may take it over by changing or deleting it.
 
 Quotas, per client: at most ``max_cameras`` user cameras, and at most ``max_pixel_rate``
 pixels per second (width × height × fps) summed over the streaming cameras it pays for: its
@@ -35,8 +37,8 @@ class AccessPolicy:
 
     def check_control(self, client: str, cam: Camera, action: str) -> None:
         """Raise ``not_owner`` when ``client`` may not ``action`` (e.g. "delete") ``cam``."""
-        if cam.kind == "scene" or cam.owner == client or self.allow_foreign_control:
-            return
+        if cam.kind == "scene" or cam.owner in (client, None) or self.allow_foreign_control:
+            return  # owner None: an orphan, its client left without a goodbye
         raise CameraError(
             "not_owner",
             f"camera {cam.name!r} belongs to client {cam.owner}; only its owner may {action} it"

@@ -125,6 +125,8 @@ def restore(service: "Service", data: dict[str, Any]) -> list[str]:
     from mss_server.service import Outgoing
 
     for client, (rid, digest, reply) in data.get("replies", {}).items():
+        if reply.get("type") in ("frame_done", "frame_reply"):
+            continue  # names seqs of the run before: a resent frame request waits for a new instant instead
         try:
             service._last_reply[client] = (rid, digest, Outgoing(client, p.REPLY_ADAPTER.validate_python(reply)))
         except ValueError as exc:  # e.g. written by another version: only a resend would have needed it

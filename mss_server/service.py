@@ -115,6 +115,11 @@ class Service:
         if self._store is not None and (saved := self._store.load()) is not None:
             persistence.restore(self, saved)
             log.info("restored %d cameras and %s mode from %s", len(saved["cameras"]), self.mode, self._store.path)
+            # Their clients count as seen now: one that never comes back is forgotten after the
+            # usual silence, its cached reply with it, and its cameras become orphans.
+            owners = {c.owner for c in self.cameras.values() if c.kind == "user" and c.owner is not None}
+            for client in owners | set(self._last_reply):
+                self.clients.setdefault(client, _Client(name="", last_seen_s=now_s))
 
     # -- entry points --------------------------------------------------------------------------
     def handle(self, client: str, raw: bytes, now_s: float, save_state: bool = True) -> list[Outgoing]:
@@ -382,10 +387,16 @@ class Service:
         for c in expired:
             log.info("client %s left the on-demand barrier: silent for more than %.1f s", c, lease)
             self.clients[c].in_barrier = False
-        # Clients long gone without a goodbye: forget their bookkeeping (their cameras stay).
+        # Clients long gone without a goodbye: forget their bookkeeping. Their cameras stay
+        # (a subscriber may still watch them) as orphans: any client may take one over.
         for c in [c for c, s in self.clients.items() if s.pending_id is None and now_s - s.last_seen_s > max(60.0, 6 * lease)]:
             del self.clients[c]
             self._last_reply.pop(c, None)
+            for cam in self.cameras.values():
+                if cam.kind == "user" and cam.owner == c:
+                    log.info("camera %s is an orphan: its client %s left without a goodbye", cam.name, c)
+                    cam.owner = None
+                    self._state_dirty = True
         return self._try_barrier(now_s) if expired else []
 
     # -- handlers ------------------------------------------------------------------------------
@@ -396,6 +407,8 @@ class Service:
             raise CameraError("not_found", f"no camera {name!r}; cameras: {', '.join(sorted(self.cameras)) or 'none'}")
         if client is not None:
             self.settings.access.check_control(client, cam, action)
+            if cam.kind == "user" and cam.owner is None:  # an orphan: whoever steers it takes it over
+                cam.owner = client
         return cam
 
     def _state_reply(self, client, request, cam: Camera, notes=()) -> list[Outgoing]:

@@ -450,3 +450,18 @@ def test_on_demand_frames_wait_for_room_in_the_publisher_queue_instead_of_droppi
         assert sum(sink.dropped_frames(f"c{i}") for i in range(8)) == 0
     finally:
         sink.close()
+
+
+def test_a_forgotten_clients_cameras_become_orphans_that_another_client_can_take_over(h):
+    h.create("c1", name="left_behind", type="mobile")
+    h.one("c2", p.GetStatus(id=0))
+    with pytest.raises(AssertionError):  # not c2's camera
+        assert isinstance(h.one("c2", p.MoveCamera(id=0, name="left_behind", position_m=(1, 0, 0))), p.CameraState)
+    h.now += 120.0  # c1 is killed: no goodbye, silence
+    h.one("c2", p.GetStatus(id=0))
+    h.svc.poll(h.now)
+    assert h.svc.cameras["left_behind"].owner is None
+    moved = h.one("c2", p.MoveCamera(id=0, name="left_behind", position_m=(1, 0, 0)))
+    assert isinstance(moved, p.CameraState) and moved.camera.owner == "c2"  # taken over
+    refused = h.one("c1", p.MoveCamera(id=0, name="left_behind", position_m=(2, 0, 0)))  # c1 comes back: too late
+    assert isinstance(refused, p.ErrorReply) and refused.code == "not_owner"
