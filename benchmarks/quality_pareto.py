@@ -34,10 +34,12 @@ CANDIDATES = [
     ("eevee 16 samples", RenderQuality(engine="eevee", samples=16)),
 ]
 # The stiff case: the enclosed, lamp-lit hall, where every path bounces (~4× the city's cost
-# per sample); fewer settings, so the full run stays within its time.
+# per sample); fewer settings, a 128-spp reference and one timing each, so the full run stays
+# within its time.
 STIFF = ("eps_lite", "corner_sw")
+STIFF_REFERENCE_SPP = 128
 STIFF_CANDIDATES = [(k, q) for k, q in CANDIDATES if q.engine == "workbench" and q.samples == 1
-                    or q.engine == "cycles" and q.samples in (1, 4, 16) or k == "cycles 64 spp + denoise"]
+                    or q.engine == "cycles" and (q.samples in (1, 4, 16) and q.denoise or q.samples == 4)]
 
 
 def psnr_ssim(reference: np.ndarray, image: np.ndarray) -> tuple[float, float]:
@@ -51,16 +53,17 @@ def pareto_front(rows: list[dict]) -> set[str]:
 
 
 def measure(quick: bool = False, scene: str = "city_day", camera: str = "junction_1", size: tuple[int, int] | None = None,
-            reference_spp: int | None = None, candidates: list | None = None) -> dict:
+            reference_spp: int | None = None, candidates: list | None = None, repeats: int | None = None) -> dict:
     """Quick: 160×120, a 128-spp reference, up to 16 spp, no EEVEE (its first frame compiles
-    shaders for ~35 s), one timing each. Full: 320×240 against 256 spp, the median of 3 (2 for EEVEE)."""
+    shaders for ~35 s), one timing each. Full: 320×240 against 256 spp, the median of 2 (1 for
+    EEVEE, which is measured at its preset's 16 samples only: 10+ s a frame on software GL)."""
     w, h = size or ((160, 120) if quick else (320, 240))
     reference_spp = reference_spp or (128 if quick else 256)
     # Cycles is deterministic: a candidate with the reference's samples would be the reference.
     from mss_server.blender import BlenderRenderer  # here, so the tables import without Blender
 
     candidates = [(k, q) for k, q in (candidates or CANDIDATES) if not (quick and (q.engine == "eevee" or q.samples > 16))
-                  and not (q.engine == "cycles" and q.samples >= reference_spp)]
+                  and not (q.engine == "eevee" and q.samples == 1) and not (q.engine == "cycles" and q.samples >= reference_spp)]
     spec = scenes.load(scene)
     state = state_at_once(spec)
     rows = []
@@ -71,7 +74,7 @@ def measure(quick: bool = False, scene: str = "city_day", camera: str = "junctio
         reference = renderer.render(view, RGB, RenderQuality(engine="cycles", samples=reference_spp)).rgb
         for label, quality in candidates:
             image = renderer.render(view, RGB, quality).rgb  # also the warm-up
-            reps = 1 if quick else (3 if quality.engine != "eevee" else 2)
+            reps = repeats or (1 if quick or quality.engine == "eevee" else 2)
             times = [renderer.bare_render_ms(view, quality)[0] for _ in range(reps)]
             psnr, ssim = psnr_ssim(reference, image)
             rows.append({"setting": label, "quality": quality.model_dump(), "ms": tables.median(times), "psnr_db": psnr, "ssim": ssim, "repeats": reps})

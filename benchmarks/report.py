@@ -480,16 +480,21 @@ def render(results: dict, images_dir: Path | None, images_rel: str = "images/ben
 
 # -- plots ------------------------------------------------------------------------------------------
 def _plot_render(plt, rows):
-    fig, ax = plt.subplots(figsize=(7.5, 4.5))
+    fig, (ax, ax_ratio) = plt.subplots(1, 2, figsize=(12, 4.5), gridspec_kw={"width_ratios": [3, 2]})
     for i, preset in enumerate(dict.fromkeys(r["preset"] for r in rows)):
         rs = sorted((r for r in rows if r["preset"] == preset), key=lambda r: r["width_px"] * r["height_px"])
         mp = [r["width_px"] * r["height_px"] / 1e6 for r in rs]
         colour = f"C{i}"
         ax.plot(mp, [r["ours_ms"] for r in rs], "o-", color=colour, label=f"{preset}: our path")
         ax.plot(mp, [r["bare_ms"] for r in rs], "x--", color=colour, alpha=0.7, label=f"{preset}: Blender's call")
+        ax_ratio.plot(mp, [r["ratio"] for r in rs], "o-", color=colour, label=preset)
     ax.set(xscale="log", yscale="log", xlabel="megapixels per frame", ylabel="ms per frame", title="Render time against resolution (RGB)")
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=7, ncol=2)
+    ax_ratio.axhline(1.0, color="k", ls=":", alpha=0.5)
+    ax_ratio.set(xscale="log", xlabel="megapixels per frame", ylabel="our path / Blender's call", title="Ratio (same process, alternating)")
+    ax_ratio.grid(True, which="both", alpha=0.3)
+    ax_ratio.legend(fontsize=7)
     return fig
 
 

@@ -77,7 +77,8 @@ def _pareto(quick: bool) -> dict:
     result = quality_pareto.measure(quick)
     if not quick:  # the stiff case beside the street camera
         scene, camera = quality_pareto.STIFF
-        result["stiff"] = quality_pareto.measure(False, scene, camera, candidates=quality_pareto.STIFF_CANDIDATES)
+        result["stiff"] = quality_pareto.measure(False, scene, camera, reference_spp=quality_pareto.STIFF_REFERENCE_SPP,
+                                                 candidates=quality_pareto.STIFF_CANDIDATES, repeats=1)
     return result
 
 
