@@ -7,7 +7,7 @@ import pytest
 from mss_client import protocol as p
 from mss_client.errors import NotFound, NotPermitted
 from mss_client.rig import RigError, parse_rig
-from tests.test_server_integration import _client, server_factory  # noqa: F401 - the fixture
+from tests.test_server_integration import _client
 
 RIG = """\
 # two cameras sharing defaults

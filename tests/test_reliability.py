@@ -27,25 +27,6 @@ from mss_server.service import Service, ServiceSettings
 from tests.fakes import FakeRenderer
 
 
-@pytest.fixture
-def serve():
-    started = []
-
-    def start(renderer=None, curve=None, **settings):
-        server = Server(scenes.load("test"), renderer or FakeRenderer(), "tcp://127.0.0.1:*",
-                        settings=ServiceSettings(**settings), curve=curve)
-        thread = threading.Thread(target=server.serve_forever, daemon=True)
-        thread.start()
-        started.append((server, thread))
-        return server
-
-    yield start
-    for server, thread in started:
-        server.stop()
-        thread.join(timeout=10)
-        assert not thread.is_alive(), "server did not stop"
-
-
 def _wait_for(predicate, what: str, timeout_s: float = 20.0):
     """Poll until ``predicate()`` is truthy; the timeout only bounds a failing test."""
     deadline = time.monotonic() + timeout_s

@@ -1,38 +1,14 @@
 """Real ZeroMQ sockets on loopback, a fake renderer: the server and client talking."""
 
-import threading
 import time
 
 import numpy as np
 import pytest
 import zmq
 
-import scenes
 from mss_client import protocol as p
 from mss_client.client import Client
 from mss_client.errors import NameTaken, NotPermitted, TransportError, WrongMode
-from mss_server.server import Server
-from mss_server.service import ServiceSettings
-from tests.fakes import FakeRenderer
-
-
-@pytest.fixture
-def server_factory():
-    started = []
-
-    def start(mode="continuous", **settings):
-        renderer = FakeRenderer()
-        server = Server(scenes.load("test"), renderer, "tcp://127.0.0.1:*", settings=ServiceSettings(mode=mode, **settings))
-        thread = threading.Thread(target=server.serve_forever, daemon=True)
-        thread.start()
-        started.append((server, thread))
-        return server
-
-    yield start
-    for server, thread in started:
-        server.stop()
-        thread.join(timeout=10)
-        assert not thread.is_alive(), "server did not stop"
 
 
 def _client(server, **kw):

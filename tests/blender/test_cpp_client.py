@@ -1,7 +1,6 @@
 """The C++ client's example against a real `mss serve` (Blender, the test scene, 32×24)."""
 
 import re
-import socket
 import subprocess
 import sys
 
@@ -10,28 +9,16 @@ import pytest
 
 from mss_client.client import Client
 from tests.cpp_build import cpp_example, read_netpbm, run_example  # noqa: F401 - cpp_example is a fixture
+from tests.ports import free_port_run
 
 pytestmark = pytest.mark.blender
 
 LINE = re.compile(r"camera=(\S+) seq=(\d+) tick=(\d+) sim_time_s=(\S+) size=(\d+)x(\d+)")
 
 
-def _free_port_pair() -> int:
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind(("127.0.0.1", 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free pair of ports")
-
-
 @pytest.fixture(scope="module")
 def endpoint():
-    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    endpoint = f"tcp://127.0.0.1:{free_port_run()}"
     proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint],
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

@@ -8,16 +8,16 @@ from pathlib import Path
 import pytest
 
 from mss_client.client import Client
-from tests.blender.test_serve_cli import _free_port_pair
+from tests.ports import free_port_run
 
 pytestmark = pytest.mark.blender
 EXAMPLES = Path(__file__).resolve().parents[2] / "examples"
 
 
 def _serve(scene: str):
-    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    endpoint = f"tcp://127.0.0.1:{free_port_run()}"
     proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", scene, "--bind", endpoint],
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # unread pipes would fill up
     Client(endpoint, timeout_s=60.0, retries=0).close()  # returns once Blender has loaded the scene
     return endpoint, proc
 

@@ -22,7 +22,7 @@ import pytest
 from mss_client.client import Client
 from mss_client.gui import controller, drawing, inserter
 from mss_client.gui.xvfb import VirtualDisplay, missing_tools
-from tests.blender.test_serve_cli import _free_port_pair
+from tests.ports import free_port_run
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]  # a server, a virtual display and a GUI process each
 
@@ -53,7 +53,7 @@ def gui_env():
 
 @pytest.fixture(scope="module")
 def server():
-    port = _free_port_pair()
+    port = free_port_run()
     endpoint = f"tcp://127.0.0.1:{port}"
     proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint],
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)

@@ -2,7 +2,6 @@
 resume to 5; the files agree with each other and across cameras."""
 
 import json
-import socket
 import subprocess
 import sys
 
@@ -12,6 +11,7 @@ import pytest
 
 from mss_client.client import Client
 from mss_client.images import rgb_from_instance_png
+from tests.ports import free_port_run
 
 pytestmark = pytest.mark.blender
 
@@ -34,22 +34,9 @@ look_at_m = [0, 0, 1]
 """
 
 
-def _free_port_pair() -> int:
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind(("127.0.0.1", 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free pair of ports")
-
-
 @pytest.fixture
 def served():
-    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    endpoint = f"tcp://127.0.0.1:{free_port_run()}"
     proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
@@ -159,7 +146,7 @@ look_at_m = [0, 0, 1]
 
 
 def _serve(*args):
-    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    endpoint = f"tcp://127.0.0.1:{free_port_run()}"
     proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint, *args],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     Client(endpoint, timeout_s=30.0).close()

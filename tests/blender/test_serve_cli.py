@@ -4,34 +4,20 @@ process life: signals, SIGKILL and a restart from its state file."""
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import threading
 import time
 
 import cv2
-import numpy as np
 import pytest
 
 from mss_client.client import Client
 from mss_client.errors import NotOwner, ShuttingDown
 from mss_client.semantics import PALETTE_RGB
+from tests.ports import free_port_run
 
 pytestmark = pytest.mark.blender
-
-
-def _free_port_pair() -> int:
-    for _ in range(50):
-        with socket.socket() as a, socket.socket() as b:
-            a.bind(("127.0.0.1", 0))
-            port = a.getsockname()[1]
-            try:
-                b.bind(("127.0.0.1", port + 1))
-            except OSError:
-                continue
-            return port
-    raise RuntimeError("no free pair of ports")
 
 
 def _serve(endpoint: str, *args: str) -> subprocess.Popen:
@@ -68,7 +54,7 @@ def _alive(pid: int) -> bool:
 
 @pytest.fixture
 def served():
-    port = _free_port_pair()
+    port = free_port_run()
     endpoint = f"tcp://127.0.0.1:{port}"
     proc = _serve(endpoint)
     yield endpoint, proc
@@ -116,7 +102,7 @@ def test_serve_snapshot_cameras_and_a_clean_shutdown(served, tmp_path):
 
 @pytest.mark.parametrize("sig, workers", [(signal.SIGINT, 0), (signal.SIGTERM, 1)], ids=["sigint", "sigterm-with-a-worker"])
 def test_a_signal_answers_the_waiting_client_says_goodbye_and_leaves_no_process(sig, workers):
-    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    endpoint = f"tcp://127.0.0.1:{free_port_run()}"
     proc = _serve(endpoint, "--mode", "on_demand", "--workers", str(workers))
     try:
         with Client(endpoint, timeout_s=20.0) as a, Client(endpoint, timeout_s=20.0, retries=0) as b:
@@ -162,7 +148,7 @@ def _comparable(cameras):
 
 
 def test_sigkill_and_restart_restore_every_camera_and_the_client_goes_on(tmp_path):
-    endpoint = f"tcp://127.0.0.1:{_free_port_pair()}"
+    endpoint = f"tcp://127.0.0.1:{free_port_run()}"
     state = tmp_path / "state.json"
     proc = _serve(endpoint, "--state", str(state))
     try:
