@@ -10,7 +10,6 @@
         │   └── NotOwner        not_owner
         ├── QuotaExceeded       quota_exceeded
         ├── WrongMode           wrong_mode, no_streaming_camera
-        ├── LeaseExpired        lease_expired
         ├── ShuttingDown        shutting_down
         └── InternalServerError internal
 """
@@ -62,10 +61,6 @@ class WrongMode(ServerError):
     pass
 
 
-class LeaseExpired(ServerError):
-    pass
-
-
 class ShuttingDown(ServerError):
     pass
 
@@ -84,7 +79,6 @@ _BY_CODE = {
     "quota_exceeded": QuotaExceeded,
     "wrong_mode": WrongMode,
     "no_streaming_camera": WrongMode,
-    "lease_expired": LeaseExpired,
     "shutting_down": ShuttingDown,
     "internal": InternalServerError,
 }

@@ -482,7 +482,6 @@ ErrorCode = Literal[
     "not_owner",  # the camera belongs to another client (the server can allow foreign control)
     "quota_exceeded",  # the client's camera count or pixel rate would exceed the server's limit
     "wrong_mode",
-    "lease_expired",
     "no_streaming_camera",  # on demand with no camera streaming: nothing to advance to
     "shutting_down",
     "internal",

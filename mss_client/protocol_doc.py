@@ -59,7 +59,10 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
 * After a server restart (`mss serve --state`) `tick` and `seq` start again at 0: a seq lower
   than the last one seen means the server restarted (docs/reliability.md).
 * Without CURVE a client's id (camera `owner`) is its socket identity; with CURVE it also
-  carries the client's public key. Only a camera's owner may change or delete it (`not_owner`).
+  carries the client's public key. Only a user camera's owner may change or delete it
+  (`not_owner`), unless the server runs with `--allow-foreign-control`; scene cameras may be
+  steered by anyone and deleted by no one; a camera whose client left without a goodbye and
+  was forgotten is an orphan (`owner` null) that any client may take over.
 
 ## Conventions
 
