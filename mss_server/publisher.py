@@ -60,9 +60,13 @@ class Publisher:
         sock = self._context.socket(zmq.PUB)
         sock.setsockopt(zmq.LINGER, 0)
         sock.setsockopt(zmq.SNDHWM, SNDHWM_MESSAGES)  # a slow subscriber loses frames (seq shows gaps), never stalls us
-        if self._configure is not None:
-            self._configure(sock)
-        sock.bind(self._endpoint)
+        try:
+            if self._configure is not None:
+                self._configure(sock)
+            sock.bind(self._endpoint)
+        except BaseException:  # an open socket would block the context's term()
+            sock.close(linger=0)
+            raise
         self.endpoint = sock.getsockopt_string(zmq.LAST_ENDPOINT)  # the real port when bound to *
         return sock
 

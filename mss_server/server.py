@@ -55,13 +55,19 @@ class Server:
         """``curve``: (the server's .key_secret file, a folder of allowed client .key files)
         turns on CURVE encryption and client authentication on both sockets."""
         self.context = zmq.Context()
-        self.curve = None
+        self.curve = self.router = self.publisher = None
+        try:
+            self._open(spec, renderer, bind, publish, settings, curve)
+        except BaseException:  # a port taken, a bad key or state file: leave no thread or socket behind
+            self._close_transport(linger_ms=0)
+            raise
+        self._stop = threading.Event()
+        self._closed = False
+        self._identities: dict[str, bytes] = {}
+
+    def _open(self, spec, renderer, bind, publish, settings, curve) -> None:
         if curve is not None:
-            try:
-                self.curve = CurveServer(self.context, *curve)
-            except Exception:
-                self.context.term()
-                raise
+            self.curve = CurveServer(self.context, *curve)
         self.router = self.context.socket(zmq.ROUTER)
         self.router.setsockopt(zmq.LINGER, 0)
         self.router.setsockopt(zmq.ROUTER_MANDATORY, 0)
@@ -69,14 +75,7 @@ class Server:
         self.router.setsockopt(zmq.ROUTER_HANDOVER, 1)
         if self.curve is not None:
             self.curve.configure(self.router)
-        try:
-            self.router.bind(bind)
-        except zmq.ZMQError:  # e.g. the port is taken: leave no authenticator thread behind
-            self.router.close(linger=0)
-            if self.curve is not None:
-                self.curve.close()
-            self.context.term()
-            raise
+        self.router.bind(bind)
         self.bind = self.router.getsockopt_string(zmq.LAST_ENDPOINT)
         self.publisher = Publisher(self.context, publish or default_publish_endpoint(bind),
                                    configure=self.curve.configure if self.curve is not None else None)
@@ -86,9 +85,15 @@ class Server:
         settings.server_version = mss_client.__version__
         self.renderer = renderer
         self.service = Service(spec, renderer, self.publisher, settings, time.monotonic())
-        self._stop = threading.Event()
-        self._closed = False
-        self._identities: dict[str, bytes] = {}
+
+    def _close_transport(self, linger_ms: int) -> None:
+        if self.publisher is not None:
+            self.publisher.close()
+        if self.router is not None:
+            self.router.close(linger=linger_ms)
+        if self.curve is not None:
+            self.curve.close()
+        self.context.term()
 
     def stop(self, *_signal_args) -> None:
         self._stop.set()
@@ -175,10 +180,6 @@ class Server:
             self.publisher.announce(json.dumps({"type": "server_goodbye", "reason": "shutting down"}).encode())
             self.publisher.flush()
         finally:
-            self.publisher.close()
-            self.router.close(linger=_CLOSE_LINGER_MS)  # time for the last answers to leave
-            if self.curve is not None:
-                self.curve.close()
-            self.context.term()
+            self._close_transport(linger_ms=_CLOSE_LINGER_MS)  # time for the last answers to leave
             self.service.close()
             self.renderer.close()

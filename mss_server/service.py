@@ -112,8 +112,14 @@ class Service:
         self.ground_truth = GroundTruth(spec)
         self._store = persistence.StateStore(settings.state_path, settings.state_fsync) if settings.state_path else None
         self._state_dirty = False
-        if self._store is not None and (saved := self._store.load()) is not None:
-            persistence.restore(self, saved)
+        try:
+            saved = self._store.load() if self._store is not None else None
+            if saved is not None:
+                persistence.restore(self, saved)
+        except BaseException:  # a state file of another scene, say: stop the simulators we started
+            self.world.close()
+            raise
+        if saved is not None:
             log.info("restored %d cameras and %s mode from %s", len(saved["cameras"]), self.mode, self._store.path)
             # Their clients count as seen now: one that never comes back is forgotten after the
             # usual silence, its cached reply with it, and its cameras become orphans.

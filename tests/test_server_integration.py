@@ -126,3 +126,22 @@ def test_status_reports_requested_and_delivered_fps(server_factory):
         (stats,) = [s for s in c.status().cameras if s.name == "ten"]
         assert stats.requested_fps == 10 and stats.frames_sent >= 8
         assert 5 < stats.delivered_fps < 15
+
+
+def test_a_server_that_cannot_start_leaves_nothing_open():
+    import threading
+
+    import scenes
+    from mss_server.server import Server
+    from tests.fakes import FakeRenderer
+
+    before = {t.name for t in threading.enumerate()}
+    taken = zmq.Context.instance().socket(zmq.PUB)
+    taken.bind("tcp://127.0.0.1:*")
+    port = int(taken.getsockopt_string(zmq.LAST_ENDPOINT).rpartition(":")[2])
+    try:
+        with pytest.raises(zmq.ZMQError):  # control binds, the frame port is taken: the constructor fails…
+            Server(scenes.load("test"), FakeRenderer(), "tcp://127.0.0.1:*", publish=f"tcp://127.0.0.1:{port}")
+    finally:
+        taken.close(linger=0)
+    assert {t.name for t in threading.enumerate()} <= before  # …and returns (no hang in term()), no thread left
