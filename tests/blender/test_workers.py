@@ -7,7 +7,6 @@ from __future__ import annotations
 import math
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -21,6 +20,7 @@ from mss_client.client import Client
 from mss_server.renderer import CameraView, RenderPass, RenderQuality
 from mss_server.workers import WorkerPool
 from mss_server.world import World
+from tests.ports import free_port_run
 
 pytestmark = pytest.mark.blender
 
@@ -153,23 +153,6 @@ def test_mss_worker_joins_a_pool_and_leaves_it_cleanly():
 
 
 # -- mss serve --workers ---------------------------------------------------------------------------
-def _free_ports(n: int) -> int:
-    for _ in range(50):
-        socks = [socket.socket() for _ in range(n)]
-        try:
-            socks[0].bind(("127.0.0.1", 0))
-            port = socks[0].getsockname()[1]
-            for k, s in enumerate(socks[1:], 1):
-                s.bind(("127.0.0.1", port + k))
-            return port
-        except OSError:
-            continue
-        finally:
-            for s in socks:
-                s.close()
-    raise RuntimeError("no free ports")
-
-
 def _children(pid: int) -> list[int]:
     """Child processes of every thread of ``pid`` (a restarted worker is the supervisor thread's)."""
     kids = []
@@ -191,7 +174,7 @@ def _gone(pid: int) -> bool:
 
 
 def test_serve_with_workers_survives_a_killed_worker_and_leaves_no_orphans():
-    port = _free_ports(3)
+    port = free_port_run(3)
     endpoint = f"tcp://127.0.0.1:{port}"
     proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint, "--workers", "2",
                              "--mode", "on_demand"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
@@ -224,7 +207,7 @@ def test_serve_with_workers_survives_a_killed_worker_and_leaves_no_orphans():
 
 
 def test_serve_with_workers_stops_cleanly_with_its_workers():
-    port = _free_ports(3)
+    port = free_port_run(3)
     proc = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", f"tcp://127.0.0.1:{port}",
                              "--workers", "2"], stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
     try:
