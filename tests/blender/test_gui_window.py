@@ -20,6 +20,7 @@ import numpy as np
 import pytest
 
 from mss_client.client import Client
+from mss_client.errors import NotFound
 from mss_client.gui import controller, drawing, inserter
 from mss_client.gui.xvfb import VirtualDisplay, missing_tools
 from tests.ports import free_port_run
@@ -123,11 +124,13 @@ def test_control_window_shows_the_frame_with_its_overlay_and_hud(gui_env, server
     with Client(server, timeout_s=20.0) as c:
         c.create_camera("gui_cam", type="mobile", position_m=(-20, -12, 5), look_at_m=(0, 0, 1), width_px=64, height_px=48, fps=5,
                         passes=["rgb", "semantic"])
+        deadline = time.monotonic() + 60.0  # bounds a failing test only
         while True:
             try:
                 frame = c.get_frame("gui_cam")
                 break
-            except Exception:
+            except NotFound:  # nothing buffered yet
+                assert time.monotonic() < deadline, "the camera published no frame"
                 time.sleep(0.1)
         scale = controller.display_scale(64)
         big = lambda a: np.repeat(np.repeat(a, scale, axis=0), scale, axis=1)  # noqa: E731
