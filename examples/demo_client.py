@@ -71,4 +71,9 @@ with Client(args.connect, name="demo", timeout_s=30.0) as mss:  # the first call
     ids, n = np.unique(semantic, return_counts=True)
     print("\nfixed_cam sees: " + ", ".join(f"{CLASSES[i].name} {c / semantic.size:.0%}" for i, c in zip(ids, n)))
     print(f"bus_cam depth: nearest {np.min(last['bus_cam']['depth']):.2f} m")
+    print("fixed_cam ground truth (in the frame's header):")
+    for o in last["fixed_cam"].objects:
+        box = "hidden" if o.box_px is None else f"box {list(o.box_px)}"
+        print(f"  {o.name:<7} id {o.instance_id:<8} {o.class_name:<9} {box}, {o.visible_fraction:.0%} visible, "
+              f"{o.truncation:.0%} outside the image, 3-D centre ({o.center_m[0]:.1f}, {o.center_m[1]:.1f}, {o.center_m[2]:.1f}) m")
     print(f"wrote {len(list(out.iterdir()))} images to {out}/")
