@@ -4,7 +4,6 @@ a FakeRenderer, in threads (or processes, where a test kills one)."""
 from __future__ import annotations
 
 import os
-import signal
 import subprocess
 import sys
 import threading
@@ -26,7 +25,7 @@ from mss_server.world import EntityState, World, WorldState
 from tests.fakes import FakeRenderer
 
 HEARTBEAT_S = 0.1
-LIVENESS = 3
+LIVENESS = 50  # 5 s: no worker expires under a loaded machine's pauses; the expiry tests make their own pools
 PASSES = frozenset({RenderPass.RGB, RenderPass.INSTANCE, RenderPass.DEPTH})
 QUALITY = RenderQuality()
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -83,7 +82,9 @@ def pool_factory():
     made: list = []
 
     def make(bind="tcp://127.0.0.1:*", **kw):
-        pool = WorkerPool(bind, heartbeat_s=HEARTBEAT_S, liveness=LIVENESS, **kw)
+        kw.setdefault("heartbeat_s", HEARTBEAT_S)
+        kw.setdefault("liveness", LIVENESS)
+        pool = WorkerPool(bind, **kw)
         pool.load_scene(scenes.load("test"))
         made.append(pool)
         return pool
@@ -115,8 +116,32 @@ def _state(sim_time_s: float = 1.25, tick: int = 7) -> WorldState:
         world.close()
 
 
-def _pid_of(pool: WorkerPool, worker_id: str) -> int:
-    return next(w.pid for w in pool.workers() if w.id == worker_id)
+class _Call:
+    """A call running in a thread (a tick the test interferes with while it renders)."""
+
+    def __init__(self, fn, *args) -> None:
+        self._out: list = []
+        self._thread = threading.Thread(target=lambda: self._out.append(self._capture(fn, *args)), daemon=True)
+        self._thread.start()
+
+    @staticmethod
+    def _capture(fn, *args):
+        try:
+            return fn(*args), None
+        except BaseException as exc:  # handed to result()
+            return None, exc
+
+    def result(self, timeout_s: float = 60.0):
+        self._thread.join(timeout_s)
+        assert not self._thread.is_alive(), "the call did not return"
+        value, exc = self._out[0]
+        if exc is not None:
+            raise exc
+        return value
+
+
+def _in_thread(fn, *args) -> _Call:
+    return _Call(fn, *args)
 
 
 # -- the wire -------------------------------------------------------------------------------------
@@ -212,15 +237,23 @@ def test_cameras_stay_on_their_worker_and_rebalance_when_one_joins(pool_factory,
 
 
 def test_an_idle_worker_takes_cameras_not_yet_sent_to_a_slow_one(pool_factory, workers):
-    from tests.fake_worker import SlowFakeRenderer
+    from tests.fake_worker import BlockingFakeRenderer
 
+    release = threading.Event()
     pool = pool_factory()
     fast = workers(pool.endpoint)
-    slow = workers(pool.endpoint, renderer_factory=lambda: SlowFakeRenderer(0.3))
-    assert pool.wait_for_workers(2, 10)
-    pool.set_world_state(_state())
-    views = _views(6)
-    outs = pool.render_many(_jobs(views))
+    slow = workers(pool.endpoint, renderer_factory=lambda: BlockingFakeRenderer(release))
+    try:
+        assert pool.wait_for_workers(2, 10)
+        pool.set_world_state(_state())
+        views = _views(6)
+        tick = _in_thread(pool.render_many, _jobs(views))
+        # The slow one holds its first camera until released: the fast one renders its own
+        # three, then the slow one's third (not sent to it yet), and then has nothing to take.
+        _wait(lambda: len(fast.renderer.calls) == 4 and slow.renderer.started.is_set(), what="the fast worker to take the third")
+    finally:
+        release.set()
+    outs = tick.result()
     assert all(not isinstance(o, Exception) for o in outs)
     shares = {w.id: set(w.cameras) for w in pool.workers()}
     assert sorted(map(len, shares.values())) == [3, 3]  # the assignment stays as it was
@@ -255,52 +288,207 @@ def test_a_failing_camera_fails_alone(pool_factory, workers):
 
 
 def test_without_workers_the_jobs_fail_with_a_clear_error(pool_factory):
-    pool = pool_factory()
+    pool = pool_factory(no_worker_timeout_s=0.2)
     pool.set_world_state(_state())
     outs = pool.render_many(_jobs(_views(2)))
-    assert all(isinstance(o, RenderError) and "no render worker" in str(o) for o in outs)
+    assert all(isinstance(o, RenderError) and "no render worker connected for 0.2 s" in str(o) for o in outs)
+
+
+def test_the_map_is_rendered_by_a_worker_but_never_becomes_one_of_its_cameras(pool_factory, workers):
+    from mss_server.map_render import MAP_VIEW_NAME
+
+    pool = pool_factory(steal=False)
+    ws = [workers(pool.endpoint) for _ in range(2)]
+    assert pool.wait_for_workers(2, 10)
+    server = Server(scenes.load("test"), pool, "tcp://127.0.0.1:*", settings=ServiceSettings(mode="on_demand"))
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        with Client(server.bind, timeout_s=30) as c:
+            names = ["u0", "u1"]
+            for k, name in enumerate(names):
+                c.create_camera(name, type="fixed", position_m=(k, -10, 3), look_at_m=(0, 0, 0), width_px=32, height_px=24, fps=10,
+                                passes=["rgb"])
+            c.request_frame()
+            before = pool.assignment()
+            assert sorted(before) == names and len(set(before.values())) == 2
+            for k in (1, 2):  # a map far larger than the cameras: as a camera it would outweigh both
+                m = c.get_map(width_px=256)
+                assert m.passes["rgb"].shape[1] == 256
+                assert any(v.name == MAP_VIEW_NAME for w in ws for v, _, _ in w.renderer.calls)  # a worker drew it
+                # Whoever drew it forgets it; the pool's cameras, their owners and status are unchanged.
+                _wait(lambda: sum(w.renderer.dropped.count(MAP_VIEW_NAME) for w in ws) == k, what="the map's drop")
+                assert pool.assignment() == before
+                assert sorted(n for w in c.status().workers for n in w.cameras) == names
+            # A third worker joins: the balance is over the two cameras only (one moves; no "<map>" load).
+            workers(pool.endpoint)
+            assert pool.wait_for_workers(3, 10)
+            assert sorted(pool.assignment()) == names
+            assert sorted(len(w.cameras) for w in pool.workers()) == [0, 1, 1]
+    finally:
+        server.stop()
+        thread.join(timeout=10)
 
 
 # -- failures -------------------------------------------------------------------------------------
-def _fake_worker_process(endpoint: str, delay_s: float) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-m", "tests.fake_worker", endpoint, "--render-delay-s", str(delay_s),
+def _fake_worker_process(endpoint: str, hang_if: str | None = None) -> subprocess.Popen:
+    """A worker process; while the file ``hang_if`` exists its renders hang (tests/fake_worker.py)."""
+    return subprocess.Popen([sys.executable, "-m", "tests.fake_worker", endpoint, *(["--hang-if", hang_if] if hang_if else []),
                              "--heartbeat-s", str(HEARTBEAT_S), "--liveness", str(LIVENESS)], cwd=ROOT)
 
 
-def test_a_worker_killed_mid_tick_loses_no_frame(pool_factory):
+def _kill_when_rendering(pool: WorkerPool, proc: subprocess.Popen, hang_file) -> None:
+    """Once ``proc`` is stuck in a render of the tick (its marker file), SIGKILL it and tell
+    the pool, as the local supervisor does (no waiting for heartbeats to lapse)."""
+    _wait(lambda: os.path.exists(f"{hang_file}.rendering"), 30, "the worker to start rendering")
+    proc.kill()
+    proc.wait(timeout=10)
+    pool.process_exited(proc.pid)
+
+
+def _stop(procs) -> None:
+    for p in procs:
+        if p.poll() is None:
+            p.kill()
+        p.wait(timeout=10)
+
+
+def test_a_worker_killed_mid_tick_loses_no_frame(pool_factory, tmp_path):
     pool = pool_factory()
-    procs = [_fake_worker_process(pool.endpoint, 0.15) for _ in range(2)]
+    hang = tmp_path / "hang"
+    victim = _fake_worker_process(pool.endpoint, hang_if=str(hang))
+    procs = [victim]
     try:
+        assert pool.wait_for_workers(1, 30)
+        procs.append(_fake_worker_process(pool.endpoint))
         assert pool.wait_for_workers(2, 30)
         pool.set_world_state(_state())
         views = _views(6)
         pool.render_many(_jobs(views))  # assigns 3 + 3
-        before = pool.assignment()
-        victim_id = before["c0"]
-        victim = _pid_of(pool, victim_id)
+        victim_id = next(w.id for w in pool.workers() if w.pid == victim.pid)
         survivor_id = next(w.id for w in pool.workers() if w.id != victim_id)
+        assert sorted(pool.assignment().values()).count(victim_id) == 3
         pool.set_world_state(_state(1.5, 8))
-        # SIGKILL while the tick is being rendered (each worker needs 3 × 0.15 s for it).
-        killer = threading.Timer(0.2, os.kill, (victim, signal.SIGKILL))
-        killer.start()
-        outs = pool.render_many(_jobs(views))
-        killer.join()
+        hang.touch()  # the victim's next render never ends: it is killed in the middle of the tick
+        tick = _in_thread(pool.render_many, _jobs(views))
+        _kill_when_rendering(pool, victim, hang)
+        outs = tick.result()
         assert all(not isinstance(o, Exception) for o in outs), outs
         assert all(o.rgb[0, 0, 1] == 8 for o in outs)  # every frame of the tick shows tick 8's state
-        # What the victim had not answered when it died, the survivor rendered for this tick.
-        by_victim = {c for c, w in pool.last_rendered_by.items() if w == victim_id}
-        assert len(by_victim) < 3
-        assert set(pool.last_rendered_by) == {v.name for v in views}
+        # The victim answered nothing of this tick: the survivor rendered every camera.
+        assert pool.last_rendered_by == {v.name: survivor_id for v in views}
         assert pool.assignment() == {v.name: survivor_id for v in views}
         assert [w.id for w in pool.workers()] == [survivor_id]
     finally:
-        for p in procs:
-            p.kill()
-            p.wait(timeout=10)
+        _stop(procs)
+
+
+def test_the_only_worker_killed_mid_tick_its_replacement_renders_the_tick(pool_factory, tmp_path):
+    pool = pool_factory(no_worker_timeout_s=60)  # only bounds the test: the replacement comes well before
+    hang = tmp_path / "hang"
+    procs = [_fake_worker_process(pool.endpoint, hang_if=str(hang))]
+    try:
+        assert pool.wait_for_workers(1, 30)
+        pool.set_world_state(_state())
+        views = _views(3)
+        pool.render_many(_jobs(views))
+        pool.set_world_state(_state(1.5, 8))
+        hang.touch()
+        tick = _in_thread(pool.render_many, _jobs(views))
+        _kill_when_rendering(pool, procs[0], hang)
+        _wait(lambda: not pool.workers(), what="the pool to lose its only worker")
+        hang.unlink()
+        procs.append(_fake_worker_process(pool.endpoint))  # as LocalWorkers restarts one (--workers 1)
+        outs = tick.result()
+        assert all(not isinstance(o, Exception) for o in outs), outs
+        assert all(o.rgb[0, 0, 1] == 8 for o in outs)  # the tick's own world state, sent again to the newcomer
+        newcomer = next(w.id for w in pool.workers() if w.pid == procs[1].pid)
+        assert pool.last_rendered_by == {v.name: newcomer for v in views}
+        assert pool.assignment() == {v.name: newcomer for v in views}
+    finally:
+        _stop(procs)
+
+
+def test_with_no_worker_back_in_time_the_tick_s_frames_fail_and_count_as_dropped(pool_factory, tmp_path):
+    pool = pool_factory(no_worker_timeout_s=0.5)
+    hang = tmp_path / "hang"
+    proc = _fake_worker_process(pool.endpoint, hang_if=str(hang))
+    server = Server(scenes.load("test"), pool, "tcp://127.0.0.1:*", settings=ServiceSettings(mode="on_demand"))
+    thread = threading.Thread(target=server.serve_forever, daemon=True)
+    thread.start()
+    try:
+        assert pool.wait_for_workers(1, 30)
+        with Client(server.bind, timeout_s=60) as c:
+            names = ["u0", "u1"]
+            for k, name in enumerate(names):
+                c.create_camera(name, type="fixed", position_m=(k, -10, 3), look_at_m=(0, 0, 0), width_px=32, height_px=24, fps=10,
+                                passes=["rgb"])
+            assert sorted(f.camera for f in c.request_frame().frames) == names
+            hang.touch()
+            killer = _in_thread(_kill_when_rendering, pool, proc, hang)
+            done = c.request_frame()  # returns once the pool gave up on its jobs
+            killer.result()
+            assert done.frames == []
+            stats = {s.name: s for s in c.status().cameras}
+            for name in names:
+                assert stats[name].dropped == 1 and stats[name].render_errors == 1
+                assert "no render worker connected" in stats[name].last_error
+            # Later ticks fail at once while no worker is back (the server keeps answering).
+            assert c.request_frame().frames == []
+            assert all(s.dropped == 2 for s in c.status().cameras if s.name in names)
+    finally:
+        server.stop()
+        thread.join(timeout=10)
+        _stop([proc])
+
+
+def test_a_worker_dropped_for_silence_rejoins_on_its_next_heartbeat(pool_factory):
+    """The pool expires a worker that went quiet (a loaded machine) while it held the only
+    jobs of the tick; when it heartbeats again it gets the scene, is ready at once (it holds
+    it) and renders the tick's jobs, which waited for it."""
+    pool = pool_factory(liveness=3, no_worker_timeout_s=60)  # 0.3 s of silence expires it
+    ctx = zmq.Context()
+    sock = ctx.socket(zmq.DEALER)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.connect(pool.endpoint)
+
+    def expect(kind: str):
+        while True:
+            assert sock.poll(30_000), f"no {kind} from the pool"
+            header, buffers = wire.parse(sock.recv_multipart())
+            if header["type"] == kind:
+                return header, buffers
+
+    try:
+        sock.send_multipart(wire.message("hello", pid=3, host="quiet"))
+        scene, _ = expect("scene")
+        sock.send_multipart(wire.message("ready", digest=scene["digest"]))
+        assert pool.wait_for_workers(1, 10)
+        pool.set_world_state(_state(1.5, 8))
+        views = _views(1)
+        tick = _in_thread(pool.render_many, _jobs(views))
+        job, _ = expect("render")  # ... and then silence
+        _wait(lambda: not pool.workers(), what="the pool to expire the quiet worker")
+        sock.send_multipart(wire.message("heartbeat"))
+        again, _ = expect("scene")  # the pool takes it back: the scene, which it holds already
+        assert again["digest"] == scene["digest"]
+        sock.send_multipart(wire.message("ready", digest=scene["digest"]))
+        header, buffers = expect("render")
+        assert header["jobs"][0]["view"]["name"] == "c0" and "state" in header  # the same job, the tick's state with it
+        renderer = FakeRenderer()
+        renderer.set_world_state(wire.decode_state(header["state"], buffers))
+        ((view, passes, quality),) = wire.decode_jobs(header)
+        sock.send_multipart(wire.result_message(header["batch"], renderer.render(view, passes, quality)), copy=False)
+        (out,) = tick.result()
+        assert not isinstance(out, Exception), out
+        assert out.rgb[0, 0, 1] == 8 and job["batch"] == header["batch"]
+    finally:
+        sock.close()
+        ctx.term()
 
 
 def test_a_silent_worker_expires_and_its_cameras_move(pool_factory, workers):
-    pool = pool_factory()
+    pool = pool_factory(liveness=10)  # 1 s of silence expires a worker (the live one heartbeats every 0.1 s)
     live = workers(pool.endpoint)
     ctx = zmq.Context()
     silent = ctx.socket(zmq.DEALER)
@@ -325,20 +513,25 @@ def test_a_silent_worker_expires_and_its_cameras_move(pool_factory, workers):
 
 
 def test_a_worker_that_heartbeats_but_never_answers_loses_its_jobs(pool_factory, workers):
-    from tests.fake_worker import SlowFakeRenderer
+    from tests.fake_worker import BlockingFakeRenderer
 
-    pool = pool_factory(render_timeout_s=0.3)
+    never = threading.Event()  # set only at the end, so that the hung worker's thread can stop
+    pool = pool_factory(render_timeout_s=3.0, steal=False)  # 3 s: far above a fake render, even on a loaded machine
     good = workers(pool.endpoint)
-    assert pool.wait_for_workers(1, 10)
-    pool.set_world_state(_state())
-    pool.render_many(_jobs(_views(2)))  # both cameras on the good worker...
-    good_id = pool.workers()[0].id
-    workers(pool.endpoint, renderer_factory=lambda: SlowFakeRenderer(1.0))
-    assert pool.wait_for_workers(2, 10)  # ...and one of them moves to the slow one
-    outs = pool.render_many(_jobs(_views(2)))
-    assert all(not isinstance(o, Exception) for o in outs)
-    assert set(pool.last_rendered_by.values()) == {good_id}
-    assert len({v.name for v, _, _ in good.renderer.calls}) == 2
+    try:
+        assert pool.wait_for_workers(1, 10)
+        pool.set_world_state(_state())
+        pool.render_many(_jobs(_views(2)))  # both cameras on the good worker...
+        good_id = pool.workers()[0].id
+        hung = workers(pool.endpoint, renderer_factory=lambda: BlockingFakeRenderer(never))
+        assert pool.wait_for_workers(2, 10)  # ...and one of them moves to the hung one
+        outs = pool.render_many(_jobs(_views(2)))
+        assert hung.renderer.started.is_set()  # it got its camera and never answered
+        assert all(not isinstance(o, Exception) for o in outs)
+        assert set(pool.last_rendered_by.values()) == {good_id}
+        assert len({v.name for v, _, _ in good.renderer.calls}) == 2
+    finally:
+        never.set()
 
 
 def test_a_worker_takes_the_pool_s_heartbeat(pool_factory):
@@ -406,16 +599,10 @@ def test_a_server_on_a_pool_publishes_every_camera_of_each_tick(pool_factory, wo
                 c.create_camera(name, type="fixed", position_m=(k, -10, 3), look_at_m=(0, 0, 0), width_px=32, height_px=24, fps=10,
                                 passes=["rgb", "instance"])
             sub = c.subscribe(*names)
-            time.sleep(0.3)  # the subscription reaches the PUB socket
             for _ in range(3):
-                done = c.request_frame()
-                got = {}
-                while len(got) < len(names):
-                    frame = sub.recv(10)
-                    assert frame is not None
-                    if frame.header.tick == done.tick:
-                        got[frame.header.camera] = frame
-                assert {f.header.tick for f in got.values()} == {done.tick}
+                got = c.next_frames(sub)  # from the broadcast, or the buffers where it missed some (a young subscription)
+                assert set(got) == set(names)
+                assert {f.header.tick for f in got.values()} == {c.last_frame_done.tick}
                 assert set(pool.last_rendered_by) == set(names) and len(set(pool.last_rendered_by.values())) == 2
             workers = c.status().workers  # who renders what, as a client sees it
             assert len(workers) == 2 and all(w.ready and w.pid == os.getpid() for w in workers)

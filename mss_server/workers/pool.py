@@ -9,13 +9,21 @@ Reliability is the ZeroMQ guide's Paranoid Pirate (ch. 4): workers are DEALERs t
 to this ROUTER, say hello, load the scene they are sent, say ready and heartbeat; the pool
 heartbeats back. A worker silent for ``liveness`` heartbeats, one that says goodbye, or a
 local process that exited is gone: its cameras move to the others, and the jobs it held for
-the tick in flight are sent again to another worker, so no camera loses that frame. Only when
-no worker is left are the jobs failed (after ``no_worker_timeout_s``) and counted as dropped.
+the tick in flight are sent again to another worker, so no camera loses that frame. When no
+ready worker is left, the tick's outstanding jobs wait: a worker that joins (a restarted local
+process, a lost one heartbeating again) within ``no_worker_timeout_s`` of the last one's loss
+gets them. Only after that are they failed (the service counts them as dropped); later ticks
+then fail at once until a worker is ready again, so the server stays responsive meanwhile.
+A lost worker that heartbeats again is sent the scene; holding it already, it is ready again
+after one round trip.
 
-Cameras are sticky: a camera has an owner, which keeps its Blender camera object, and moves
-only when workers join or leave, balanced by pixels rendered per frame. The guide's
+Cameras are sticky: a camera of :meth:`WorkerPool.render_many` has an owner, which keeps its
+Blender camera object, and moves only when workers join or leave, balanced by pixels rendered
+per frame. The guide's
 load-balancing broker (any idle worker takes the next job) applies only at the end of a tick:
 a worker done with its own cameras takes the unsent ones of the worker with the most left.
+A one-off view (:meth:`WorkerPool.render`, e.g. the map of ``get_map``) is rendered by a
+worker but never becomes a camera of the pool: no owner, no load, and the worker drops it after.
 
 One I/O thread owns the ROUTER (sockets are not thread-safe); the caller's thread only queues
 commands and waits for a batch to complete.
@@ -83,7 +91,7 @@ class _Batch:
     index: dict[str, int]  # camera → job index
     open: set[str]  # cameras not answered yet
     unsent: set[str]  # cameras waiting for a worker
-    waiting_since_s: float | None = None  # since when no worker could take the unsent ones
+    one_off: bool = False  # views that are no camera of the pool (the map): not assigned, dropped after
     done: threading.Event = field(default_factory=threading.Event)
     rendered_by: dict[str, str] = field(default_factory=dict)  # camera → worker id
 
@@ -122,6 +130,7 @@ class WorkerPool:
         self._assigned: dict[str, bytes] = {}  # camera → worker identity (sticky)
         self._cost: dict[str, int] = {}  # camera → pixels rendered per frame (its load)
         self._batch: _Batch | None = None
+        self._no_ready_since_s: float | None = time.monotonic()  # since when no worker is ready (None: one is)
         self._changed = threading.Condition()
         self._snapshot: list[WorkerInfo] = []
         self.local = None  # LocalWorkers, when this pool spawned its own (mss serve --workers N)
@@ -139,14 +148,18 @@ class WorkerPool:
         self._state = state  # sent with the next batch
 
     def render(self, view: CameraView, passes: frozenset[RenderPass], quality: RenderQuality) -> RenderOutput:
-        result = self.render_many([(view, passes, quality)])[0]
+        """A one-off view (the service renders its cameras with :meth:`render_many`; this is
+        the map): rendered by its owner if it is a camera of the pool, else by the lightest
+        worker, which drops it after; it never becomes an assignment."""
+        result = self.render_many([(view, passes, quality)], one_off=True)[0]
         if isinstance(result, Exception):
             raise result
         return result
 
-    def render_many(self, jobs: list[Job]) -> list[RenderOutput | Exception]:
+    def render_many(self, jobs: list[Job], one_off: bool = False) -> list[RenderOutput | Exception]:
         """Render every job at the current world state, each on its camera's worker; one
-        result per job, in order: the output, or the exception that says why there is none."""
+        result per job, in order: the output, or the exception that says why there is none.
+        ``one_off``: the views are no cameras of the pool (see :meth:`render`)."""
         if not jobs:
             return []
         if self._closed:
@@ -157,7 +170,7 @@ class WorkerPool:
         if len(set(names)) != len(names):
             raise RenderError("a batch renders each camera once")
         batch = _Batch(id=next(self._batch_ids), state=self._state, jobs=list(jobs), results=[None] * len(jobs),
-                       index={n: k for k, n in enumerate(names)}, open=set(names), unsent=set(names))
+                       index={n: k for k, n in enumerate(names)}, open=set(names), unsent=set(names), one_off=one_off)
         self._command("batch", batch)
         while not batch.done.wait(1.0):
             if not self._thread.is_alive():
@@ -274,6 +287,7 @@ class WorkerPool:
                 for w in self._workers.values():
                     w.ready, w.cameras = False, set()
                     self._send(w, self._scene)
+                self._readiness_changed(time.monotonic())
                 self._publish()
             elif kind == "batch":
                 self._batch = command[1]
@@ -322,6 +336,7 @@ class WorkerPool:
                     self._send(worker, self._scene)
                 return
             worker.ready = True
+            self._readiness_changed(now)
             log.info("worker %s ready (%d ready)", worker.id, sum(w.ready for w in self._workers.values()))
             self._rebalance()
             if self._batch is not None and self._batch.unsent:
@@ -349,7 +364,10 @@ class WorkerPool:
             except (wire.WireError, KeyError, ValueError, TypeError) as exc:
                 batch.results[k] = RenderError(f"worker {worker.id} sent an unreadable result for {camera}: {exc}")
         batch.rendered_by[camera] = worker.id
-        worker.holds.add(camera)
+        if batch.one_off and camera not in worker.cameras:  # not its camera: no Blender camera kept for it
+            self._send(worker, wire.message("drop", camera=camera))
+        else:
+            worker.holds.add(camera)
         batch.open.discard(camera)
         if not batch.open:
             self._finish(batch)
@@ -374,33 +392,46 @@ class WorkerPool:
     def _load(self, worker: _Worker) -> int:
         return sum(self._cost.get(c, 1) for c in worker.cameras)
 
+    def _readiness_changed(self, now: float) -> None:
+        """Keep ``_no_ready_since_s``: when the last ready worker went (the grace of
+        ``no_worker_timeout_s`` runs from then), None while one is ready."""
+        if any(w.ready for w in self._workers.values()):
+            self._no_ready_since_s = None
+        elif self._no_ready_since_s is None:
+            self._no_ready_since_s = now
+
     def _dispatch(self, batch: _Batch, now: float) -> None:
         """Queue the unsent cameras of ``batch`` on their owners (a camera without one goes to
-        the lightest ready worker) and start every ready worker on its queue."""
+        the lightest ready worker) and start every ready worker on its queue. With no ready
+        worker the cameras wait (housekeeping calls this again) until ``no_worker_timeout_s``
+        after the last one went; then they fail."""
         ready = self._ready()
         if not ready:
-            if batch.waiting_since_s is None:
-                batch.waiting_since_s = now
-            if not self._workers or now - batch.waiting_since_s >= self.no_worker_timeout_s:
-                self._fail_open(batch, "no render worker is connected" if not self._workers else
-                                f"no render worker ready for {self.no_worker_timeout_s:g} s")
+            self._readiness_changed(now)
+            if now - self._no_ready_since_s >= self.no_worker_timeout_s:
+                self._fail_open(batch, f"no render worker {'ready' if self._workers else 'connected'} for {self.no_worker_timeout_s:g} s")
             return
-        batch.waiting_since_s = None
         for camera in sorted(batch.unsent, key=batch.index.__getitem__):
             view, passes, quality = batch.jobs[batch.index[camera]]
-            self._cost[camera] = view.width_px * view.height_px * ((RenderPass.RGB in passes) + bool(passes & LABEL_PASSES))
             owner = self._workers.get(self._assigned.get(camera, b""))
+            if batch.one_off:  # its owner if it is a camera of ours (it holds it), else the lightest; no assignment
+                if owner is None or not owner.ready:
+                    owner = min(ready, key=lambda w: (self._load(w), w.identity))
+                owner.queue.append(camera)
+                continue
+            self._cost[camera] = view.width_px * view.height_px * ((RenderPass.RGB in passes) + bool(passes & LABEL_PASSES))
             if owner is None or not owner.ready:
                 owner = min(ready, key=lambda w: (self._load(w), w.identity))
                 self._assigned[camera] = owner.identity
                 owner.cameras.add(camera)
             owner.queue.append(camera)
         batch.unsent.clear()
-        for w in ready:
-            self._feed(batch, w, now)
+        for steal in (False, True):  # each its own first: none takes a camera from one not fed yet
+            for w in ready:
+                self._feed(batch, w, now, steal)
         self._publish()
 
-    def _feed(self, batch: _Batch, worker: _Worker, now: float) -> None:
+    def _feed(self, batch: _Batch, worker: _Worker, now: float, steal: bool = True) -> None:
         """Keep ``_CREDIT`` jobs outstanding at ``worker`` (credit-based flow, ZeroMQ guide ch. 7):
         one rendering, the next already there. Its own cameras first; then, with ``steal``,
         the last unsent camera of the worker with the most left (the load-balancing broker of
@@ -410,7 +441,7 @@ class WorkerPool:
                 camera = worker.queue.pop(0)
             else:
                 others = [w for w in self._ready() if w is not worker and w.queue]
-                if not self.steal or not others:
+                if not (self.steal and steal) or not others:
                     return
                 camera = max(others, key=lambda w: (len(w.queue), w.identity)).queue.pop()
             state = batch.state if worker.state_batch != batch.id else None  # once per worker and tick
@@ -458,6 +489,7 @@ class WorkerPool:
             batch.unsent |= (worker.pending | set(worker.queue)) & batch.open
             worker.pending.clear()
             worker.queue.clear()
+        self._readiness_changed(time.monotonic())  # the last ready one gone: the grace for the tick in flight starts now
         self._rebalance()
         if batch is not None and batch.unsent:
             self._dispatch(batch, time.monotonic())

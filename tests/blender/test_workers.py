@@ -58,10 +58,12 @@ def pool_of():
     made = []
 
     def make(n: int) -> WorkerPool:
-        pool = WorkerPool(heartbeat_s=0.5, liveness=4)
+        # 10 s of liveness: a Blender worker on a loaded machine is not expired; these tests
+        # are not about expiry (a killed local worker is reported by its supervisor at once).
+        pool = WorkerPool(heartbeat_s=0.5, liveness=20)
         made.append(pool)
         pool.load_scene(scenes.load("test"))
-        pool.spawn(n, heartbeat_s=0.5, liveness=4)
+        pool.spawn(n, heartbeat_s=0.5, liveness=20)
         assert pool.wait_for_workers(n, 120), "workers did not start"
         return pool
 
