@@ -223,7 +223,7 @@ Blender's own save (colour management and the write), not the read; raw TGA's re
 A real server (`Server` on loopback, Workbench without AA, RGB raw, per-object ground truth off
 unless the table says on) renders N user cameras,
 each asking for 30 fps, in continuous mode; a client in its own process subscribes to all of
-them and counts the frames it receives for {d['seconds']:g} s. Beside it, in the same process
+them and receives for {d['seconds']:g} s (each camera's rate from its first to its last frame). Beside it, in the same process
 and run, Blender's bare render call loops over the same N cameras (measured before and after
 the server run, averaged). "Skipped instants" are capture instants the server could not
 render in time; it counts and reports them (`status`, `mss cameras`) instead of falling behind.
@@ -246,7 +246,8 @@ Reading it:
 - Multi-view (one render call for all due cameras of one size) was measured with a probe on the
   `test` scene: 4 cameras at 320×240, RGB + labels, 151 → 106 ms (1.4×); 10 cameras 380 → 309 ms
   (1.2×) — far from the 2× seen on a 300-object scene in `../shared/design.md`, because on this
-  small scene the per-view file write, not the render call, dominates. Not adopted yet.
+  small scene the per-view file write, not the render call, dominates (a probe from before the
+  render workers, not re-measured by `mss bench`).
 """
 
     def fps_setting(self) -> str:
