@@ -12,7 +12,6 @@ import gc
 import scenes
 from benchmarks.machine import describe
 from mss_client import protocol as p
-from mss_server.blender import BlenderRenderer
 from mss_server.publisher import Publisher
 from mss_server.service import Service, ServiceSettings
 
@@ -26,6 +25,8 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--cycles", type=int, default=5000)
     args = parser.parse_args()
+    from mss_server.blender import BlenderRenderer  # here: the module imports without Blender
+
     renderer = BlenderRenderer()
     spec = scenes.load("test")
     renderer.load_scene(spec)

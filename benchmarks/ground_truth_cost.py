@@ -20,14 +20,18 @@ import math
 import os
 import time
 
+from typing import TYPE_CHECKING
+
 import numpy as np
 
 import scenes
 from benchmarks import tables
 from benchmarks.render_paths import machine
 from mss_client import geometry
-from mss_server.blender import BlenderRenderer
 from mss_server.cameras import scene_camera_view
+
+if TYPE_CHECKING:
+    from mss_server.blender import BlenderRenderer
 from mss_server.ground_truth import GroundTruth
 from mss_server.renderer import CameraView, RenderPass, RenderQuality
 from mss_server.world import EntityState, WorldState, state_at_once
@@ -135,6 +139,8 @@ def main() -> None:
     args = parser.parse_args()
     reps, views = (3, 8) if args.quick else (7, 40)
     load_before = os.getloadavg()[0]
+    from mss_server.blender import BlenderRenderer  # here: the module imports without Blender
+
     with BlenderRenderer() as renderer:
         cost_rows = cost(renderer, reps)
         agree_rows = agreement(renderer, views, [(160, 120), (640, 480)])

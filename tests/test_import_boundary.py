@@ -4,16 +4,18 @@ import pkgutil
 import subprocess
 import sys
 
+import benchmarks
 import mss_client
 import mss_server
 import scenes
 
 
 def _modules():
-    for pkg in (mss_client, mss_server, scenes):
+    for pkg in (mss_client, mss_server, scenes, benchmarks):
         yield pkg.__name__
         for info in pkgutil.walk_packages(pkg.__path__, prefix=pkg.__name__ + "."):
-            if not info.name.startswith("mss_server.blender"):
+            # The adapter, and pytest-benchmark's test modules (they need pytest's fixtures).
+            if not info.name.startswith(("mss_server.blender", "benchmarks.test_")):
                 yield info.name
 
 
