@@ -84,3 +84,10 @@ def test_people_detector_is_scored_against_ground_truth_boxes(tmp_path):
     for value in m.groups()[4:]:
         assert value == "nan" or 0.0 <= float(value) <= 1.0
     assert len(list(tmp_path.glob("*.png"))) == 2
+
+
+def test_render_one_view_finds_the_bus_where_its_centre_projects():
+    result = subprocess.run([sys.executable, str(EXAMPLES / "render_one_view.py")], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-3000:]
+    m = re.search(r"instance id there: (\d+) \(bus is (\d+)\)", result.stdout)
+    assert m and m.group(1) == m.group(2), result.stdout
