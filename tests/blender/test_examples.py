@@ -91,3 +91,13 @@ def test_render_one_view_finds_the_bus_where_its_centre_projects():
     assert result.returncode == 0, result.stderr[-3000:]
     m = re.search(r"instance id there: (\d+) \(bus is (\d+)\)", result.stdout)
     assert m and m.group(1) == m.group(2), result.stdout
+
+
+def test_demo_client_reports_every_camera_and_writes_its_images(test_scene_server, tmp_path):
+    out = _run("demo_client.py", test_scene_server, "--seconds", "2", "--out", str(tmp_path))
+    rows = re.findall(r"^(\w+) +(\d+) +([\d.]+) +([\d.]+) +(\d+)$", out, flags=re.M)  # camera frames requested delivered dropped
+    table = {name: rest for name, *rest in rows}
+    assert set(table) == {"fixed_cam", "mobile_cam", "ptz_cam", "bus_cam", "drone_down"}, out
+    assert all(int(frames) > 0 for frames, *_ in table.values()), out  # each camera delivered frames
+    assert len(re.findall(r"tick \d+ t=", out)) == 3  # three on-demand instants
+    assert "fixed_cam ground truth" in out and len(list(tmp_path.glob("*.png"))) >= 7
