@@ -88,8 +88,10 @@ class Client:
         self.endpoint = endpoint
         self.timeout_s = timeout_s
         self.retries = retries
-        self._own_context = context is None
-        self.context = context or zmq.Context()
+        # The process's shared context unless one is given: a Client that is never closed must
+        # not leave its own Context to the garbage collector, whose term() can then hang for
+        # ever (weak references to the sockets are cleared first, so they are never closed).
+        self.context = context or zmq.Context.instance()
         self._identity = b"mss-" + uuid.uuid4().bytes
         self._ids = itertools.count(1)
         self.reconnects = 0  # Lazy Pirate retries so far
@@ -258,8 +260,6 @@ class Client:
         for sub in self._subscribers:
             sub.close()
         self._socket.close(linger=0)
-        if self._own_context:
-            self.context.term()
 
     def __enter__(self) -> "Client":
         return self

@@ -151,6 +151,7 @@ def test_sigkill_and_restart_restore_every_camera_and_the_client_goes_on(tmp_pat
     endpoint = f"tcp://127.0.0.1:{free_port_run()}"
     state = tmp_path / "state.json"
     proc = _serve(endpoint, "--state", str(state))
+    c = other = None
     try:
         # Retries that outlast a restart: 6 tries of 5 s.
         c = Client(endpoint, timeout_s=5.0, retries=5)
@@ -173,6 +174,7 @@ def test_sigkill_and_restart_restore_every_camera_and_the_client_goes_on(tmp_pat
 
         proc.kill()  # SIGKILL: no goodbye, no chance to save anything more
         proc.wait(timeout=10)
+        killed_at = time.time()
         proc = _serve(endpoint, "--state", str(state))
 
         after = _comparable(c.list_cameras())  # the same Client: its retries carry it over the restart
@@ -184,22 +186,23 @@ def test_sigkill_and_restart_restore_every_camera_and_the_client_goes_on(tmp_pat
         c.goto_preset("head", "gate")
         c.move_camera("walker", (0, 1, 0), relative=True)
         # The subscription reconnects by itself. Frames still queued from the old server come
-        # first; then seq starts again from 0 with the new world (docs/reliability.md).
-        last_seq, restarted = first.header.seq, False
+        # first (published before the kill); then the new server's, whose seq starts again from
+        # 0 with the new world (docs/reliability.md).
         for _ in range(300):
             frame = sub.recv(30.0)
             assert frame is not None and frame.header.camera == "walker"
-            if frame.header.seq < last_seq:
-                restarted = True
+            if frame.header.wall_time_s > killed_at:
                 break
-            last_seq = frame.header.seq
-        assert restarted, "no frame of the restarted server"
+        else:
+            raise AssertionError("no frame of the restarted server")
+        assert frame.header.seq <= (time.time() - killed_at) * 5  # counted from 0 again (5 fps), not continued
         assert frame["rgb"].shape == (24, 32, 3)
         saved = {cam["name"]: cam for cam in json.loads(state.read_text())["cameras"]}
         assert saved["walker"]["owner"] == c.server.client_id and saved["head"]["presets"] == {"gate": [40.0, -20.0, 60.0]}
-        c.close()
-        other.close()
     finally:
+        for client in (c, other):  # also when an assertion failed: never leave a client to the garbage collector
+            if client is not None:
+                client.close()
         if proc.poll() is None:
             proc.send_signal(signal.SIGTERM)
             proc.communicate(timeout=20)
