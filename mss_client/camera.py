@@ -185,8 +185,9 @@ class Camera:
             self._subscriber = None
 
     def close(self) -> None:
-        """Done with it: a user camera is deleted, a scene camera is left as it is."""
-        if self._info.kind == "user":
+        """Done with it: a camera this client owns is deleted; a scene camera, or another
+        client's, is left as it is."""
+        if self._info.kind == "user" and self._info.owner == self._client.server.client_id:
             self.delete()
         else:
             self.close_stream()

@@ -91,6 +91,10 @@ def test_close_deletes_a_user_camera_but_not_a_scene_camera(server_factory):
         assert scene_cam.kind == "scene"
         scene_cam.close()
         assert scene_cam.name in {i.name for i in c.list_cameras()}
+        with _client(server) as other:
+            c.create_camera("mine", width_px=16, height_px=16)
+            other.camera("mine").close()  # a handle on another client's camera: closing it deletes nothing
+        assert "mine" in {i.name for i in c.list_cameras()}
         with pytest.raises(NotFound):
             c.camera("nope")
 
