@@ -157,7 +157,7 @@ def run_plan(endpoint: str, plan: list[dict]) -> list[dict]:
 
 
 # -- the server side (this process, bpy's main thread) -----------------------------------------
-class _Keep:
+class KeepOpen:
     """Passes everything to the renderer but does not close it when a server stops."""
 
     def __init__(self, renderer):
@@ -175,7 +175,7 @@ def serve_plan(spec, renderer, plan: list[dict]) -> list[dict]:
     from mss_server.server import Server
     from mss_server.service import ServiceSettings
 
-    server = Server(spec, _Keep(renderer), "tcp://127.0.0.1:*", settings=ServiceSettings(quality=QUALITY))
+    server = Server(spec, KeepOpen(renderer), "tcp://127.0.0.1:*", settings=ServiceSettings(quality=QUALITY))
     result: dict = {}
 
     def drive():

@@ -29,6 +29,7 @@ import numpy as np
 
 import scenes
 from benchmarks.machine import describe
+from benchmarks.server_fps import KeepOpen
 from mss_client import geometry
 from mss_client.client import Client
 from mss_server.renderer import RenderQuality
@@ -135,21 +136,8 @@ def cpu_s(pid: int) -> float:
     return (int(fields[11]) + int(fields[12])) / _TICKS_PER_S
 
 
-class _Keep:
-    """The renderer for one server run; not closed when that server stops."""
-
-    def __init__(self, renderer):
-        self._r = renderer
-
-    def __getattr__(self, name):
-        return getattr(self._r, name)
-
-    def close(self):
-        pass
-
-
 def measure(spec, renderer, worker_pids: list[int], n: int, w: int, h: int, seconds: float) -> dict:
-    server = Server(spec, _Keep(renderer), "tcp://127.0.0.1:*", settings=ServiceSettings(quality=QUALITY))
+    server = Server(spec, KeepOpen(renderer), "tcp://127.0.0.1:*", settings=ServiceSettings(quality=QUALITY))
     result: dict = {}
 
     def drive():
