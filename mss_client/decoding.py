@@ -66,10 +66,14 @@ def decode_pass(info: PassInfo, data) -> np.ndarray:
     return image
 
 
+def _decode_passes(infos: list[PassInfo], parts: list, what: str) -> dict[str, np.ndarray]:
+    if len(parts) != len(infos):
+        raise ValueError(f"{what}: {len(parts)} parts for {len(infos)} passes")
+    return {info.name: decode_pass(info, part) for info, part in zip(infos, parts)}
+
+
 def decode_frame(header: FrameHeader, parts: list) -> Frame:
-    if len(parts) != len(header.passes):
-        raise ValueError(f"frame {header.camera}#{header.seq}: {len(parts)} parts for {len(header.passes)} passes")
-    return Frame(header=header, passes={info.name: decode_pass(info, part) for info, part in zip(header.passes, parts)})
+    return Frame(header=header, passes=_decode_passes(header.passes, parts, f"frame {header.camera}#{header.seq}"))
 
 
 @dataclass
@@ -89,6 +93,4 @@ class Map:
 
 
 def decode_map(reply: MapImage, parts: list) -> Map:
-    if len(parts) != len(reply.passes):
-        raise ValueError(f"map: {len(parts)} parts for {len(reply.passes)} passes")
-    return Map(reply=reply, passes={info.name: decode_pass(info, part) for info, part in zip(reply.passes, parts)})
+    return Map(reply=reply, passes=_decode_passes(reply.passes, parts, "map"))
