@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from mss_client import protocol as p
-from mss_client.dataset import DATASET_FILE, DatasetError, DatasetWriter, build_ground_truth, polygons
+from mss_client.dataset import DATASET_FILE, DatasetError, DatasetWriter, build_ground_truth, depth_from_png, rle
 from mss_client.decoding import Frame
 from mss_client.images import rgb_from_instance_png
 
@@ -26,6 +26,10 @@ def _obj(iid, name, class_name, class_id, box, amodal=None, visible_fraction=1.0
 
 PERSON = dict(iid=5, name="walker", class_name="person", class_id=6)
 CAR = dict(iid=7, name="vehicle.car.0", class_name="car", class_id=7)
+GLIMPSED = dict(iid=11, name="person.11", class_name="person", class_id=6)
+# Behind something: listed (its silhouette is in view) with no visible pixel; its amodal box reaches past the image.
+HIDDEN = _obj(iid=9, name="person.9", class_name="person", class_id=6, box=None, amodal=(-2.5, -3.5, 5.5, 2.5),
+              visible_fraction=0.0).model_copy(update={"silhouette_px": 40})
 
 
 def _frame(camera, seq, tick, objects, pose_x=0.0, events=()):
@@ -43,6 +47,7 @@ def _frame(camera, seq, tick, objects, pose_x=0.0, events=()):
     rgb = np.full((H, W, 3), tick * 10 % 256, np.uint8)
     depth = np.full((H, W), 7.25, np.float32)
     depth[0, 0] = np.inf
+    depth[1, 2] = 1500.0  # an overview camera's far ground: past uint16 millimetres
     return Frame(header=header, passes={"rgb": rgb, "semantic": semantic, "instance": instance, "depth": depth})
 
 
@@ -52,10 +57,10 @@ OVERTAKE = p.WorldEvent(type="overtake", sim_time_s=0.1, entity="vehicle.car.0",
 
 def _scenario():
     a = [
-        _frame("a", 0, 0, [_obj(**PERSON, box=(2, 3, 10, 12))]),
+        _frame("a", 0, 0, [_obj(**PERSON, box=(2, 3, 10, 12), amodal=(0.5, 2.5, 11.5, 11.5))]),  # its 3-D box is wider
         _frame("a", 1, 1, [_obj(**PERSON, box=(4, 3, 12, 12)), _obj(**CAR, box=(20, 10, 30, 20), visible_fraction=0.5, truncation=0.2)],
                events=[OVERTAKE]),
-        _frame("a", 2, 2, [_obj(**CAR, box=(21, 10, 31, 20))]),
+        _frame("a", 2, 2, [_obj(**CAR, box=(21, 10, 31, 20)), HIDDEN, _obj(**GLIMPSED, box=(10, 12, 14, 16), visible_fraction=0.05)]),
     ]
     b = [
         _frame("b", 0, 0, [], pose_x=0.0),
@@ -78,53 +83,58 @@ def _write(root, frames, **kw):
 def test_images_and_headers_of_every_pass(tmp_path):
     a, b = _scenario()
     _write(tmp_path, [x for pair in zip(a, b) for x in pair])
-    assert (tmp_path / "a" / "rgb" / "000003.png").is_file()
+    assert (tmp_path / "a" / "img1" / "000003.png").is_file()  # MOT's image folder
     instance = rgb_from_instance_png(cv2.imread(str(tmp_path / "a" / "instance" / "000002.png"))[..., ::-1])
     assert np.array_equal(instance, a[1]["instance"])
-    depth = cv2.imread(str(tmp_path / "a" / "depth" / "000001.png"), cv2.IMREAD_UNCHANGED)
-    assert depth.dtype == np.uint16 and depth[1, 1] == 7250 and depth[0, 0] == 0
+    depth = cv2.imread(str(tmp_path / "a" / "depth" / "000001.exr"), cv2.IMREAD_UNCHANGED)  # float metres by default
+    assert depth.dtype == np.float32 and depth[1, 1] == 7.25 and depth[1, 2] == 1500.0 and np.isinf(depth[0, 0])
+    assert json.loads((tmp_path / DATASET_FILE).read_text())["depth"]["format"] == "exr"
     lines = (tmp_path / "b" / "frames.jsonl").read_text().splitlines()
     assert [json.loads(x)["frame"] for x in lines] == [0, 1, 2]
     assert json.loads(lines[2])["header"]["objects"][0]["instance_id"] == 5
 
 
-def test_mot_ground_truth_is_one_based_with_full_extent_and_visibility(tmp_path):
+def test_mot_ground_truth_is_one_based_with_tight_boxes_and_ignore_flags(tmp_path):
     a, b = _scenario()
     _write(tmp_path, a + b)
     gt = (tmp_path / "a" / "gt" / "gt.txt").read_text().splitlines()
-    # frame, id, left, top, width, height, conf, class, visibility
+    # frame, id, left, top, width, height, conf, class, visibility: the tight box of the mask
     assert gt == [
         "1,5,3.00,4.00,8.00,9.00,1,1,1.0000",
         "2,5,5.00,4.00,8.00,9.00,1,1,1.0000",
         "2,7,21.00,11.00,10.00,10.00,1,3,0.4000",
         "3,7,22.00,11.00,10.00,10.00,1,3,1.0000",
+        "3,9,1.00,1.00,6.00,3.00,0,1,0.0000",  # fully hidden: its amodal box cut to the image, ignored
+        "3,11,11.00,13.00,4.00,4.00,0,1,0.0500",  # 5 % seen: ignored
     ]
+    amodal = (tmp_path / "a" / "gt" / "gt_amodal.txt").read_text().splitlines()
+    assert amodal[0] == "1,5,2.00,4.00,11.00,9.00,1,1,1.0000" and amodal[4] == "3,9,-1.00,-2.00,8.00,6.00,0,1,0.0000"
     seqinfo = (tmp_path / "a" / "seqinfo.ini").read_text()
-    assert "seqLength=3" in seqinfo and "imWidth=32" in seqinfo and "frameRate=10" in seqinfo
+    for field in ("name=a", "imDir=img1", "seqLength=3", "imWidth=32", "imHeight=24", "frameRate=10", "imExt=.png"):
+        assert field in seqinfo.splitlines()
+    assert (tmp_path / "seqmaps" / "MSS-all.txt").read_text() == "name\na\nb\n"
 
 
-def test_coco_boxes_areas_polygons_and_categories(tmp_path):
+def test_coco_boxes_areas_masks_and_categories(tmp_path):
     a, b = _scenario()
     _write(tmp_path, a + b)
     c = json.loads((tmp_path / "coco.json").read_text())
-    assert [x["name"] for x in c["categories"]][:3] == ["sky", "road", "sidewalk"] and len(c["categories"]) == 12
-    assert len(c["images"]) == 6 and c["images"][3]["file_name"] == "b/rgb/000001.png"
+    assert [(x["id"], x["name"]) for x in c["categories"]] == [(6, "person"), (7, "car")]  # only the classes listed
+    assert len(c["images"]) == 6 and c["images"][3]["file_name"] == "b/img1/000001.png"
+    assert c["images"][3]["frame"] == 0 and c["images"][3]["frame_number"] == 1
     first = c["annotations"][0]
     assert first["bbox"] == [2, 3, 8, 9] and first["area"] == 72 and first["iscrowd"] == 0 and first["category_id"] == 6
     assert first["track_id"] == 5 and first["image_id"] == c["images"][0]["id"]
-    poly = np.array(first["segmentation"][0]).reshape(-1, 2)
-    # The polygon runs through the outer pixels' centres: the box shrunk by half a pixel.
-    assert poly.min(axis=0).tolist() == [2.5, 3.5] and poly.max(axis=0).tolist() == [9.5, 11.5]
-    assert len(c["annotations"]) == 5
+    assert first["segmentation"]["size"] == [H, W] and sum(first["segmentation"]["counts"]) == H * W
+    assert len(c["annotations"]) == 6 and "keypoints" not in first and "keypoints" not in c["categories"][0]
 
 
-def test_polygons_of_a_single_pixel_and_of_two_blobs():
-    mask = np.zeros((6, 6), bool)
-    mask[1, 1] = True
-    mask[3:5, 3:6] = True
-    polys = sorted(polygons(mask))
-    assert polys[0] == [1.0, 1.0, 2.0, 1.0, 2.0, 2.0, 1.0, 2.0]
-    assert len(polys) == 2
+def test_rle_is_column_major_from_a_run_of_zeros():
+    instance = np.zeros((3, 4), np.uint32)
+    instance[0, 0] = instance[1, 0] = instance[2, 3] = 4  # first pixel set, last pixel set
+    instance[1, 2] = 9
+    assert rle(instance, 4, (0, 0, 4, 3))["counts"] == [0, 2, 9, 1]
+    assert rle(instance, 9, (2, 1, 3, 2))["counts"] == [7, 1, 4]
 
 
 def test_calibration_mtmc_and_ids_consistent_across_cameras(tmp_path):
@@ -137,7 +147,7 @@ def test_calibration_mtmc_and_ids_consistent_across_cameras(tmp_path):
     mtmc = [line.split() for line in (tmp_path / "mtmc_gt.txt").read_text().splitlines()]
     assert mtmc[0] == ["1", "5", "1", "2", "3", "8", "9", "5.250", "2.500"]
     assert ["2", "5", "3", "0", "0", "5", "8", "5.250", "2.500"] in mtmc
-    assert {(row[0], row[1]) for row in mtmc} == {("1", "5"), ("1", "7"), ("2", "5")}
+    assert {(row[0], row[1]) for row in mtmc} == {("1", "5"), ("1", "7"), ("1", "11"), ("2", "5")}
 
 
 def test_events_world_once_view_changes_and_a_hand_over(tmp_path):
@@ -146,10 +156,10 @@ def test_events_world_once_view_changes_and_a_hand_over(tmp_path):
     ev = json.loads((tmp_path / "events.json").read_text())
     assert [(e["type"], e["entity"], e["other"], e["tick"]) for e in ev["world_events"]] == [("overtake", "vehicle.car.0", "bus", 1)]
     view = [(e["type"], e["camera"], e["frame"], e["instance_id"]) for e in ev["view_events"]]
-    assert view == [("enter_view", "a", 1, 7), ("leave_view", "a", 2, 5), ("enter_view", "b", 2, 5)]
+    assert view == [("enter_view", "a", 1, 7), ("leave_view", "a", 2, 5), ("enter_view", "a", 2, 11), ("enter_view", "b", 2, 5)]
     assert [(h["from_camera"], h["to_camera"], h["instance_id"], h["overlap"], h["gap_s"]) for h in ev["handovers"]] == [
         ("a", "b", 5, False, 0.0)]
-    assert counts["handovers"] == 1 and counts["coco_annotations"] == 5
+    assert counts["handovers"] == 1 and counts["coco_annotations"] == 6
 
 
 def test_an_interrupted_recording_resumes_without_duplicates(tmp_path):
