@@ -61,7 +61,7 @@ def _split(model: EntityModel) -> _Shape:
     pieces = []  # (vertex indices, triangles)
     for k, part in enumerate(model.parts):
         faces = model.faces[model.face_part == k]
-        if isinstance(part.shape, MeshShape):
+        if isinstance(part.shape, MeshShape) and not part.shape.convex:
             pieces += [(tri, tri[None]) for tri in faces]
         elif len(faces):
             pieces.append((np.unique(faces), faces))

@@ -74,18 +74,28 @@ class EntityModel:
     faces: np.ndarray  # M×3 int32
     face_part: np.ndarray  # M, the part of each triangle
     vertex_part: np.ndarray  # N, the part of each vertex
-    vertex_joint: tuple[tuple[str, np.ndarray], ...]  # joint → indices of the vertices it moves
+    vertex_joint: tuple[tuple[str, np.ndarray], ...]  # joint → indices of the vertices it moves, children first
 
     @classmethod
     def build(cls, parts, joints=()) -> "EntityModel":
         vertices, faces, face_part, vertex_part = parts_geometry(parts)
         vertex_joint = []
+        parent = {j.name: j.parent for j in joints}
+
+        def on(joint: str | None, ancestor: str) -> bool:  # the joint is the ancestor or hangs from it
+            while joint is not None and joint != ancestor:
+                joint = parent.get(joint)
+            return joint == ancestor
+
         for j in joints:
-            moved = [k for k, p in enumerate(parts) if p.joint == j.name]
             # A part on a joint is placed relative to the joint's pivot: move it there at rest.
-            idx = np.nonzero(np.isin(vertex_part, moved))[0]
-            vertices[idx] += np.asarray(j.pivot_m, dtype=np.float32)
-            vertex_joint.append((j.name, idx))
+            own = np.nonzero(np.isin(vertex_part, [k for k, p in enumerate(parts) if p.joint == j.name]))[0]
+            vertices[own] += np.asarray(j.pivot_m, dtype=np.float32)
+        # Children before their parents (joints list parents first): a wheel spins on its
+        # axle, then the axle steers with the wheel on it.
+        for j in reversed(list(joints)):
+            moved = [k for k, p in enumerate(parts) if on(p.joint, j.name)]
+            vertex_joint.append((j.name, np.nonzero(np.isin(vertex_part, moved))[0]))
         return cls(tuple(parts), {j.name: j for j in joints}, vertices, faces, face_part, vertex_part, tuple(vertex_joint))
 
     def posed(self, joint_angles: dict[str, float]) -> np.ndarray:

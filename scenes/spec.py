@@ -67,6 +67,9 @@ class MeshShape(StrictModel):
     name: Annotated[str, Field(min_length=1, max_length=63)]
     vertices_m: tuple[Vec3, ...]
     faces: tuple[tuple[int, int, int], ...]
+    # A closed convex mesh (a vehicle's body panel): ground truth rasterises it as one convex
+    # piece instead of triangle by triangle.
+    convex: bool = False
 
     @model_validator(mode="after")
     def _indices(self) -> "MeshShape":
@@ -123,6 +126,10 @@ class EntityPart(StrictModel):
     roughness: Annotated[float, Field(ge=0, le=1)] = 0.5
     joint: str | None = None
     emissive: bool = False  # head/tail lights: glow at night
+    metallic: Annotated[float, Field(ge=0, le=1)] = 0.0  # car paint: metallic flakes under a clear coat (Cycles, EEVEE)
+    # A vehicle lamp the world switches per instance (EntityState.lamps): lit when its name is on.
+    lamp: Literal["brake", "indicator_left", "indicator_right"] | None = None
+    plate: bool = False  # a licence plate: its own random registration per instance, facing the part's +x
 
 
 class Joint(StrictModel):
@@ -131,6 +138,8 @@ class Joint(StrictModel):
     name: Annotated[str, Field(pattern=r"^[A-Za-z0-9_.-]{1,63}$")]
     pivot_m: Vec3
     axis: Literal["x", "y", "z"] = "y"
+    # A joint on another joint (a wheel spinning on its steering knuckle) turns with it too.
+    parent: str | None = None
 
 
 class EntityTemplate(StrictModel):
@@ -150,6 +159,11 @@ class EntityTemplate(StrictModel):
         for part in self.parts:
             if part.joint is not None and part.joint not in joints:
                 raise ValueError(f"template {self.name!r}: part on unknown joint {part.joint!r}; joints: {', '.join(sorted(joints)) or 'none'}")
+        earlier: set[str] = set()
+        for j in self.joints:  # parents come first, so the joints form a tree
+            if j.parent is not None and j.parent not in earlier:
+                raise ValueError(f"template {self.name!r}: joint {j.name!r} on {j.parent!r}, which is not a joint listed before it")
+            earlier.add(j.name)
         return self
 
 

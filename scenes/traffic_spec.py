@@ -21,7 +21,7 @@ KERB_HEIGHT_M = 0.12
 MIN_STEP_S = 0.001
 MAX_STEP_S = 1.0
 
-SumoVehicleClass = Literal["passenger", "taxi", "bus", "coach", "truck", "trailer", "delivery"]
+SumoVehicleClass = Literal["passenger", "taxi", "bus", "coach", "truck", "trailer", "delivery", "motorcycle", "bicycle"]
 
 
 class VehicleClassSpec(StrictModel):
@@ -50,11 +50,16 @@ class VehicleClassSpec(StrictModel):
 
 
 def _default_vehicles() -> list[VehicleClassSpec]:
+    # Each class drives one body (scenes/vehicles.py), with SUMO's length the body's length.
     return [
-        VehicleClassSpec(name="car", class_name="car", template="car", count=40),
-        VehicleClassSpec(name="car_fast", class_name="car", template="car", count=15, accel_mps2=3.2, speed_factor=1.2),
-        VehicleClassSpec(name="car_slow", class_name="car", template="car", count=10, accel_mps2=2.0, speed_factor=0.8),
-        VehicleClassSpec(name="taxi", class_name="car", template="taxi", sumo_vclass="taxi", count=8, speed_factor=1.05),
+        VehicleClassSpec(name="car", class_name="car", template="sedan", count=16, length_m=4.7),
+        VehicleClassSpec(name="car_fast", class_name="car", template="hatchback", count=10, length_m=4.0, width_m=1.76,
+                         accel_mps2=3.2, speed_factor=1.2),
+        VehicleClassSpec(name="car_slow", class_name="car", template="van", sumo_vclass="delivery", count=7, length_m=5.2, width_m=2.0,
+                         height_m=2.1, accel_mps2=2.0, speed_factor=0.8),
+        VehicleClassSpec(name="hatchback", class_name="car", template="hatchback", count=12, length_m=4.0, width_m=1.76),
+        VehicleClassSpec(name="suv", class_name="car", template="suv", count=10, length_m=4.7, width_m=1.92, height_m=1.8, accel_mps2=2.4),
+        VehicleClassSpec(name="taxi", class_name="car", template="taxi", sumo_vclass="taxi", count=8, length_m=4.7, speed_factor=1.05),
         VehicleClassSpec(
             name="bus", class_name="bus_truck", template="bus", sumo_vclass="bus", count=4,
             length_m=12.0, width_m=2.55, height_m=3.2, max_speed_mps=25.0, accel_mps2=1.2, decel_mps2=4.0,
@@ -65,6 +70,12 @@ def _default_vehicles() -> list[VehicleClassSpec]:
             length_m=8.0, width_m=2.5, height_m=3.4, max_speed_mps=25.0, accel_mps2=1.3, decel_mps2=4.0,
             speed_factor=0.85, speed_dev=0.05, min_gap_m=3.0,
         ),
+        # Two wheels with a rider: class car, like every road vehicle that is not a bus or a truck.
+        VehicleClassSpec(name="motorbike", class_name="car", template="motorbike", sumo_vclass="motorcycle", count=4,
+                         length_m=2.1, width_m=0.8, height_m=1.8, accel_mps2=3.5, speed_factor=1.1, min_gap_m=2.0),
+        VehicleClassSpec(name="bicycle", class_name="car", template="bicycle", sumo_vclass="bicycle", count=5,
+                         length_m=1.8, width_m=0.65, height_m=1.75, max_speed_mps=5.5, accel_mps2=1.2, decel_mps2=3.0,
+                         speed_dev=0.15, min_gap_m=1.5),
     ]
 
 

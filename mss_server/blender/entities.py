@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 import bpy
 from mathutils import Matrix
 
-from mss_server.blender import scene_build
+from mss_server.blender import scene_build, vehicle_look
 from mss_server.world import EntityState
 from scenes.meshes import EntityModel
 from scenes.spec import EntityPart, Joint
@@ -38,6 +38,8 @@ class _Instance:
     entity: str | None = None
     instance_id: int = 0
     pose: dict[str, float] = field(default_factory=dict)
+    lamps: frozenset[str] = frozenset()  # the vehicle lamps lit now
+    plate: "vehicle_look.Plate | None" = None  # its licence plates' material, when the model has plates
 
 
 class EntityPool:
@@ -47,10 +49,12 @@ class EntityPool:
         self.night = night
         self.models: dict[str, _Model] = {}
         self.active: dict[str, _Instance] = {}
+        self.look = vehicle_look.VehicleLook(library, night)
 
     def add_model(self, name: str, parts: list[EntityPart], joints: list[Joint]) -> None:
         geometry = EntityModel.build(parts, joints)
         mesh = scene_build.mesh_from_arrays(f"model_{name}", geometry.vertices, geometry.faces, geometry.face_part, len(parts))
+        vehicle_look.prepare_mesh(mesh, geometry)
         self.models[name] = _Model(name, geometry, mesh)
 
     def _new_instance(self, model: _Model) -> _Instance:
@@ -58,10 +62,13 @@ class EntityPool:
         obj = bpy.data.objects.new(f"{model.name}#{model.count}", mesh)
         model.count += 1
         self.scene.collection.objects.link(obj)
+        inst = _Instance(obj, model)
+        if any(p.plate for p in model.geometry.parts):
+            inst.plate = self.look.new_plate()
         for slot, part in zip(obj.material_slots, model.geometry.parts):
             slot.link = "OBJECT"
-            slot.material = self.library.material(part.color_rgb, part.roughness, part.emissive and self.night)
-        return _Instance(obj, model)
+            slot.material = inst.plate.material if part.plate else self.look.material(part, part.color_rgb)
+        return inst
 
     def _acquire(self, state: EntityState) -> _Instance:
         model = self.models[state.template]
@@ -73,7 +80,9 @@ class EntityPool:
         for slot, part in zip(obj.material_slots, model.geometry.parts):
             if part.color_choices:  # variety: paint and clothes chosen by the instance id
                 rgb = part.color_choices[state.instance_id % len(part.color_choices)]
-                slot.material = self.library.material(rgb, part.roughness, part.emissive and self.night)
+                slot.material = self.look.material(part, rgb)
+        if inst.plate is not None:
+            self.look.show_plate(inst.plate, state.instance_id)
         obj.hide_render = False
         return inst
 
@@ -96,6 +105,14 @@ class EntityPool:
         mesh.update()
         inst.pose = dict(joints)
 
+    def _light(self, inst: _Instance, lamps: frozenset[str]) -> None:
+        if lamps == inst.lamps:
+            return
+        for slot, part in zip(inst.obj.material_slots, inst.model.geometry.parts):
+            if part.lamp is not None and ((part.lamp in lamps) != (part.lamp in inst.lamps)):
+                slot.material = self.look.material(part, part.color_rgb, lit=part.lamp in lamps)
+        inst.lamps = lamps
+
     def apply(self, entities: dict[str, EntityState]) -> None:
         for name in [n for n in self.active if n not in entities]:
             self._release(name)
@@ -107,3 +124,4 @@ class EntityPool:
                 inst = self.active[name] = self._acquire(state)
             inst.obj.matrix_world = Matrix(state.world_from_entity.tolist())
             self._pose(inst, state.joints)
+            self._light(inst, state.lamps)

@@ -49,6 +49,7 @@ _BLINKER_RIGHT, _BLINKER_LEFT, _BRAKE_LIGHT = 1, 2, 8
 _INVALID = -1073741824.0  # libsumo's INVALID_DOUBLE_VALUE: e.g. a teleporting vehicle
 _EPS_MS = 1e-6
 _PEDESTRIAN_TYPE = "DEFAULT_PEDTYPE"
+_YAW_RATE_SMOOTHING_S = 0.3
 
 
 class NetworkBuildError(RuntimeError):
@@ -256,6 +257,8 @@ class VehicleState:
     width_m: float
     braking: bool  # brake lights on
     blinker: int  # +1 left, -1 right, 0 none (or hazard lights)
+    odometer_m: float = 0.0  # distance driven since it entered (turns its wheels)
+    yaw_rate_rps: float = 0.0  # heading change per second, smoothed over SUMO steps (steers its wheels)
 
 
 @dataclass(frozen=True)
@@ -323,7 +326,11 @@ def _blend(a: dict, b: dict, w: float) -> list:
         if sa is None or sb is None:
             out.append(sa or sb)
         else:
-            walked = {"walked_m": (1.0 - w) * sa.walked_m + w * sb.walked_m} if isinstance(sa, PersonState) else {}
+            if isinstance(sa, PersonState):
+                walked = {"walked_m": (1.0 - w) * sa.walked_m + w * sb.walked_m}
+            else:
+                walked = {"odometer_m": (1.0 - w) * sa.odometer_m + w * sb.odometer_m,
+                          "yaw_rate_rps": (1.0 - w) * sa.yaw_rate_rps + w * sb.yaw_rate_rps}
             out.append(replace(
                 sa,
                 position_m=_lerp(sa.position_m, sb.position_m, w),
@@ -420,6 +427,7 @@ class Traffic:
         self._walk_legs: dict[str, int] = {}
         self._persons_live = 0
         self._walked: dict[str, float] = {}  # person → metres walked
+        self._turning: dict[str, tuple[float, float]] = {}  # vehicle → (yaw, smoothed yaw rate) at the last step
         self._next_person = 0
         self._cur: _Snapshot | None = None
         self._prev: _Snapshot | None = None
@@ -526,6 +534,18 @@ class Traffic:
         dt_s = (self._now_ms() - before_ms) / 1000
         for pid in ls.person.getIDList():
             self._walked[pid] = self._walked.get(pid, 0.0) + ls.person.getSpeed(pid) * dt_s
+        # Yaw rate per SUMO step too (not per query), smoothed over ~0.3 s: it steers the wheels.
+        for vid in ls.vehicle.getIDList():
+            yaw = _yaw_from_sumo_angle(ls.vehicle.getAngle(vid))
+            last = self._turning.get(vid)
+            if last is not None and dt_s > 0:
+                rate = _wrap_pi(yaw - last[0]) / dt_s
+                keep = math.exp(-dt_s / _YAW_RATE_SMOOTHING_S)
+                self._turning[vid] = (yaw, keep * last[1] + (1.0 - keep) * rate)
+            else:
+                self._turning[vid] = (yaw, 0.0)
+        for vid in ls.simulation.getArrivedIDList():
+            self._turning.pop(vid, None)
         for pid in ls.simulation.getArrivedPersonIDList():
             self._walked.pop(pid, None)
             if self._walk_end.pop(pid, None) is not None:
@@ -678,6 +698,7 @@ class Traffic:
                 position_m=centre, yaw_rad=yaw, speed_mps=ls.vehicle.getSpeed(vid), lane_id=ls.vehicle.getLaneID(vid),
                 length_m=cls.length_m, width_m=cls.width_m,
                 braking=bool(signals & _BRAKE_LIGHT), blinker=int(left) - int(right),
+                odometer_m=max(0.0, ls.vehicle.getDistance(vid)), yaw_rate_rps=self._turning.get(vid, (0.0, 0.0))[1],
             )
         persons: dict[str, PersonState] = {}
         for pid in ls.person.getIDList():

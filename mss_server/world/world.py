@@ -12,6 +12,7 @@ from mss_server.world.gait import walking_joints
 from mss_server.world.kinematics import PathFollower, SplineFollower
 from scenes.spec import PathMotion, SceneEntity, SceneSpec, SplineMotion
 from scenes.traffic_spec import KERB_HEIGHT_M
+from scenes.vehicles import WheelRig, wheel_rig
 
 
 @dataclass(frozen=True)
@@ -24,6 +25,7 @@ class EntityState:
     template: str = ""  # the 3-D model that draws it (a scene template, or the entity's own parts)
     joints: dict[str, float] = field(default_factory=dict)  # joint name → angle in radians
     lane_id: str = ""  # SUMO lane of a vehicle or pedestrian (for lane-change, overtake, crossing events)
+    lamps: frozenset[str] = frozenset()  # a vehicle's lamps lit now: "brake", "indicator_left", "indicator_right"
 
     def to_json(self) -> dict:
         return {
@@ -47,6 +49,27 @@ class WorldState:
 
 
 GAIT_CYCLE_M = 1.4  # one left-right stride pair
+BLINK_HZ = 1.5  # indicators flash at 90 a minute (UN R48: 60–120), lit the first half of each period
+MAX_STEER_RAD = 0.6
+
+
+def vehicle_joints(rig: WheelRig | None, odometer_m: float, yaw_rate_rps: float, speed_mps: float) -> dict[str, float]:
+    """Wheel angles: every wheel rolled by the distance driven, the steered ones turned to the
+    bicycle-model angle atan(wheelbase · yaw rate / speed) of the vehicle's turn."""
+    if rig is None:
+        return {}
+    spin = odometer_m / rig.radius_m
+    steer = math.atan(rig.wheelbase_m * yaw_rate_rps / max(speed_mps, 1.0))
+    steer = max(-MAX_STEER_RAD, min(MAX_STEER_RAD, steer))
+    return {**{j: spin for j in rig.spin}, **{j: steer for j in rig.steer}}
+
+
+def vehicle_lamps(braking: bool, blinker: int, sim_time_s: float) -> frozenset[str]:
+    """The lamps lit: brake lights while braking, an indicator in the on half of its flash."""
+    lit = {"brake"} if braking else set()
+    if blinker and (sim_time_s * BLINK_HZ) % 1.0 < 0.5:
+        lit.add("indicator_left" if blinker > 0 else "indicator_right")
+    return frozenset(lit)
 
 
 def _yaw_pose(position: np.ndarray, yaw_rad: float) -> np.ndarray:
@@ -83,6 +106,7 @@ class World:
         self._ids = InstanceIds(max(fixed, default=0) + 1)
         self._traffic = self._crowd = None
         self._named_vehicles: dict[str, str] = {}  # SUMO vehicle id → scene entity name
+        self._rigs = {t.name: wheel_rig(t) for t in spec.templates}  # which joints turn each template's wheels
         if spec.traffic is not None:
             from mss_server.world.traffic import Traffic, build_network
 
@@ -126,7 +150,8 @@ class World:
                 iid = by_name[named].instance_id if named else self._ids.of(name)
                 heading = np.array([math.cos(v.yaw_rad), math.sin(v.yaw_rad), 0.0])
                 states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template,
-                                           lane_id=v.lane_id)
+                                           joints=vehicle_joints(self._rigs.get(v.template), v.odometer_m, v.yaw_rate_rps, v.speed_mps),
+                                           lane_id=v.lane_id, lamps=vehicle_lamps(v.braking, v.blinker, sim_time_s))
             for person in traffic.persons:
                 states.update(self._pedestrian(f"pedestrian.{person.id}", person, lift_m=KERB_HEIGHT_M))
         if self._crowd is not None:
