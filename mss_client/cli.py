@@ -214,11 +214,20 @@ def _cmd_record(args: argparse.Namespace) -> int:
     from mss_client.errors import MSSError
     from mss_client.record import record
 
+    from mss_client.client import Client
+
     cameras = [c for c in (args.cameras or "").split(",") if c]
+    reid = {"min_height_px": args.reid_min_height, "min_visibility": args.reid_min_visibility} if args.reid else None
     try:
-        with _connect(args) as client:
+        # With --owner-key: the owner of the cameras a program made with the same key; no
+        # goodbye at the end, which would delete that program's cameras.
+        client = _connect(args) if args.owner_key is None else Client(
+            args.connect, name="mss record", timeout_s=args.timeout, owner_key=args.owner_key, goodbye_on_close=False,
+            curve_server_public_key=getattr(args, "curve_server_public_key", None), curve_client_keys=getattr(args, "curve_client_keys", None))
+        with client:
             counts = record(client, args.out, args.frames, cameras=cameras, rig=args.rig, passes=args.passes.split(","),
-                            depth_format=args.depth_format, timeout_s=max(args.timeout, 60.0))
+                            depth_format=args.depth_format, timeout_s=max(args.timeout, 60.0), depth_scale_m=args.depth_scale_m,
+                            reid=reid)
     except KeyboardInterrupt:
         print(f"mss record: interrupted; the frames so far are in {args.out} with their ground truth: "
               "run the same command again to record the rest", file=sys.stderr)
@@ -351,7 +360,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--frames", type=int, required=True, help="frames per camera (an interrupted recording resumes to this count)")
     p.add_argument("--out", required=True, help="dataset folder")
     p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
-    p.add_argument("--depth-format", choices=["png", "exr"], default="png", help="png: uint16 mm; exr: float32 m")
+    p.add_argument("--depth-format", choices=["exr", "png"], default="exr",
+                   help="exr: float32 metres (default); png: uint16 at --depth-scale-m metres per unit")
+    p.add_argument("--depth-scale-m", type=float, default=1 / 32, help="depth PNG: metres per unit (default 1/32: up to 2048 m)")
+    p.add_argument("--reid", action="store_true", help="also export person crops in the Market-1501 layout (DIR/reid/)")
+    p.add_argument("--reid-min-height", type=int, default=32, metavar="PX", help="ReID: smallest crop height (default 32)")
+    p.add_argument("--reid-min-visibility", type=float, default=0.5, help="ReID: least fraction seen (default 0.5)")
+    p.add_argument("--owner-key", help="act as the owner of the cameras a program made with Client(..., owner_key=KEY)")
     p.set_defaults(func=_cmd_record)
 
     # The GUI tools (the gui extra: OpenCV with windows; docs/gui.md).

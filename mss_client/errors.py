@@ -1,7 +1,11 @@
 """Exceptions of the client library.
 
     MSSError
+    ├── InvalidArgument         a mistake caught before anything is sent (``field``, ``details``);
+    │   │                       also a ValueError
+    │   └── InvalidEndpoint     an endpoint ZeroMQ cannot connect to (no ``tcp://``, no port)
     ├── TransportError          no answer: the server is down, unreachable or too slow
+    │   └── ConnectionFailed    no server answered the first request (hello): names the endpoint
     └── ServerError             the server answered with an error reply (``code``, ``details``)
         ├── BadRequest          bad_request, unsupported_version
         ├── NotFound            not_found
@@ -21,8 +25,27 @@ class MSSError(Exception):
     pass
 
 
+class InvalidArgument(MSSError, ValueError):
+    """A request this client would not send: a field out of range, an unknown camera type or
+    pass, a misspelt field. ``field`` names the first offending field (dotted), ``details``
+    lists every problem as pydantic reports it."""
+
+    def __init__(self, message: str, field: str | None = None, details: list | None = None) -> None:
+        super().__init__(message)
+        self.field = field
+        self.details = details or []
+
+
+class InvalidEndpoint(InvalidArgument):
+    """An endpoint ZeroMQ cannot connect to."""
+
+
 class TransportError(MSSError):
     pass
+
+
+class ConnectionFailed(TransportError):
+    """Nothing answered at the endpoint: no server there, a wrong host or port, or a firewall."""
 
 
 class ServerError(MSSError):

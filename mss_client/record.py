@@ -11,17 +11,30 @@ instants, appended with the numbering continued (frame ``k`` of a camera is its 
 frame on disk), and every ground-truth file is rebuilt from all the frames' JSON. A gap in
 world time between the runs shows in frames.jsonl (``tick``, ``sim_time_s``) and in
 dataset.json's ``runs``.
+
+A refused run leaves nothing behind: the cameras are checked and set up (which fails with
+``not_owner`` for another client's camera) before the dataset folder is created, and a
+folder this run created is removed again when the run fails before its first frame.
+Cameras a program made are recordable by ``mss record`` when both use the same owner key
+(``Client(..., owner_key=K)``, ``mss record --owner-key K``; docs/datasets.md).
 """
 
 from __future__ import annotations
 
+import shutil
 import sys
 import time
 from pathlib import Path
 from typing import TextIO
 
 from mss_client.client import Client
-from mss_client.dataset import DatasetWriter
+from mss_client.dataset import DEFAULT_DEPTH_SCALE_M, DEPTH_FORMATS, FRAMES_FILE, PASSES, DatasetWriter, _read_frames
+from mss_client.errors import InvalidArgument
+
+
+def frames_on_disk(out: str | Path, cameras: list[str]) -> dict[str, int]:
+    """How many frames of each camera a dataset folder holds (0 for a folder not there)."""
+    return {cam: len(_read_frames(Path(out) / cam / FRAMES_FILE)) for cam in cameras}
 
 
 class Progress:
@@ -68,13 +81,20 @@ def _create_rig(client: Client, rig, progress: TextIO | None) -> list:
 
 
 def record(client: Client, out: str | Path, frames: int, cameras: list[str] | None = None, rig: str | Path | None = None,
-           passes: list[str] | None = None, depth_format: str = "png", progress: TextIO | None = sys.stderr,
-           timeout_s: float = 60.0) -> dict:
+           passes: list[str] | None = None, depth_format: str = "exr", progress: TextIO | None = sys.stderr,
+           timeout_s: float = 60.0, depth_scale_m: float = DEFAULT_DEPTH_SCALE_M, reid: dict | bool | None = None) -> dict:
     """Record ``frames`` frames per camera into ``out`` (see the module text); returns the
     ground-truth counts of :func:`mss_client.dataset.build_ground_truth`."""
     if frames < 1:
-        raise ValueError(f"--frames must be at least 1, got {frames}")
+        raise InvalidArgument(f"--frames must be at least 1, got {frames}", field="frames")
     passes = list(passes or ["rgb", "semantic", "instance", "depth"])
+    bad = [x for x in passes if x not in PASSES]
+    if bad:
+        raise InvalidArgument(f"unknown passes {bad}; passes: {', '.join(PASSES)}", field="passes")
+    if depth_format not in DEPTH_FORMATS:
+        raise InvalidArgument(f"depth format {depth_format!r}: use one of {', '.join(DEPTH_FORMATS)}", field="depth_format")
+    out = Path(out)
+    created = not out.exists()
     status = client.status()
     # On demand first: from here on the world waits, so setting the cameras up renders
     # nothing and the recording starts at the instant the server is at.
@@ -89,17 +109,19 @@ def record(client: Client, out: str | Path, frames: int, cameras: list[str] | No
         else:
             names = list(cameras or [])
         if not names:
-            raise ValueError("no cameras to record: give --cameras or --rig")
+            raise InvalidArgument("no cameras to record: give --cameras or --rig", field="cameras")
         infos = {name: client.get_camera(name) for name in names}
+        done_before = frames_on_disk(out, names)
+        remaining = {name: max(0, frames - done_before.get(name, 0)) for name in names}
+        for name in names:  # before any file: a camera this client may not change fails here
+            if remaining[name]:
+                client.set_camera(name, passes=passes, streaming=True, ground_truth=True)  # on demand: nothing renders yet
+                changed.append(name)
         writer = DatasetWriter(out, names, passes, depth_format, scene=client.server.scene,
-                               fps={name: info.params.fps for name, info in infos.items()})
+                               fps={name: info.params.fps for name, info in infos.items()}, depth_scale_m=depth_scale_m, reid=reid)
         remaining = {name: max(0, frames - writer.frames[name]) for name in names}
         if progress is not None and any(remaining.values()):
             bar = Progress(sum(remaining.values()), progress)
-        for name in names:
-            if remaining[name]:
-                client.set_camera(name, passes=passes, streaming=True, ground_truth=True)
-                changed.append(name)
         if any(remaining.values()):
             subscriber = client.subscribe(*names)
             done = 0
@@ -116,6 +138,11 @@ def record(client: Client, out: str | Path, frames: int, cameras: list[str] | No
                             client.set_camera(name, streaming=False)  # done: stop paying for its renders
                 if bar is not None:
                     bar.update(done)
+    except BaseException:
+        if created and out.exists() and not any(frames_on_disk(out, list(infos)).values()):
+            shutil.rmtree(out, ignore_errors=True)  # a refused or failed run leaves no empty dataset
+            writer = None
+        raise
     finally:
         if bar is not None:
             bar.close()

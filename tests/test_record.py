@@ -9,6 +9,7 @@ import pytest
 
 import scenes
 from mss_client.client import Client
+from mss_client.errors import InvalidArgument, NotOwner
 from mss_client.record import record
 from mss_server.server import Server
 from mss_server.service import ServiceSettings
@@ -45,7 +46,31 @@ def test_record_cameras_at_two_rates_restores_the_server_and_resumes(server, tmp
         more = record(owner, tmp_path, 8, cameras=["corner", "top"], passes=["rgb", "depth"], progress=None)
         assert more["frames"] == {"corner": 8, "top": 8}
         frames = [json.loads(x)["frame"] for x in (tmp_path / "top" / "frames.jsonl").read_text().splitlines()]
-        assert frames == list(range(8)) and (tmp_path / "top" / "depth" / "000007.png").is_file()
+        assert frames == list(range(8)) and (tmp_path / "top" / "depth" / "000007.exr").is_file()  # float metres by default
         assert not (tmp_path / "top" / "semantic").exists()
-        with pytest.raises(ValueError, match="at least 1"):
+        with pytest.raises(InvalidArgument, match="at least 1"):
             record(owner, tmp_path, 0, cameras=["corner"])
+
+
+def test_a_refused_recording_leaves_no_files(server, tmp_path):
+    with Client(server.bind, timeout_s=5.0) as owner, Client(server.bind, timeout_s=5.0) as other:
+        owner.create_camera("mine", width_px=32, height_px=24, fps=10)
+        with pytest.raises(NotOwner):
+            record(other, tmp_path / "ds", 3, cameras=["mine"], progress=None)
+        assert not (tmp_path / "ds").exists()
+        assert owner.status().mode == "continuous"  # put back
+
+
+def test_the_same_owner_key_records_the_cameras_a_program_made(server, tmp_path):
+    with Client(server.bind, timeout_s=5.0, owner_key="lab-42") as program:
+        cam = program.create_camera("mine", width_px=32, height_px=24, fps=10)
+        # What `mss record --owner-key lab-42` does: another connection, the same owner, no goodbye.
+        with Client(server.bind, timeout_s=5.0, owner_key="lab-42", goodbye_on_close=False) as recorder:
+            counts = record(recorder, tmp_path, 3, cameras=["mine"], passes=["rgb"], progress=None)
+        assert counts["frames"] == {"mine": 3}
+        assert program.get_camera("mine").owner == program.server.client_id  # still there, still the program's
+        cam.fps = 5  # and the program still steers it
+        assert program.get_camera("mine").params.fps == 5
+        with Client(server.bind, timeout_s=5.0, owner_key="another") as stranger:
+            with pytest.raises(NotOwner):
+                stranger.set_camera("mine", fps=2)
