@@ -43,9 +43,55 @@ def frame_topic(camera: str) -> bytes:
 # -- cameras ----------------------------------------------------------------------------------
 
 
+LensModel = Literal["pinhole", "brown_conrady", "fisheye"]
+
+
+class SensorModel(Message):
+    """A physically based image sensor (docs/sensor.md), applied to the rendered RGB: the
+    render is the scene's linear radiance at ``REFERENCE_EXPOSURE_S`` and ISO 100 (linear 1.0
+    fills the well then); the sensor collects ``exposure_s`` worth of it (times
+    ``vignetting`` towards the corners and ``white_balance`` per channel) as electrons, adds
+    Poisson shot noise and Gaussian read noise, amplifies by ``iso / 100`` (full well = white
+    at ISO 100) and clips. ``auto_exposure`` steers exposure time (then ISO, up to ``max_iso``)
+    so the mean linear level tends to ``target_level``, changing at most ``ae_rate_ev_per_s``
+    stops per second of simulation time. Noise is seeded by (``seed``, camera, tick): the
+    same in a replay."""
+
+    exposure_s: Annotated[float, Field(gt=0, le=1)] = 0.01
+    iso: Annotated[float, Field(ge=25, le=409600)] = 100.0
+    full_well_e: Annotated[float, Field(ge=100, le=1e6)] = 6000.0
+    read_noise_e: Annotated[float, Field(ge=0, le=1000)] = 3.0
+    vignetting: Annotated[float, Field(ge=0, le=1)] = 1.0  # relative illumination at the image corner (1: none)
+    white_balance: tuple[Annotated[float, Field(gt=0, le=8)], Annotated[float, Field(gt=0, le=8)], Annotated[float, Field(gt=0, le=8)]] = (1.0, 1.0, 1.0)
+    auto_exposure: bool = False
+    target_level: Annotated[float, Field(gt=0, lt=1)] = 0.18
+    ae_rate_ev_per_s: Annotated[float, Field(gt=0, le=100)] = 2.0
+    max_exposure_s: Annotated[float, Field(gt=0, le=1)] = 1 / 30
+    max_iso: Annotated[float, Field(ge=25, le=409600)] = 6400.0
+    seed: Annotated[int, Field(ge=0, lt=2**32)] = 0
+
+
+REFERENCE_EXPOSURE_S = 0.01
+
+
+class MotionBlur(Message):
+    """Motion blur (docs/sensor.md): the shutter stays open ``shutter_s`` centred on the
+    capture instant; the RGB is the mean of ``subframes`` renders spread evenly over it (the
+    Workbench and EEVEE engines; Cycles too). Labels, depth and ground truth are of the
+    capture instant (mid-exposure)."""
+
+    shutter_s: Annotated[float, Field(gt=0, le=1)] = 1 / 60
+    subframes: Annotated[int, Field(ge=2, le=32)] = 8
+
+
 class CameraParams(Message):
     """The parameters of a camera that can change while it streams (all optional in
-    :class:`SetCamera`). fps above 30 is set to 30 and the reply says so."""
+    :class:`SetCamera`). fps above 30 is set to 30 and the reply says so. ``lens_model`` and
+    ``dist_coeffs`` are OpenCV's (docs/sensor.md): ``pinhole`` (no coefficients),
+    ``brown_conrady`` (cv2.projectPoints' k1 k2 p1 p2 [k3 [k4 k5 k6]]), ``fisheye``
+    (cv2.fisheye's k1 k2 k3 k4; K then spans ``fov_deg`` across the width for the ideal
+    equidistant lens); a lens whose distortion folds over inside the image is refused.
+    ``sensor`` (noise, exposure) and ``motion_blur`` are off when null."""
 
     width_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_WIDTH_PX)] = 640
     height_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_HEIGHT_PX)] = 480
@@ -60,11 +106,25 @@ class CameraParams(Message):
     # Per-object ground truth in every frame header (FrameHeader.objects); it needs the
     # instance pass, which is then rendered even when not in ``passes`` (and not sent).
     ground_truth: bool = True
+    lens_model: LensModel = "pinhole"
+    dist_coeffs: Annotated[list[Finite], Field(max_length=8)] = []
+    sensor: SensorModel | None = None
+    motion_blur: MotionBlur | None = None
 
     @model_validator(mode="after")
     def _unique_passes(self):
         if len(set(self.passes)) != len(self.passes):
             raise ValueError(f"passes repeat a name: {self.passes}")
+        return self
+
+    @model_validator(mode="after")
+    def _lens_images(self):
+        if self.lens_model != "pinhole" or self.dist_coeffs:
+            from mss_client.geometry import lens_problem  # numpy: only for cameras with a lens
+
+            problem = lens_problem(self.width_px, self.height_px, self.fov_deg, self.lens_model, self.dist_coeffs)
+            if problem:
+                raise ValueError(problem)
         return self
 
 
@@ -209,6 +269,10 @@ class CameraChanges(Message):
     streaming: bool | None = None
     buffer_frames: Annotated[int, Field(ge=1, le=300)] | None = None
     ground_truth: bool | None = None
+    lens_model: LensModel | None = None
+    dist_coeffs: Annotated[list[Finite], Field(max_length=8)] | None = None
+    sensor: SensorModel | Literal[False] | None = None  # replaces the whole sensor; false turns it off
+    motion_blur: MotionBlur | Literal[False] | None = None  # likewise
 
 
 class SetCamera(Request):
@@ -464,6 +528,7 @@ class Status(Reply):
     on_demand_waiting: int
     cameras: list[CameraStats]
     workers: list[WorkerStats] = []  # render workers; empty when the server renders in its own process
+    state_error: str | None = None  # with --state: why the last write failed (retried until one succeeds); null: written
 
 
 class Bye(Reply):
@@ -592,8 +657,14 @@ class FrameHeader(Message):
     passes: list[PassInfo]
     # Ground truth of the instant: every entity's pose (same for all cameras at this tick).
     entities: list[dict[str, Any]] = []
-    # OpenCV's (k1, k2, p1, p2, k3), for cv2.projectPoints/undistort; zero: an ideal pinhole.
+    # The lens, as OpenCV reads it (docs/sensor.md): "pinhole" with dist_coeffs zero (an ideal
+    # pinhole); "brown_conrady": (k1, k2, p1, p2, k3[, k4, k5, k6]) for cv2.projectPoints /
+    # cv2.undistort; "fisheye": (k1, k2, k3, k4) for cv2.fisheye.
     dist_coeffs: list[float] = [0.0, 0.0, 0.0, 0.0, 0.0]
+    lens_model: LensModel = "pinhole"
+    # The exposure this frame was taken with, for a camera with a ``sensor`` (auto-exposure changes it).
+    exposure_s: float | None = None
+    iso: float | None = None
     # Per-object ground truth in this camera (ObjectTruth); empty when the camera's
     # ``ground_truth`` is off.
     objects: list[ObjectTruth] = []

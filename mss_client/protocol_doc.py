@@ -25,10 +25,13 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
   than one frame, or exceeds 1 MiB gets an `error` reply (with `id` null when none could be read).
   The server answers between renders, so a reply can wait for the instant being rendered
   (seconds with Cycles on a CPU): choose a per-request timeout above one frame's render time.
-* Give your DEALER socket a fixed identity (`ZMQ_IDENTITY`) if you may reconnect: the server
-  hands that identity over to the new connection and answers a resent request (same identity,
-  same `id`) with the answer it already gave, without acting twice (the "Lazy Pirate" pattern:
-  time out, close, reconnect with the same identity, resend, give up after a bounded number of tries).
+* Give your DEALER socket an identity (`ZMQ_IDENTITY`) `BASE#TAG` if you may reconnect: your
+  client id comes from BASE, and a resent request (same BASE, same `id`) is answered with the
+  answer already given, without acting twice (the "Lazy Pirate" pattern: time out, close,
+  reconnect with the same BASE and a new TAG, resend, give up after a bounded number of tries).
+  The server hands no identity in use over: a connection that reuses a live one's identity is
+  ignored. A fixed identity works too, but a reconnect under it may go unanswered until the
+  server has seen the old connection close (a dead one within the 10 s heartbeat timeout).
 * Every JSON message has `"v": {p.PROTOCOL_VERSION}` (optional in requests) and a `"type"`. Unknown
   fields in a request are errors, not ignored. Replies and frame headers may gain fields within
   version {p.PROTOCOL_VERSION}: a client ignores the fields it does not know.
@@ -47,7 +50,10 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
   A binary part with `encoding` `raw` is the array in C order with the given `dtype`
   (little-endian) and `shape`: `rgb` is `uint8` H×W×3 (R, G, B); `semantic` `uint8` H×W class
   ids; `instance` `uint32` H×W object ids (0 = none); `depth` `float32` H×W metres along the
-  optical axis (`inf` = no surface). `jpeg` and `png` parts are the encoded file. Labels and depth
+  optical axis (`inf` = no surface; for a `brown_conrady` lens still the camera-frame z of the
+  surface seen at the pixel, so `depth × (x, y, 1)` with `(x, y)` from `cv2.undistortPoints` is
+  the point; for a `fisheye` lens the distance along the pixel's ray, since the axis depth
+  vanishes at 90° off the axis; docs/sensor.md). `jpeg` and `png` parts are the encoded file. Labels and depth
   are never lossy: `semantic` is raw or PNG, `instance` and `depth` always raw.
 * `seq` counts each camera's published frames from 0: a gap is a frame you lost (slow
   subscriber). Fetch it from the camera's buffer with `get_frame` while it is still there.
@@ -58,8 +64,8 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
   world events to every subscriber, whichever cameras it follows (best effort, like all of PUB).
 * After a server restart (`mss serve --state`) `tick` and `seq` start again at 0: a seq lower
   than the last one seen means the server restarted (docs/reliability.md).
-* Without CURVE a client's id (camera `owner`) is its socket identity; with CURVE it also
-  carries the client's public key. Only a user camera's owner may change or delete it
+* A client's id (camera `owner`) is a one-way digest of its identity's BASE, so reading it
+  tells no identity to copy; with CURVE it is prefixed by the client's public key. Only a user camera's owner may change or delete it
   (`not_owner`), unless the server runs with `--allow-foreign-control`; scene cameras may be
   steered by anyone and deleted by no one; a camera whose client left without a goodbye and
   was forgotten is an orphan (`owner` null) that any client may take over.
@@ -69,7 +75,9 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
 World: Z up, metres. Camera: OpenCV axes (x right, y down, z forward). `world_from_camera` is the
 4×4 row-major matrix taking camera coordinates to world coordinates. `K` is the 3×3 pinhole
 matrix, with the centre of pixel (u, v) at integer coordinates (`cx = (W − 1)/2` for a centred
-principal point); `fov_deg` is horizontal. Pan turns about world Z (0 = looking along +X,
+principal point); `fov_deg` is horizontal. A lens (`lens_model`, `dist_coeffs` in the header, as
+OpenCV reads them: `cv2.projectPoints` / `cv2.undistort` for `brown_conrady`, `cv2.fisheye` for
+`fisheye`) applies to every pass and to the pixel ground truth. Pan turns about world Z (0 = looking along +X,
 positive towards +Y), tilt about the camera's x (positive up); no camera rolls. A camera with a
 `parent` entity is placed in that entity's frame (x forward, y left, z up), from its `mount`.
 

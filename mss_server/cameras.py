@@ -149,7 +149,12 @@ class Camera:
                           fov_deg=self.params.fov_deg, world_from_camera=self.world_from_camera(world))
 
     def K(self) -> np.ndarray:
-        return geometry.intrinsics_from_fov(self.params.width_px, self.params.height_px, self.params.fov_deg)
+        return geometry.lens_intrinsics(self.params.width_px, self.params.height_px, self.params.fov_deg, self.params.lens_model)
+
+    def is_moving(self) -> bool:
+        """A PTZ head that has not reached its pan, tilt or zoom target yet."""
+        return self.type == "ptz" and (abs(_wrap_deg(self.target_pan_deg - self.pan_deg)) > 1e-9
+                                       or self.tilt_deg != self.target_tilt_deg or self.params.fov_deg != self.target_fov_deg)
 
     def advance(self, dt_s: float) -> None:
         """Move a PTZ head towards its targets for ``dt_s`` of simulation time."""
@@ -219,8 +224,8 @@ class Camera:
         if "fps" in changes:
             changes["fps"], notes = fps_note(changes["fps"])
         target_fov = changes.pop("fov_deg", None) if self.type == "ptz" else None
-        merged = self.params.model_dump() | changes
-        self.params = CameraParams(**merged)  # validates the combination (e.g. unique passes)
+        merged = self.params.model_dump() | changes | {k: None for k in ("sensor", "motion_blur") if changes.get(k) is False}  # false: off
+        self.params = CameraParams(**merged)  # validates the combination (e.g. unique passes, a lens that folds)
         if target_fov is not None:
             self.target_fov_deg = target_fov  # a PTZ head zooms there at its maximum zoom speed
         elif "fov_deg" in changes:

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import copy
 import hashlib
+from collections import OrderedDict
 import json
 import logging
 import math
@@ -33,12 +34,16 @@ from mss_server.cameras import Camera, CameraError
 from mss_server.ground_truth import GroundTruth
 from mss_server.map_render import render_map
 from mss_server.renderer import Renderer, RenderOutput, RenderPass, RenderQuality
+from mss_server.sensor import SensorStage
 from mss_server.world import WorldState
 from mss_server.world.recording import open_world
 from scenes.spec import SceneSpec
 
 log = logging.getLogger(__name__)
 _EPS_S = 1e-9
+RESEND_CACHE_SIZE = 32  # answers kept per client for resends: a pipelining client may have this many in flight
+_STATE_RETRY_S = 1.0  # a failed state write is retried this often (and after every change)
+_MOTION_SAVE_S = 0.5  # simulation seconds between state writes while a PTZ head turns
 # Requests after which the state file is rewritten (when the server has one).
 _CHANGES_STATE = frozenset({"create_camera", "delete_camera", "set_camera", "move_camera", "rotate_camera", "zoom_camera",
                             "save_preset", "goto_preset", "set_mode", "goodbye"})
@@ -107,15 +112,24 @@ class Service:
         # Per client: (request id, digest of the request's bytes, the reply) of its last answer,
         # so a resent request (same id, same bytes) is answered again without acting twice.
         self._last_reply: dict[str, tuple[int, int, Outgoing]] = {}
+        # And its last RESEND_CACHE_SIZE answers by request id (digest, reply): a client that
+        # pipelines requests and resends any of them is answered again, never acted on twice.
+        self._recent: dict[str, OrderedDict[int, tuple[int, Outgoing]]] = {}
         self._last_instant_s: float | None = None  # the last simulation instant rendered
         self.renderer.set_world_state(self.state)
         self.ground_truth = GroundTruth(spec)
+        self.sensor = SensorStage()  # lens, motion blur, noise and exposure (mss_server/sensor)
         self._store = persistence.StateStore(settings.state_path, settings.state_fsync) if settings.state_path else None
         self._state_dirty = False
+        self.state_error: str | None = None  # why the last state write failed (retried until one succeeds)
+        self._state_retry_s = 0.0
+        self._motion_saved_s = 0.0  # simulation time of the last write for a PTZ head in motion
         try:
             saved = self._store.load() if self._store is not None else None
             if saved is not None:
                 persistence.restore(self, saved)
+            if self._store is not None:  # refuse to start on a file no write would reach
+                self._store.check_writable(persistence.snapshot(self))
         except BaseException:  # a state file of another scene, say: stop the simulators we started
             self.world.close()
             raise
@@ -149,9 +163,24 @@ class Service:
             self._state_dirty = False
             try:
                 self._store.save(persistence.snapshot(self))
-            except Exception:  # the change stands; the next one tries again
+            except Exception as exc:  # the change stands; say so, and the next change or poll tries again
                 self._state_dirty = True
-                log.exception("could not write the state file %s", self._store.path)
+                error = f"could not write the state file {self._store.path}: {type(exc).__name__}: {exc}"[:500]
+                if self.state_error is None:
+                    log.error("%s (changes are kept in memory and the write is retried)", error)
+                    self._notify({"type": "state_write_failed", "path": str(self._store.path), "message": error})
+                self.state_error = error
+                return
+            if self.state_error is not None:
+                log.warning("the state file %s is written again", self._store.path)
+                self._notify({"type": "state_write_recovered", "path": str(self._store.path)})
+                self.state_error = None
+
+    def _notify(self, event: dict) -> None:
+        """A notice to every subscriber of ``server/``."""
+        announce = getattr(self.sink, "announce", None)
+        if announce is not None:
+            announce(json.dumps(event).encode(), block=False)
 
     def _handle(self, client: str, raw: bytes, request_id: int | None, now_s: float) -> list[Outgoing]:
         try:
@@ -169,9 +198,9 @@ class Service:
             state = self.clients[client] = _Client(name="", last_seen_s=now_s)
         state.last_seen_s = now_s
         digest = _digest(raw)
-        last = self._last_reply.get(client)
-        if last is not None and last[:2] == (request.id, digest):
-            return [last[2]]  # a resend (the client timed out and retried): same answer
+        cached = self._cached_reply(client, request.id, digest)
+        if cached is not None:
+            return [cached]  # a resend (the client timed out and retried): same answer
         if state.pending_id == request.id:
             if state.pending_digest == digest:
                 return []  # a resend of the frame request still waiting on the barrier
@@ -192,13 +221,29 @@ class Service:
             # Only this request's own answer (barrier answers to others are kept by _try_barrier);
             # frames fetched from a buffer are not cached: a resend reads the buffer again.
             if o.client == client and o.reply.id == request.id and client in self.clients and not isinstance(o.reply, p.FrameReply):
-                self._last_reply[client] = (request.id, digest, o)
+                self._remember(client, request.id, digest, o)
         # After the cache: the state file keeps this answer, so a resend to a restarted server
         # (the reply was lost in the crash) is answered again, not carried out twice.
         if request.type in _CHANGES_STATE and self._store is not None and not any(
                 o.client == client and o.reply.id == request.id and isinstance(o.reply, p.ErrorReply) for o in out):
             self._state_dirty = True
         return out
+
+    def _remember(self, client: str, request_id: int, digest: int, o: Outgoing) -> None:
+        self._last_reply[client] = (request_id, digest, o)
+        recent = self._recent.setdefault(client, OrderedDict())
+        recent[request_id] = (digest, o)
+        recent.move_to_end(request_id)
+        while len(recent) > RESEND_CACHE_SIZE:
+            recent.popitem(last=False)
+
+    def _cached_reply(self, client: str, request_id: int, digest: int) -> Outgoing | None:
+        """The answer already given to this request (same id, same bytes), if still kept."""
+        hit = self._recent.get(client, {}).get(request_id)
+        if hit is not None and hit[0] == digest:
+            return hit[1]
+        last = self._last_reply.get(client)  # also restored from the state file
+        return last[2] if last is not None and last[:2] == (request_id, digest) else None
 
     def _include_now(self) -> bool:
         """Whether the current simulation instant can still be captured (not rendered yet)."""
@@ -224,6 +269,9 @@ class Service:
                         if cam.is_due(due_at):
                             cam.capture_index += 1
                             cam.dropped += 1
+        if self._state_dirty and (self.state_error is None or now_s >= self._state_retry_s):
+            self.save_state()  # a PTZ head's motion (_advance_to), or a failed write's retry
+            self._state_retry_s = now_s + _STATE_RETRY_S
         return out
 
     def seconds_until_due(self, now_s: float) -> float | None:
@@ -271,9 +319,16 @@ class Service:
     def _advance_to(self, t_s: float) -> None:
         dt = t_s - self.sim_time_s
         if dt > 0:
+            moving = [cam for cam in self.cameras.values() if cam.is_moving()]
             for cam in self.cameras.values():
                 cam.advance(dt)
             self.sim_time_s = t_s
+            # A PTZ head's pose is saved when it arrives and every _MOTION_SAVE_S while it
+            # turns, so a restart resumes it at most that much motion behind (then it goes on).
+            if moving and self._store is not None and (
+                    any(not cam.is_moving() for cam in moving) or t_s - self._motion_saved_s >= _MOTION_SAVE_S):
+                self._state_dirty = True
+                self._motion_saved_s = t_s
 
     def _render_instant(self, t_s: float) -> list[p.PublishedFrame]:
         """Step the world once to ``t_s`` and render every camera due then."""
@@ -293,13 +348,13 @@ class Service:
             try:
                 if isinstance(out, Exception):  # this camera's failure only
                     raise out
-                objects = self.ground_truth.objects(view, self.state, out.instance) if cam.params.ground_truth else []
+                objects = self.sensor.objects(self.ground_truth, view, cam.params, self.state, out) if cam.params.ground_truth else []
             except Exception as exc:
                 self._render_failed(cam, exc)
                 continue
             header = p.FrameHeader(
                 camera=cam.name, seq=cam.next_seq, tick=self.tick, sim_time_s=t_s, wall_time_s=self.wall_clock(),
-                width_px=view.width_px, height_px=view.height_px, fov_deg=view.fov_deg, K=view.K.tolist(),
+                width_px=view.width_px, height_px=view.height_px, fov_deg=view.fov_deg, **self.sensor.header_fields(cam.name, cam.params, view),
                 world_from_camera=view.world_from_camera.tolist(), passes=[], entities=entities, objects=objects, events=list(self.state.events),
             )
             self.sink.submit(header, out, cam.params, block=self.mode == "on_demand")  # on demand: never dropped
@@ -323,25 +378,43 @@ class Service:
             # Ground truth needs the instance pass: rendered then even when not asked for (and not sent).
             passes = frozenset(RenderPass(x) for x in cam.params.passes) | ({RenderPass.INSTANCE} if cam.params.ground_truth else set())
             jobs.append((cam, view, passes))
+        # A camera with a lens renders pinhole source views (in the same batch), warped after (mss_server/sensor).
+        quality = self.settings.quality
+        subjobs = {}
+        for cam, view, passes in jobs:
+            if view is not None:
+                try:
+                    subjobs[cam.name] = self.sensor.jobs(cam.params, view, passes)
+                except Exception as exc:
+                    subjobs[cam.name] = exc
         render_many = getattr(self.renderer, "render_many", None)
         if render_many is not None:
-            todo = [(view, passes, self.settings.quality) for _, view, passes in jobs if view is not None]
+            todo = [(v, ps, quality) for sub in subjobs.values() if isinstance(sub, list) for v, ps in sub]
             try:
                 outs = iter(render_many(todo) if todo else [])
             except Exception as exc:  # the batch as a whole failed: every camera of it
                 outs = iter([exc] * len(todo))
             for cam, view, passes in jobs:
-                yield cam, view, next(outs) if view is not None else passes
+                sub = subjobs.get(cam.name) if view is not None else passes
+                got = [next(outs) for _ in sub] if isinstance(sub, list) else sub
+                yield cam, view, self._finish(cam, view, got, passes) if isinstance(sub, list) else got
             return
         for cam, view, passes in jobs:
-            if view is None:
-                yield cam, view, passes
+            sub = subjobs.get(cam.name) if view is not None else passes
+            if not isinstance(sub, list):
+                yield cam, view, sub
                 continue
             try:
-                out = self.renderer.render(view, passes, self.settings.quality)
+                got = [self.renderer.render(v, ps, quality) for v, ps in sub]
             except Exception as exc:
-                out = exc
-            yield cam, view, out
+                got = [exc]
+            yield cam, view, self._finish(cam, view, got, passes)
+
+    def _finish(self, cam: Camera, view, got: list, passes) -> RenderOutput | Exception:
+        try:
+            return self.sensor.finish(cam, view, got, self.state, self.tick, self.renderer, self.settings.quality, passes)
+        except Exception as exc:
+            return exc
 
     def _render_failed(self, cam: Camera, exc: Exception) -> None:
         """One camera's render failed: count it, keep it for `status`, tell subscribers of
@@ -380,7 +453,7 @@ class Service:
             s.pending_id = s.pending_digest = None
             s.last_seen_s = now_s  # the lease runs from its answer, not from its (long-waiting) request
         for o in replies:
-            self._last_reply[o.client] = (o.reply.id, digests[o.client], o)
+            self._remember(o.client, o.reply.id, digests[o.client], o)
         return replies
 
     def _expire_leases(self, now_s: float) -> list[Outgoing]:
@@ -398,6 +471,7 @@ class Service:
         for c in [c for c, s in self.clients.items() if s.pending_id is None and now_s - s.last_seen_s > max(60.0, 6 * lease)]:
             del self.clients[c]
             self._last_reply.pop(c, None)
+            self._recent.pop(c, None)
             for cam in self.cameras.values():
                 if cam.kind == "user" and cam.owner == c:
                     log.info("camera %s is an orphan: its client %s left without a goodbye", cam.name, c)
@@ -453,9 +527,11 @@ class Service:
         return [Outgoing(client, p.CameraDeleted(id=request.id, name=cam.name))]
 
     def _forget(self, name: str) -> None:
-        del self.cameras[name]
+        cam = self.cameras.pop(name)
         self.sink.drop(name)
         self.renderer.drop_camera(name)
+        for source in self.sensor.drop(name, cam.params):  # a lens camera's source views
+            self.renderer.drop_camera(source)
 
     def _on_list_cameras(self, client, request, now_s):
         return [Outgoing(client, p.CameraList(id=request.id, cameras=[c.info(self.state) for c in self.cameras.values()]))]
@@ -541,6 +617,7 @@ class Service:
         return [Outgoing(client, p.Status(
             id=request.id, tick=self.tick, sim_time_s=self.sim_time_s, mode=self.mode, real_time_factor=self.real_time_factor,
             clients=len(self.clients), on_demand_waiting=sum(s.pending_id is not None for s in self.clients.values()),
+            state_error=self.state_error,
             cameras=[c.stats(wall, self._publish_dropped(c.name)) for c in self.cameras.values()],
             workers=[p.WorkerStats(id=w.id, host=w.host, pid=w.pid, ready=w.ready, cameras=w.cameras)
                      for w in getattr(self.renderer, "workers", list)()],  # a WorkerPool's (mss_server/workers)
@@ -557,6 +634,7 @@ class Service:
     def _on_goodbye(self, client, request, now_s):
         state = self.clients.pop(client)
         self._last_reply.pop(client, None)
+        self._recent.pop(client, None)
         out = []
         if state.pending_id is not None:
             out.append(Outgoing(client, p.ErrorReply(id=state.pending_id, code="wrong_mode", message="goodbye cancelled this frame request")))
@@ -580,11 +658,22 @@ def _digest(raw: bytes) -> int:
 
 
 def _best_effort_id(raw: bytes) -> int | None:
+    """The request's id for an error reply when the request itself is invalid: whatever
+    reads as an integer (5, 5.0, "5", also out of range), else None."""
     try:
         value = json.loads(raw).get("id")
     except Exception:
         return None
-    return value if isinstance(value, int) and not isinstance(value, bool) and 0 <= value <= 2**53 else None
+    if isinstance(value, bool):
+        return None
+    if isinstance(value, float):
+        return int(value) if value.is_integer() else None
+    if isinstance(value, str):
+        try:
+            return int(value.strip())
+        except ValueError:
+            return None
+    return value if isinstance(value, int) else None
 
 
 def _summarize(details: list[dict]) -> str:

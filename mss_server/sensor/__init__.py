@@ -1,0 +1,124 @@
+"""The camera as a sensor (docs/sensor.md): lens distortion, motion blur, noise and exposure,
+applied to the renders of a camera, without Blender.
+
+:class:`SensorStage` is what the service calls: :meth:`~SensorStage.jobs` says which pinhole
+views to render for a camera, :meth:`~SensorStage.finish` turns their renders into the
+camera's frame (lens warp, motion-blur sub-frames, the sensor's exposure and noise),
+:meth:`~SensorStage.objects` computes its ground truth and :meth:`~SensorStage.header_fields`
+what its frame header says of the lens and exposure. A camera with none of these is a plain
+pinhole: one job, its render passed through untouched.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from mss_client import geometry
+from mss_server.renderer import CameraView, RenderOutput, RenderPass
+from mss_server.sensor import lens as lens_mod
+from mss_server.sensor.lens import LensView, lens_view, project_points  # noqa: F401  (the keypoints module's entry)
+from mss_server.sensor.noise import SensorState, linear_to_srgb, srgb_to_linear
+from mss_server.world import WorldState
+
+__all__ = ["SensorStage", "LensView", "lens_view", "project_points", "shifted_state"]
+
+
+def shifted_state(state: WorldState, dt_s: float) -> WorldState:
+    """The world ``dt_s`` seconds from ``state``, every entity moved along its velocity (poses
+    and limbs otherwise held): the sub-frame instants of a motion-blurred exposure."""
+    entities = {}
+    for name, e in state.entities.items():
+        T = e.world_from_entity.copy()
+        T[:3, 3] = T[:3, 3] + np.asarray(e.velocity_mps, dtype=float) * dt_s
+        entities[name] = dataclasses.replace(e, world_from_entity=T)
+    return dataclasses.replace(state, sim_time_s=state.sim_time_s + dt_s, entities=entities)
+
+
+class SensorStage:
+    """The sensor side of every camera of a service (one per service)."""
+
+    def __init__(self) -> None:
+        self._sensors: dict[str, SensorState] = {}
+        self._exposures: dict[str, object] = {}
+
+    def drop(self, camera: str, params=None) -> list[str]:
+        """Forget a camera; returns the renderer-side names its source views may have had
+        (a lens camera's; the renderer drops those too)."""
+        self._sensors.pop(camera, None)
+        self._exposures.pop(camera, None)
+        if params is None or not lens_mod.has_lens(params):
+            return []
+        return [f"{camera}~{face}" for face in ("lens", *lens_mod._CUBE)]
+
+    # -- rendering ---------------------------------------------------------------------------
+    def jobs(self, params, view: CameraView, passes: frozenset[RenderPass]) -> list[tuple[CameraView, frozenset[RenderPass]]]:
+        """The pinhole renders that make this camera's frame at the capture instant (with
+        motion blur, RGB comes from the sub-frames instead: see :meth:`finish`)."""
+        main = passes - {RenderPass.RGB} if params.motion_blur is not None else passes
+        if not main:
+            return []
+        if not lens_mod.has_lens(params):
+            return [(view, main)]
+        return [(v, main) for v in lens_mod.plan_of(view, params).source_views(view)]
+
+    def finish(self, camera, view: CameraView, outs: list, state: WorldState, tick: int, renderer, quality,
+               passes: frozenset[RenderPass]) -> RenderOutput:
+        """The camera's frame from the renders of :meth:`jobs` (``camera``: the service's
+        camera record, whose ``view`` gives its pose in a sub-frame world)."""
+        for out in outs:
+            if isinstance(out, Exception):
+                raise out
+        params = camera.params
+        plan = lens_mod.plan_of(view, params) if lens_mod.has_lens(params) else None
+        if plan is not None:
+            out = plan.warp(view, outs) if outs else lens_mod.LensOutput(view=view, plan=plan, sources=[])
+        else:
+            out = outs[0] if outs else RenderOutput(view=view)
+        blur = params.motion_blur
+        if blur is not None and RenderPass.RGB in passes:
+            out.rgb = self._blurred_rgb(camera, view, plan, state, renderer, quality, blur)
+        sensor = params.sensor
+        if sensor is None:
+            self._sensors.pop(camera.name, None)
+        elif out.rgb is not None:
+            s = self._sensors.get(camera.name)
+            if s is None or s.model != sensor:
+                s = self._sensors[camera.name] = SensorState(sensor)
+            out.rgb, self._exposures[camera.name] = s.develop(out.rgb, camera.name, tick, state.sim_time_s)
+        return out
+
+    def _blurred_rgb(self, camera, view, plan, state, renderer, quality, blur) -> np.ndarray:
+        n = blur.subframes
+        total = None
+        try:
+            for i in range(n):
+                sub = shifted_state(state, blur.shutter_s * ((i + 0.5) / n - 0.5))
+                renderer.set_world_state(sub)
+                v = camera.view(sub)
+                if plan is None:
+                    rgb = renderer.render(v, frozenset({RenderPass.RGB}), quality).rgb
+                else:
+                    srcs = [renderer.render(s, frozenset({RenderPass.RGB}), quality) for s in plan.source_views(v)]
+                    rgb = plan.warp(v, srcs).rgb
+                lin = srgb_to_linear(rgb)
+                total = lin if total is None else total + lin
+        finally:
+            renderer.set_world_state(state)
+        return linear_to_srgb(total / n)
+
+    # -- what the frame says --------------------------------------------------------------------
+    def objects(self, gt, view: CameraView, params, state: WorldState, out: RenderOutput):
+        if isinstance(out, lens_mod.LensOutput):
+            return lens_mod.lens_objects(gt, lens_view(view, params), out, state)
+        return gt.objects(view, state, out.instance)
+
+    def header_fields(self, camera: str, params, view: CameraView) -> dict:
+        """K, dist_coeffs and lens_model (and the exposure, for a camera with a sensor)."""
+        fields = {"K": geometry.lens_intrinsics(view.width_px, view.height_px, view.fov_deg, params.lens_model).tolist(),
+                  "dist_coeffs": lens_mod.served_dist_coeffs(params), "lens_model": params.lens_model}
+        exposure = self._exposures.get(camera) if params.sensor is not None else None
+        if exposure is not None:
+            fields["exposure_s"], fields["iso"] = exposure.exposure_s, exposure.iso
+        return fields
