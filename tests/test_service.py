@@ -9,7 +9,7 @@ import scenes
 from mss_client import geometry
 from mss_client import protocol as p
 from mss_server.publisher import Publisher
-from mss_server.service import Service, ServiceSettings
+from mss_server.service import RESEND_CACHE_SIZE, Service, ServiceSettings
 from tests.fakes import FakeRenderer
 
 
@@ -465,3 +465,36 @@ def test_a_forgotten_clients_cameras_become_orphans_that_another_client_can_take
     assert isinstance(moved, p.CameraState) and moved.camera.owner == "c2"  # taken over
     refused = h.one("c1", p.MoveCamera(id=0, name="left_behind", position_m=(2, 0, 0)))  # c1 comes back: too late
     assert isinstance(refused, p.ErrorReply) and refused.code == "not_owner"
+
+
+def test_a_pipelining_client_resending_an_earlier_request_gets_its_answer_not_a_second_action(h):
+    h.create(name="ptz", type="ptz", fps=10, pan_deg=0.0)
+    rotate = b'{"id": 500, "type": "rotate_camera", "name": "ptz", "pan_deg": 10.0, "relative": true}'
+    first = h.one("c1", None, raw=rotate)
+    create = b'{"id": 501, "type": "create_camera", "camera": {"name": "extra", "width_px": 32, "height_px": 24}}'
+    h.one("c1", None, raw=create)
+    delete = b'{"id": 502, "type": "delete_camera", "name": "extra"}'
+    h.one("c1", None, raw=delete)
+    for k in range(RESEND_CACHE_SIZE - 3):  # more requests in flight, up to the cache's size
+        h.one("c1", p.GetStatus(id=0))
+    # The three early answers were lost; the client resends them, oldest first.
+    assert h.one("c1", None, raw=rotate) == first  # not turned twice
+    assert h.one("c1", None, raw=create).type == "camera_created"  # the same answer, not re-created after its delete
+    assert "extra" not in {c.name for c in h.one("c1", p.ListCameras(id=0)).cameras}
+    assert h.one("c1", p.GetCamera(id=0, name="ptz")).camera.target_pan_deg == first.camera.target_pan_deg
+    assert RESEND_CACHE_SIZE >= 16
+
+
+@pytest.mark.parametrize("raw, echoed", [
+    (b'{"id": "17", "type": "list_cameras", "colour": 1}', 17),
+    (b'{"id": 18.0, "type": "list_cameras", "colour": 1}', 18),
+    (b'{"id": -3, "type": "list_cameras"}', -3),
+    (b'{"id": 19, "type": "no_such_request"}', 19),
+    (b'{"id": 20, "type": "create_camera", "camera": {"name": "x", "type": "bogus"}}', 20),
+    (b'{"id": 99999999999999999999, "type": "list_cameras"}', 99999999999999999999),
+    (b'{"id": "x", "type": "list_cameras"}', None),
+    (b'{"id": true, "type": "list_cameras", "colour": 1}', None),
+])
+def test_an_invalid_request_is_answered_with_its_id_whenever_it_reads_as_an_integer(h, raw, echoed):
+    reply = h.one("c1", None, raw=raw)
+    assert reply.type == "error" and reply.code == "bad_request" and reply.id == echoed
