@@ -1,13 +1,20 @@
-"""Camera churn: create, render once and delete cameras N times; resident memory and Blender
-data blocks before and after.
+"""Camera churn: create a camera, render a frame every N cycles, delete it, many times;
+resident memory along the way and Blender data blocks before and after.
 
-    .venv/bin/python -m benchmarks.churn [--cycles 5000]
+    .venv/bin/python -m benchmarks.churn [--cycles 5000] [--render-every 1] [--warmup 600]
+        [--passes rgb,semantic,depth] [--size 16x16] [--every 250] [--seconds S]
+
+Memory is sampled every ``--every`` cycles so the warm-up can be read off the curve: growth is
+reported from the sample at ``--warmup`` cycles (the point after which the allocator's pools and
+Blender's bounded caches are full) to the end. ``--seconds`` stops early (the cycles run are
+reported), for a shared machine.
 """
 
 from __future__ import annotations
 
 import argparse
 import gc
+import time
 
 import scenes
 from benchmarks.machine import describe
@@ -21,10 +28,24 @@ def rss_mib() -> float:
         return next(int(line.split()[1]) for line in f if line.startswith("VmRSS")) / 1024
 
 
-def main() -> None:
+def _size(text: str) -> tuple[int, int]:
+    width, _, height = text.partition("x")
+    return int(width), int(height)
+
+
+def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--cycles", type=int, default=5000)
-    args = parser.parse_args()
+    parser.add_argument("--render-every", type=int, default=1, help="request a frame every N cycles (0: never)")
+    parser.add_argument("--warmup", type=int, default=600, help="cycles before the reference sample")
+    parser.add_argument("--every", type=int, default=250, help="sample memory every N cycles")
+    parser.add_argument("--passes", default="rgb")
+    parser.add_argument("--size", type=_size, default=(16, 16), help="WIDTHxHEIGHT in pixels")
+    parser.add_argument("--ground-truth", action="store_true", help="per-object ground truth (instance pass)")
+    parser.add_argument("--seconds", type=float, default=None, help="stop after this long")
+    args = parser.parse_args(argv)
+    if args.cycles < 1 or args.render_every < 0 or args.warmup < 0 or args.every < 1:
+        parser.error("--cycles and --every must be ≥ 1, --render-every and --warmup ≥ 0")
     from mss_server.blender import BlenderRenderer  # here: the module imports without Blender
 
     renderer = BlenderRenderer()
@@ -32,29 +53,54 @@ def main() -> None:
     renderer.load_scene(spec)
     svc = Service(spec, renderer, Publisher(None, None, threaded=False), ServiceSettings(mode="on_demand"), 0.0)
     ids = iter(range(1, 10**9))
+    width_px, height_px = args.size
+    passes = args.passes.split(",")
 
     def call(request):
         return svc.handle("churn", request.model_copy(update={"id": next(ids)}).model_dump_json().encode(), 0.0)
 
     def cycle(k: int) -> None:
-        call(p.CreateCamera(id=0, camera=p.CameraSpec(name=f"c{k}", width_px=16, height_px=16, fps=30)))
-        call(p.RequestFrame(id=0))
+        call(p.CreateCamera(id=0, camera=p.CameraSpec(name=f"c{k}", width_px=width_px, height_px=height_px, fps=30,
+                                                      passes=passes, ground_truth=args.ground_truth)))
+        if args.render_every and k % args.render_every == 0:
+            call(p.RequestFrame(id=0))
         call(p.DeleteCamera(id=0, name=f"c{k}"))
 
-    for k in range(200):  # warm-up: caches, allocator pools
-        cycle(k)
     gc.collect()
-    before = rss_mib(), renderer.blender_data_blocks()
-    for k in range(200, 200 + args.cycles):
+    start = rss_mib(), renderer.blender_data_blocks()
+    samples: list[tuple[int, float]] = [(0, start[0])]
+    t0 = time.monotonic()
+    done = 0
+    for k in range(args.cycles):
         cycle(k)
+        done = k + 1
+        if done % args.every == 0 or done == args.warmup:
+            gc.collect()
+            samples.append((done, rss_mib()))
+        if args.seconds is not None and time.monotonic() - t0 > args.seconds:
+            break
     gc.collect()
-    after = rss_mib(), renderer.blender_data_blocks()
-    print(f"Machine: {describe('bpy')}. {args.cycles} cycles of create camera → render one frame (16×16, RGB) → delete.\n")
-    print("| | resident memory (MiB) | Blender objects | cameras | meshes | materials |")
+    end = rss_mib(), renderer.blender_data_blocks()
+    if samples[-1][0] != done:
+        samples.append((done, end[0]))
+    elapsed_s = time.monotonic() - t0
+    renders = sum(1 for k in range(done) if args.render_every and k % args.render_every == 0)
+    print(f"Machine: {describe('bpy')}. {done} cycles of create camera → "
+          f"{'render one frame (' + f'{width_px}×{height_px}, {args.passes}' + ('' if not args.ground_truth else ', ground truth') + ')' if args.render_every else 'no render'}"
+          f"{'' if args.render_every in (0, 1) else f' every {args.render_every} cycles'} → delete"
+          f" ({renders} frames, {elapsed_s:.0f} s).\n")
+    print("| cycles | resident memory (MiB) |")
+    print("|---:|---:|")
+    for k, rss in samples:
+        print(f"| {k} | {rss:.1f} |")
+    print("\n| | Blender objects | cameras | meshes | materials | images |")
     print("|---|---:|---:|---:|---:|---:|")
-    for label, (rss, blocks) in (("before", before), ("after", after)):
-        print(f"| {label} | {rss:.1f} | {blocks['objects']} | {blocks['cameras']} | {blocks['meshes']} | {blocks['materials']} |")
-    print(f"\nChange in resident memory: {100 * (after[0] - before[0]) / before[0]:+.2f} %")
+    for label, (_, blocks) in (("start", start), ("end", end)):
+        print(f"| {label} | {blocks['objects']} | {blocks['cameras']} | {blocks['meshes']} | {blocks['materials']} | {blocks.get('images', '')} |")
+    warm = next(((k, rss) for k, rss in samples if k >= args.warmup), samples[-1])
+    print(f"\nChange in resident memory from cycle 0: {100 * (end[0] - start[0]) / start[0]:+.2f} %; "
+          f"from the warm point (cycle {warm[0]}, {warm[1]:.1f} MiB) to the end (cycle {done}): "
+          f"{100 * (end[0] - warm[1]) / warm[1]:+.2f} %")
     renderer.close()
 
 

@@ -58,8 +58,15 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     except ImportError as exc:  # pragma: no cover - depends on the install
         print(f"mss serve needs the server extra: pip install 'mss[server]' ({exc})", file=sys.stderr)
         return 2
+    from mss_server.persistence import StateFileError, StateStore
     from mss_server.render_job import load_scene_or_blend
 
+    try:
+        if args.state:  # before Blender loads: a state file no write would reach refuses the start
+            StateStore(args.state).probe()
+    except StateFileError as exc:
+        print(f"mss serve: {exc}", file=sys.stderr)
+        return 2
     try:
         spec = load_scene_or_blend(args.scene)
         quality = _quality(args)
@@ -126,8 +133,8 @@ def _add_reliability_flags(p: argparse.ArgumentParser) -> None:
     p.add_argument("--state", help="file (or folder) where the cameras and settings persist; restored at start")
     p.add_argument("--state-fsync", action="store_true", help="fsync every state write (survives power loss; ~10× slower writes)")
     p.add_argument("--allow-foreign-control", action="store_true", help="let any client change or delete any client's cameras")
-    p.add_argument("--max-cameras", type=int, default=DEFAULT_MAX_CAMERAS, help="user cameras per client")
-    p.add_argument("--max-pixel-rate", type=float, default=DEFAULT_MAX_PIXEL_RATE and DEFAULT_MAX_PIXEL_RATE / 1e6,
+    p.add_argument("--max-cameras", type=_count(0), default=DEFAULT_MAX_CAMERAS, help="user cameras per client")
+    p.add_argument("--max-pixel-rate", type=_positive, default=DEFAULT_MAX_PIXEL_RATE and DEFAULT_MAX_PIXEL_RATE / 1e6,
                    help="megapixels per second per client, summed over its streaming cameras (width × height × fps)")
     p.add_argument("--curve-server-key", help="CURVE: the server's .key_secret file (mss keys); needs --curve-clients")
     p.add_argument("--curve-clients", help="CURVE: folder of the public keys (.key) of the clients allowed to connect")
@@ -185,6 +192,8 @@ def _cmd_cameras(args: argparse.Namespace) -> int:
         print(f"{cam.name:<16} {cam.kind:<6} {cam.type:<7} {size:>10} {cam.params.fps:>5g} {s.delivered_fps:>9.1f} {s.frames_sent:>6} {s.dropped:>7} {s.publish_dropped:>6} {s.render_errors:>6}  {'yes' if s.streaming else 'no'}")
         if s.last_error:
             print(f"{'':<16} last render error: {s.last_error}")
+    if status.state_error:
+        print(f"state file not written: {status.state_error}")
     for w in status.workers:  # render worker processes (mss serve --workers / mss worker)
         print(f"worker {w.id} pid {w.pid} on {w.host}{'' if w.ready else ' (loading)'}: {', '.join(w.cameras) or 'no cameras'}")
     return 0
@@ -280,6 +289,54 @@ def _size(text: str) -> int:
     return value
 
 
+def _count(least: int):
+    """An argparse type: a whole number ≥ ``least``."""
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        if value < least:
+            raise argparse.ArgumentTypeError(f"{value} is below {least}")
+        return value
+    return parse
+
+
+def _positive(text: str) -> float:
+    """An argparse type: a finite number > 0 (seconds, factors, rates)."""
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if not (value > 0 and value != float("inf")):
+        raise argparse.ArgumentTypeError(f"{text} must be a finite number above 0")
+    return value
+
+
+def _finite(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+    if value != value or value in (float("inf"), float("-inf")):
+        raise argparse.ArgumentTypeError(f"{text} is not a finite number")
+    return value
+
+
+def _endpoint(text: str) -> str:
+    """An argparse type: a ZeroMQ endpoint; tcp:// needs a host and a port in 1…65535 (or *)."""
+    scheme, sep, rest = text.partition("://")
+    if not sep or scheme not in ("tcp", "ipc", "inproc") or not rest:
+        raise argparse.ArgumentTypeError(f"{text!r} is not an endpoint like tcp://127.0.0.1:5555 or ipc:///tmp/mss")
+    if scheme == "tcp":
+        host, colon, port = rest.rpartition(":")
+        if not colon or not host:
+            raise argparse.ArgumentTypeError(f"{text!r} needs a host and a port, like tcp://127.0.0.1:5555")
+        if port != "*" and not (port.isdigit() and 1 <= int(port) <= 65535):
+            raise argparse.ArgumentTypeError(f"port {port!r} of {text!r} is not in 1…65535")
+    return text
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mss", description="MSS: multi-camera render server on Blender")
     parser.add_argument("-v", "--verbose", action="store_true", help="log at INFO level")
@@ -294,7 +351,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=_size, help="override the cameras' width in pixels")
     p.add_argument("--height", type=_size, help="override the cameras' height in pixels")
     p.add_argument("--engine", choices=["workbench", "cycles", "eevee"], default="workbench")
-    p.add_argument("--samples", type=int, default=1, help="Cycles/EEVEE samples or Workbench AA samples")
+    p.add_argument("--samples", type=_count(1), default=1, help="Cycles/EEVEE samples or Workbench AA samples")
     p.add_argument("--denoise", action="store_true", help="Cycles: OpenImageDenoise")
     p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, workbench, cycles_fast, cycles, eevee")
     p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
@@ -304,30 +361,30 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("serve", help="run a scene server (ZeroMQ control + frame broadcast)")
     p.add_argument("--scene", default="test")
-    p.add_argument("--bind", default="tcp://127.0.0.1:5555", help="control endpoint (loopback by default)")
-    p.add_argument("--publish", help="frame endpoint (default: the control port + 1)")
+    p.add_argument("--bind", type=_endpoint, default="tcp://127.0.0.1:5555", help="control endpoint (loopback by default)")
+    p.add_argument("--publish", type=_endpoint, help="frame endpoint (default: the control port + 1)")
     p.add_argument("--engine", choices=["workbench", "cycles", "eevee"], default="workbench")
-    p.add_argument("--samples", type=int, default=1)
+    p.add_argument("--samples", type=_count(1), default=1)
     p.add_argument("--denoise", action="store_true")
     p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, workbench, cycles_fast, cycles, eevee")
     p.add_argument("--mode", choices=["continuous", "on_demand"], default="continuous")
-    p.add_argument("--real-time-factor", type=float, default=1.0, help="continuous mode: simulation seconds per wall second")
-    p.add_argument("--lease-timeout", type=float, default=10.0, help="on demand: seconds of silence before a client leaves the barrier")
+    p.add_argument("--real-time-factor", type=_positive, default=1.0, help="continuous mode: simulation seconds per wall second")
+    p.add_argument("--lease-timeout", type=_positive, default=10.0, help="on demand: seconds of silence before a client leaves the barrier")
     world = p.add_mutually_exclusive_group()
     world.add_argument("--record-world", metavar="FILE", help="record every world state to FILE (.jsonl.gz) to replay it later")
     world.add_argument("--replay-world", metavar="FILE", help="serve the world recorded in FILE instead of simulating it")
-    p.add_argument("--record-step", type=float, default=1 / 30, metavar="S",
+    p.add_argument("--record-step", type=_positive, default=1 / 30, metavar="S",
                    help="recording grid between rendered instants (default 1/30 s: cameras at any rate dividing 30 fps replay exactly)")
     _add_reliability_flags(p)
-    p.add_argument("--workers", type=int, default=0, help="render worker processes to start (0: render in this process)")
-    p.add_argument("--worker-bind", help="where render workers connect (default: the control port + 2; "
+    p.add_argument("--workers", type=_count(0), default=0, help="render worker processes to start (0: render in this process)")
+    p.add_argument("--worker-bind", type=_endpoint, help="where render workers connect (default: the control port + 2; "
                                          "bind a non-loopback address to let `mss worker` join from other machines)")
     p.set_defaults(func=_cmd_serve)
 
     p = sub.add_parser("worker", help="a render worker for a server's pool (mss serve --workers / --worker-bind)")
-    p.add_argument("--connect", default="tcp://127.0.0.1:5557", help="the server's worker endpoint (its control port + 2)")
-    p.add_argument("--heartbeat", type=float, default=1.0, help="seconds between heartbeats until the server tells its own")
-    p.add_argument("--liveness", type=int, default=5, help="heartbeats missed before the server counts as gone (reconnect); "
+    p.add_argument("--connect", type=_endpoint, default="tcp://127.0.0.1:5557", help="the server's worker endpoint (its control port + 2)")
+    p.add_argument("--heartbeat", type=_positive, default=1.0, help="seconds between heartbeats until the server tells its own")
+    p.add_argument("--liveness", type=_count(1), default=5, help="heartbeats missed before the server counts as gone (reconnect); "
                                                           "the server's value once it told it")
     p.add_argument("--exit-on-goodbye", action="store_true", help="stop when the server stops, instead of waiting for it to return")
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)  # set by mss serve --workers: end with that process
@@ -341,8 +398,8 @@ def build_parser() -> argparse.ArgumentParser:
     for name, helptext, func in (("cameras", "list a server's cameras with requested and delivered fps", _cmd_cameras),
                                  ("snapshot", "save one frame of one camera", _cmd_snapshot)):
         p = sub.add_parser(name, help=helptext)
-        p.add_argument("--connect", default="tcp://127.0.0.1:5555")
-        p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+        p.add_argument("--connect", type=_endpoint, default="tcp://127.0.0.1:5555")
+        p.add_argument("--timeout", type=_positive, default=10.0, help="seconds to wait for the server")
         _add_curve_client_flags(p)
         if name == "snapshot":
             p.add_argument("--camera", required=True)
@@ -352,12 +409,12 @@ def build_parser() -> argparse.ArgumentParser:
         p.set_defaults(func=func)
 
     p = sub.add_parser("record", help="record a dataset: every pass of every frame of some cameras, with ground truth (docs/datasets.md)")
-    p.add_argument("--connect", default="tcp://127.0.0.1:5555")
-    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+    p.add_argument("--connect", type=_endpoint, default="tcp://127.0.0.1:5555")
+    p.add_argument("--timeout", type=_positive, default=10.0, help="seconds to wait for the server")
     which = p.add_mutually_exclusive_group(required=True)
     which.add_argument("--cameras", help="comma-separated names of existing cameras")
     which.add_argument("--rig", help="a camera rig file (TOML): its cameras are created for the recording and deleted after")
-    p.add_argument("--frames", type=int, required=True, help="frames per camera (an interrupted recording resumes to this count)")
+    p.add_argument("--frames", type=_count(1), required=True, help="frames per camera (an interrupted recording resumes to this count)")
     p.add_argument("--out", required=True, help="dataset folder")
     p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
     p.add_argument("--depth-format", choices=["exr", "png"], default="exr",
@@ -371,18 +428,18 @@ def build_parser() -> argparse.ArgumentParser:
 
     # The GUI tools (the gui extra: OpenCV with windows; docs/gui.md).
     p = sub.add_parser("control", help="a window with a camera's live frames and keys to steer it (needs the gui extra)")
-    p.add_argument("--connect", default="tcp://127.0.0.1:5555")
-    p.add_argument("--timeout", type=float, default=10.0, help="seconds to wait for the server")
+    p.add_argument("--connect", type=_endpoint, default="tcp://127.0.0.1:5555")
+    p.add_argument("--timeout", type=_positive, default=10.0, help="seconds to wait for the server")
     p.add_argument("--camera", action="append", help="camera to show; repeat to switch between several with n/p (default: all)")
     p.add_argument("--rig", help="a camera rig file (TOML): its cameras are created, shown, and deleted when the window closes")
     p.set_defaults(func=_cmd_control)
     p = sub.add_parser("insert", help="a top-down map of the scene: click to place a camera, drag to aim it (needs the gui extra)")
-    p.add_argument("--connect", default="tcp://127.0.0.1:5555")
-    p.add_argument("--timeout", type=float, default=30.0, help="seconds to wait for the server (the map is rendered first)")
+    p.add_argument("--connect", type=_endpoint, default="tcp://127.0.0.1:5555")
+    p.add_argument("--timeout", type=_positive, default=30.0, help="seconds to wait for the server (the map is rendered first)")
     p.add_argument("--map-width", type=_size, default=512, help="map width in pixels (its height follows the scene)")
-    p.add_argument("--cut-height", type=float, help="leave out what is above this height in metres (a hall's ceiling)")
+    p.add_argument("--cut-height", type=_finite, help="leave out what is above this height in metres (a hall's ceiling)")
     p.add_argument("--size", default="640x480", help="new cameras' image size, WxH")
-    p.add_argument("--fps", type=float, default=10.0, help="new cameras' frame rate")
+    p.add_argument("--fps", type=_positive, default=10.0, help="new cameras' frame rate")
     p.set_defaults(func=_cmd_insert)
 
     p = sub.add_parser("bench", help="run the benchmarks: JSON results and docs/benchmarks.md (see benchmarks/README.md)")

@@ -17,6 +17,7 @@ while streaming (``Camera.charged_to``). A request that would go over a limit fa
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass
 from typing import Iterable
 
@@ -27,6 +28,17 @@ DEFAULT_MAX_CAMERAS = 32
 # Eight 1080p cameras at 30 fps: far beyond what one CPU render server delivers, so the
 # default only stops runaway clients; operators sharing a server set it lower.
 DEFAULT_MAX_PIXEL_RATE = 8 * 1920 * 1080 * 30
+
+
+def client_id_of(identity: bytes, curve_key: str | None = None) -> str:
+    """A client's id (camera ``owner``, ``hello_reply.client_id``) from its socket identity:
+    a one-way digest, so what anyone may read never tells a socket identity to copy. An
+    identity ``BASE#TAG`` counts by its BASE: a client that changes TAG on every reconnect
+    (the Python ``Client`` does) keeps its id and never needs the old connection handed over.
+    With CURVE the id is prefixed by the client's authenticated public key."""
+    stable = identity.rpartition(b"#")[0] or identity
+    digest = hashlib.sha256(b"mss client id\0" + stable).hexdigest()[:32]
+    return digest if curve_key is None else f"{curve_key}:{digest}"
 
 
 @dataclass

@@ -2,8 +2,8 @@
 no camera.
 
 What is kept: every user camera with all its parameters, pose, PTZ targets, limits and
-presets and its owner (the client id, which a client keeps across reconnects: it is its
-socket identity); for scene cameras, what clients changed (parameters, pose, presets); the
+presets and its owner (the client id, which a client keeps across reconnects: a digest of
+its socket identity's base, mss_server/access.py); for scene cameras, what clients changed (parameters, pose, presets); the
 mode and real-time factor. What is not: the world (it starts again from its initial state,
 so ``tick`` and every camera's ``seq`` start again at 0 — a seq lower than the last one seen
 means the server restarted), frame buffers, and waiting frame requests (a waiting client
@@ -16,6 +16,10 @@ moment leaves the old state or the new one, never half of one. A killed process 
 the kernel already has; ``fsync`` (``mss serve --state-fsync``) also survives a power failure
 or a kernel crash, at about ten times the cost of a write (docs/reliability.md), which the
 request that made the change pays.
+
+A state file that cannot be written refuses the start (:class:`StateFileError`); a write that
+fails later leaves the change standing in memory, is reported (``status.state_error`` and a
+``server/`` notice, see the service) and retried until one succeeds.
 """
 
 from __future__ import annotations
@@ -30,6 +34,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from mss_client import protocol as p
+from mss_server.access import client_id_of
 from mss_server.cameras import Camera, CameraError
 
 if TYPE_CHECKING:
@@ -37,8 +42,14 @@ if TYPE_CHECKING:
 
 log = logging.getLogger(__name__)
 
-FORMAT_VERSION = 1
+# 2: client ids are digests of the socket identity (1: its hex, which told anyone who listed
+# cameras an identity to copy); a format 1 file is read and its ids converted.
+FORMAT_VERSION = 2
 DEFAULT_FILE_NAME = "mss_state.json"
+
+
+class StateFileError(ValueError):
+    """The state file cannot be written (or read): the server must not start on it."""
 
 
 class StateStore:
@@ -53,12 +64,38 @@ class StateStore:
     def load(self) -> dict[str, Any] | None:
         try:
             text = self.path.read_text()
-        except FileNotFoundError:
+        except (FileNotFoundError, NotADirectoryError):  # no file yet (the write check says if one can be made)
             return None
+        except OSError as exc:
+            raise StateFileError(f"--state {self.path}: cannot read the state file ({exc.strerror or exc})") from exc
         data = json.loads(text)
+        if data.get("format") == 1:
+            return _from_format_1(data)
         if data.get("format") != FORMAT_VERSION:
-            raise ValueError(f"{self.path}: state format {data.get('format')!r}, this server reads {FORMAT_VERSION}")
+            raise ValueError(f"{self.path}: state format {data.get('format')!r}, this server reads {FORMAT_VERSION} (and 1)")
         return data
+
+    def probe(self) -> None:
+        """Cheap early check (before Blender loads): the folder can be made and a temporary file
+        created in it, and the path is not a folder; raise :class:`StateFileError` if not."""
+        try:
+            if self.path.is_dir():
+                raise IsADirectoryError(21, "it is a folder")
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile(prefix=f".{self.path.name}.", suffix=".probe", dir=self.path.parent):
+                pass
+        except OSError as exc:
+            raise StateFileError(f"--state {self.path}: cannot write the state file ({exc.strerror or exc}): "
+                                 "give a file or folder this process may write") from exc
+
+    def check_writable(self, data: dict[str, Any]) -> None:
+        """Write ``data`` once, as every later write will (temporary file, rename): raise
+        :class:`StateFileError` naming the path and the reason if that fails."""
+        try:
+            self.save(data)
+        except OSError as exc:
+            raise StateFileError(f"--state {self.path}: cannot write the state file ({exc.strerror or exc}): "
+                                 "give a file or folder this process may write") from exc
 
     def save(self, data: dict[str, Any]) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -80,6 +117,24 @@ class StateStore:
             Path(tmp).unlink(missing_ok=True)
             raise
         self.writes += 1
+
+
+def _migrated_id(client: str | None) -> str | None:
+    """A format 1 client id (the identity in hex, CURVE key first) as the id it has now."""
+    if client is None:
+        return None
+    key, _, identity_hex = client.rpartition(":")
+    try:
+        return client_id_of(bytes.fromhex(identity_hex), key or None)
+    except ValueError:  # not an identity (a test's name): kept as it is
+        return client
+
+
+def _from_format_1(data: dict[str, Any]) -> dict[str, Any]:
+    cameras = [{**c, "owner": _migrated_id(c.get("owner")), "charged_to": _migrated_id(c.get("charged_to"))}
+               for c in data["cameras"]]
+    replies = {_migrated_id(c): r for c, r in data.get("replies", {}).items()}
+    return {**data, "format": FORMAT_VERSION, "cameras": cameras, "replies": replies}
 
 
 def _camera_record(cam: Camera) -> dict[str, Any]:

@@ -17,6 +17,7 @@ import zmq
 
 import mss_client
 from mss_client import protocol as p
+from mss_server.access import client_id_of
 from mss_server.publisher import Publisher
 from mss_server.renderer import Renderer
 from mss_server.security import CurveServer
@@ -29,6 +30,11 @@ log = logging.getLogger(__name__)
 MAX_REQUEST_BYTES = 1 << 20
 _POLL_MAX_S = 0.05
 _CLOSE_LINGER_MS = 500
+# ZMTP heartbeats: a connection whose peer answers nothing for this long is closed, so a dead
+# (half-open) connection does not hold a fixed socket identity for ever.
+_HEARTBEAT_IVL_MS = 2_000
+_HEARTBEAT_TIMEOUT_MS = 10_000
+
 
 
 def default_publish_endpoint(bind: str) -> str:
@@ -63,7 +69,8 @@ class Server:
             raise
         self._stop = threading.Event()
         self._closed = False
-        self._identities: dict[str, bytes] = {}
+        self._identities: dict[str, bytes] = {}  # client id → the socket identity it last used
+        self._holders: dict[bytes, str] = {}  # socket identity → the client id that last used it
 
     def _open(self, spec, renderer, bind, publish, settings, curve) -> None:
         if curve is not None:
@@ -71,8 +78,13 @@ class Server:
         self.router = self.context.socket(zmq.ROUTER)
         self.router.setsockopt(zmq.LINGER, 0)
         self.router.setsockopt(zmq.ROUTER_MANDATORY, 0)
-        # A client that reconnects with its identity (a retry) takes over the old connection.
-        self.router.setsockopt(zmq.ROUTER_HANDOVER, 1)
+        # No handover: a second connection with an identity in use is ignored, so nobody can cut
+        # a live client off by copying its identity. A Lazy Pirate retry needs no handover: its
+        # old socket is closed, and the Python Client also reconnects under a new identity tag
+        # (client_id_of); a dead connection's identity is freed by the heartbeat timeout.
+        self.router.setsockopt(zmq.ROUTER_HANDOVER, 0)
+        self.router.setsockopt(zmq.HEARTBEAT_IVL, _HEARTBEAT_IVL_MS)
+        self.router.setsockopt(zmq.HEARTBEAT_TIMEOUT, _HEARTBEAT_TIMEOUT_MS)
         if self.curve is not None:
             self.curve.configure(self.router)
         self.router.bind(bind)
@@ -107,16 +119,18 @@ class Server:
             self.publisher.flush()  # a client told "frame done" must find it published and buffered
         for o in outgoing:
             identity = self._identities.get(o.client)
-            if identity is None:
-                continue
+            if identity is None or self._holders.get(identity) != o.client:
+                continue  # gone, or its identity is now used under another CURVE key: never to them
             self.router.send_multipart([identity, o.reply.model_dump_json().encode(), *o.parts], copy=False)
 
     def _client_id(self, identity: bytes, curve_key: str | None = None) -> str:
-        """The socket identity (a client chooses it, so without CURVE ownership guards against
-        mistakes, not malice); with CURVE, prefixed by the client's authenticated public key,
-        so no client can pass for another by copying its identity."""
-        cid = identity.hex() if curve_key is None else f"{curve_key}:{identity.hex()}"
+        """See :func:`client_id_of`. Without CURVE a client chooses its identity, so ownership
+        guards against mistakes, not malice; with CURVE the id carries the authenticated key,
+        so a client cannot pass for another by copying its identity, and the replies of one
+        key never go to a connection of another that took the identity over."""
+        cid = client_id_of(identity, curve_key)
         self._identities[cid] = identity
+        self._holders[identity] = cid
         return cid
 
     def _receive(self) -> None:
@@ -154,6 +168,7 @@ class Server:
                 self._send(self.service.poll(time.monotonic()))
                 if len(self._identities) > len(self.service.clients) + 256:  # forgotten clients
                     self._identities = {c: i for c, i in self._identities.items() if c in self.service.clients}
+                    self._holders = {i: c for i, c in self._holders.items() if c in self.service.clients}
         finally:
             self.close()
 

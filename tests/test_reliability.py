@@ -21,6 +21,7 @@ from mss_client.cli import main as cli_main
 from mss_client.client import Client
 from mss_client.errors import NotOwner, ShuttingDown, TransportError
 from mss_client.security import configure_client, generate_keys, load_key_pair, load_public_key
+from mss_server.access import client_id_of
 from mss_server.publisher import Publisher
 from mss_server.server import Server, default_publish_endpoint
 from mss_server.service import Service, ServiceSettings
@@ -305,28 +306,100 @@ def _catch(fn):
     return None
 
 
-def test_with_curve_a_client_cannot_pass_for_another_by_copying_its_identity(serve, keys):
+def _dealer(endpoint, identity, curve=None):
+    sock = zmq.Context.instance().socket(zmq.DEALER)
+    sock.setsockopt(zmq.LINGER, 0)
+    sock.setsockopt(zmq.IDENTITY, identity)
+    if curve is not None:
+        configure_client(sock, *curve)
+    sock.connect(endpoint)
+    return sock
+
+
+def _ask(sock, request, timeout_ms=3000):
+    """Send one request on a raw socket (no retries, no reconnect); its reply or None."""
+    sock.send(request.model_dump_json().encode())
+    if not sock.poll(timeout_ms):
+        return None
+    return p.REPLY_ADAPTER.validate_json(sock.recv_multipart()[0])
+
+
+def test_a_stranger_with_a_live_clients_identity_cannot_cut_it_off(serve):
+    # The owner is a plain DEALER that never reconnects (any client, not only ours): it must
+    # keep getting every answer while a stranger connects with its very identity, and after.
+    server = serve()
+    identity = b"someone-else's-client"
+    owner = _dealer(server.bind, identity)
+    stranger = None
+    try:
+        hello = _ask(owner, p.Hello(id=1))
+        assert _ask(owner, p.CreateCamera(id=2, camera=p.CameraSpec(name="mine", width_px=16, height_px=16))).type == "camera_created"
+        shown = next(c for c in _ask(owner, p.ListCameras(id=3)).cameras if c.name == "mine").owner
+        # What anyone may read names no identity to copy (a one-way digest).
+        assert shown == hello.client_id == client_id_of(identity)
+        assert identity.hex() not in shown and identity.decode() not in shown
+        stranger = _dealer(server.bind, identity)
+        time.sleep(0.3)  # its connection is up (and ignored: the identity is in use)
+        assert _ask(stranger, p.DeleteCamera(id=1, name="mine"), 1000) is None
+        stranger_again = _ask(stranger, p.DeleteCamera(id=2, name="mine"), 1000)
+        assert stranger_again is None or stranger_again.code == "not_owner"
+        for k in range(4):  # the owner is answered all along
+            assert _ask(owner, p.GetCamera(id=10 + k, name="mine")).camera.owner == shown
+        stranger.close()
+        stranger = None
+        time.sleep(0.2)
+        assert _ask(owner, p.SetCamera(id=20, name="mine", changes=p.CameraChanges(fps=5))).camera.params.fps == 5
+    finally:
+        owner.close()
+        if stranger is not None:
+            stranger.close()
+
+
+def test_lazy_pirate_reconnects_keep_the_client_id_and_need_no_handover(serve):
+    server = serve()
+    with Client(server.bind, timeout_s=3.0, retries=0) as client:  # retries=0: a lost reconnect would raise
+        client.create_camera("mine", type="mobile", width_px=16, height_px=16)
+        for _ in range(50):  # what a retry does: close, reconnect (same identity base, a new tag)
+            client._socket.close(linger=0)
+            client._socket = client._connect()
+            assert client.move_camera("mine", (1, 0, 0), relative=True).owner == client.server.client_id
+        assert client.get_camera("mine").position_m == (50, 0, 0)
+        assert client._identity_base.hex() not in client.server.client_id
+
+
+def test_with_curve_an_identity_is_not_usable_under_another_key(serve, keys):
     generate_keys(keys / "clients", ["bob"])
     server = serve(curve=(str(keys / "server" / "server.key_secret"), str(keys / "clients")))
     server_key = str(keys / "server" / "server.key")
-    with Client(server.bind, timeout_s=3.0, curve_server_public_key=server_key,
+    bob_curve = (load_public_key(server_key), load_key_pair(str(keys / "clients" / "bob.key_secret")))
+    alice_key = load_public_key(str(keys / "clients" / "alice.key")).decode()
+    with Client(server.bind, timeout_s=3.0, retries=0, curve_server_public_key=server_key,
                 curve_client_keys=str(keys / "clients" / "alice.key_secret")) as alice:
         alice.create_camera("mine", width_px=16, height_px=16)
         owner = alice.get_camera("mine").owner
-        assert owner == alice.server.client_id and owner.startswith(load_public_key(str(keys / "clients" / "alice.key")).decode() + ":")
-        # bob is admitted, but sends under alice's socket identity.
-        forger = zmq.Context.instance().socket(zmq.DEALER)
-        forger.setsockopt(zmq.LINGER, 0)
-        forger.setsockopt(zmq.IDENTITY, alice._identity)
-        configure_client(forger, load_public_key(server_key), load_key_pair(str(keys / "clients" / "bob.key_secret")))
-        forger.connect(server.bind)
+        assert owner == alice.server.client_id and owner.startswith(alice_key + ":")
+        # bob is admitted, and connects under alice's live socket identity: ignored, and alice
+        # (no retries allowed) is answered all along.
+        live_identity = alice._identity_base + b"#0"
+        forger = _dealer(server.bind, live_identity, bob_curve)
         try:
-            forger.send(p.DeleteCamera(id=1, name="mine").model_dump_json().encode())
-            assert forger.poll(5000)
-            reply = p.REPLY_ADAPTER.validate_json(forger.recv())
-            assert reply.code == "not_owner", reply
+            time.sleep(0.3)
+            assert _ask(forger, p.DeleteCamera(id=1, name="mine"), 1000) is None
+            for _ in range(4):
+                assert alice.get_camera("mine").owner == owner
         finally:
             forger.close()
+        # alice's connection drops; bob takes the identity while it is free: he is still bob.
+        alice._socket.close(linger=0)
+        time.sleep(0.2)
+        forger = _dealer(server.bind, live_identity, bob_curve)
+        try:
+            reply = _ask(forger, p.DeleteCamera(id=1, name="mine"))
+            assert reply.code == "not_owner" and alice_key in reply.message
+        finally:
+            forger.close()
+        alice._socket = alice._connect()  # as a retry would: alice goes on, her camera intact
+        assert alice.get_camera("mine").owner == owner and alice.reconnects == 0
 
 
 def test_a_request_that_arrives_as_the_server_stops_is_answered_shutting_down():
