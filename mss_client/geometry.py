@@ -258,7 +258,7 @@ def distort_normalized(lens_model: str, dist_coeffs, rays: np.ndarray) -> tuple[
     P = np.atleast_2d(np.asarray(rays, dtype=float))
     X, Y, Z = P[:, 0], P[:, 1], P[:, 2]
     d = full_dist_coeffs(lens_model, dist_coeffs)
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         if lens_model == "fisheye":
             rxy = np.hypot(X, Y)
             theta = np.arctan2(rxy, Z)
