@@ -104,18 +104,17 @@ def test_garbage_on_the_control_socket_gets_typed_errors(server_factory):
         sock.close()
 
 
-def test_a_silent_server_raises_a_transport_error_after_bounded_retries():
-    ctx = zmq.Context()
-    silent = ctx.socket(zmq.ROUTER)
-    port = silent.bind_to_random_port("tcp://127.0.0.1")
+def test_a_server_gone_silent_raises_a_transport_error_after_bounded_retries(server_factory):
+    server = server_factory()
+    c = Client(server.bind, timeout_s=0.2, retries=2)
     try:
-        t0 = time.monotonic()
-        with pytest.raises(TransportError, match="after 3 tries"):
-            Client(f"tcp://127.0.0.1:{port}", timeout_s=0.2, retries=2, context=ctx)
-        assert time.monotonic() - t0 < 5
+        server.stop()  # answered the hello, then nothing
+        with pytest.raises(TransportError, match=f"no reply from {server.bind} to list_cameras after 3 tries of 0.2 s: check"):
+            c.list_cameras()
+        assert c.reconnects == 2  # bounded: two retries, then the error
     finally:
-        silent.close(linger=0)
-        ctx.term()
+        c.goodbye_on_close = False
+        c.close()
 
 
 def test_status_reports_requested_and_delivered_fps(server_factory):
