@@ -104,17 +104,37 @@ def test_garbage_on_the_control_socket_gets_typed_errors(server_factory):
         sock.close()
 
 
-def test_a_server_gone_silent_raises_a_transport_error_after_bounded_retries(server_factory):
-    server = server_factory()
-    c = Client(server.bind, timeout_s=0.2, retries=2)
+def test_a_server_gone_silent_raises_a_transport_error_after_bounded_retries():
+    import threading
+
+    ctx = zmq.Context()
+    router = ctx.socket(zmq.ROUTER)
+    port = router.bind_to_random_port("tcp://127.0.0.1")
+    seen = []
+
+    def answer_the_hello_only():
+        while router.poll(3000):
+            identity, raw = router.recv_multipart()
+            seen.append(raw)
+            if len(seen) == 1:
+                hello = p.HelloReply(id=p.REQUEST_ADAPTER.validate_json(raw).id, server_version="0", client_id="c", scene="test",
+                                     scene_description="", classes=[], scene_cameras=[], entities=[],
+                                     publish_endpoint="tcp://127.0.0.1:9", mode="on_demand", real_time_factor=1.0)
+                router.send_multipart([identity, hello.model_dump_json().encode()])
+
+    thread = threading.Thread(target=answer_the_hello_only)
+    thread.start()
+    c = Client(f"tcp://127.0.0.1:{port}", timeout_s=0.2, retries=2, context=ctx, goodbye_on_close=False)
     try:
-        server.stop()  # answered the hello, then nothing
-        with pytest.raises(TransportError, match=f"no reply from {server.bind} to list_cameras after 3 tries of 0.2 s: check"):
+        with pytest.raises(TransportError, match=f"no reply from tcp://127.0.0.1:{port} to list_cameras after 3 tries of 0.2 s: check"):
             c.list_cameras()
         assert c.reconnects == 2  # bounded: two retries, then the error
     finally:
-        c.goodbye_on_close = False
         c.close()
+        thread.join()
+        router.close(linger=0)
+        ctx.term()
+    assert len(seen) == 4  # the hello, then the request three times
 
 
 def test_status_reports_requested_and_delivered_fps(server_factory):
