@@ -233,8 +233,10 @@ class GroundTruth:
         for k, box, roi, canvas in zip(kept, amodal, rois, canvases):
             entity = entities[k]
             x0, y0, x1, y1 = roi
-            silhouette_px = int(np.count_nonzero(canvas))
             mask = instance[y0:y1, x0:x1] == entity.instance_id
+            # Every pixel seen is a pixel of the unoccluded silhouette, also the few where the
+            # rasterised model and the render disagree: so visible_px ≤ silhouette_px always.
+            silhouette_px = int(np.count_nonzero(canvas | mask))
             visible_px = int(np.count_nonzero(mask))
             if silhouette_px == 0 and visible_px == 0:
                 continue
@@ -244,6 +246,8 @@ class GroundTruth:
                 tight = (x0 + int(cols[0]), y0 + int(rows[0]), x0 + int(cols[-1]) + 1, y0 + int(rows[-1]) + 1)
             inside = box[0] >= -0.5 and box[1] >= -0.5 and box[2] <= W - 0.5 and box[3] <= H - 0.5
             truncation = 0.0 if inside else _truncation(self._silhouette_polygons(entity, K, R_wc, C, near), W, H)
+            if (corners_cam[k][:, 2] < near).any():  # crossing the camera's plane: its part in the view frustum
+                box = _amodal_box(corners_cam[k], K, near, (W, H))
             lo, hi = corners_local[k][0], corners_local[k][7]
             centre_local = (lo + hi) / 2
             pose = entity.world_from_entity
@@ -253,7 +257,7 @@ class GroundTruth:
                 instance_id=entity.instance_id, name=entity.name, class_name=entity.class_name,
                 class_id=CLASS_BY_NAME[entity.class_name].id, box_px=tight, amodal_box_px=tuple(float(a) for a in box),
                 visible_px=visible_px, silhouette_px=silhouette_px,
-                visible_fraction=min(1.0, visible_px / silhouette_px) if silhouette_px else 0.0, truncation=truncation,
+                visible_fraction=visible_px / silhouette_px if silhouette_px else 0.0, truncation=truncation,
                 center_m=tuple(centre.tolist()), size_m=tuple((hi - lo).tolist()),
                 yaw_deg=math.degrees(math.atan2(pose[1, 0], pose[0, 0])), foot_m=tuple(foot.tolist()),
             ))
@@ -338,8 +342,12 @@ def _clipped_hull(piece_cam: np.ndarray, near: float, K: np.ndarray) -> np.ndarr
     return uv[cv2.convexHull(uv.astype(np.float32), returnPoints=False).ravel()]
 
 
-def _amodal_box(corners_cam: np.ndarray, K: np.ndarray, near: float) -> tuple[float, float, float, float]:
-    """The box around the projection of a 3-D box (its 8 corners in the camera frame), cut at the near plane."""
+def _amodal_box(corners_cam: np.ndarray, K: np.ndarray, near: float,
+                frustum_px: tuple[int, int] | None = None) -> tuple[float, float, float, float]:
+    """The box around the projection of a 3-D box (its 8 corners in the camera frame), cut at
+    the near plane; with ``frustum_px`` (W, H) the projection of the part inside the view
+    frustum (the projection cut to the image), for boxes crossing the camera's plane, whose
+    near-plane cut otherwise projects tens of thousands of pixels away."""
     front = corners_cam[corners_cam[:, 2] >= near]
     if len(front) < 8:
         edges = corners_cam[_BOX_EDGES]  # 12×2×3
@@ -350,6 +358,13 @@ def _amodal_box(corners_cam: np.ndarray, K: np.ndarray, near: float) -> tuple[fl
         crossing[:, 2] = near
         front = np.concatenate([front, crossing])
     uv = _project(K, front)
+    if frustum_px is not None:
+        import shapely
+
+        W, H = frustum_px
+        seen = shapely.MultiPoint(uv).convex_hull.intersection(shapely.box(-0.5, -0.5, W - 0.5, H - 0.5))
+        if not seen.is_empty:
+            return tuple(float(a) for a in seen.bounds)
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
 

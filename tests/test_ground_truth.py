@@ -181,8 +181,27 @@ def test_an_object_cut_by_the_near_plane_is_clipped_there():
     expected = _ray_cast_box(view, (0.0, -1.0, 0.5), 0.0, SIZE)
     assert abs(truth.silhouette_px - expected.sum()) <= 2 and truth.visible_px == truth.silhouette_px
     assert all(math.isfinite(a) for a in truth.amodal_box_px)
-    assert truth.amodal_box_px[2] > 10 * W  # its near end projects far off to the right
+    # Its near end would project far off to the right: the amodal box is its part in the view frustum.
+    x0, y0, x1, y1 = truth.amodal_box_px
+    assert -0.5 <= x0 and x1 == W - 0.5 and -0.5 <= y0 < y1 <= H - 0.5
+    ys, xs = np.nonzero(expected)
+    assert x0 <= xs.min() and y0 <= ys.min() and y1 >= ys.max()  # it still holds every pixel of it
     assert 0.9 < truth.truncation < 1.0 and truth.box_px[2] == W
+
+
+def test_visible_fraction_is_visible_over_silhouette_pixels_even_where_the_render_disagrees():
+    gt = GroundTruth(_spec())
+    state = _state({"box": ((6.0, 0.0, 0.0), 0.0)})
+    view = _view()
+    instance = _instance_of(gt, view, state, ["box"])
+    ys, xs = np.nonzero(instance)
+    instance[ys.min() - 1, xs.min():xs.max() + 1] = 5  # a row the render drew that the model does not cover
+    (truth,) = gt.objects(view, state, instance)
+    assert truth.visible_px == np.count_nonzero(instance == 5) and truth.silhouette_px >= truth.visible_px
+    assert truth.visible_fraction == truth.visible_px / truth.silhouette_px == 1.0
+    instance[ys.min():ys.min() + 3] = 0  # now three rows hidden: exactly the fraction counted
+    (truth,) = gt.objects(view, state, instance)
+    assert truth.visible_fraction == truth.visible_px / truth.silhouette_px < 1.0
 
 
 def test_truncation_at_the_image_edge_matches_a_wider_camera():
