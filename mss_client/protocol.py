@@ -591,15 +591,19 @@ class ObjectTruth(Message):
     """Ground truth of one entity (a mover: person, vehicle, aircraft) in one frame. Listed
     when any part of its unoccluded silhouette falls inside the image, even if it is fully
     hidden behind something (then ``box_px`` is null and ``visible_px`` 0). Static scenery is
-    not listed. ``instance_id`` is the entity's id in the instance pass: the same in every
+    not listed (its objects have instance ids of their own in the instance pass, where 0 is no
+    object). ``instance_id`` is the entity's id in the instance pass: the same in every
     camera and for the whole run (never reused). Pixel boxes are ``[x_min, y_min, x_max,
     y_max]`` in the OpenCV pixel frame (the centre of pixel (u, v) at integer coordinates).
     ``box_px``: the tight box of the object's visible pixels in the instance pass, as pixel
     indices with the maxima exclusive (``x_max - x_min`` is the width in pixels; it equals
     the bounding box of ``instance == instance_id``). ``amodal_box_px``: the box around the
     projection of its 3-D box (clipped at the near plane), in continuous pixel coordinates
-    (pixel u covers u - 0.5 … u + 0.5); it may extend past the image. ``silhouette_px``: the
-    pixels inside the image its posed 3-D model would cover if nothing occluded it.
+    (pixel u covers u - 0.5 … u + 0.5); it may extend past the image, except for an object
+    crossing the camera's plane (partly behind the camera), whose amodal box is that of its
+    part inside the view frustum. ``silhouette_px``: the pixels inside the image its posed 3-D
+    model would cover if nothing occluded it, counting every visible pixel too (so
+    ``visible_px`` ≤ ``silhouette_px``).
     ``visible_fraction`` = ``visible_px`` / ``silhouette_px`` (occlusion by other things,
     inside the image); ``truncation``: the fraction of its whole unoccluded silhouette that
     lies outside the image (0 = fully inside); the fraction of it that you see is

@@ -22,12 +22,14 @@ Everything a client in any language needs. Generated from `mss_client/protocol.p
   The server answers every request with **exactly one reply**: one JSON frame, followed by
   binary frames only for `frame_reply`. Replies carry the request's `id`; match on it and
   ignore replies to ids you have given up on. A request that is not valid JSON, has more
-  than one frame, or exceeds 1 MiB gets an `error` reply (with `id` null when none could be read).
+  than one frame, or exceeds 1 MiB gets an `error` reply, with the request's `id` whenever it
+  reads as an integer (`5`, `5.0`, `"5"`, also out of range) and `id` null only when none does.
   The server answers between renders, so a reply can wait for the instant being rendered
   (seconds with Cycles on a CPU): choose a per-request timeout above one frame's render time.
 * Give your DEALER socket an identity (`ZMQ_IDENTITY`) `BASE#TAG` if you may reconnect: your
-  client id comes from BASE, and a resent request (same BASE, same `id`) is answered with the
-  answer already given, without acting twice (the "Lazy Pirate" pattern: time out, close,
+  client id comes from BASE, and a resent request (same BASE, same `id`, same bytes) is answered
+  with the answer already given, without acting twice — the server keeps each client's last 32
+  answers, so a client may pipeline up to 32 requests and resend any (the "Lazy Pirate" pattern: time out, close,
   reconnect with the same BASE and a new TAG, resend, give up after a bounded number of tries).
   The server hands no identity in use over: a connection that reuses a live one's identity is
   ignored. A fixed identity works too, but a reconnect under it may go unanswered until the
