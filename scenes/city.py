@@ -19,7 +19,7 @@ from scenes.spec import (
 from scenes.traffic_spec import KERB_HEIGHT_M, TrafficSpec
 
 SIDEWALK_HEIGHT_M = KERB_HEIGHT_M
-FACADES = [((168, 150, 130), "bricks"), ((200, 195, 185), "noise"), ((120, 125, 135), "noise"), ((180, 110, 85), "bricks"), ((220, 215, 200), "noise")]
+FACADES = [((165, 92, 72), "brick"), ((196, 192, 182), "concrete"), ((92, 98, 110), "glass_facade"), ((140, 95, 80), "brick"), ((222, 214, 196), "plaster")]
 
 
 def _lane_polygon(lane) -> Polygon:
@@ -39,7 +39,8 @@ def _streets(net) -> tuple[list[SceneObject], list]:
     road_area = unary_union([p.buffer(0) for p in roads if p.is_valid or p.buffer(0).is_valid])
     walks = unary_union([_lane_polygon(l) for l in net.lanes if l.kind == "sidewalk"]).difference(road_area.buffer(-0.01))
     meshes_road = [pg.flat(p, 0.0) for p in getattr(road_area, "geoms", [road_area]) if p.area > 0]
-    meshes_walk = [pg.prism(p, -0.05, SIDEWALK_HEIGHT_M) for p in getattr(walks, "geoms", [walks]) if p.area > 0.5]
+    walk_parts = [pg.prism_top_and_sides(p, -0.05, SIDEWALK_HEIGHT_M) for p in getattr(walks, "geoms", [walks]) if p.area > 0.5]
+    meshes_walk, meshes_kerb = [t for t, _ in walk_parts], [k for _, k in walk_parts]
     marks = []
     by_edge: dict[str, list] = {}
     for lane in net.lanes:
@@ -63,7 +64,8 @@ def _streets(net) -> tuple[list[SceneObject], list]:
     objects = [
         pg.merged_object("roads", meshes_road, "road", color_rgb=(58, 58, 62), roughness=0.8, texture="asphalt", texture_scale_m=1.0),
         pg.merged_object("road_markings", [m for m in marks if m is not None], "road", color_rgb=(235, 235, 230), roughness=0.6),
-        pg.merged_object("sidewalks", meshes_walk, "sidewalk", color_rgb=(175, 170, 160), roughness=0.8, texture="tiles", texture_scale_m=1.5),
+        pg.merged_object("sidewalks", meshes_walk, "sidewalk", color_rgb=(175, 170, 160), roughness=0.8, texture="paving", texture_scale_m=1.0),
+        pg.merged_object("kerbs", meshes_kerb, "sidewalk", color_rgb=(165, 162, 155), roughness=0.8, texture="kerb"),
     ]
     return [o for o in objects if o is not None], [l for l in net.lanes if l.kind == "sidewalk"]
 
@@ -113,18 +115,22 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool):
                 _building(rng, footprint, height, facades, lit, dark)
                 fx0, fy0, fx1, fy1 = footprint.bounds
                 roofs.append((footprint.centroid.x, footprint.centroid.y, height, fx1 - fx0, fy1 - fy0))
+    split = {c: [pg.split_top(m) for m in meshes] for c, meshes in facades.items()}
     objects = [
-        pg.merged_object(f"buildings_{c}", meshes, "building", color_rgb=FACADES[c][0], roughness=0.9, texture=FACADES[c][1], texture_scale_m=0.6)
-        for c, meshes in sorted(facades.items())
+        pg.merged_object(f"buildings_{c}", [sides for _, sides in parts], "building", color_rgb=FACADES[c][0], roughness=0.9,
+                         texture=FACADES[c][1], texture_seed=c)
+        for c, parts in sorted(split.items())
     ]
+    objects.append(pg.merged_object("roofs", [top for parts in split.values() for top, _ in parts], "building", color_rgb=(120, 118, 112),
+                                    roughness=0.9, texture="concrete", texture_seed=5))
     objects += [
         pg.merged_object("windows_lit", lit, "building", color_rgb=(255, 225, 160) if night else (70, 90, 110), roughness=0.05, emissive=True),
         pg.merged_object("windows", dark, "building", color_rgb=(55, 70, 85), roughness=0.05),
-        pg.merged_object("plazas", plazas, "sidewalk", color_rgb=(190, 185, 175), roughness=0.8, texture="tiles", texture_scale_m=2.0),
+        pg.merged_object("plazas", plazas, "sidewalk", color_rgb=(190, 185, 175), roughness=0.8, texture="paving", texture_scale_m=1.25, texture_seed=1),
         pg.merged_object("lawns", grass, "vegetation", color_rgb=(80, 130, 60), roughness=0.9, texture="grass", texture_scale_m=1.0),
-        pg.merged_object("park_trunks", trunks, "vegetation", color_rgb=(95, 70, 45)),
-        pg.merged_object("park_crowns", crowns, "vegetation", color_rgb=(60, 115, 50), texture="noise", texture_scale_m=0.7),
-        pg.merged_object("benches", furniture, "other", color_rgb=(120, 85, 55)),
+        pg.merged_object("park_trunks", trunks, "vegetation", color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
+        pg.merged_object("park_crowns", crowns, "vegetation", color_rgb=(60, 115, 50), roughness=0.8, texture="foliage", texture_scale_m=1.5),
+        pg.merged_object("benches", furniture, "other", color_rgb=(120, 85, 55), texture="wood"),
     ]
     return [o for o in objects if o is not None], roofs
 
@@ -164,20 +170,70 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
                                 position_m=(centre[0] - 0.14 * math.cos(head.heading_rad), centre[1] - 0.14 * math.sin(head.heading_rad), centre[2]),
                                 yaw_deg=math.degrees(head.heading_rad)))
     objects = [
-        pg.merged_object("poles", poles, "pole_sign", color_rgb=(70, 72, 75), roughness=0.4),
+        pg.merged_object("poles", poles, "pole_sign", color_rgb=(110, 114, 118), roughness=0.4, texture="metal"),
         pg.merged_object("signal_housings", housings, "pole_sign", color_rgb=(30, 30, 30), roughness=0.4),
         pg.merged_object("lamp_heads", heads, "pole_sign", color_rgb=(255, 235, 200) if night else (200, 200, 200), emissive=True),
-        pg.merged_object("street_trunks", trunks, "vegetation", color_rgb=(95, 70, 45)),
-        pg.merged_object("street_crowns", crowns, "vegetation", color_rgb=(70, 125, 55), texture="noise", texture_scale_m=0.7),
-        pg.merged_object("bins", bins, "other", color_rgb=(40, 90, 50)),
+        pg.merged_object("street_trunks", trunks, "vegetation", color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
+        pg.merged_object("street_crowns", crowns, "vegetation", color_rgb=(70, 125, 55), roughness=0.8, texture="foliage", texture_scale_m=1.5, texture_seed=1),
+        pg.merged_object("bins", bins, "other", color_rgb=(40, 90, 50), roughness=0.5, texture="metal", texture_seed=1),
     ]
     return [o for o in objects if o is not None], lamps, lights
 
 
+# AgX exposure for Cycles/EEVEE, measured with benchmarks/exposure.py (mean luma, clipped pixels per camera).
+DAY_EXPOSURE_EV = -2.0
+NIGHT_EXPOSURE_EV = 0.5
+OUTER_RINGS = 2  # blocks of static surroundings beyond the simulated grid, each side
+SKYLINE_M = (650.0, 1150.0)  # distance of the skyline's towers from the centre
+GROUND_M = 1800.0  # the ground reaches this far from the grid (the default far plane is 2 km)
+OUTER_FACADES = [((92, 98, 110), "glass_facade"), ((150, 140, 122), "glass_facade"), ((110, 120, 118), "glass_facade")]
+
+
+def _surroundings(spec: TrafficSpec, bounds, rng: random.Random) -> list[SceneObject]:
+    """Static and cheap: the street grid continues ``OUTER_RINGS`` blocks beyond the simulated
+    one (asphalt, paved blocks, buildings without separate windows: their facade texture has
+    them), and a skyline of towers on the horizon."""
+    b, g = spec.block_m, spec.grid_x
+    road_w = 2 * spec.lanes_per_direction * spec.lane_width_m
+    inset = road_w / 2 + spec.sidewalk_width_m + 1.5
+    x0, y0, x1, y1 = bounds
+    lo, hi = -OUTER_RINGS * b, (g - 1 + OUTER_RINGS) * b
+    lines = [rect(k * b - road_w / 2, lo - b / 2, k * b + road_w / 2, hi + b / 2) for k in range(-OUTER_RINGS, g + OUTER_RINGS)]
+    lines += [rect(lo - b / 2, k * b - road_w / 2, hi + b / 2, k * b + road_w / 2) for k in range(-OUTER_RINGS, spec.grid_y + OUTER_RINGS)]
+    inner = rect(x0, y0, x1, y1)
+    roads = unary_union(lines).difference(inner)
+    cells = [(i * b + inset, j * b + inset, (i + 1) * b - inset, (j + 1) * b - inset)
+             for i in range(-OUTER_RINGS, g - 1 + OUTER_RINGS) for j in range(-OUTER_RINGS, spec.grid_y - 1 + OUTER_RINGS)
+             if not (0 <= i < g - 1 and 0 <= j < spec.grid_y - 1)]
+    plazas = [pg.flat(rect(c[0] - spec.sidewalk_width_m, c[1] - spec.sidewalk_width_m, c[2] + spec.sidewalk_width_m, c[3] + spec.sidewalk_width_m), 0.02)
+              for c in cells]
+    facades: dict[int, list] = {}
+    for footprint, height in pg.city_blocks(rng, cells, [12.8, 16.0, 22.4, 28.8, 38.4, 48.0]):
+        facades.setdefault(rng.randrange(len(OUTER_FACADES)), []).append(pg.prism(footprint, 0.0, height))
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    for k in range(28):  # the skyline
+        angle = 2 * math.pi * (k + rng.uniform(-0.3, 0.3)) / 28
+        r = rng.uniform(*SKYLINE_M)
+        w, d = rng.uniform(25, 45), rng.uniform(25, 45)
+        px, py = cx + r * math.cos(angle), cy + r * math.sin(angle)
+        facades.setdefault(rng.randrange(len(OUTER_FACADES)), []).append(pg.prism(rect(px - w / 2, py - d / 2, px + w / 2, py + d / 2), 0.0, rng.uniform(40, 140)))
+    objects = [
+        pg.merged_object("outer_roads", [pg.flat(p, 0.0) for p in getattr(roads, "geoms", [roads]) if p.area > 1.0], "road",
+                         color_rgb=(62, 62, 66), roughness=0.8, texture="asphalt", texture_seed=1),
+        pg.merged_object("outer_plazas", plazas, "sidewalk", color_rgb=(178, 172, 162), roughness=0.8, texture="paving", texture_seed=2),
+    ]
+    split = {c: [pg.split_top(m) for m in meshes] for c, meshes in facades.items()}
+    objects += [pg.merged_object(f"outer_buildings_{c}", [sides for _, sides in parts], "building", color_rgb=OUTER_FACADES[c][0],
+                                 roughness=0.6, texture=OUTER_FACADES[c][1], texture_seed=10 + c) for c, parts in sorted(split.items())]
+    objects.append(pg.merged_object("outer_roofs", [top for parts in split.values() for top, _ in parts], "building",
+                                    color_rgb=(120, 118, 112), roughness=0.9, texture="concrete", texture_seed=6))
+    return [o for o in objects if o is not None]
+
+
 def _ground(bounds) -> SceneObject:
     x0, y0, x1, y1 = bounds
-    field = rect(x0 - 150, y0 - 150, x1 + 150, y1 + 150)
-    return pg.merged_object("ground", [pg.flat(field, -0.03)], "vegetation", color_rgb=(95, 125, 70), roughness=0.95, texture="grass", texture_scale_m=2.0)
+    field = rect(x0 - GROUND_M, y0 - GROUND_M, x1 + GROUND_M, y1 + GROUND_M)
+    return pg.merged_object("ground", [pg.flat(field, -0.03)], "vegetation", color_rgb=(95, 125, 70), roughness=0.95, texture="grass", texture_scale_m=1.5, texture_seed=1)
 
 
 def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traffic: TrafficSpec | None = None) -> SceneSpec:
@@ -186,11 +242,12 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
     traffic = traffic or TrafficSpec()
     net = read_network(build_network(traffic))
     lighting = Lighting.at_time_of_day(hour)
+    lighting = lighting.model_copy(update={"exposure_ev": NIGHT_EXPOSURE_EV if lighting.night else DAY_EXPOSURE_EV})
     rng = random.Random(seed)
     streets, sidewalks = _streets(net)
     blocks, roofs = _blocks(traffic, rng, lighting.night)
     furniture, lamps, lights = _street_furniture(sidewalks, net.signals, lighting.night, rng)
-    objects = [_ground(net.bounds_m), *streets, *blocks, *furniture]
+    objects = [_ground(net.bounds_m), *streets, *blocks, *furniture, *_surroundings(traffic, net.bounds_m, random.Random(seed + 1))]
     x0, y0, x1, y1 = net.bounds_m
     cx, cy, b = (x0 + x1) / 2, (y0 + y1) / 2, traffic.block_m
     alt = [(cx - 1.2 * b, cy - 1.2 * b, 35.0), (cx + 1.2 * b, cy - 1.0 * b, 40.0), (cx + 1.0 * b, cy + 1.2 * b, 30.0), (cx - 1.1 * b, cy + 1.0 * b, 45.0)]
@@ -218,7 +275,7 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
     edge = (tall[0] + math.copysign(tall[3] / 2 - 0.5, cx - tall[0]), tall[1] + math.copysign(tall[4] / 2 - 0.5, cy - tall[1]))
     cameras += [
         SceneCamera(name="rooftop_ptz", type="ptz", position_m=(edge[0], edge[1], tall[2] + 1.5), look_at_m=(cx, cy, 0.0), fov_deg=50.0),
-        SceneCamera(name="overview", type="mobile", position_m=(x0 - 60, y0 - 60, 110.0), look_at_m=(cx, cy, 0.0), fov_deg=60.0),
+        SceneCamera(name="overview", type="mobile", position_m=(x0 - 60, y0 - 60, 150.0), look_at_m=(cx, cy, 0.0), fov_deg=60.0),
         # On the sidewalk (outside the road's lanes, on the kerb), looking down the street.
         SceneCamera(name="street_level", position_m=(j(1, 1)[0] + b / 2, j(1, 1)[1] - walk_y, 1.8), look_at_m=(j(2, 1)[0] + 10, j(2, 1)[1] - 3, 1.2), fov_deg=70.0),
         SceneCamera(name="avenue", type="ptz", position_m=(j(0, 2)[0] - 9, j(0, 2)[1] + 9, 9.0), look_at_m=(j(3, 2)[0], j(3, 2)[1], 0.0), fov_deg=45.0),

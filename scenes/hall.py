@@ -5,6 +5,7 @@ machines, a notice board, ceiling lights."""
 
 from __future__ import annotations
 
+import numpy as np
 from shapely.geometry import Polygon
 from shapely.geometry import box as rect
 from shapely.ops import unary_union
@@ -39,6 +40,84 @@ def _stairs(area: Polygon, first_step_x: float, steps: int = 16, rise_m: float =
         xa = first_step_x - (k + 1) * run
         meshes.append(pg.prism(rect(x0, y0, xa + run, y1), 0.0, (k + 1) * rise_m))
     return meshes
+
+
+STREET_LANE_M = 3.2
+# AgX exposure for Cycles/EEVEE, measured with benchmarks/exposure.py (mean luma, clipped pixels per camera).
+HALL_EXPOSURE_EV = -3.0
+
+
+def _outside(floor: Polygon, openings, seed: int) -> list:
+    """What the doors open onto: a paved forecourt and a threshold under each door (no sky
+    gaps), a street with lane markings in front of the hall, buildings across it and beside
+    the hall, a corridor behind the east door, street trees and lamps (night only)."""
+    import random
+
+    rng = random.Random(seed)
+    x0, y0, x1, y1 = floor.bounds
+    yk = y0 - WALL_THICKNESS_M - 8.0  # the kerb between the forecourt and the street
+    road = rect(x0 - 80, yk - 4 * STREET_LANE_M, x1 + 80, yk)
+    walk = rect(x0 - 80, road.bounds[1] - 4.0, x1 + 80, road.bounds[1])
+    forecourt = rect(x0 - 80, yk, x1 + 80, y0 + 0.01).difference(floor.buffer(WALL_THICKNESS_M - 0.01, join_style="mitre"))
+    thresholds = [pg.flat(p, 0.0) for p in getattr(openings, "geoms", [openings]) if p.area > 0.01]
+    walk_top, walk_kerb = pg.prism_top_and_sides(walk, -0.05, 0.15)
+    fore_top, fore_kerb = pg.prism_top_and_sides(rect(x0 - 80, yk, x1 + 80, y0 - WALL_THICKNESS_M), -0.05, 0.0)
+    marks = [pg.strip(np.array([[x0 - 80, yk - 2 * STREET_LANE_M], [x1 + 80, yk - 2 * STREET_LANE_M]]), 0.12, 0.01)]
+    for lane in (1, 3):
+        marks += [pg.strip(piece, 0.12, 0.01) for piece in pg.dashes(np.array([[x0 - 80, yk - lane * STREET_LANE_M], [x1 + 80, yk - lane * STREET_LANE_M]]), 3.0, 6.0)]
+    # Buildings across the street (with side streets between them) and on either side of the hall.
+    across, y_back = [], walk.bounds[1] - 1.0
+    x = x0 - 80
+    while x < x1 + 70:
+        w = rng.uniform(14, 28)
+        across.append((rect(x, y_back - rng.uniform(12, 20), x + w, y_back), rng.choice([9.6, 12.8, 16.0, 19.2])))
+        x += w + (rng.uniform(8, 12) if rng.random() < 0.3 else 0.5)
+    beside = [(rect(x0 - 40, yk + 2.0, x0 - 6.0, y1 + 20.0), 12.8), (rect(x1 + 12.0, yk + 2.0, x1 + 40, y1 + 20.0), 16.0)]
+    facades: dict[int, list] = {}
+    windows = []
+    for footprint, height in across + beside:
+        facades.setdefault(rng.randrange(3), []).append(pg.prism(footprint, 0.0, height))
+        fx0, fy0, fx1, fy1 = footprint.bounds
+        if footprint in [f for f, _ in across]:  # windows on the street side
+            for k in range(int((fx1 - fx0) // 3.0)):
+                for f in range(int((height - 1.0) // 3.2)):
+                    windows.append(pg.facade_quad(1.4, 1.5, (fx0 + 1.5 + 3.0 * k, fy1 + 0.03, f * 3.2 + 1.6), 0.0))
+    split = {c: [pg.split_top(m) for m in meshes] for c, meshes in facades.items()}
+    looks = [((165, 92, 72), "brick"), ((196, 192, 182), "concrete"), ((222, 214, 196), "plaster")]
+    trunks, crowns, poles = [], [], []
+    for k, xt in enumerate(np.arange(x0 - 70, x1 + 70, 12.0)):
+        trunks.append(pg.cylinder(0.18, 3.0, (xt, yk + 1.0, 0.0), 8))
+        crowns.append(pg.sphere(rng.uniform(1.6, 2.2), (xt, yk + 1.0, 4.6), 1))
+        poles.append(pg.cylinder(0.09, 7.0, (xt + 6.0, walk.bounds[1] + 0.6, 0.15), 8))
+    # The corridor behind the east opening: floor, two walls, an end wall and a ceiling at door height.
+    corridor = []
+    for p in getattr(openings, "geoms", [openings]):
+        bx0, by0, bx1, by1 = p.bounds
+        if p.area > 0.01 and bx0 >= x1 - 0.5:
+            far = bx1 + 10.0
+            corridor += [pg.flat(rect(bx1 - 0.01, by0, far, by1), 0.0), pg.flat(rect(bx1 - 0.01, by0, far, by1), DOOR_HEIGHT_M),
+                         pg.prism(rect(bx1 - 0.01, by0 - 0.2, far, by0), 0.0, DOOR_HEIGHT_M),
+                         pg.prism(rect(bx1 - 0.01, by1, far, by1 + 0.2), 0.0, DOOR_HEIGHT_M), pg.prism(rect(far, by0, far + 0.2, by1), 0.0, DOOR_HEIGHT_M)]
+    objects = [
+        pg.merged_object("thresholds", thresholds, "structure", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
+        pg.merged_object("forecourt", [pg.flat(p, -0.005) for p in getattr(forecourt, "geoms", [forecourt]) if p.area > 0.01] + [fore_top, walk_top],
+                         "sidewalk", color_rgb=(178, 172, 162), roughness=0.8, texture="paving"),
+        pg.merged_object("kerbs", [fore_kerb, walk_kerb], "sidewalk", color_rgb=(165, 162, 155), roughness=0.8, texture="kerb"),
+        pg.merged_object("street", [pg.flat(road, -0.05)], "road", color_rgb=(62, 62, 66), roughness=0.8, texture="asphalt"),
+        pg.merged_object("street_markings", [m for m in marks if m is not None], "road", color_rgb=(235, 235, 230), roughness=0.6),
+        pg.merged_object("corridor", corridor, "structure", color_rgb=(215, 210, 198), roughness=0.8, texture="plaster", texture_seed=2),
+        pg.merged_object("ground", [pg.flat(rect(x0 - 400, y0 - 400, x1 + 400, y1 + 400), -0.1)], "vegetation", color_rgb=(80, 125, 55),
+                         roughness=0.95, texture="grass"),
+        pg.merged_object("street_trees", trunks, "vegetation", color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
+        pg.merged_object("street_crowns", crowns, "vegetation", color_rgb=(70, 125, 55), roughness=0.8, texture="foliage", texture_scale_m=1.5),
+        pg.merged_object("street_poles", poles, "pole_sign", color_rgb=(110, 114, 118), roughness=0.4, texture="metal"),
+        pg.merged_object("windows_across", windows, "building", color_rgb=(55, 70, 85), roughness=0.05),
+        pg.merged_object("roofs_across", [t for parts in split.values() for t, _ in parts], "building", color_rgb=(120, 118, 112),
+                         roughness=0.9, texture="concrete", texture_seed=5),
+    ]
+    objects += [pg.merged_object(f"buildings_across_{c}", [sd for _, sd in parts], "building", color_rgb=looks[c][0], roughness=0.9,
+                                 texture=looks[c][1], texture_seed=c) for c, parts in sorted(split.items())]
+    return objects
 
 
 def build(full: bool, seed: int = 0) -> SceneSpec:
@@ -76,17 +155,16 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
             if floor.buffer(-1.0).contains(Polygon([(x - 0.6, y - 0.6), (x + 0.6, y - 0.6), (x + 0.6, y + 0.6), (x - 0.6, y + 0.6)])):
                 panels.append(pg.box((1.2, 1.2, 0.05), (x, y, WALL_HEIGHT_M - 0.03)))
                 lights.append(PointLight(position_m=(x, y, WALL_HEIGHT_M - 0.4), power_w=900.0, color_rgb=(255, 244, 229), night_only=False))
-    outside = rect(x0 - 30, y0 - 40, x1 + 30, y0 - WALL_THICKNESS_M)  # the forecourt seen through the doors
     objects = [
-        pg.merged_object("floor", [pg.flat(floor, 0.0)], "structure", color_rgb=(200, 195, 185), roughness=0.35, texture="tiles", texture_scale_m=0.6),
-        pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M)], "structure", color_rgb=(235, 235, 232), roughness=0.9),
-        pg.merged_object("walls", walls, "structure", color_rgb=(225, 220, 205), roughness=0.8, texture="noise", texture_scale_m=2.0),
-        pg.merged_object("stairs_and_pillars", structure, "structure", color_rgb=(170, 165, 160), roughness=0.6, texture="noise", texture_scale_m=1.0),
-        pg.merged_object("furniture", furniture, "other", color_rgb=(150, 105, 65), roughness=0.5, texture="noise", texture_scale_m=0.4),
+        pg.merged_object("floor", [pg.flat(floor, 0.0)], "structure", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
+        pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M)], "structure", color_rgb=(235, 235, 232), roughness=0.9, texture="plaster", texture_seed=1),
+        pg.merged_object("walls", walls, "structure", color_rgb=(225, 220, 205), roughness=0.8, texture="plaster"),
+        pg.merged_object("stairs_and_pillars", structure, "structure", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),
+        pg.merged_object("furniture", furniture, "other", color_rgb=(150, 105, 65), roughness=0.5, texture="wood"),
         pg.merged_object("glass", glass, "structure", color_rgb=(90, 120, 140), roughness=0.05),
         pg.merged_object("light_panels", panels, "structure", color_rgb=(255, 250, 240), roughness=0.3, emissive=True),
-        pg.merged_object("forecourt", [pg.flat(outside, -0.01)], "sidewalk", color_rgb=(160, 155, 150), roughness=0.8, texture="tiles", texture_scale_m=1.2),
     ]
+    objects += _outside(floor, openings, seed)
     h = WALL_HEIGHT_M - 0.6
     door = next(a for a in crowd.entrances if a.name == "main_door")
     dx = sum(p[0] for p in door.polygon_m) / len(door.polygon_m)
@@ -104,7 +182,8 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
         objects=[o for o in objects if o is not None],
         templates=[templates.person()],
         cameras=cameras,
-        lighting=Lighting(sun_elevation_deg=40.0, sun_azimuth_deg=-70.0, sun_strength=2.0, sky_rgb=(170, 195, 225), physical_sky=True),
+        lighting=Lighting(sun_elevation_deg=40.0, sun_azimuth_deg=-70.0, sun_strength=2.0, sky_rgb=(170, 195, 225), physical_sky=True,
+                          exposure_ev=HALL_EXPOSURE_EV),
         lights=lights,
         background_class="sky",
         crowd=crowd,

@@ -97,3 +97,37 @@ def along(line: np.ndarray, spacing_m: float, offset_m: float = 0.0):
         p, q = ls.interpolate(s), ls.interpolate(min(s + 0.5, ls.length))
         heading = math.atan2(q.y - p.y, q.x - p.x) if (q.x, q.y) != (p.x, p.y) else 0.0
         yield np.array([p.x, p.y]), heading
+
+
+def prism_top_and_sides(polygon: Polygon, z0: float, z1: float) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """A prism split into its top face and its sides (the bottom is never seen), so the two
+    can take different materials (a sidewalk's paving and its kerb)."""
+    return split_top(prism(polygon, z0, z1))
+
+
+def split_top(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """(faces looking up, vertical faces) of a mesh; faces looking down are dropped."""
+    up = mesh.face_normals[:, 2]
+    top = mesh.submesh([np.nonzero(up > 0.5)[0]], append=True)
+    sides = mesh.submesh([np.nonzero(np.abs(up) <= 0.5)[0]], append=True)
+    return top, sides
+
+
+def city_blocks(rng, cells: list[tuple[float, float, float, float]], heights_m: list[float], margin_m: float = 1.0,
+                split: bool = True) -> list[tuple[Polygon, float]]:
+    """Cheap static buildings for the surroundings: in each cell (x0, y0, x1, y1) one or four
+    box footprints with a random height from ``heights_m``."""
+    from shapely.geometry import box as rect
+
+    out = []
+    for x0, y0, x1, y1 in cells:
+        if split:
+            mx, my = (x0 + x1) / 2, (y0 + y1) / 2
+            parts = [(x0, y0, mx - 1, my - 1), (mx + 1, y0, x1, my - 1), (x0, my + 1, mx - 1, y1), (mx + 1, my + 1, x1, y1)]
+        else:
+            parts = [(x0, y0, x1, y1)]
+        for a0, b0, a1, b1 in parts:
+            if a1 - a0 < 2 * margin_m + 2 or b1 - b0 < 2 * margin_m + 2:
+                continue
+            out.append((rect(a0 + margin_m, b0 + margin_m, a1 - margin_m, b1 - margin_m), rng.choice(heights_m)))
+    return out

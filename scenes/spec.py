@@ -85,8 +85,10 @@ class MeshShape(StrictModel):
 
 Shape = Annotated[Union[Box, Sphere, Cylinder, Plane, MeshShape], Field(discriminator="shape")]
 
-# Procedural surface patterns (Cycles/EEVEE; Workbench shows the flat colour).
-Texture = Literal["none", "noise", "tiles", "bricks", "asphalt", "grass"]
+# Procedural image textures (scenes/textures.py: tileable, seeded, tinted by the object's colour),
+# shown by all three engines; "none": the flat colour.
+Texture = Literal["none", "asphalt", "paving", "kerb", "brick", "concrete", "glass_facade", "grass", "bark", "foliage",
+                  "floor_tiles", "plaster", "wood", "metal"]
 
 
 class SceneObject(StrictModel):
@@ -99,7 +101,8 @@ class SceneObject(StrictModel):
     color_rgb: RGB = (180, 180, 180)
     roughness: Annotated[float, Field(ge=0, le=1)] = 0.6
     texture: Texture = "none"
-    texture_scale_m: PositiveFloat = 1.0
+    texture_scale_m: PositiveFloat = 1.0  # the texture's size on the surface: 1 = its natural size
+    texture_seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
     # Glows at night (lit windows, lamp heads); an ordinary surface by day.
     emissive: bool = False
     instance_id: Annotated[int, Field(ge=1, le=MAX_INSTANCE_ID)] | None = None
@@ -304,6 +307,8 @@ class Lighting(StrictModel):
     # Blender's physical sky (Cycles/EEVEE) instead of the flat sky colour.
     physical_sky: bool = False
     night: bool = False  # emissive parts glow, headlights on
+    # Cycles/EEVEE exposure (stops) under the AgX view transform, chosen per scene (benchmarks/exposure.py).
+    exposure_ev: Annotated[float, Field(ge=-10, le=10)] = 0.0
 
     def sun_direction(self) -> np.ndarray:
         """Unit vector from the scene towards the sun."""

@@ -16,11 +16,14 @@ _ENGINE_IDS = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES", "eevee": "B
 _WORKBENCH_AA = ((1, "OFF"), (5, "5"), (8, "8"), (11, "11"), (16, "16"), (32, "32"))
 
 
-def _color_management(scene: bpy.types.Scene, view_transform: str) -> None:
+EXPOSURE_PROPERTY = "mss_exposure_ev"  # set by scene_build from the scene's Lighting.exposure_ev
+
+
+def _color_management(scene: bpy.types.Scene, view_transform: str, exposure_ev: float = 0.0) -> None:
     view = scene.view_settings
     view.view_transform = view_transform
     view.look = "None"
-    view.exposure = 0.0
+    view.exposure = exposure_ev
     view.gamma = 1.0
     scene.render.dither_intensity = 0.0
 
@@ -38,7 +41,9 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality) -> None:
     if quality.engine == "workbench":
         shading = scene.display.shading
         shading.light = "STUDIO"
-        shading.color_type = "MATERIAL"
+        # The active image texture of each material (scenes/textures.py, people's clothes);
+        # a material without one shows its colour.
+        shading.color_type = "TEXTURE"
         # Shadows cost 2–3× the render in the city (430 vs 180 ms at VGA, measured): only
         # with anti-aliasing, i.e. when the caller chose quality over speed.
         shading.show_shadows = quality.samples > 1
@@ -62,10 +67,10 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality) -> None:
             cycles.denoising_prefilter = "NONE"
             cycles.denoising_quality = "FAST"
         scene.render.use_persistent_data = quality.persistent_data
-        _color_management(scene, "AgX")
+        _color_management(scene, "AgX", float(scene.get(EXPOSURE_PROPERTY, 0.0)))
     else:
         scene.eevee.taa_render_samples = quality.samples
-        _color_management(scene, "AgX")
+        _color_management(scene, "AgX", float(scene.get(EXPOSURE_PROPERTY, 0.0)))
 
 
 def configure_labels(scene: bpy.types.Scene) -> None:

@@ -9,11 +9,18 @@ import bpy
 import numpy as np
 from mathutils import Euler, Vector
 
+from mss_server.blender import engines
+from scenes import textures
 from scenes.meshes import mesh_for
 from scenes.spec import Lighting, SceneSpec, Shape, Sphere, Texture
 
 EMISSION_STRENGTH = 6.0  # lit windows, lamp heads and headlights at night
 RAIN_FALL_MPS = 9.0
+# Bump from a texture's height map (0..1 over the image): depth of its relief in metres.
+BUMP_STRENGTH = 0.5
+BUMP_DISTANCE_M = 0.01
+EXPOSURE_PROPERTY = engines.EXPOSURE_PROPERTY
+PHYSICAL_SKY_STRENGTH = 1.0  # the multiple-scattering sky without its sun disc, next to a sun lamp of ~4 W/m²
 
 
 def srgb_to_linear(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
@@ -42,6 +49,8 @@ def _bpy_mesh(name: str, shape: Shape) -> bpy.types.Mesh:
     bpy_mesh = mesh_from_arrays(name, np.asarray(tri.vertices, dtype=np.float32), faces, np.zeros(len(faces), np.int32), 1)
     if isinstance(shape, Sphere):
         bpy_mesh.shade_smooth()
+    else:  # Blender ≥ 4.1 shades a mesh without a sharp_face attribute smooth: boxes became pillows
+        bpy_mesh.shade_flat()
     return bpy_mesh
 
 
@@ -60,81 +69,106 @@ def mesh_from_arrays(name: str, vertices: np.ndarray, faces: np.ndarray, face_sl
     return bpy_mesh
 
 
-def _texture_nodes(tree, texture: Texture, scale_m: float, linear_rgb):
-    """A procedural colour around ``linear_rgb`` in object coordinates (no UVs needed)."""
-    nodes, links = tree.nodes, tree.links
-    coords = nodes.new("ShaderNodeTexCoord")
-    mapping = nodes.new("ShaderNodeMapping")
-    mapping.inputs["Scale"].default_value = (1.0 / scale_m,) * 3
-    links.new(coords.outputs["Object"], mapping.inputs["Vector"])
-    base = (*linear_rgb, 1.0)
-    darker = (*(0.7 * c for c in linear_rgb), 1.0)
-    if texture in ("tiles", "bricks"):
-        tex = nodes.new("ShaderNodeTexBrick")
-        tex.inputs["Color1"].default_value = base
-        tex.inputs["Color2"].default_value = (*(0.88 * c for c in linear_rgb), 1.0)
-        tex.inputs["Mortar"].default_value = (*(0.55 * c for c in linear_rgb), 1.0)
-        tex.inputs["Mortar Size"].default_value = 0.01 if texture == "tiles" else 0.02
-        if texture == "tiles":
-            tex.offset = 0.0  # square floor tiles, not staggered bricks
-            tex.inputs["Brick Width"].default_value = 1.0
-            tex.inputs["Row Height"].default_value = 1.0
-        links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
-        return tex.outputs["Color"]
-    tex = nodes.new("ShaderNodeTexNoise")
-    tex.inputs["Scale"].default_value = {"noise": 2.0, "asphalt": 40.0, "grass": 12.0}[texture]
-    tex.inputs["Detail"].default_value = 6.0
-    links.new(mapping.outputs["Vector"], tex.inputs["Vector"])
-    mix = nodes.new("ShaderNodeMix")
-    mix.data_type = "RGBA"
-    mix.inputs["A"].default_value = darker
-    mix.inputs["B"].default_value = base
-    links.new(tex.outputs["Fac"], mix.inputs["Factor"])
-    return mix.outputs["Result"]
+def box_uv(vertices: np.ndarray, faces: np.ndarray, tile_m: tuple[float, float]) -> np.ndarray:
+    """Per-loop UVs by box projection in the mesh's own (metric) coordinates: a face is
+    projected along its normal's dominant axis (walls: u horizontal, v = height; floors:
+    u = x, v = y), and one UV unit is one texture tile of ``tile_m`` metres."""
+    tri = vertices[faces].astype(np.float64)  # F×3×3
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    axis = np.abs(normal).argmax(axis=1)[:, None]
+    u = np.where(axis == 0, tri[..., 1], tri[..., 0])
+    v = np.where(axis == 2, tri[..., 1], tri[..., 2])
+    return np.stack([u / tile_m[0], v / tile_m[1]], axis=-1).reshape(-1, 2).astype(np.float32)
+
+
+def add_uv_layer(bpy_mesh: bpy.types.Mesh, uv: np.ndarray) -> None:
+    layer = bpy_mesh.uv_layers.new(name="UVMap")
+    layer.data.foreach_set("uv", uv.ravel())
 
 
 class Library:
-    """Meshes and materials made once and shared by every object that needs the same."""
+    """Meshes, materials and images made once and shared by every object that needs the same."""
 
     def __init__(self) -> None:
-        self.meshes: dict[Shape, bpy.types.Mesh] = {}
+        self.meshes: dict[tuple, bpy.types.Mesh] = {}
         self.materials: dict[tuple, bpy.types.Material] = {}
+        self.images: dict[str, bpy.types.Image] = {}
 
-    def mesh(self, shape: Shape) -> bpy.types.Mesh:
-        if shape not in self.meshes:
-            self.meshes[shape] = _bpy_mesh(f"mesh_{len(self.meshes)}_{shape.shape}", shape)
-        return self.meshes[shape]
+    def mesh(self, shape: Shape, uv_tile_m: tuple[float, float] | None = None) -> bpy.types.Mesh:
+        """The mesh of ``shape``; with ``uv_tile_m``, one with box-projected UVs at that tile size."""
+        key = (shape, uv_tile_m)
+        if key not in self.meshes:
+            bpy_mesh = _bpy_mesh(f"mesh_{len(self.meshes)}_{shape.shape}", shape)
+            if uv_tile_m is not None:
+                tri = mesh_for(shape)
+                add_uv_layer(bpy_mesh, box_uv(np.asarray(tri.vertices), np.asarray(tri.faces), uv_tile_m))
+            self.meshes[key] = bpy_mesh
+        return self.meshes[key]
 
-    def material(self, rgb, roughness: float, glowing: bool = False, texture: Texture = "none", texture_scale_m: float = 1.0):
-        key = (tuple(rgb), round(roughness, 3), glowing, texture, round(texture_scale_m, 3))
+    def image(self, path, non_color: bool = False) -> bpy.types.Image:
+        key = str(path)
+        if key not in self.images:
+            bpy_image = bpy.data.images.load(key, check_existing=True)
+            if non_color:
+                bpy_image.colorspace_settings.name = "Non-Color"
+            self.images[key] = bpy_image
+        return self.images[key]
+
+    def material(self, rgb, roughness: float, glowing: bool = False, texture: Texture = "none", texture_seed: int = 0):
+        """A Principled BSDF material: a flat colour, or with ``texture`` the procedural image
+        tinted by ``rgb`` on Base Color (the active node, which Workbench's texture mode shows),
+        its roughness map on Roughness and its height map through a Bump node on Normal.
+        Textured meshes need a UV map (``Library.mesh(shape, uv_tile_m)``)."""
+        key = (tuple(rgb), round(roughness, 3), glowing, texture, texture_seed)
         if key not in self.materials:
             linear = srgb_to_linear(rgb)
             bpy_mat = bpy.data.materials.new(f"mat_{len(self.materials)}")
-            bpy_mat.diffuse_color = (*linear, 1.0)  # what Workbench shows
+            bpy_mat.diffuse_color = (*linear, 1.0)  # what Workbench shows without a texture
             bpy_mat.roughness = roughness
-            bsdf = bpy_mat.node_tree.nodes.get("Principled BSDF")
-            if texture != "none":
-                bpy_mat.node_tree.links.new(_texture_nodes(bpy_mat.node_tree, texture, texture_scale_m, linear), bsdf.inputs["Base Color"])
-            else:
-                bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
+            tree = bpy_mat.node_tree
+            bsdf = tree.nodes.get("Principled BSDF")
+            bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
             bsdf.inputs["Roughness"].default_value = roughness
+            if texture != "none":
+                self._textured(tree, bsdf, texture, tuple(rgb), texture_seed)
             if glowing:
                 bsdf.inputs["Emission Color"].default_value = (*linear, 1.0)
                 bsdf.inputs["Emission Strength"].default_value = EMISSION_STRENGTH
             self.materials[key] = bpy_mat
         return self.materials[key]
 
+    def _textured(self, tree, bsdf, texture: str, rgb, seed: int) -> None:
+        albedo_path, surface_path = textures.texture_files(texture, rgb, seed)
+        nodes, links = tree.nodes, tree.links
+        albedo = nodes.new("ShaderNodeTexImage")
+        albedo.image = self.image(albedo_path)
+        albedo.interpolation = "Linear"
+        links.new(albedo.outputs["Color"], bsdf.inputs["Base Color"])
+        surface = nodes.new("ShaderNodeTexImage")
+        surface.image = self.image(surface_path, non_color=True)
+        split = nodes.new("ShaderNodeSeparateColor")
+        links.new(surface.outputs["Color"], split.inputs["Color"])
+        links.new(split.outputs["Red"], bsdf.inputs["Roughness"])
+        bump = nodes.new("ShaderNodeBump")
+        bump.inputs["Strength"].default_value = BUMP_STRENGTH
+        bump.inputs["Distance"].default_value = BUMP_DISTANCE_M
+        links.new(split.outputs["Green"], bump.inputs["Height"])
+        links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
+        nodes.active = albedo  # Workbench's texture colour mode shows the active image node
+
 
 def new_mesh_object(scene, name, shape, position, rotation_deg, rgb, roughness, instance_id, library: Library,
-                    parent=None, emissive=False, texture: Texture = "none", texture_scale_m: float = 1.0) -> bpy.types.Object:
-    bpy_obj = bpy.data.objects.new(name, library.mesh(shape))
+                    parent=None, emissive=False, texture: Texture = "none", texture_scale_m: float = 1.0,
+                    texture_seed: int = 0) -> bpy.types.Object:
+    uv_tile_m = textures.uv_tile_m(texture, texture_scale_m) if texture != "none" else None
+    bpy_obj = bpy.data.objects.new(name, library.mesh(shape, uv_tile_m))
     scene.collection.objects.link(bpy_obj)
     if parent is not None:
         bpy_obj.parent = parent  # identity parent inverse: the offset is in the parent's frame
     bpy_obj.location = position
     bpy_obj.rotation_euler = Euler([math.radians(a) for a in rotation_deg], "XYZ")
     bpy_obj.material_slots[0].link = "OBJECT"
-    bpy_obj.material_slots[0].material = library.material(rgb, roughness, emissive, texture, texture_scale_m)
+    bpy_obj.material_slots[0].material = library.material(rgb, roughness, emissive, texture, texture_seed)
     bpy_obj.color = label_color(instance_id)
     bpy_obj.pass_index = instance_id
     return bpy_obj
@@ -154,8 +188,10 @@ def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
         sky_tex.sun_elevation = math.radians(light.sun_elevation_deg)
         # Blender's sky measures the sun's rotation from -Y, clockwise; ours from +X, counter-clockwise.
         sky_tex.sun_rotation = math.radians(90.0 - light.sun_azimuth_deg)
+        # The sun is the sun lamp (its shadows, its strength): the sky's own sun disc would light the scene twice.
+        sky_tex.sun_disc = False
         tree.links.new(sky_tex.outputs["Color"], background.inputs["Color"])
-        background.inputs["Strength"].default_value = 0.3 * light.sky_strength  # the physical sky is bright
+        background.inputs["Strength"].default_value = PHYSICAL_SKY_STRENGTH * light.sky_strength
     else:
         background.inputs["Color"].default_value = (*sky, 1.0)
     if spec.weather.kind == "fog":
@@ -237,13 +273,14 @@ class BuiltScene:
 def build_scene(spec: SceneSpec) -> BuiltScene:
     """Reset and build ``spec``'s static world (entities are added by the entity pool)."""
     scene = reset_to_empty()
+    scene[EXPOSURE_PROPERTY] = spec.lighting.exposure_ev
     _build_world(scene, spec)
     library = Library()
     night = spec.lighting.night
     for obj in spec.objects:
         new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
                         obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
-                        texture_scale_m=obj.texture_scale_m)
+                        texture_scale_m=obj.texture_scale_m, texture_seed=obj.texture_seed)
     _build_lamps(scene, spec)
     signals = SignalLamps(scene, spec, library) if spec.signal_lamps else None
     return BuiltScene(scene, library, _build_rain(scene, spec, library), signals)

@@ -1,0 +1,352 @@
+"""Procedural surface textures: seeded, tileable numpy/OpenCV images, cached as PNG.
+
+Every kind of surface (asphalt, paving slabs, brick, grass, …) is drawn from a seed as two
+images of ``SIZE_PX``² pixels that repeat without seams:
+
+* the albedo (sRGB), tinted by the object's colour, what Workbench's texture mode, Cycles and
+  EEVEE all show;
+* a surface map (linear): red = roughness, green = height (for a bump node).
+
+One image covers ``KINDS[kind].tile_m`` metres (times the object's ``texture_scale_m``), so
+the renderer maps it with UVs in metres divided by that (``uv_tile_m``). Images are made
+at first use and cached under ``assets/textures/`` (``texture_files``); the same seed gives
+the same pixels on every machine (numpy's PCG64 and OpenCV, no downloads).
+
+Seamless by construction: noise is synthesised in the Fourier domain (periodic), blurs wrap
+around the edges, cellular noise measures distances on the torus, and every grid pattern
+(bricks, slabs, tiles, window bays) has a whole number of cells per image.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import tempfile
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import cv2
+import numpy as np
+
+SIZE_PX = 256
+CACHE_DIR = Path(__file__).resolve().parents[1] / "assets" / "textures"
+
+
+@dataclass(frozen=True)
+class TextureMaps:
+    albedo_rgb: np.ndarray  # uint8 H×W×3, sRGB
+    roughness: np.ndarray  # uint8 H×W, roughness·255
+    height: np.ndarray  # uint8 H×W, relative height (0 low, 255 high)
+
+
+# --- tileable building blocks -------------------------------------------------------------
+
+
+def fbm(rng: np.random.Generator, size: int = SIZE_PX, beta: float = 2.0, low_cut: float = 1.0,
+        stretch: tuple[float, float] = (1.0, 1.0)) -> np.ndarray:
+    """Periodic fractal noise (zero mean, unit std): white noise shaped by 1/f^(beta/2) in
+    amplitude. ``stretch`` > 1 along an axis makes features longer along it (wood grain)."""
+    white = rng.standard_normal((size, size))
+    fy = np.fft.fftfreq(size)[:, None] * size * stretch[1]
+    fx = np.fft.fftfreq(size)[None, :] * size * stretch[0]
+    f = np.sqrt(fx**2 + fy**2)
+    amp = np.where(f >= low_cut, 1.0 / np.maximum(f, 1e-9) ** (beta / 2.0), 0.0)
+    out = np.real(np.fft.ifft2(np.fft.fft2(white) * amp))
+    return (out - out.mean()) / max(out.std(), 1e-9)
+
+
+def blur_wrap(img: np.ndarray, sigma_px: float) -> np.ndarray:
+    pad = int(3 * sigma_px) + 1
+    padded = np.pad(img, [(pad, pad), (pad, pad)] + [(0, 0)] * (img.ndim - 2), mode="wrap")
+    return cv2.GaussianBlur(padded.astype(np.float32), (0, 0), sigma_px, borderType=cv2.BORDER_REFLECT)[pad:-pad, pad:-pad]
+
+
+def worley(rng: np.random.Generator, points: int, size: int = SIZE_PX) -> tuple[np.ndarray, np.ndarray]:
+    """Cellular noise on the torus: distance to the nearest seed point (in pixels) and the
+    index of that point, per pixel (OpenCV's exact distance transform on a 3×3 tiling)."""
+    seeds = rng.integers(0, size, (points, 2))
+    free = np.ones((size, size), np.uint8)
+    free[seeds[:, 1], seeds[:, 0]] = 0
+    tiled = np.tile(free, (3, 3))
+    dist, labels = cv2.distanceTransformWithLabels(tiled, cv2.DIST_L2, cv2.DIST_MASK_PRECISE, labelType=cv2.DIST_LABEL_PIXEL)
+    # Labels number the zero pixels in scan order; map each back to its seed point.
+    ys, xs = np.nonzero(tiled == 0)
+    owner = np.zeros(len(ys) + 1, np.int64)
+    index = {(int(x) % size, int(y) % size): i for i, (x, y) in enumerate(seeds)}
+    owner[1:] = [index[(int(x) % size, int(y) % size)] for x, y in zip(xs, ys)]
+    return dist[size:2 * size, size:2 * size], owner[labels[size:2 * size, size:2 * size]]
+
+
+def grid_cells(rows: int, cols: int, stagger: bool = False, size: int = SIZE_PX) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A grid of ``rows``×``cols`` cells over the image (half-cell offset on odd rows when
+    staggered): each pixel's cell id, and its distances in pixels to the cell's horizontal
+    and vertical edges."""
+    y, x = np.mgrid[0:size, 0:size].astype(np.float64) + 0.5  # pixel centres
+    ch, cw = size / rows, size / cols
+    r = np.floor(y / ch).astype(int)
+    xs = (x + (r % 2) * cw / 2) % size if stagger else x
+    c = np.floor(xs / cw).astype(int) % cols
+    fy, fx = y - r * ch, xs - np.floor(xs / cw) * cw
+    return r * cols + c, np.minimum(fy, ch - fy), np.minimum(fx, cw - fx)
+
+
+def _per_cell(rng: np.random.Generator, cell: np.ndarray, spread: float) -> np.ndarray:
+    return (1.0 + spread * rng.standard_normal(cell.max() + 1))[cell]
+
+
+def _tint(tint: np.ndarray, *factors: np.ndarray) -> np.ndarray:
+    f = np.prod(np.broadcast_arrays(*factors), axis=0)
+    return tint[None, None, :] * (f[..., None] if f.ndim == 2 else f)
+
+
+def _mix(a: np.ndarray, b: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    m = mask[..., None] if a.ndim == 3 and mask.ndim == 2 else mask
+    return a * (1 - m) + b * m
+
+
+def _smooth_step(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
+    t = np.clip((x - lo) / (hi - lo), 0.0, 1.0)
+    return t * t * (3 - 2 * t)
+
+
+# --- the kinds ----------------------------------------------------------------------------
+# Each generator: (rng, tint as sRGB floats 0..1) → (albedo sRGB float H×W×3, roughness, height), floats 0..1.
+
+
+def _asphalt(rng, tint):
+    grain = fbm(rng, beta=0.3)
+    mid = fbm(rng, beta=2.2)
+    coarse = fbm(rng, beta=3.0)
+    stones = rng.random((SIZE_PX, SIZE_PX)) > 0.985
+    lum = 1.0 + 0.10 * grain + 0.07 * mid + 0.25 * stones
+    # Patches of newer (darker) asphalt, rectangles that wrap around the edges.
+    patch = np.zeros((SIZE_PX, SIZE_PX), np.float32)
+    for _ in range(2):
+        h, w = rng.integers(30, 90, 2)
+        y0, x0 = rng.integers(0, SIZE_PX, 2)
+        patch[np.ix_((y0 + np.arange(h)) % SIZE_PX, (x0 + np.arange(w)) % SIZE_PX)] = 1.0
+    patch = blur_wrap(patch, 1.0)
+    lum = lum * (1 - 0.25 * patch)
+    # Wear: paler, polished areas; cracks where ridged noise is thin.
+    wear = _smooth_step(coarse, 0.4, 1.6)
+    ridge = np.abs(fbm(rng, beta=2.6))
+    crack = (1 - _smooth_step(ridge, 0.0, 0.05)) * (1 - patch)
+    lum = lum * (1 + 0.18 * wear) * (1 - 0.55 * crack)
+    albedo = _tint(tint, lum)
+    rough = 0.85 - 0.15 * wear + 0.04 * grain
+    height = 0.5 + 0.12 * grain + 0.3 * stones - 0.4 * crack
+    return albedo, rough, height
+
+
+def _paving(rng, tint, rows=4, joint_px=2.0):
+    cell, ey, ex = grid_cells(rows, rows, stagger=True)
+    edge = np.minimum(ey, ex)
+    joint = 1 - _smooth_step(edge, joint_px * 0.5, joint_px * 1.5)
+    slab = _per_cell(rng, cell, 0.06)
+    stain = _smooth_step(fbm(rng, beta=2.8), 0.8, 2.0)
+    lum = slab * (1 + 0.05 * fbm(rng, beta=0.6)) * (1 - 0.18 * stain)
+    albedo = _mix(_tint(tint, lum), _tint(tint * 0.55, np.ones_like(lum)), joint)
+    rough = 0.8 + 0.1 * joint
+    height = 0.7 * (1 - joint) + 0.05 * fbm(rng, beta=1.0)
+    return albedo, rough, height
+
+
+def _kerb(rng, tint):
+    _, _, ex = grid_cells(1, 1)  # one kerb stone per tile (1 m), the joint at the tile edge
+    joint = 1 - _smooth_step(ex, 1.0, 2.5)
+    lum = 1 + 0.06 * fbm(rng, beta=1.2) + 0.05 * fbm(rng, beta=0.3)
+    albedo = _tint(tint, lum * (1 - 0.45 * joint))
+    return albedo, 0.8 + 0.05 * joint, 0.6 * (1 - joint) + 0.05 * fbm(rng, beta=0.5)
+
+
+def _brick(rng, tint):
+    # 8 bricks across and 32 courses per tile: 0.225 × 0.075 m pitch on a 1.8 × 2.4 m tile.
+    cell, ey, ex = grid_cells(32, 8, stagger=True)
+    mortar = 1 - _smooth_step(np.minimum(ey, ex), 0.5, 1.2)
+    brick = _per_cell(rng, cell, 0.10)
+    hue = rng.normal(0.0, 0.04, (cell.max() + 1, 3))[cell]
+    lum = brick * (1 + 0.06 * fbm(rng, beta=0.4))
+    albedo_brick = _tint(tint, lum) * (1 + hue)
+    albedo_mortar = _tint(np.array([0.72, 0.70, 0.66]), 1 + 0.05 * fbm(rng, beta=0.5))
+    albedo = _mix(albedo_brick, albedo_mortar, mortar)
+    return albedo, 0.85 + 0.1 * mortar, 0.75 * (1 - mortar) + 0.06 * fbm(rng, beta=0.6)
+
+
+def _concrete(rng, tint):
+    # Formwork panels: 2 × 4 per tile (1.2 × 0.6 m on a 2.4 m tile) with tie holes.
+    _, ey, ex = grid_cells(4, 2)
+    joint = 1 - _smooth_step(np.minimum(ey, ex), 0.5, 1.5)
+    pores = blur_wrap((rng.random((SIZE_PX, SIZE_PX)) > 0.996).astype(np.float32), 0.7) * 4
+    cloud = fbm(rng, beta=2.4)
+    lum = (1 + 0.07 * cloud + 0.04 * fbm(rng, beta=0.4)) * (1 - 0.25 * joint) * (1 - 0.35 * np.clip(pores, 0, 1))
+    streaks = _smooth_step(fbm(rng, beta=2.0, stretch=(0.15, 3.0)), 0.8, 2.2)
+    albedo = _tint(tint, lum * (1 - 0.12 * streaks))
+    return albedo, 0.9 - 0.05 * cloud.clip(-1, 1), 0.55 - 0.3 * joint - 0.3 * np.clip(pores, 0, 1) + 0.04 * cloud
+
+
+def _glass_facade(rng, tint):
+    # One bay of a curtain wall: 3.0 m wide, one 3.2 m storey; a spandrel panel, two panes.
+    y, x = np.mgrid[0:SIZE_PX, 0:SIZE_PX].astype(np.float64)
+    frame = 6.0
+    mull = (x < frame / 2) | (x > SIZE_PX - frame / 2) | (np.abs(x - SIZE_PX / 2) < frame / 2)
+    spandrel = y > SIZE_PX * (1 - 0.28)  # image rows go down: the bottom of the storey
+    transom = (np.abs(y - SIZE_PX * 0.72) < frame / 2) | (y < frame / 2)
+    frames = (mull | transom).astype(np.float64)
+    # Panes: a sky reflection gradient (paler up high) and a faint blind/interior behind.
+    sky = np.array([0.55, 0.66, 0.78])
+    interior = np.array([0.18, 0.2, 0.22])
+    v = y / SIZE_PX
+    pane = (0.45 + 0.35 * (1 - v))[..., None] * sky + 0.35 * interior + 0.04 * fbm(rng, beta=3.0, low_cut=2.0)[..., None]
+    blinds = (rng.random() < 0.5) * ((y % 8) < 2) * (v < 0.35)
+    pane = pane * (1 - 0.25 * blinds[..., None])
+    panel = _tint(tint, 1 + 0.04 * fbm(rng, beta=1.0))
+    metal = np.broadcast_to(np.array([0.32, 0.33, 0.35]), pane.shape)
+    albedo = np.where(spandrel[..., None], panel, pane)
+    albedo = _mix(albedo, metal, frames)
+    rough = np.where(spandrel, 0.7, 0.05)
+    rough = rough * (1 - frames) + 0.35 * frames
+    height = 0.4 + 0.4 * frames + 0.1 * spandrel
+    return albedo, rough, height
+
+
+def _grass(rng, tint):
+    blades = fbm(rng, beta=0.2)
+    clumps = fbm(rng, beta=2.0)
+    dry = _smooth_step(fbm(rng, beta=3.0), 0.7, 1.8)
+    dirt = _smooth_step(fbm(rng, beta=2.6), 1.4, 2.4)
+    lum = 1 + 0.16 * blades + 0.12 * clumps
+    green = _tint(tint, lum)
+    straw = _tint(np.array([0.62, 0.58, 0.36]), lum)
+    soil = _tint(np.array([0.36, 0.29, 0.21]), 1 + 0.1 * blades)
+    albedo = _mix(_mix(green, straw, 0.5 * dry), soil, 0.8 * dirt)
+    return albedo, 0.92 + 0.04 * blades, 0.5 + 0.2 * blades + 0.1 * clumps - 0.2 * dirt
+
+
+def _bark(rng, tint):
+    ridges = fbm(rng, beta=2.2, stretch=(0.25, 4.0))
+    furrow = 1 - _smooth_step(np.abs(ridges), 0.0, 0.35)
+    fine = fbm(rng, beta=0.5)
+    lum = (1 + 0.1 * fine) * (1 - 0.5 * furrow) * (1 + 0.1 * ridges)
+    return _tint(tint, lum), 0.95 + 0.0 * fine, 0.7 - 0.6 * furrow + 0.05 * fine
+
+
+def _foliage(rng, tint):
+    dist, idx = worley(rng, 110)
+    leaf = 1 - _smooth_step(dist, 6.0, 13.0)
+    shade = (0.75 + 0.45 * rng.random(idx.max() + 1))[idx]
+    hue = rng.normal(0.0, 0.05, (idx.max() + 1, 3))[idx]
+    lum = 0.5 + 0.6 * leaf * shade + 0.05 * fbm(rng, beta=0.5)
+    return _tint(tint, lum) * (1 + hue), 0.75 - 0.2 * leaf, 0.2 + 0.7 * leaf
+
+
+def _floor_tiles(rng, tint):
+    cell, ey, ex = grid_cells(2, 2)  # 0.6 m tiles on a 1.2 m tile
+    grout = 1 - _smooth_step(np.minimum(ey, ex), 0.8, 1.8)
+    tile = _per_cell(rng, cell, 0.03)
+    veins = _smooth_step(1 - np.abs(fbm(rng, beta=2.4)), 0.93, 1.0)
+    speck = fbm(rng, beta=0.2)
+    lum = tile * (1 + 0.03 * speck) * (1 - 0.12 * veins)
+    albedo = _mix(_tint(tint, lum), _tint(tint * 0.6, np.ones_like(lum)), grout)
+    return albedo, 0.2 + 0.5 * grout + 0.03 * speck, 0.7 * (1 - grout)
+
+
+def _plaster(rng, tint):
+    cloud = fbm(rng, beta=2.6)
+    grain = fbm(rng, beta=0.3)
+    lum = 1 + 0.025 * cloud + 0.025 * grain
+    return _tint(tint, lum), 0.85 + 0.03 * grain, 0.5 + 0.15 * grain + 0.05 * cloud
+
+
+def _wood(rng, tint):
+    cell, ey, _ = grid_cells(8, 1)  # planks 0.125 m wide, along x, on a 1 m tile
+    gap = 1 - _smooth_step(ey, 0.4, 1.3)
+    grain = fbm(rng, beta=2.0, stretch=(8.0, 0.5))
+    rings = 0.5 + 0.5 * np.sin(grain * 6.0)
+    plank = _per_cell(rng, cell, 0.08)
+    lum = plank * (0.85 + 0.25 * rings) * (1 - 0.5 * gap)
+    return _tint(tint, lum), 0.5 + 0.1 * rings + 0.3 * gap, 0.6 - 0.5 * gap + 0.05 * rings
+
+
+def _metal(rng, tint):
+    brushed = fbm(rng, beta=1.2, stretch=(12.0, 0.3))
+    scratches = _smooth_step(fbm(rng, beta=0.6, stretch=(4.0, 0.4)), 2.2, 3.0)
+    smudge = fbm(rng, beta=3.0)
+    lum = 1 + 0.05 * brushed + 0.06 * scratches - 0.04 * smudge
+    return _tint(tint, lum), 0.35 + 0.05 * brushed + 0.1 * smudge.clip(-1, 1), 0.5 + 0.05 * brushed - 0.2 * scratches
+
+
+@dataclass(frozen=True)
+class TextureKind:
+    draw: Callable
+    tile_m: tuple[float, float]  # metres one image covers (u, v) at texture_scale_m = 1
+    default_rgb: tuple[int, int, int]
+    description: str
+
+
+KINDS: dict[str, TextureKind] = {
+    "asphalt": TextureKind(_asphalt, (4.0, 4.0), (62, 62, 66), "asphalt: aggregate, patches of newer asphalt, wear, cracks"),
+    "paving": TextureKind(_paving, (2.0, 2.0), (178, 172, 162), "paving slabs 0.5 m, staggered, stains"),
+    "kerb": TextureKind(_kerb, (1.0, 1.0), (160, 158, 152), "kerb stones 1 m long"),
+    "brick": TextureKind(_brick, (1.8, 2.4), (168, 90, 70), "running-bond brick 0.225 × 0.075 m with mortar"),
+    "concrete": TextureKind(_concrete, (2.4, 2.4), (185, 182, 175), "board-formed concrete panels, tie holes, rain streaks"),
+    "glass_facade": TextureKind(_glass_facade, (3.0, 3.2), (90, 95, 105), "curtain wall: one 3 m bay of one 3.2 m storey, spandrel, frames"),
+    "grass": TextureKind(_grass, (2.0, 2.0), (80, 125, 55), "grass with dry and bare patches"),
+    "bark": TextureKind(_bark, (1.0, 1.0), (95, 72, 50), "tree bark, vertical furrows"),
+    "foliage": TextureKind(_foliage, (1.0, 1.0), (65, 115, 50), "leaf clumps"),
+    "floor_tiles": TextureKind(_floor_tiles, (1.2, 1.2), (200, 195, 185), "polished 0.6 m floor tiles with grout and veins"),
+    "plaster": TextureKind(_plaster, (2.0, 2.0), (225, 220, 205), "painted plaster"),
+    "wood": TextureKind(_wood, (1.0, 1.0), (150, 105, 65), "wooden planks 0.125 m with grain"),
+    "metal": TextureKind(_metal, (1.0, 1.0), (160, 162, 165), "brushed metal"),
+}
+
+
+def generate(kind: str, rgb: tuple[int, int, int] | None = None, seed: int = 0) -> TextureMaps:
+    """The maps of ``kind`` tinted towards ``rgb`` (sRGB bytes; the kind's own colour if None),
+    the same for the same arguments."""
+    if kind not in KINDS:
+        raise KeyError(f"unknown texture {kind!r}; known: {', '.join(KINDS)}")
+    spec = KINDS[kind]
+    tint = np.asarray(rgb if rgb is not None else spec.default_rgb, dtype=np.float64) / 255.0
+    # One stream per (kind, seed): kinds do not share random numbers.
+    digest = hashlib.sha256(f"{kind}:{seed}".encode()).digest()
+    rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
+    albedo, rough, height = spec.draw(rng, tint)
+    rough = np.broadcast_to(rough, (SIZE_PX, SIZE_PX))
+    height = np.broadcast_to(height, (SIZE_PX, SIZE_PX))
+    to8 = lambda a: np.clip(np.rint(np.asarray(a, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8)  # noqa: E731
+    return TextureMaps(to8(albedo), to8(rough), to8(height))
+
+
+def uv_tile_m(kind: str, scale: float = 1.0) -> tuple[float, float]:
+    """Metres one image covers on a surface along (u, v)."""
+    u, v = KINDS[kind].tile_m
+    return u * scale, v * scale
+
+
+def _write_png(path: Path, image: np.ndarray) -> None:
+    """Atomically (several processes may make the same texture at once)."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        if not cv2.imwrite(tmp, image, [cv2.IMWRITE_PNG_COMPRESSION, 9]):
+            raise OSError(f"could not write {tmp}")
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+
+
+def texture_files(kind: str, rgb: tuple[int, int, int] | None = None, seed: int = 0,
+                  cache_dir: Path = CACHE_DIR) -> tuple[Path, Path]:
+    """(albedo PNG, surface PNG: R roughness, G height) of a texture, made if not cached."""
+    r, g, b = rgb if rgb is not None else KINDS[kind].default_rgb
+    stem = f"{kind}_s{seed}_{r:02x}{g:02x}{b:02x}"
+    albedo_path, surface_path = cache_dir / f"{stem}_albedo.png", cache_dir / f"{stem}_surface.png"
+    if not (albedo_path.exists() and surface_path.exists()):
+        maps = generate(kind, (r, g, b), seed)
+        _write_png(albedo_path, cv2.cvtColor(maps.albedo_rgb, cv2.COLOR_RGB2BGR))
+        zero = np.zeros_like(maps.height)
+        _write_png(surface_path, np.dstack([zero, maps.height, maps.roughness]))  # BGR order: R = roughness
+    return albedo_path, surface_path
