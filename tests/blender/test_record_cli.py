@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from mss_client.client import Client
+from mss_client.dataset import image_path
 from mss_client.images import rgb_from_instance_png
 from tests.ports import free_port_run
 
@@ -63,7 +64,7 @@ def test_record_two_cameras_then_resume(served, tmp_path):
         records = [json.loads(line) for line in (out / cam / "frames.jsonl").read_text().splitlines()]
         assert [r["frame"] for r in records] == [0, 1, 2]
         for pass_name in ("rgb", "semantic", "instance", "depth"):
-            assert (out / cam / pass_name / "000002.png").is_file()
+            assert image_path(out, cam, pass_name, 1).is_file()  # img1/000002.png, …, depth/000002.exr
         # Every visible object's box is the box of its id in the instance image on disk.
         for r in records:
             instance = rgb_from_instance_png(cv2.imread(str(out / cam / "instance" / f"{r['frame'] + 1:06d}.png"))[..., ::-1])
@@ -177,13 +178,13 @@ def test_a_recorded_world_replayed_with_another_rig_gives_the_same_frames(tmp_pa
         proc.wait(timeout=10)
     live = [json.loads(x) for x in (tmp_path / "live" / "west" / "frames.jsonl").read_text().splitlines()]
     replay = [json.loads(x) for x in (tmp_path / "replay" / "west" / "frames.jsonl").read_text().splitlines()]
-    assert len(replay) == 4 and (tmp_path / "replay" / "north" / "rgb" / "000004.png").is_file()
+    assert len(replay) == 4 and image_path(tmp_path / "replay", "north", "rgb", 3).is_file()
     for a, b in zip(live, replay):
         assert a["header"]["sim_time_s"] == b["header"]["sim_time_s"]
         assert a["header"]["entities"] == b["header"]["entities"] and a["header"]["objects"] == b["header"]["objects"]
         for pass_name in ("rgb", "semantic", "instance", "depth"):
-            name = f"{a['frame'] + 1:06d}.png"
-            assert (tmp_path / "live" / "west" / pass_name / name).read_bytes() == (tmp_path / "replay" / "west" / pass_name / name).read_bytes()
+            live_file, replay_file = (image_path(tmp_path / run, "west", pass_name, a["frame"]) for run in ("live", "replay"))
+            assert live_file.read_bytes() == replay_file.read_bytes()
 
 
 def test_recording_a_scene_camera_puts_its_settings_back(served, tmp_path):
@@ -194,7 +195,7 @@ def test_recording_a_scene_camera_puts_its_settings_back(served, tmp_path):
     result = subprocess.run([sys.executable, "-m", "mss_client.cli", "record", "--connect", served, "--cameras", "corner",
                              "--frames", "2", "--passes", "rgb,instance", "--out", str(out)], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr
-    assert sorted(p.name for p in (out / "corner").iterdir()) == ["frames.jsonl", "gt", "instance", "rgb", "seqinfo.ini"]
+    assert sorted(p.name for p in (out / "corner").iterdir()) == ["frames.jsonl", "gt", "img1", "instance", "seqinfo.ini"]
     with Client(served) as c:
         after = c.get_camera("corner").params
     assert after == before and not after.streaming and after.passes == ["rgb"]
