@@ -76,9 +76,9 @@ REFERENCE_EXPOSURE_S = 0.01
 
 class MotionBlur(Message):
     """Motion blur (docs/sensor.md): the shutter stays open ``shutter_s`` centred on the
-    capture instant; the RGB is the mean of ``subframes`` renders spread evenly over it (the
-    Workbench and EEVEE engines; Cycles too). Labels, depth and ground truth are of the
-    capture instant (mid-exposure)."""
+    capture instant; the RGB is the mean (in linear light) of ``subframes`` renders spread
+    evenly over it, the first and last at its ends, with every entity moved along its velocity
+    (any engine). Labels, depth and ground truth are of the capture instant (mid-exposure)."""
 
     shutter_s: Annotated[float, Field(gt=0, le=1)] = 1 / 60
     subframes: Annotated[int, Field(ge=2, le=32)] = 8

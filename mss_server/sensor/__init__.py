@@ -94,7 +94,7 @@ class SensorStage:
         total = None
         try:
             for i in range(n):
-                sub = shifted_state(state, blur.shutter_s * ((i + 0.5) / n - 0.5))
+                sub = shifted_state(state, blur.shutter_s * (i / (n - 1) - 0.5))  # the first and last at the shutter's ends
                 renderer.set_world_state(sub)
                 v = camera.view(sub)
                 if plan is None:
