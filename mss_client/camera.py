@@ -77,6 +77,10 @@ class Camera:
     passes = _param("passes", "the passes sent with each frame: rgb, semantic, instance, depth")
     streaming = _param("streaming", "whether the camera captures frames")
     buffer_frames = _param("buffer_frames", "how many recent frames the server keeps for get_frame")
+    lens_model = _param("lens_model", "pinhole, brown_conrady or fisheye (OpenCV's models; docs/sensor.md)")
+    dist_coeffs = _param("dist_coeffs", "the lens's OpenCV coefficients: k1 k2 p1 p2 [k3 [k4 k5 k6]], or a fisheye's k1…k4")
+    sensor = _param("sensor", "noise and exposure (SensorModel), None when off; set False to turn it off")
+    motion_blur = _param("motion_blur", "motion blur (MotionBlur: shutter_s, subframes), None when off; set False to turn it off")
 
     type = _state("type", "fixed, mobile or ptz")
     kind = _state("kind", "user (created by a client) or scene (pre-installed)")
@@ -104,6 +108,10 @@ class Camera:
     @property
     def K(self) -> np.ndarray:
         return np.asarray(self._info.K, dtype=float)
+
+    def set_lens(self, lens_model: str, dist_coeffs=()) -> "Camera":
+        """Change the lens in one request (model and coefficients must agree: a pinhole has none)."""
+        return self.set(lens_model=lens_model, dist_coeffs=[float(c) for c in dist_coeffs])
 
     @property
     def world_from_camera(self) -> np.ndarray | None:

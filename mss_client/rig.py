@@ -20,6 +20,16 @@ its parameters, created in one call with :meth:`Client.create_rig` or ``--rig FI
     pan_deg = 90
     ptz = { max_pan_dps = 45 }
 
+    [[camera]]
+    name = "hall_fisheye"          # a lens, noise and motion blur (docs/sensor.md)
+    position_m = [0, 0, 6]
+    tilt_deg = -90
+    fov_deg = 170
+    lens_model = "fisheye"
+    dist_coeffs = [0.02, -0.01, 0.0, 0.0]
+    sensor = { exposure_s = 0.02, iso = 1600, auto_exposure = true }
+    motion_blur = { shutter_s = 0.02, subframes = 4 }
+
 The fields are those of :class:`mss_client.protocol.CameraSpec` (docs/protocol.md). An
 error names the file, the line and the field.
 """
@@ -77,8 +87,9 @@ def parse_rig(text: str, source: str = "<rig>") -> list[CameraSpec]:
             spec = CameraSpec(**(defaults | fields))
         except ValidationError as exc:
             err = exc.errors(include_url=False)[0]
-            field = ".".join(str(x) for x in err["loc"]) or "?"
-            key = str(err["loc"][-1]) if err["loc"] else ""
+            lens = not err["loc"] and "distortion" in err["msg"]  # the lens check spans fields: point at the coefficients
+            field = ".".join(str(x) for x in err["loc"]) or ("dist_coeffs" if lens else "?")
+            key = str(err["loc"][-1]) if err["loc"] else ("dist_coeffs" if lens else "")
             where = _find_line(lines, start, end, key) if key in fields or _nested_in(fields, err["loc"]) else None
             if where is None and key in defaults:
                 d0, d1 = _table_block(lines, "defaults")

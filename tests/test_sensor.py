@@ -225,3 +225,38 @@ def test_a_camera_without_sensor_effects_gets_its_render_untouched():
     assert np.array_equal(raw["pin"], clean.reshape(-1))
     assert not np.array_equal(raw["noisy"], clean.reshape(-1))
     assert frames["noisy"][0].exposure_s == 0.001 and frames["noisy"][0].iso == 3200.0 and frames["pin"][0].exposure_s is None
+
+
+# -- the client side: rig files, the controller's HUD --------------------------------------------------
+def test_a_rig_file_carries_lens_sensor_and_blur_and_names_the_line_of_a_folding_lens():
+    from mss_client.rig import RigError, parse_rig
+
+    rig = """
+[[camera]]
+name = "fish"
+fov_deg = 170
+lens_model = "fisheye"
+dist_coeffs = [0.02, -0.01, 0.0, 0.0]
+sensor = { exposure_s = 0.02, iso = 1600, auto_exposure = true }
+motion_blur = { shutter_s = 0.02, subframes = 4 }
+"""
+    (spec,) = parse_rig(rig)
+    assert spec.lens_model == "fisheye" and spec.sensor.iso == 1600 and spec.sensor.auto_exposure and spec.motion_blur.subframes == 4
+    bad = rig.replace('lens_model = "fisheye"', 'lens_model = "brown_conrady"').replace("[0.02, -0.01, 0.0, 0.0]", "[-0.8, 0, 0, 0, 0]")
+    with pytest.raises(RigError, match=r"rig.toml:6: camera 'fish', field dist_coeffs: .*monotonic"):
+        parse_rig(bad, "rig.toml")
+
+
+def test_the_controller_hud_shows_the_lens_exposure_and_blur_only_when_there():
+    from mss_client.gui import controller
+    from tests.test_gui_state import _frame
+
+    frame = _frame()
+    state = controller.ControllerState(cameras=["cam"])
+    plain = " ".join(t for t, _ in controller.hud_lines(frame, state))
+    assert "lens" not in plain and "exposure" not in plain
+    frame.header = frame.header.model_copy(update={"lens_model": "fisheye", "dist_coeffs": [0.02, -0.01, 0.0, 0.0], "exposure_s": 0.004, "iso": 800.0})
+    params = p.CameraParams(motion_blur=p.MotionBlur(shutter_s=0.01, subframes=4))
+    text = controller.sensor_text(frame.header, params)
+    assert "lens fisheye [0.02 -0.01 0 0]" in text and "exposure 4.00 ms  ISO 800" in text and "blur 10.0 ms x4" in text
+    assert len(controller.hud_lines(frame, state)) == 2  # the frame stays where frame_rect says

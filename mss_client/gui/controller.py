@@ -226,9 +226,22 @@ def hud_lines(frame, state: ControllerState) -> list[tuple[str, tuple]]:
     kind = f"{state.camera_type}" + (f" on {state.info.parent}" if state.info is not None and state.info.parent else "")
     return [
         (f"{h.camera} ({kind})  {state.fps.fps:4.1f} fps  t = {h.sim_time_s:.2f} s  #{h.seq}  {h.width_px}x{h.height_px}", drawing.TEXT_BGR),
-        (f"pos ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f}) m  pan {pan:.1f}  tilt {tilt:.1f}  fov {h.fov_deg:.1f} deg",
-         drawing.TEXT_BGR),
+        (f"pos ({position[0]:.2f}, {position[1]:.2f}, {position[2]:.2f}) m  pan {pan:.1f}  tilt {tilt:.1f}  fov {h.fov_deg:.1f} deg"
+         + sensor_text(h, state.info.params if state.info is not None else None), drawing.TEXT_BGR),
     ]
+
+
+def sensor_text(h, params) -> str:
+    """The camera as a sensor (docs/sensor.md), only what it has: lens, exposure, motion blur
+    (on the HUD's second line, which keeps the frame where frame_rect says)."""
+    parts = []
+    if h.lens_model != "pinhole":
+        parts.append(f"lens {h.lens_model} [{' '.join(f'{c:.3g}' for c in h.dist_coeffs)}]")
+    if h.exposure_s is not None:
+        parts.append(f"exposure {h.exposure_s * 1000:.2f} ms  ISO {h.iso:.0f}" + ("  auto" if params is not None and params.sensor and params.sensor.auto_exposure else ""))
+    if params is not None and params.motion_blur:
+        parts.append(f"blur {params.motion_blur.shutter_s * 1000:.1f} ms x{params.motion_blur.subframes}")
+    return "".join(f"  {part}" for part in parts)
 
 
 def frame_rect(frame_width_px: int, frame_height_px: int) -> tuple[int, int, int, int]:
