@@ -540,13 +540,16 @@ def calibration(frames: dict[str, list[dict]]) -> dict:
         first = records[0]["header"]
         moving = any(r["header"]["world_from_camera"] != first["world_from_camera"] or r["header"]["K"] != first["K"] for r in records)
         entry = {"camera_id": number, "width_px": first["width_px"], "height_px": first["height_px"], "K": first["K"],
-                 "dist_coeffs": first.get("dist_coeffs", [0.0] * 5), "world_from_camera": first["world_from_camera"], "moving": moving}
+                 "dist_coeffs": first.get("dist_coeffs", [0.0] * 5), "lens_model": first.get("lens_model", "pinhole"),
+                 "world_from_camera": first["world_from_camera"], "moving": moving}
         if moving:
             entry["frames"] = [{"frame": r["frame"], "tick": r["header"]["tick"], "sim_time_s": r["header"]["sim_time_s"],
                                 "K": r["header"]["K"], "world_from_camera": r["header"]["world_from_camera"]} for r in records]
         cams[cam] = entry
     return {"convention": "world_from_camera: 4×4, camera x right, y down, z forward (OpenCV); world x east, y north, z up, metres; "
-                          "K in pixels with pixel (u, v) centred at integer coordinates; dist_coeffs OpenCV (k1, k2, p1, p2, k3)",
+                          "K in pixels with pixel (u, v) centred at integer coordinates; dist_coeffs as OpenCV reads them for lens_model: "
+                          "pinhole and brown_conrady (k1, k2, p1, p2, k3[, k4, k5, k6]) with cv2.undistort / cv2.projectPoints, "
+                          "fisheye (k1, k2, k3, k4) with cv2.fisheye.undistortImage / cv2.fisheye.projectPoints (docs/sensor.md)",
             "cameras": cams}
 
 

@@ -260,3 +260,17 @@ def test_the_controller_hud_shows_the_lens_exposure_and_blur_only_when_there():
     text = controller.sensor_text(frame.header, params)
     assert "lens fisheye [0.02 -0.01 0 0]" in text and "exposure 4.00 ms  ISO 800" in text and "blur 10.0 ms x4" in text
     assert len(controller.hud_lines(frame, state)) == 2  # the frame stays where frame_rect says
+
+
+def test_calibration_json_carries_the_lens_for_cv2_undistort():
+    from mss_client.dataset import calibration
+
+    K = geometry.lens_intrinsics(32, 24, 150.0, "fisheye").tolist()
+    header = p.FrameHeader(camera="fe", seq=0, tick=1, sim_time_s=0.0, wall_time_s=0.0, width_px=32, height_px=24, fov_deg=150.0, K=K,
+                           world_from_camera=np.eye(4).tolist(), passes=[], dist_coeffs=FISHEYE, lens_model="fisheye")
+    cal = json.loads(json.dumps(calibration({"fe": [{"frame": 1, "header": header.model_dump()}]})))
+    entry = cal["cameras"]["fe"]
+    assert entry["lens_model"] == "fisheye" and entry["dist_coeffs"] == FISHEYE and "cv2.fisheye" in cal["convention"]
+    image = np.random.default_rng(0).integers(0, 255, (24, 32, 3), dtype=np.uint8)
+    out = cv2.fisheye.undistortImage(image, np.array(entry["K"]), np.array(entry["dist_coeffs"]), Knew=np.array(entry["K"]))
+    assert out.shape == image.shape
