@@ -55,9 +55,17 @@ class _Shape:
     edge_piece: np.ndarray  # E, non-decreasing
     piece_first_edge: np.ndarray  # P
     piece_vertices: tuple[np.ndarray, ...]  # P
+    # A closed surface split into its triangles (P×3 vertex indices, counter-clockwise from
+    # outside): only the triangles facing a camera can bound what it sees of the surface.
+    closed_faces: np.ndarray | None = None
 
 
 def _split(model: EntityModel) -> _Shape:
+    if getattr(model, "closed_mesh", False):  # a skinned person: every triangle a piece
+        faces = np.asarray(model.faces, dtype=np.intp)
+        n = len(faces)
+        return _Shape(faces.ravel(), faces[:, [1, 2, 0]].ravel(), np.repeat(np.arange(n, dtype=np.intp), 3),
+                      np.arange(0, 3 * n, 3, dtype=np.intp), tuple(faces), closed_faces=faces)
     pieces = []  # (vertex indices, triangles)
     for k, part in enumerate(model.parts):
         faces = model.faces[model.face_part == k]
@@ -160,13 +168,19 @@ class GroundTruth:
 
     def __init__(self, spec: SceneSpec) -> None:
         self.models = entity_models(spec)
-        self._shapes = {name: _split(m) for name, m in self.models.items()}
+        self._shapes: dict[str, _Shape] = {}  # by template, split when first needed
         # Boxes of the models that never change shape (no joints), in their own frame.
         self._rest_boxes = {name: (m.vertices.min(axis=0).astype(float), m.vertices.max(axis=0).astype(float))
                             for name, m in self.models.items() if not m.joints}
         self._state_key: tuple | None = None
         self._posed: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # per state: vertices, lo, hi
         self._missing: set[str] = set()
+
+    def _shape_of(self, template: str) -> _Shape:
+        shape = self._shapes.get(template)
+        if shape is None:
+            shape = self._shapes[template] = _split(self.models[template])
+        return shape
 
     # -- the posed models of one world state, shared by every camera of the tick ----------
     def _model_of(self, entity: EntityState) -> EntityModel | None:
@@ -293,7 +307,7 @@ class GroundTruth:
         segments, segment_piece, piece_item = [], [], []
         n_pieces = 0
         for i, (entity, (x0, y0, x1, y1)) in enumerate(zip(entities, rois)):
-            shape = self._shapes[entity.template]
+            shape = self._shape_of(entity.template)
             piece_count = len(shape.piece_first_edge)
             piece_item.append(np.full(piece_count, i, dtype=np.intp))
             if x1 <= x0 or y1 <= y0:
@@ -308,7 +322,11 @@ class GroundTruth:
             uv = np.full((len(cam), 2), np.nan)
             front_vertices = z >= near
             uv[front_vertices] = _project(K, cam[front_vertices])
-            chosen = in_front[shape.edge_piece]
+            drawn = in_front
+            if shape.closed_faces is not None:  # a closed surface: its triangles that face the camera cover all it covers
+                a, b, c = (cam[shape.closed_faces[:, k]] for k in range(3))
+                drawn = in_front & (np.einsum("ij,ij->i", np.cross(b - a, c - a), a) < 0)
+            chosen = drawn[shape.edge_piece]
             segments.append(np.column_stack([uv[shape.edge_a[chosen]], uv[shape.edge_b[chosen]]]))
             segment_piece.append(shape.edge_piece[chosen] + n_pieces)
             for p in np.nonzero(~in_front & (piece_far >= near))[0]:  # cut by the near plane
@@ -325,7 +343,14 @@ class GroundTruth:
         """Convex polygons (pixel coordinates) whose union is the entity's unoccluded silhouette."""
         cam = self._camera_vertices(entity, R_wc, C)
         polygons = []
-        for vertices in self._shapes[entity.template].piece_vertices:
+        shape = self._shape_of(entity.template)
+        pieces = shape.piece_vertices
+        if shape.closed_faces is not None:  # the triangles facing the camera, and those cut by the near plane
+            f = shape.closed_faces
+            a, b, c = (cam[f[:, k]] for k in range(3))
+            facing = (np.einsum("ij,ij->i", np.cross(b - a, c - a), a) < 0) | (np.minimum(np.minimum(a[:, 2], b[:, 2]), c[:, 2]) < near)
+            pieces = [pieces[k] for k in np.nonzero(facing)[0]]
+        for vertices in pieces:
             piece = cam[vertices]
             if piece[:, 2].max() < near:
                 continue

@@ -111,11 +111,29 @@ class EntityModel:
         return vertices
 
 
+class _Models(dict):
+    """Models by template name; a person's (``human.<identity>``) is built when first asked for."""
+
+    def __missing__(self, template: str):
+        from scenes import people
+
+        identity = people.identity_from_template(template)
+        if identity is None:
+            raise KeyError(template)
+        return people.person_model(identity)  # cached per process, shared with the renderer
+
+    def get(self, template, default=None):
+        try:
+            return self[template]
+        except KeyError:
+            return default
+
+
 def entity_models(spec) -> dict[str, EntityModel]:
     """Every model a scene's entities are drawn with, by the name an
     :class:`~mss_server.world.EntityState` gives as its ``template``: the scene's templates,
-    and each entity that has its own parts under the entity's name."""
-    models = {t.name: EntityModel.build(t.parts, t.joints) for t in spec.templates}
+    each entity that has its own parts under the entity's name, and every person's identity."""
+    models = _Models((t.name, EntityModel.build(t.parts, t.joints)) for t in spec.templates)
     for entity in spec.entities:
         if entity.template is None:
             models[entity.name] = EntityModel.build(entity.parts)

@@ -88,7 +88,7 @@ def test_the_hall_crowd_walks_with_swinging_limbs(hall):
     assert len(people) >= 20 and set(a.entities) == set(people)  # only what the scene declares
     walking = [n for n in people if n in b.entities and np.linalg.norm(a.entities[n].velocity_mps) > 0.5]
     assert walking
-    assert any(abs(a.entities[n].joints["left_hip"] - b.entities[n].joints["left_hip"]) > 0.05 for n in walking)
+    assert any(abs(a.entities[n].joints["hip_l.flex"] - b.entities[n].joints["hip_l.flex"]) > 0.05 for n in walking)
 
 
 def test_same_seed_same_world_other_seed_other_world():

@@ -17,7 +17,9 @@ import bpy
 from mathutils import Matrix
 
 from mss_server.blender import scene_build, vehicle_look
+from mss_server.blender.people import PeoplePool
 from mss_server.world import EntityState
+from scenes import people
 from scenes.meshes import EntityModel
 from scenes.spec import EntityPart, Joint
 
@@ -50,6 +52,7 @@ class EntityPool:
         self.models: dict[str, _Model] = {}
         self.active: dict[str, _Instance] = {}
         self.look = vehicle_look.VehicleLook(library, night)
+        self.people = PeoplePool(scene)  # people: one skinned, textured identity each
 
     def add_model(self, name: str, parts: list[EntityPart], joints: list[Joint]) -> None:
         geometry = EntityModel.build(parts, joints)
@@ -114,6 +117,9 @@ class EntityPool:
         inst.lamps = lamps
 
     def apply(self, entities: dict[str, EntityState]) -> None:
+        humans = {n: e for n, e in entities.items() if people.identity_from_template(e.template) is not None}
+        self.people.apply(humans)
+        entities = {n: e for n, e in entities.items() if n not in humans}
         for name in [n for n in self.active if n not in entities]:
             self._release(name)
         for name, state in entities.items():

@@ -67,6 +67,7 @@ class PersonState:
     yaw_rad: float  # facing = direction of motion, counter-clockwise from +X, in (-π, π]
     speed_mps: float
     walk_phase_rad: float  # 2π per GAIT_CYCLE_M walked, in [0, 2π)
+    walked_m: float = 0.0  # distance walked since arrival (each body's gait sets its own stride from it)
 
     def to_json(self) -> dict:
         return {
@@ -514,8 +515,8 @@ class Crowd:
         yaw = _wrap_pi(yaw)
         phase = np.mod(2 * math.pi * dist / GAIT_CYCLE_M, 2 * math.pi)
         return [
-            PersonState(name, np.array([x, y, 0.0]), float(a), float(v), float(ph))
-            for name, (x, y), a, v, ph in zip(f.names, p, yaw, f.speed, phase)
+            PersonState(name, np.array([x, y, 0.0]), float(a), float(v), float(ph), float(d))
+            for name, (x, y), a, v, ph, d in zip(f.names, p, yaw, f.speed, phase, dist)
         ]
 
     # -- reporting ----------------------------------------------------------------------------

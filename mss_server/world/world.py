@@ -8,8 +8,9 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mss_client import geometry
-from mss_server.world.gait import walking_joints
 from mss_server.world.kinematics import PathFollower, SplineFollower
+from scenes import people
+from scenes.people import gait
 from scenes.spec import PathMotion, SceneEntity, SceneSpec, SplineMotion
 from scenes.traffic_spec import KERB_HEIGHT_M
 from scenes.vehicles import WheelRig, wheel_rig
@@ -48,7 +49,6 @@ class WorldState:
     events: tuple = ()
 
 
-GAIT_CYCLE_M = 1.4  # one left-right stride pair
 BLINK_HZ = 1.5  # indicators flash at 90 a minute (UN R48: 60–120), lit the first half of each period
 MAX_STEER_RAD = 0.6
 
@@ -105,6 +105,8 @@ class World:
         fixed = [o.instance_id for o in spec.objects] + [e.instance_id for e in spec.entities] + [spec.signal_lamps_instance_id or 0]
         self._ids = InstanceIds(max(fixed, default=0) + 1)
         self._traffic = self._crowd = None
+        # Identities of walkers are seeded by the scene's simulators' seeds: another seed, other people.
+        self._people_seed = (spec.crowd.seed if spec.crowd is not None else 0) * 1_000_003 + (spec.traffic.seed if spec.traffic is not None else 0)
         self._named_vehicles: dict[str, str] = {}  # SUMO vehicle id → scene entity name
         self._rigs = {t.name: wheel_rig(t) for t in spec.templates}  # which joints turn each template's wheels
         if spec.traffic is not None:
@@ -137,8 +139,12 @@ class World:
             else:
                 position, yaw, velocity = follower.state(sim_time_s)
                 pose = _yaw_pose(position, yaw)
+            template, joints = entity.template or entity.name, {}
+            if template == people.PERSON_TEMPLATE:  # a scripted walker: a person of its own
+                speed = float(np.linalg.norm(velocity))
+                template, joints = self._person_look(entity.name, speed * sim_time_s, speed)
             states[entity.name] = EntityState(entity.name, entity.instance_id, entity.class_name, pose, velocity,
-                                              template=entity.template or entity.name)
+                                              template=template, joints=joints)
         signals: dict[str, str] = {}
         if self._traffic is not None:
             traffic = self._traffic.state_at(sim_time_s)
@@ -156,17 +162,24 @@ class World:
                 states.update(self._pedestrian(f"pedestrian.{person.id}", person, lift_m=KERB_HEIGHT_M))
         if self._crowd is not None:
             for person in self._crowd.state_at(sim_time_s):
-                states.update(self._pedestrian(f"person.{person.id}", person, phase=person.walk_phase_rad))
+                states.update(self._pedestrian(f"person.{person.id}", person))
         return WorldState(tick=tick, sim_time_s=sim_time_s, entities=states, signals=signals)
 
-    def _pedestrian(self, name, person, phase: float | None = None, lift_m: float = 0.0) -> dict[str, EntityState]:
-        if phase is None:  # SUMO gives no gait: from the distance Traffic sums per SUMO step
-            phase = 2 * math.pi * person.walked_m / GAIT_CYCLE_M
+    def _pedestrian(self, name, person, lift_m: float = 0.0) -> dict[str, EntityState]:
+        # Who they are follows from their name; their gait from the distance they walked
+        # (summed per simulator step, so the same whichever instants are asked for).
+        template, joints = self._person_look(name, person.walked_m, person.speed_mps)
         heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
         position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
         return {name: EntityState(name, self._ids.of(name), "person", _yaw_pose(position, person.yaw_rad), heading * person.speed_mps,
-                                  template="person", joints=walking_joints(phase, person.speed_mps),
-                                  lane_id=getattr(person, "lane_id", ""))}
+                                  template=template, joints=joints, lane_id=getattr(person, "lane_id", ""))}
+
+    def _person_look(self, name: str, walked_m: float, speed_mps: float) -> tuple[str, dict[str, float]]:
+        identity = people.identity_for(self._people_seed, name)
+        who = people.identity(identity)
+        phase = 2 * math.pi * walked_m / gait.stride_m(who.height_m)
+        joints = gait.walk(phase, speed_mps, pull_suitcase="suitcase" in who.accessories, phone=who.phone_when_idle)
+        return people.template_name(identity), joints
 
 
 def _follower(entity: SceneEntity):

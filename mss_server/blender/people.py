@@ -1,0 +1,137 @@
+"""People in Blender: one object per person on screen, its mesh, UVs and texture atlas
+those of the person's identity (:mod:`scenes.people`), posed by rewriting its vertices.
+
+An object is ONE mesh with ONE material (what a CPU render pays for is objects, not
+triangles): the Principled BSDF reads the identity's atlas, and Workbench's texture colour
+mode shows the same image. A person who leaves keeps their object hidden, so coming back
+costs nothing; beyond :data:`SPARE_OBJECTS` hidden ones the longest unused are deleted with
+their mesh, material and image, which bounds the memory of a city whose walkers never return.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from dataclasses import dataclass
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from mss_server.blender import scene_build
+from mss_server.world import EntityState
+from scenes import people
+from scenes.people.model import ATLAS_PX, PersonModel
+from scenes.people.texture import atlas
+
+SPARE_OBJECTS = 256
+FABRIC_ROUGHNESS = 0.75
+
+
+@dataclass
+class _Person:
+    identity: int
+    obj: bpy.types.Object
+    model: PersonModel
+    pose_key: tuple | None = None
+
+
+class PeoplePool:
+    def __init__(self, scene: bpy.types.Scene) -> None:
+        self.scene = scene
+        self.active: dict[str, _Person] = {}  # entity name → its object
+        self.spare: OrderedDict[int, list[_Person]] = OrderedDict()  # identity → hidden objects, least recently used first
+        self._spare_count = 0
+        self._materials: dict[int, bpy.types.Material] = {}
+        self.created = 0
+
+    # -- the look of an identity ---------------------------------------------------------------
+    def _material(self, identity: int) -> bpy.types.Material:
+        mat = self._materials.get(identity)
+        if mat is not None:
+            return mat
+        pixels = np.ones((ATLAS_PX, ATLAS_PX, 4), np.float32)
+        pixels[..., :3] = atlas(identity)[::-1] / 255.0  # Blender's rows start at the bottom
+        image = bpy.data.images.new(f"person_{identity}", ATLAS_PX, ATLAS_PX, alpha=False)
+        image.pixels.foreach_set(pixels.ravel())
+        image.pack()  # keeps the pixels with the file data: they survive any reload of the image
+        mat = bpy.data.materials.new(f"person_{identity}")
+        tree = mat.node_tree
+        bsdf = tree.nodes.get("Principled BSDF")
+        tex = tree.nodes.new("ShaderNodeTexImage")
+        tex.image = image
+        tex.interpolation = "Linear"
+        tree.links.new(tex.outputs["Color"], bsdf.inputs["Base Color"])
+        tree.nodes.active = tex  # what Workbench's texture mode shows
+        bsdf.inputs["Roughness"].default_value = FABRIC_ROUGHNESS
+        mat.roughness = FABRIC_ROUGHNESS
+        mat.diffuse_color = (*[float(c) / 255.0 for c in np.median(atlas(identity).reshape(-1, 3), axis=0)], 1.0)
+        self._materials[identity] = mat
+        return mat
+
+    def _new_person(self, identity: int) -> _Person:
+        model = people.person_model(identity)
+        mesh = scene_build.mesh_from_arrays(f"person_{identity}", model.vertices.astype(np.float32), model.faces,
+                                            np.zeros(len(model.faces), np.int32), 1)
+        uv = mesh.uv_layers.new(name="UVMap")
+        uv.data.foreach_set("uv", model.corner_uv.ravel())
+        mesh.shade_smooth()
+        obj = bpy.data.objects.new(f"person_{identity}#{self.created}", mesh)
+        self.created += 1
+        self.scene.collection.objects.link(obj)
+        obj.material_slots[0].link = "OBJECT"
+        obj.material_slots[0].material = self._material(identity)
+        return _Person(identity, obj, model)
+
+    # -- coming and going ----------------------------------------------------------------------
+    def _acquire(self, state: EntityState, identity: int) -> _Person:
+        spares = self.spare.get(identity)
+        if spares:
+            person = spares.pop()
+            self._spare_count -= 1
+            if not spares:
+                del self.spare[identity]
+        else:
+            person = self._new_person(identity)
+        person.obj.color = scene_build.label_color(state.instance_id)
+        person.obj.pass_index = state.instance_id
+        person.obj.hide_render = False
+        return person
+
+    def _release(self, name: str) -> None:
+        person = self.active.pop(name)
+        person.obj.hide_render = True
+        self.spare.setdefault(person.identity, []).append(person)
+        self.spare.move_to_end(person.identity)
+        self._spare_count += 1
+        while self._spare_count > SPARE_OBJECTS:
+            identity, spares = next(iter(self.spare.items()))
+            old = spares.pop(0)
+            self._spare_count -= 1
+            if not spares:
+                del self.spare[identity]
+            mesh = old.obj.data
+            bpy.data.objects.remove(old.obj)
+            bpy.data.meshes.remove(mesh)
+            if not any(p.identity == identity for p in self.active.values()) and identity not in self.spare:
+                mat = self._materials.pop(identity)
+                image = mat.node_tree.nodes["Image Texture"].image
+                bpy.data.materials.remove(mat)
+                bpy.data.images.remove(image)
+
+    def apply(self, humans: dict[str, EntityState]) -> None:
+        for name in [n for n in self.active if n not in humans]:
+            self._release(name)
+        for name, state in humans.items():
+            identity = people.identity_from_template(state.template)
+            person = self.active.get(name)
+            if person is None or person.identity != identity or person.obj.pass_index != state.instance_id:
+                if person is not None:
+                    self._release(name)
+                person = self.active[name] = self._acquire(state, identity)
+            person.obj.matrix_world = Matrix(state.world_from_entity.tolist())
+            key = tuple(sorted(state.joints.items()))
+            if key != person.pose_key:
+                mesh = person.obj.data
+                mesh.vertices.foreach_set("co", person.model.posed(state.joints).astype(np.float32).ravel())
+                mesh.update()
+                person.pose_key = key
