@@ -133,6 +133,7 @@ class EntityPart(StrictModel):
     # A vehicle lamp the world switches per instance (EntityState.lamps): lit when its name is on.
     lamp: Literal["brake", "indicator_left", "indicator_right"] | None = None
     plate: bool = False  # a licence plate: its own random registration per instance, facing the part's +x
+    glass: bool = False  # a window: seen through in Cycles and EEVEE (its colour tints it; Workbench shows the colour)
 
 
 class Joint(StrictModel):

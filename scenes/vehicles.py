@@ -36,6 +36,7 @@ TYRE = (22, 22, 22)
 RIM = (175, 178, 182)
 TRIM = (30, 30, 32)  # bumpers, grilles, mirrors
 CHROME = (200, 200, 205)
+INTERIOR = (45, 44, 48)
 HEAD = (250, 248, 235)
 TAIL = (150, 12, 12)
 AMBER = (200, 110, 10)
@@ -54,7 +55,7 @@ PAINT_ROUGHNESS = 0.25
 def hull(name: str, points) -> MeshShape:
     """The convex hull of ``points`` as a closed convex mesh named ``name``."""
     h = trimesh.convex.convex_hull(np.asarray(points, dtype=float))
-    return MeshShape(name=name, vertices_m=tuple(map(tuple, np.round(h.vertices, 5).tolist())),
+    return MeshShape(name=name, vertices_m=tuple(map(tuple, h.vertices.tolist())),
                      faces=tuple(map(tuple, h.faces.tolist())), convex=True)
 
 
@@ -96,7 +97,7 @@ def part(shape, rgb, offset=(0.0, 0.0, 0.0), roughness=0.5, **kw) -> EntityPart:
 
 
 def glass(shape, offset=(0.0, 0.0, 0.0)) -> EntityPart:
-    return EntityPart(shape=shape, offset_m=offset, color_rgb=GLASS, roughness=0.05, metallic=0.3)
+    return EntityPart(shape=shape, offset_m=offset, color_rgb=GLASS, roughness=0.05, glass=True)
 
 
 # --------------------------------------------------------------------------- wheels and lamps
@@ -251,6 +252,11 @@ def _car_body(s: CarShape, choices) -> list[EntityPart]:
               part(bumper, TRIM, (-L + 0.04, 0.0, s.clearance + 0.12), roughness=0.6),
               part(grille, TRIM, (L - 0.06, 0.0, s.nose_top - 0.12), roughness=0.5)]
     parts += mirrors(s.name, x_ws - 0.15, hw, b + 0.06, choices)
+    # Seen through the glass: the seats' backs and headrests, the dashboard.
+    front_seat, rear_seat = x_ws - 0.95, x_ws - 1.85
+    parts += [part(Box(size_m=(0.35, s.width - 0.45, 0.2)), INTERIOR, (x_ws - 0.25, 0.0, b - 0.05), roughness=0.8)]
+    parts += [part(Box(size_m=(0.14, s.width - 0.5, 0.6)), INTERIOR, (x, 0.0, b + 0.05), roughness=0.8)
+              for x in (front_seat, rear_seat) if x > x_rw + 0.15]
     return parts
 
 

@@ -21,9 +21,11 @@ from scenes.spec import Box, EntityPart
 from scenes.vehicles import plate_text
 
 LAMP_LIT_RGB = {"brake": (255, 35, 25), "indicator_left": (255, 165, 0), "indicator_right": (255, 165, 0)}
-LAMP_LIT_STRENGTH = 25.0  # lit by day too: brighter than the night glow of head and tail lights
+LAMP_LIT_STRENGTH = 8.0  # lit by day too; stronger washes the red out to white
 PLATE_PX = (56, 256)  # height, width: ≈ 2 px per mm of a 520 mm plate
-SHARP_ANGLE_DEG = 35.0  # edges sharper than this stay sharp on smooth-shaded bodies
+SHARP_ANGLE_DEG = 35.0
+WORKBENCH_METALLIC = 0.4
+GLASS_TINT = (0.55, 0.6, 0.62, 1.0)  # linear: a grey-green tint, ~40 % of the light through a pane  # edges sharper than this stay sharp on smooth-shaded bodies
 
 
 @dataclass
@@ -83,6 +85,8 @@ class VehicleLook:
     def material(self, part: EntityPart, rgb, lit: bool = False) -> bpy.types.Material:
         if part.lamp is not None and lit:
             return self._lit_lamp(part.lamp)
+        if part.glass:
+            return self._glass(rgb)
         if part.metallic > 0:
             return self._paint(rgb, part.roughness, part.metallic)
         return self.library.material(rgb, part.roughness, part.emissive and self.night)
@@ -93,13 +97,38 @@ class VehicleLook:
             linear = scene_build.srgb_to_linear(rgb)
             m = bpy.data.materials.new(f"paint_{len(self._paints)}")
             m.diffuse_color = (*linear, 1.0)
-            m.metallic, m.roughness = metallic, roughness
+            # Workbench's studio light darkens metals to near grey: a lighter touch there keeps the colour legible.
+            m.metallic, m.roughness = WORKBENCH_METALLIC * metallic, roughness
             bsdf = m.node_tree.nodes.get("Principled BSDF")
             bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
             bsdf.inputs["Metallic"].default_value = metallic
             bsdf.inputs["Roughness"].default_value = roughness
             bsdf.inputs["Coat Weight"].default_value = 1.0 if metallic >= 0.3 else 0.5
             bsdf.inputs["Coat Roughness"].default_value = 0.03
+            self._paints[key] = m
+        return self._paints[key]
+
+    def _glass(self, rgb) -> bpy.types.Material:
+        key = ("glass", tuple(rgb))
+        if key not in self._paints:
+            m = bpy.data.materials.new(f"glass_{len(self._paints)}")
+            m.diffuse_color = (*scene_build.srgb_to_linear(rgb), 1.0)
+            m.roughness = 0.05
+            # Thin tinted glass: straight through (a pane, not a lens: the hulls are solid), with a
+            # Fresnel reflection, so light gets into the cabins and a camera sees in.
+            nodes, links = m.node_tree.nodes, m.node_tree.links
+            nodes.remove(nodes.get("Principled BSDF"))
+            see = nodes.new("ShaderNodeBsdfTransparent")
+            see.inputs["Color"].default_value = GLASS_TINT
+            shine = nodes.new("ShaderNodeBsdfGlossy")
+            shine.inputs["Roughness"].default_value = 0.02
+            fresnel = nodes.new("ShaderNodeFresnel")
+            fresnel.inputs["IOR"].default_value = 1.5
+            mix = nodes.new("ShaderNodeMixShader")
+            links.new(fresnel.outputs["Fac"], mix.inputs["Fac"])
+            links.new(see.outputs["BSDF"], mix.inputs[1])
+            links.new(shine.outputs["BSDF"], mix.inputs[2])
+            links.new(mix.outputs["Shader"], nodes.get("Material Output").inputs["Surface"])
             self._paints[key] = m
         return self._paints[key]
 

@@ -1,0 +1,90 @@
+"""Road vehicles in Blender: ground truth's silhouette of a vehicle with turned and steered
+wheels is Blender's mask; brake lights light up per instance; each instance gets its plates."""
+
+import math
+
+import numpy as np
+import pytest
+
+from mss_client import geometry
+from mss_server.blender.vehicle_look import plate_image
+from mss_server.ground_truth import GroundTruth
+from mss_server.renderer import CameraView, RenderPass, RenderQuality
+from mss_server.world import EntityState, WorldState
+from mss_server.world.world import vehicle_joints
+from scenes import vehicles
+from scenes.spec import Box, SceneObject, SceneSpec
+
+W, H = 160, 120
+NAMES = ("sedan", "van", "bus", "motorbike", "bicycle")
+
+
+def _spec(names=NAMES) -> SceneSpec:
+    ground = SceneObject(name="ground", shape=Box(size_m=(80, 80, 0.1)), position_m=(0, 0, -0.05), class_name="road")
+    return SceneSpec(name="vehicles", description="road vehicles", objects=[ground],
+                     templates=[f() for f in vehicles.ROAD_VEHICLES if f().name in names])
+
+
+def _state(template: str, iid: int, lamps=frozenset(), yaw_deg: float = 0.0, tick: int = 0) -> WorldState:
+    t = next(f() for f in vehicles.ROAD_VEHICLES if f().name == template)
+    c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
+    pose = geometry.pose(np.array([[c, -s, 0], [s, c, 0], [0, 0, 1.0]]), (0.0, 0.0, 0.0))
+    joints = vehicle_joints(vehicles.wheel_rig(t), odometer_m=2.1, yaw_rate_rps=0.4, speed_mps=4.0)
+    return WorldState(tick=tick, sim_time_s=0.0, entities={"it": EntityState("it", iid, t.class_name, pose, np.zeros(3), template=template,
+                                                                              joints=joints, lamps=frozenset(lamps))})
+
+
+@pytest.mark.parametrize("name", NAMES)
+def test_silhouette_of_a_vehicle_with_turned_wheels_is_blenders_mask(renderer, name):
+    spec = _spec()
+    renderer.load_scene(spec)
+    gt = GroundTruth(spec)
+    length = {"bus": 12.0, "van": 5.2}.get(name, 4.7 if name == "sedan" else 2.0)
+    for k, (eye, yaw) in enumerate((((0.9, -0.7, 0.45), 20.0), ((-0.6, 0.9, 0.7), -35.0), ((0.05, -1.2, 0.15), 0.0))):
+        state = _state(name, 500 + k, yaw_deg=yaw, tick=k)
+        renderer.set_world_state(state)
+        view = CameraView(name="v", width_px=W, height_px=H, fov_deg=60.0,
+                          world_from_camera=geometry.look_at(np.array(eye) * length * 1.3 + [0, 0, 1.0], (0.0, 0.0, 0.8)))
+        mask = renderer.render(view, frozenset({RenderPass.INSTANCE}), RenderQuality()).instance == 500 + k
+        silhouette = gt.silhouette(view, state, "it")
+        assert mask.sum() > 300
+        differ = int(np.count_nonzero(mask != silhouette))
+        assert differ <= max(2, 0.005 * mask.sum()), (name, k, differ, int(mask.sum()))
+
+
+def test_brake_lights_light_up_and_go_out(renderer):
+    spec = _spec(("sedan",))
+    renderer.load_scene(spec)
+    # From behind and a little above: the tail lights face the camera.
+    view = CameraView(name="v", width_px=W, height_px=H, fov_deg=40.0, world_from_camera=geometry.look_at((-7.0, 0.0, 1.6), (0.0, 0.0, 0.7)))
+    quality = RenderQuality()
+
+    def rear(lamps) -> np.ndarray:
+        renderer.set_world_state(_state("sedan", 44, lamps))  # white paint
+        return renderer.render(view, frozenset({RenderPass.RGB}), quality).rgb.astype(int)
+
+    dark, lit = rear(()), rear({"brake"})
+    changed = np.any(dark != lit, axis=2)
+    assert changed.sum() >= 20  # the two tail lights
+    redness = lambda rgb: rgb[changed, 0] - np.maximum(rgb[changed, 1], rgb[changed, 2])  # noqa: E731
+    assert redness(lit).mean() > redness(dark).mean() + 30, (redness(dark).mean(), redness(lit).mean())
+    np.testing.assert_array_equal(rear(()), dark)  # and out again
+
+
+def test_each_instance_gets_its_own_plates(renderer):
+    spec = _spec(("sedan",))
+    renderer.load_scene(spec)
+    images = {}
+    for iid in (7, 8):
+        state = _state("sedan", iid)
+        renderer.set_world_state(WorldState(tick=iid, sim_time_s=0.0, entities={f"car{iid}": state.entities["it"]}))
+        inst = renderer._pool.active[f"car{iid}"]
+        pixels = np.empty(len(inst.plate.image.pixels), np.float32)
+        inst.plate.image.pixels.foreach_get(pixels)
+        h, w = inst.plate.image.size[1], inst.plate.image.size[0]
+        images[iid] = np.round(pixels.reshape(h, w, 4)[::-1, :, :3] * 255).astype(np.uint8)
+        np.testing.assert_array_equal(images[iid], plate_image(vehicles.plate_text(iid)))
+        # Both plates (front and rear) show it.
+        plated = [slot.material for slot, part in zip(inst.obj.material_slots, inst.model.geometry.parts) if part.plate]
+        assert len(plated) == 2 and plated[0] is plated[1] is inst.plate.material
+    assert not np.array_equal(images[7], images[8])

@@ -1,0 +1,182 @@
+"""Road vehicle models (scenes/vehicles.py): they build, their panels are closed convex
+meshes, their wheels turn about their axles and steer, and the world drives wheels and lamps
+from the traffic."""
+
+import math
+
+import numpy as np
+import pytest
+import trimesh
+
+from mss_server.world.world import BLINK_HZ, MAX_STEER_RAD, vehicle_joints, vehicle_lamps
+from scenes import vehicles
+from scenes.meshes import EntityModel, mesh_for
+from scenes.spec import Box, Cylinder, EntityPart, EntityTemplate, Joint, MeshShape, Sphere
+
+TEMPLATES = {f().name: f() for f in vehicles.ROAD_VEHICLES}
+
+
+def _model(t: EntityTemplate) -> EntityModel:
+    return EntityModel.build(t.parts, t.joints)
+
+
+def test_every_class_has_its_own_model():
+    assert {"hatchback", "sedan", "suv", "van", "taxi", "bus", "truck", "motorbike", "bicycle"} <= set(TEMPLATES)
+    shapes = {name: _model(t).vertices.max(axis=0) - _model(t).vertices.min(axis=0) for name, t in TEMPLATES.items()}
+    # Distinct in size where it matters: a hatchback shorter than a sedan, an SUV and a van taller.
+    assert shapes["hatchback"][0] < shapes["sedan"][0] - 0.5
+    assert shapes["suv"][2] > shapes["sedan"][2] + 0.2 and shapes["van"][2] > shapes["suv"][2] + 0.2
+    assert shapes["bus"][0] > 11.5 and shapes["bicycle"][1] < 0.8
+
+
+@pytest.mark.parametrize("name", sorted(TEMPLATES))
+def test_panels_are_closed_convex_meshes_and_the_rest_watertight(name):
+    t = TEMPLATES[name]
+    for part in t.parts:
+        mesh = mesh_for(part.shape)
+        if isinstance(part.shape, MeshShape):
+            assert part.shape.convex, part.shape.name
+            assert mesh.is_watertight and mesh.is_convex and mesh.volume > 0, part.shape.name
+        else:
+            assert isinstance(part.shape, (Box, Cylinder, Sphere)) and mesh.is_watertight
+    assert t.class_name in ("car", "bus_truck")
+    # Lamps and plates where traffic and cameras expect them.
+    lamps = {p.lamp for p in t.parts if p.lamp}
+    assert {"brake", "indicator_left", "indicator_right"} <= lamps or name == "bicycle"
+    assert any(p.plate for p in t.parts) or name == "bicycle"
+    assert len({p.metallic > 0 for p in t.parts if p.color_choices}) >= 1
+
+
+def test_paints_are_many_and_metallic_on_cars():
+    assert len(set(vehicles.PAINT)) >= 12
+    body = [p for p in TEMPLATES["sedan"].parts if p.color_choices == vehicles.PAINT]
+    assert body and all(p.metallic >= 0.5 for p in body)
+
+
+def _wheel_vertices(model: EntityModel, joint: str) -> np.ndarray:
+    name_parts = [k for k, p in enumerate(model.parts) if p.joint == joint]
+    return np.nonzero(np.isin(model.vertex_part, name_parts))[0]
+
+
+@pytest.mark.parametrize("name", ["sedan", "bus", "truck", "motorbike", "bicycle"])
+def test_spin_turns_each_wheel_about_its_axle_and_nothing_else(name):
+    t = TEMPLATES[name]
+    model = _model(t)
+    rig = vehicles.wheel_rig(t)
+    assert rig is not None and len(rig.spin) >= 2 and len(rig.steer) >= 1 and rig.wheelbase_m > 0.8
+    posed = model.posed({j: 0.7 for j in rig.spin})
+    moved = np.zeros(len(model.vertices), bool)
+    for joint in rig.spin:
+        idx = _wheel_vertices(model, joint)
+        moved[idx] = True
+        pivot = np.asarray(model.joints[joint].pivot_m, np.float32)
+        assert pivot[2] == pytest.approx(rig.radius_m)  # the axle at the wheel's radius above the ground
+        rest, now = model.vertices[idx] - pivot, posed[idx] - pivot
+        # About the y axis through the pivot: y kept, distance to the axle kept, angle +0.7 rad.
+        np.testing.assert_allclose(now[:, 1], rest[:, 1], atol=1e-5)
+        np.testing.assert_allclose(np.hypot(now[:, 0], now[:, 2]), np.hypot(rest[:, 0], rest[:, 2]), atol=1e-5)
+        far = np.hypot(rest[:, 0], rest[:, 2]) > 0.05
+        turned = np.arctan2(rest[far, 2], rest[far, 0]) - np.arctan2(now[far, 2], now[far, 0])
+        np.testing.assert_allclose(np.angle(np.exp(1j * turned)), 0.7, atol=1e-4)
+        # Rolling forward: the top of the wheel moves forward.
+        top = np.argmax(rest[:, 2])
+        assert now[top, 0] > rest[top, 0] + 0.1 * rig.radius_m
+    np.testing.assert_array_equal(posed[~moved], model.vertices[~moved])
+
+
+def test_steering_turns_the_spinning_wheel_about_the_vertical_through_its_pivot():
+    t = TEMPLATES["sedan"]
+    model = _model(t)
+    rig = vehicles.wheel_rig(t)
+    steer = rig.steer[0]
+    spin = next(j.name for j in t.joints if j.parent == steer)
+    idx = _wheel_vertices(model, spin)
+    pivot = np.asarray(model.joints[steer].pivot_m, np.float64)
+    spun = model.posed({spin: 0.4})[idx].astype(float)
+    both = model.posed({spin: 0.4, steer: 0.3})[idx].astype(float)
+    c, s = math.cos(0.3), math.sin(0.3)
+    expected = (spun - pivot) @ np.array([[c, -s, 0], [s, c, 0], [0, 0, 1]]).T + pivot  # spin on the axle, then steer
+    np.testing.assert_allclose(both, expected, atol=1e-4)
+    # The rear wheels do not steer.
+    rear = [j for j in rig.spin if model.joints[j].parent is None]
+    assert rear and all(np.array_equal(model.posed({steer: 0.3})[_wheel_vertices(model, j)], model.vertices[_wheel_vertices(model, j)]) for j in rear)
+
+
+def test_a_joint_on_a_joint_must_name_one_listed_before_it():
+    part = EntityPart(shape=Box(size_m=(1, 1, 1)), joint="b")
+    with pytest.raises(ValueError, match="not a joint listed before it"):
+        EntityTemplate(name="t", class_name="car", parts=[part],
+                       joints=[Joint(name="b", pivot_m=(0, 0, 0), parent="a"), Joint(name="a", pivot_m=(0, 0, 0))])
+
+
+def test_wheel_angles_follow_distance_and_turn():
+    rig = vehicles.wheel_rig(TEMPLATES["sedan"])
+    joints = vehicle_joints(rig, odometer_m=10.0, yaw_rate_rps=0.0, speed_mps=8.0)
+    assert all(joints[j] == pytest.approx(10.0 / rig.radius_m) for j in rig.spin)
+    assert all(joints[j] == 0.0 for j in rig.steer)
+    # Turning left (yaw growing) steers left: the bicycle model's angle, atan(L·ω/v).
+    left = vehicle_joints(rig, 0.0, 0.5, 5.0)
+    assert all(left[j] == pytest.approx(math.atan(rig.wheelbase_m * 0.5 / 5.0)) for j in rig.steer)
+    assert all(vehicle_joints(rig, 0.0, -50.0, 5.0)[j] == -MAX_STEER_RAD for j in rig.steer)
+    assert vehicle_joints(None, 3.0, 0.1, 2.0) == {}
+
+
+def test_lamps_brake_and_blink():
+    assert vehicle_lamps(False, 0, 0.0) == frozenset()
+    assert vehicle_lamps(True, 0, 0.0) == {"brake"}
+    period = 1.0 / BLINK_HZ
+    assert vehicle_lamps(False, 1, 0.1 * period) == {"indicator_left"}
+    assert vehicle_lamps(False, 1, 0.6 * period) == frozenset()  # the dark half of the flash
+    assert vehicle_lamps(True, -1, 2 * period + 0.01) == {"brake", "indicator_right"}
+
+
+def test_plates_are_random_per_instance_and_fixed_by_it():
+    texts = {vehicles.plate_text(i) for i in range(200)}
+    assert len(texts) == 200
+    assert vehicles.plate_text(17) == vehicles.plate_text(17)
+    assert all(len(t) == 9 and t[2] == " " and t[3:6].isdigit() for t in texts)
+
+
+def test_hull_is_convex_and_named():
+    shape = vehicles.loft("x", [(0.0, 1.0, 0.8, 0.0, 1.0, 0.2), (2.0, 1.0, 0.8, 0.0, 1.0, 0.2)])
+    mesh = trimesh.Trimesh(shape.vertices_m, shape.faces)
+    assert shape.convex and mesh.is_convex and mesh.is_watertight
+    np.testing.assert_allclose(mesh.bounds, [[0, -1, 0], [2, 1, 1]], atol=1e-6)
+
+
+def test_the_world_shows_what_the_traffic_says_brakes_indicators_and_wheels():
+    from mss_server.world import World
+    from scenes.spec import SceneSpec
+    from scenes.traffic_spec import TrafficSpec, VehicleClassSpec
+
+    traffic = TrafficSpec(grid_x=3, grid_y=3, pedestrians=0, warmup_s=20.0, vehicles=[
+        VehicleClassSpec(name="car", class_name="car", template="sedan", count=25, length_m=4.7),
+        VehicleClassSpec(name="bike", class_name="car", template="bicycle", sumo_vclass="bicycle", count=3, length_m=1.8, width_m=0.65,
+                         max_speed_mps=5.5)])
+    spec = SceneSpec(name="t", description="traffic", objects=[], templates=[TEMPLATES["sedan"], TEMPLATES["bicycle"]], traffic=traffic)
+    world = World(spec)
+    rigs = {n: vehicles.wheel_rig(TEMPLATES[n]) for n in ("sedan", "bicycle")}
+    seen_brake = seen_blink = seen_steer = 0
+    last_spin: dict[str, float] = {}
+    try:
+        for k in range(60):
+            t = 0.25 * k
+            state = world.state_at(k, t)
+            truth = {f"vehicle.{v.id}": v for v in world._traffic.state_at(t).vehicles}
+            for name, e in state.entities.items():
+                v = truth[name]
+                assert ("brake" in e.lamps) == v.braking
+                blink_on = (t * BLINK_HZ) % 1.0 < 0.5
+                assert ("indicator_left" in e.lamps) == (v.blinker > 0 and blink_on)
+                assert ("indicator_right" in e.lamps) == (v.blinker < 0 and blink_on)
+                rig = rigs[e.template]
+                assert e.joints == vehicle_joints(rig, v.odometer_m, v.yaw_rate_rps, v.speed_mps)
+                spin = e.joints[rig.spin[0]]
+                assert spin >= last_spin.get(name, 0.0) - 1e-9  # wheels only roll forward
+                last_spin[name] = spin
+                seen_brake += v.braking
+                seen_blink += v.blinker != 0
+                seen_steer += abs(e.joints[rig.steer[0]]) > 0.1
+    finally:
+        world.close()
+    assert seen_brake and seen_blink and seen_steer  # the run had braking, lane changes or turns, and steering
