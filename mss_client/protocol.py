@@ -587,6 +587,14 @@ Box2D = tuple[int, int, int, int]
 Box2DFloat = tuple[float, float, float, float]
 
 
+COCO_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
+                  "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip",
+                  "left_knee", "right_knee", "left_ankle", "right_ankle")
+PERSON_JOINTS = ("pelvis", "spine", "chest", "neck", "head", "upper_arm_l", "forearm_l", "hand_l", "upper_arm_r",
+                 "forearm_r", "hand_r", "thigh_l", "shin_l", "foot_l", "thigh_r", "shin_r", "foot_r", "head_top",
+                 "hand_tip_l", "hand_tip_r", "toe_l", "toe_r", "heel_l", "heel_r")
+
+
 class ObjectTruth(Message):
     """Ground truth of one entity (a mover: person, vehicle, aircraft) in one frame. Listed
     when any part of its unoccluded silhouette falls inside the image, even if it is fully
@@ -611,7 +619,16 @@ class ObjectTruth(Message):
     its own frame (x forward, y left, z up): ``center_m`` (world), ``size_m`` (length along
     its heading, width, height), ``yaw_deg`` (heading: counter-clockwise from world +X,
     -180…180). ``foot_m``: the bottom centre of the 3-D box (the point on the ground under a
-    person or vehicle; for aircraft the bottom of the box, above the ground)."""
+    person or vehicle; for aircraft the bottom of the box, above the ground).
+    People also carry their ``identity`` (an integer that names the same person in every
+    camera, frame and replay), ``keypoints_px``: COCO's 17 keypoints (nose, eyes, ears,
+    shoulders, elbows, wrists, hips, knees, ankles; ``protocol.COCO_KEYPOINTS``) as
+    ``(u, v, visibility)`` in this camera's image (its lens included) with COCO's flags —
+    2 the keypoint's pixel shows this person (face points also facing the camera), 1 in front
+    of the camera but occluded or outside the image, 0 behind the camera (u = v = 0);
+    ``joints_m``: the 3-D joints (``protocol.PERSON_JOINTS``) in world metres; and
+    ``attributes``: what they look like (build, height_m, skin, hair style and colour, top,
+    bottom, patterns, shoes, accessories, with sRGB colours)."""
 
     instance_id: int
     name: str  # the entity's name, e.g. "bus", "vehicle.f0.3", "person.12"
@@ -627,6 +644,11 @@ class ObjectTruth(Message):
     size_m: tuple[float, float, float]
     yaw_deg: float
     foot_m: tuple[float, float, float]
+    # People only (null for anything else): who they are and where their body is.
+    identity: int | None = None  # the same person in every camera, frame and run of the world
+    keypoints_px: list[tuple[float, float, int]] | None = None  # COCO-17 order: (u, v, visibility 0/1/2)
+    joints_m: list[tuple[float, float, float]] | None = None  # world metres, in protocol.PERSON_JOINTS order
+    attributes: dict[str, Any] | None = None  # clothing, colours, hair, accessories, height (docs/protocol.md)
 
 
 class WorldEvent(Message):

@@ -34,13 +34,16 @@ from mss_client.protocol import ObjectTruth
 from mss_client.semantics import CLASS_BY_NAME
 from mss_server.renderer import CameraView
 from mss_server.world import EntityState, WorldState
+from mss_server import keypoints
 from scenes.meshes import EntityModel, entity_models
+from scenes.people import PersonModel
 from scenes.spec import MeshShape, SceneSpec
 
 log = logging.getLogger(__name__)
 
 # The 12 edges of a box whose corners are numbered by bits (x, y, z) = (i & 1, i >> 1 & 1, i >> 2 & 1).
 _BOX_EDGES = np.array([(a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit])
+_TRUNCATION_PX = 2**20  # the most pixels a closed mesh's truncation is measured on
 _BATCH_PX = 2**22  # pixels of regions of interest rasterised in one pass (bounds the memory)
 _CORNER_BITS = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=bool)
 
@@ -126,14 +129,22 @@ def rasterise_pieces(segments: np.ndarray, segment_piece: np.ndarray, piece_item
     piece_item = np.asarray(piece_item, dtype=np.intp)
     counts = np.zeros(size + 1, dtype=np.int64)
     if len(segments) and size:
-        piece_h = h[piece_item]
-        piece_base = np.cumsum(piece_h) - piece_h
         u0, v0, u1, v1 = np.asarray(segments, dtype=float).T
         item = piece_item[segment_piece]
         # The rows whose pixel centres each segment crosses, within its item's region.
         first_row = np.maximum(np.ceil(np.minimum(v0, v1)), y0[item])
         last_row = np.minimum(np.floor(np.maximum(v0, v1)), y0[item] + h[item] - 1)
         n = np.maximum(last_row - first_row + 1, 0).astype(np.intp)
+        # Each piece's own rows (not its item's whole region: a small triangle of a large
+        # person spans a few rows of hundreds).
+        crossing = n > 0
+        piece_lo = np.full(len(piece_item), np.inf)
+        piece_hi = np.full(len(piece_item), -np.inf)
+        np.minimum.at(piece_lo, segment_piece[crossing], first_row[crossing])
+        np.maximum.at(piece_hi, segment_piece[crossing], last_row[crossing])
+        piece_h = np.where(piece_hi >= piece_lo, piece_hi - piece_lo + 1, 0).astype(np.intp)
+        piece_lo = np.where(piece_h > 0, piece_lo, 0).astype(np.intp)
+        piece_base = np.cumsum(piece_h) - piece_h
         seg = np.repeat(np.arange(len(n)), n)
         row = first_row[seg] + (np.arange(len(seg)) - np.repeat(np.cumsum(n) - n, n))
         dv = (v1 - v0)[seg]
@@ -142,7 +153,7 @@ def rasterise_pieces(segments: np.ndarray, segment_piece: np.ndarray, piece_item
         level = dv == 0  # a segment along a pixel row: both its ends
         x_left = np.where(level, np.minimum(u0, u1)[seg], x)
         x_right = np.where(level, np.maximum(u0, u1)[seg], x)
-        key = piece_base[segment_piece[seg]] + (row - y0[item[seg]]).astype(np.intp)
+        key = piece_base[segment_piece[seg]] + (row - piece_lo[segment_piece[seg]]).astype(np.intp)
         n_rows = int(piece_h.sum())
         left, right = np.full(n_rows, np.inf), np.full(n_rows, -np.inf)
         np.minimum.at(left, key, x_left)
@@ -150,8 +161,8 @@ def rasterise_pieces(segments: np.ndarray, segment_piece: np.ndarray, piece_item
         # Each piece's span in each row → +1 where it starts, -1 after it ends; a running sum
         # along the row is then the number of pieces covering each pixel.
         span_piece = np.repeat(np.arange(len(piece_item)), piece_h)
-        span_row = np.arange(n_rows) - np.repeat(piece_base, piece_h)
         span_item = piece_item[span_piece]
+        span_row = np.arange(n_rows) - np.repeat(piece_base, piece_h) + piece_lo[span_piece] - y0[span_item]
         with np.errstate(invalid="ignore"):
             start = np.clip(np.ceil(left - x0[span_item]), 0, w[span_item])
             end = np.clip(np.floor(right - x0[span_item]) + 1, 0, w[span_item])
@@ -259,7 +270,12 @@ class GroundTruth:
                 rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
                 tight = (x0 + int(cols[0]), y0 + int(rows[0]), x0 + int(cols[-1]) + 1, y0 + int(rows[-1]) + 1)
             inside = box[0] >= -0.5 and box[1] >= -0.5 and box[2] <= W - 0.5 and box[3] <= H - 0.5
-            truncation = 0.0 if inside else _truncation(self._silhouette_polygons(entity, K, R_wc, C, near), W, H)
+            if inside:
+                truncation = 0.0
+            elif self._shape_of(entity.template).closed_faces is not None:
+                truncation = self._raster_truncation(entity, box, K, R_wc, C, near, W, H)
+            else:
+                truncation = _truncation(self._silhouette_polygons(entity, K, R_wc, C, near), W, H)
             if (corners_cam[k][:, 2] < near).any():  # crossing the camera's plane: its part in the view frustum
                 box = _amodal_box(corners_cam[k], K, near, (W, H))
             lo, hi = corners_local[k][0], corners_local[k][7]
@@ -274,8 +290,50 @@ class GroundTruth:
                 visible_fraction=visible_px / silhouette_px if silhouette_px else 0.0, truncation=truncation,
                 center_m=tuple(centre.tolist()), size_m=tuple((hi - lo).tolist()),
                 yaw_deg=math.degrees(math.atan2(pose[1, 0], pose[0, 0])), foot_m=tuple(foot.tolist()),
+                **self._person_truth(entity, view, instance),
             ))
         return truths
+
+    def _raster_truncation(self, entity, box, K, R_wc, C, near: float, W: int, H: int) -> float:
+        """Truncation of a closed mesh (thousands of triangles, too many to union as polygons):
+        its silhouette rasterised over its whole amodal box — at a reduced scale when that box
+        is huge, so at most _TRUNCATION_PX pixels — and the share of it inside the image."""
+        area = max(1.0, (box[2] - box[0] + 2) * (box[3] - box[1] + 2))
+        s = min(1.0, math.sqrt(_TRUNCATION_PX / area))
+        Ks = K.astype(float).copy()
+        Ks[0, 0] *= s
+        Ks[1, 1] *= s
+        Ks[0, 2] = s * (K[0, 2] + 0.5) - 0.5  # pixel u' covers original u = (u' + 0.5) / s - 0.5 ± ...
+        Ks[1, 2] = s * (K[1, 2] + 0.5) - 0.5
+        x0, y0 = math.floor(s * (box[0] + 0.5) - 0.5), math.floor(s * (box[1] + 0.5) - 0.5)
+        x1, y1 = math.ceil(s * (box[2] + 0.5) - 0.5) + 1, math.ceil(s * (box[3] + 0.5) - 0.5) + 1
+        (canvas,) = self._rasterise([entity], [(x0, y0, x1, y1)], Ks, R_wc, C, near)
+        total = int(np.count_nonzero(canvas))
+        if total == 0:
+            return 0.0
+        cols = np.arange(x0, x1)
+        rows = np.arange(y0, y1)
+        in_u = (cols >= -0.5) & (cols <= s * W - 0.5)
+        in_v = (rows >= -0.5) & (rows <= s * H - 0.5)
+        inside = int(np.count_nonzero(canvas[np.ix_(in_v, in_u)]))
+        return float(min(1.0, max(0.0, 1.0 - inside / total)))
+
+    def _person_truth(self, entity: EntityState, view: CameraView, instance: np.ndarray) -> dict:
+        """Identity, keypoints, joints and attributes of a person (nothing for other entities)."""
+        model = self.models.get(entity.template)
+        if not isinstance(model, PersonModel):
+            return {}
+        T = view.world_from_camera
+
+        def pinhole(points_world):
+            cam = (points_world - T[:3, 3]) @ T[:3, :3]
+            in_front = cam[:, 2] >= view.near_m
+            uv = np.full((len(cam), 2), np.nan)
+            uv[in_front] = _project(view.K, cam[in_front])
+            return uv, in_front
+
+        kp, joints = keypoints.keypoints_px(model, entity, instance, pinhole, T[:3, 3])
+        return {"identity": model.identity.identity, "keypoints_px": kp, "joints_m": joints, "attributes": model.attributes()}
 
     def silhouette(self, view: CameraView, state: WorldState, name: str) -> np.ndarray:
         """The H×W mask of the pixels entity ``name`` would cover in ``view`` if nothing hid it."""

@@ -253,7 +253,16 @@ class PersonModel:
         face_uv["chin"] = tuple(float(c[0]) for c in _cylinder_uv(chin[None], *axes["head"]))
         self.layout = Layout(axes, face_uv)
         self.joints = skeleton.DOFS  # truthy: the model is posed by joint angles
+        # The named points (joints, chain ends, face points) and the bone each rides on.
+        bone_of = {"head_top": "head", **{f"hand_tip_{s}": f"hand_{s}" for s in "lr"},
+                   **{f"{p}_{s}": f"foot_{s}" for s in "lr" for p in ("toe", "heel")}}
+        self._point_names = JOINTS_3D + tuple(self.features)
+        self._point_bone = np.array([BONE_INDEX[bone_of.get(n, n)] if n in JOINTS_3D else BONE_INDEX["head"] for n in self._point_names])
+        self._point_rest = np.stack([self.pivots[n] if n in JOINTS_3D else self.features[n] for n in self._point_names])
+        self._attributes = ident.attributes()
         self._last_pose: tuple | None = None
+        self._bones_pose: tuple | None = None
+        self._bones: np.ndarray | None = None
         self._last_vertices: np.ndarray | None = None
 
     # -- hair, garments and accessories -------------------------------------------------------
@@ -331,7 +340,7 @@ class PersonModel:
         key = tuple(sorted(pose.items()))
         if key == self._last_pose:
             return self._last_vertices
-        T = self._grounded(self.bone_transforms(pose))
+        T = self._posed_bones(pose)
         M = (self._dense_weight @ T.reshape(len(T), 12)).reshape(-1, 3, 4)  # each vertex's blended transform
         out = np.einsum("nij,nj->ni", M[:, :, :3], self.vertices) + M[:, :, 3]
         self._last_pose, self._last_vertices = key, out
@@ -350,21 +359,25 @@ class PersonModel:
             T[:, 2, 3] += dz
         return T
 
+    def _posed_bones(self, pose: dict[str, float]) -> np.ndarray:
+        key = tuple(sorted(pose.items()))
+        if key != self._bones_pose:
+            self._bones_pose, self._bones = key, self._grounded(self.bone_transforms(pose))
+        return self._bones
+
     def joint_positions(self, pose: dict[str, float]) -> dict[str, np.ndarray]:
         """Every named 3-D joint and face point in ``pose`` (person frame, metres)."""
-        T = self._grounded(self.bone_transforms(pose))
-        out = {}
-        for name in JOINTS_3D:
-            bone = name if name in BONE_INDEX else {"head_top": "head"}.get(name) or (
-                ("hand_" if name.startswith("hand_tip") else "foot_") + name[-1])
-            out[name] = skeleton.apply(T[BONE_INDEX[bone]], self.pivots[name][None])[0]
-        for name, p in self.features.items():
-            out[name] = skeleton.apply(T[BONE_INDEX["head"]], p[None])[0]
-        return out
+        T = self._posed_bones(pose)[self._point_bone]  # P×3×4
+        points = np.einsum("pij,pj->pi", T[:, :, :3], self._point_rest) + T[:, :, 3]
+        return dict(zip(self._point_names, points))
 
-    def coco_keypoints(self, pose: dict[str, float]) -> np.ndarray:
+    def attributes(self) -> dict:
+        """The identity's attributes (a copy: JSON-ready)."""
+        return dict(self._attributes)
+
+    def coco_keypoints(self, pose: dict[str, float], joints: dict[str, np.ndarray] | None = None) -> np.ndarray:
         """The 17 COCO keypoints (17×3, person frame, metres)."""
-        j = self.joint_positions(pose)
+        j = self.joint_positions(pose) if joints is None else joints
         names = {"left_shoulder": "upper_arm_l", "right_shoulder": "upper_arm_r", "left_elbow": "forearm_l",
                  "right_elbow": "forearm_r", "left_wrist": "hand_l", "right_wrist": "hand_r", "left_hip": "thigh_l",
                  "right_hip": "thigh_r", "left_knee": "shin_l", "right_knee": "shin_r", "left_ankle": "foot_l", "right_ankle": "foot_r"}
