@@ -498,7 +498,8 @@ def bicycle() -> EntityTemplate:
                           mounts=[MountPoint(name="head", offset_m=(0.1, 0.0, 1.65), tilt_deg=-5)])
 
 
-ROAD_VEHICLES = (car, sedan, hatchback, suv, van, taxi, bus, truck, motorbike, bicycle)
+# `car` (a sedan under that name) stays for scenes and tests that name it; the city drives the others.
+ROAD_VEHICLES = (sedan, hatchback, suv, van, taxi, bus, truck, motorbike, bicycle)
 
 
 def plate_text(instance_id: int, seed: int = 0) -> str:
