@@ -38,11 +38,12 @@ def state_for(ids: list[int], yaw_deg: float, phase: float = 0.9, speed_mps: flo
     entities = {}
     c, s = math.cos(math.radians(yaw_deg)), math.sin(math.radians(yaw_deg))
     for k, identity in enumerate(ids):
-        who = people.identity(identity)
+        model = people.person_model(identity)
+        who = model.identity
         pose = np.eye(4)
         pose[:3, :3] = [[c, -s, 0], [s, c, 0], [0, 0, 1]]
         pose[:3, 3] = (0.0, k * SPACING_M, 0.0)
-        joints = gait.walk(phase, speed_mps, pull_suitcase="suitcase" in who.accessories)
+        joints = gait.walk(phase, speed_mps, model.legs, pull_suitcase="suitcase" in who.accessories)
         entities[f"p{k}"] = EntityState(f"p{k}", 100 + k, "person", pose, np.zeros(3), template=people.template_name(identity), joints=joints)
     return WorldState(tick=0, sim_time_s=0.0, entities=entities)
 

@@ -36,6 +36,7 @@ import numpy as np
 
 from mss_client import geometry
 from mss_client.protocol import ObjectTruth
+from mss_server import keypoints
 from mss_server.renderer import CameraView, RenderOutput, RenderPass
 
 MAX_SOURCE_SCALE = 4.0  # source pixels at most this many times the output's (all faces together)
@@ -353,7 +354,12 @@ def lens_objects(gt, view_lens: LensView, out: LensOutput, state) -> list[Object
         if amodal is None:
             amodal = tuple(float(a) for a in box) if box else (0.0, 0.0, float(W), float(H))
         truncation = 0.0 if area_all[i] <= 0 else float(min(1.0, max(0.0, 1.0 - area_in[i] / area_all[i])))
-        result.append(t.model_copy(update={
-            "box_px": box, "amodal_box_px": amodal, "visible_px": visible_px, "silhouette_px": sil,
-            "visible_fraction": min(1.0, visible_px / sil) if sil else 0.0, "truncation": truncation}))
+        update = {"box_px": box, "amodal_box_px": amodal, "visible_px": visible_px, "silhouette_px": sil,
+                  "visible_fraction": min(1.0, visible_px / sil) if sil else 0.0, "truncation": truncation}
+        if t.keypoints_px is not None:  # a person: keypoints through the lens, seen in the distorted image
+            entity = state.entities[t.name]
+            update["keypoints_px"], _ = keypoints.keypoints_px(gt.models[entity.template], entity, out.instance,
+                                                               lambda P: project_points(view_lens, P),
+                                                               view_lens.view.world_from_camera[:3, 3])
+        result.append(t.model_copy(update=update))
     return result

@@ -176,9 +176,10 @@ class World:
 
     def _person_look(self, name: str, walked_m: float, speed_mps: float) -> tuple[str, dict[str, float]]:
         identity = people.identity_for(self._people_seed, name)
-        who = people.identity(identity)
-        phase = 2 * math.pi * walked_m / gait.stride_m(who.height_m)
-        joints = gait.walk(phase, speed_mps, pull_suitcase="suitcase" in who.accessories, phone=who.phone_when_idle)
+        model = people.person_model(identity)
+        who = model.identity
+        phase = 2 * math.pi * walked_m / gait.stride_m(model.legs)
+        joints = gait.walk(phase, speed_mps, model.legs, pull_suitcase="suitcase" in who.accessories, phone=who.phone_when_idle)
         return people.template_name(identity), joints
 
 

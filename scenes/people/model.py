@@ -324,6 +324,14 @@ class PersonModel:
             pieces.append(_Piece(v, f, wb, w, _corner_uv(f, u, vv, "skirt")))
         return pieces
 
+    @property
+    def legs(self) -> gait.Legs:
+        """This body's leg geometry, for the walk's inverse kinematics."""
+        p = self.pivots
+        return gait.Legs(thigh_m=float(np.linalg.norm(p["shin_l"] - p["thigh_l"])), shin_m=float(np.linalg.norm(p["foot_l"] - p["shin_l"])),
+                         hip_z_m=float(p["thigh_l"][2]), ankle_z_m=float(p["foot_l"][2]),
+                         heel_to_toe_m=float(np.linalg.norm(p["toe_l"] - p["heel_l"])))
+
     def pull_hand_position(self) -> np.ndarray:
         """Where the right hand holds a suitcase's handle (the pulling arm of gait.py)."""
         pose = {**gait.ARMS_DOWN, **gait.PULL_SUITCASE}

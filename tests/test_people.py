@@ -1,0 +1,238 @@
+"""People: skinning, poses, identities and keypoints, without Blender."""
+
+from __future__ import annotations
+
+import math
+
+import cv2
+import numpy as np
+import pytest
+import trimesh
+
+from mss_client import geometry, protocol
+from mss_server.ground_truth import GroundTruth
+from mss_server.keypoints import keypoints_px
+from mss_server.renderer import CameraView
+from mss_server.world import EntityState, World, WorldState
+from scenes import people
+from scenes.people import body, gait, skeleton, texture
+from scenes.people.model import COCO_KEYPOINTS, JOINTS_3D
+from scenes.spec import Plane, SceneObject, SceneSpec
+
+IDS = [people.identity_for(7, f"person.{k}") for k in range(24)]
+
+
+def _walk_cycle(speed_mps: float, steps: int = 24):
+    return [gait.walk(2 * math.pi * k / steps, speed_mps) for k in range(steps)]
+
+
+def test_every_vertex_weight_set_sums_to_one_with_at_most_four_bones():
+    for identity in IDS:
+        m = people.person_model(identity)
+        assert m.weight.shape == (len(m.vertices), 4)
+        np.testing.assert_allclose(m.weight.sum(axis=1), 1.0, atol=1e-12)
+        assert (m.weight >= 0).all() and m.weight_bone.max() < len(skeleton.BONE_NAMES)
+
+
+def test_rest_pose_reproduces_the_bind_mesh():
+    for identity in IDS[:6]:
+        m = people.person_model(identity)
+        assert np.abs(m.posed({}) - m.vertices).max() <= 1e-9
+
+
+@pytest.mark.parametrize("speed_mps", [0.0, 1.3, 3.0])
+def test_posed_mesh_is_watertight_finite_and_on_the_floor(speed_mps):
+    m = people.person_model(IDS[0])
+    for pose in _walk_cycle(speed_mps, steps=8):
+        v = m.posed(pose)
+        assert np.isfinite(v).all()
+        mesh = trimesh.Trimesh(v, m.faces, process=False)
+        assert mesh.is_watertight
+        soles = [m.joint_positions(pose)[f"{p}_{s}"][2] for p in ("heel", "toe") for s in "lr"]
+        assert min(soles) == pytest.approx(min(m.pivots[f"heel_{s}"][2] for s in "lr"), abs=1e-9)
+
+
+def test_every_body_build_is_one_closed_surface():
+    for base in body.base_bodies():
+        mesh = trimesh.Trimesh(base.vertices, base.faces, process=False)
+        assert mesh.is_watertight and mesh.euler_number == 2 and mesh.volume > 0, base.build.name
+        assert 1500 <= len(base.faces) <= 2600
+
+
+def test_joint_limits_hold_over_a_whole_gait_cycle():
+    for speed in (0.0, 0.4, 1.3, 2.0, 3.0, 6.0):
+        for pose in _walk_cycle(speed):
+            for name, angle in pose.items():
+                lo, hi = skeleton.LIMITS_RAD[name]
+                assert lo <= angle <= hi, (speed, name, math.degrees(angle))
+                assert math.isfinite(angle)
+
+
+def test_walk_has_knee_bend_arm_swing_and_heel_strike():
+    cycle = _walk_cycle(1.3, steps=48)
+    knee = [math.degrees(p["knee_l.flex"]) for p in cycle]
+    assert max(knee) > 55 and min(knee) < 8  # swing flexion, nearly straight at heel strike
+    arm = [math.degrees(p["shoulder_l.flex"]) for p in cycle]
+    assert max(arm) - min(arm) > 15
+    hip = [p["hip_l.flex"] for p in cycle]
+    assert hip[0] > 0.3  # heel strike: the thigh forward
+    # The arms swing against the legs.
+    assert np.corrcoef([p["shoulder_l.flex"] for p in cycle], [p["hip_r.flex"] for p in cycle])[0, 1] > 0.9
+
+
+def test_no_nan_and_standing_pose_at_degenerate_inputs():
+    for phase, speed in [(0.0, 0.0), (1.0, 3.0), (float("nan"), 1.0), (1.0, float("inf")), (1e9, -5.0)]:
+        pose = gait.walk(phase, speed)
+        assert all(math.isfinite(a) for a in pose.values())
+        v = people.person_model(IDS[1]).posed(pose)
+        assert np.isfinite(v).all()
+
+
+def test_standing_foot_does_not_skate():
+    """During stance the planted ankle moves back, relative to the body, as far as the body
+    moves forward: the world advances the phase by 2π per stride_m walked."""
+    m = people.person_model(IDS[2])
+    stride = gait.stride_m(m.legs)
+    xs = []
+    steps = 60
+    for k in range(steps):
+        walked = stride * k / steps
+        pose = gait.walk(2 * math.pi * walked / stride, 1.3, m.legs)
+        xs.append(walked + m.joint_positions(pose)["heel_l"][0])  # world x of the left heel
+    flat = np.array(xs[int(0.05 * steps):int(0.4 * steps)])  # foot flat on the floor
+    assert np.ptp(flat) < 0.02 * stride
+
+
+def test_attribute_variety_covers_the_issue_list():
+    who = [people.identity(i) for i in range(3000)]
+    heights = [w.height_m for w in who]
+    assert min(heights) >= 1.05 and max(heights) <= 1.95
+    adults = [w.height_m for w in who if not w.build.startswith("child")]
+    assert min(adults) < 1.55 and max(adults) > 1.9
+    assert {w.build for w in who} == {b.name for b in body.BUILDS}
+    assert {w.top for w in who} >= {"tshirt", "shirt", "jacket", "coat", "hoodie", "dress"}
+    assert {w.bottom for w in who} >= {"trousers", "jeans", "shorts", "skirt"}
+    assert {w.hair_style for w in who} >= {"bald", "long", "ponytail", "short"}
+    assert {w.top_pattern for w in who} >= {"stripes", "checks", "print", "logo"}
+    assert {a for w in who for a in w.accessories} >= {"backpack", "shoulder_bag", "hat", "glasses", "suitcase"}
+    assert len({w.skin_rgb for w in who}) >= 6
+
+
+def _signature(w):
+    return (w.build, w.top, w.top_rgb, w.top_pattern, w.bottom, w.bottom_rgb, w.hair_style, w.hair_rgb, w.skin_rgb)
+
+
+def test_a_thousand_identities_from_one_seed_are_distinct():
+    ids = [people.identity_for(2026, f"person.{k}") for k in range(1000)]
+    assert len(set(ids)) == 1000
+    assert len({_signature(people.identity(i)) for i in ids}) == 1000
+
+
+def _descriptor(img: np.ndarray) -> np.ndarray:
+    hsv = cv2.cvtColor(np.ascontiguousarray(img), cv2.COLOR_RGB2HSV)
+    h = cv2.calcHist([hsv], [0, 1, 2], None, [12, 4, 4], [0, 180, 0, 256, 0, 256]).ravel()
+    return h / h.sum()
+
+
+def test_two_identities_look_further_apart_than_one_identity_under_other_light():
+    """An HSV colour histogram of the texture atlas (the usual ReID colour cue). The
+    threshold is what one identity's own descriptor moves when its light is 15 % dimmer:
+    every two different identities of 150 must differ by more than that."""
+    base = texture.atlas(IDS[0])
+    same = np.abs(_descriptor(base) - _descriptor((base * 0.85).astype(np.uint8))).sum()
+    ids = [people.identity_for(11, f"p{k}") for k in range(150)]
+    D = np.stack([_descriptor(texture.atlas(i)) for i in ids])
+    d = np.abs(D[:, None] - D[None]).sum(-1)
+    np.fill_diagonal(d, np.inf)
+    assert d.min() > same > 0
+
+
+def test_same_identity_same_look_and_model_across_processes_state():
+    a = texture.paint_atlas(people.PersonModel(people.identity(IDS[3])))
+    b = texture.atlas(IDS[3])
+    np.testing.assert_array_equal(a, b)
+    m1, m2 = people.PersonModel(people.identity(IDS[3])), people.person_model(IDS[3])
+    np.testing.assert_array_equal(m1.vertices, m2.vertices)
+
+
+def test_walkers_keep_their_identity_across_worlds_and_differ_between_seeds():
+    import scenes
+
+    spec = scenes.load("eps_lite")
+    w1, w2 = World(spec), World(spec)
+    s1, s2 = w1.state_at(0, 3.0), w2.state_at(0, 3.0)
+    persons = [n for n, e in s1.entities.items() if e.class_name == "person"]
+    assert persons and all(people.identity_from_template(s1.entities[n].template) is not None for n in persons)
+    assert all(s1.entities[n].template == s2.entities[n].template for n in persons)
+    assert len({s1.entities[n].template for n in persons}) == len(persons)
+    other = spec.model_copy(update={"crowd": spec.crowd.model_copy(update={"seed": spec.crowd.seed + 1})})
+    s3 = World(other).state_at(0, 3.0)
+    assert {s3.entities[n].template for n in s3.entities if n in persons} != {s1.entities[n].template for n in persons}
+
+
+def test_protocol_names_the_keypoints_and_joints_in_the_models_order():
+    assert protocol.COCO_KEYPOINTS == COCO_KEYPOINTS == people.COCO_KEYPOINTS
+    assert protocol.PERSON_JOINTS == JOINTS_3D
+
+
+def _one_person_scene(identity: int, occluder: bool = False):
+    spec = SceneSpec(name="one_person", description="a person", objects=[SceneObject(name="floor", shape=Plane(size_m=(20.0, 20.0)), class_name="sidewalk")])
+    pose = np.eye(4)
+    pose[:3, :3] = [[-1, 0, 0], [0, -1, 0], [0, 0, 1]]  # facing -x, towards the camera
+    entity = EntityState("p", 7, "person", pose, np.zeros(3), template=people.template_name(identity), joints=gait.walk(0.4, 1.3))
+    view = CameraView(name="c", width_px=80, height_px=120, fov_deg=30.0,
+                      world_from_camera=geometry.look_at(eye_m=[-5.0, 0.0, 1.0], target_m=[0.0, 0.0, 0.9]))
+    return spec, WorldState(tick=0, sim_time_s=0.0, entities={"p": entity}), view
+
+
+def test_keypoints_in_the_silhouette_and_occluded_ones_marked_1():
+    """Without Blender: the instance pass is the rasterised silhouette (exact for a lone
+    person); a strip of another object across the legs hides the knees and ankles."""
+    identity = IDS[4]
+    spec, state, view = _one_person_scene(identity)
+    gt = GroundTruth(spec)
+    sil = gt.silhouette(view, state, "p")
+    instance = np.where(sil, 7, 0).astype(np.uint32)
+    (truth,) = gt.objects(view, state, instance)
+    kp = np.array(truth.keypoints_px)
+    assert kp.shape == (17, 3) and truth.identity == identity and truth.attributes["height_m"] > 1.0
+    visible = kp[:, 2] == 2
+    assert visible.sum() >= 12  # a frontal person: most keypoints seen
+    hits = [sil[int(round(v)), int(round(u))] for u, v, _ in kp[visible]]
+    assert np.mean(hits) >= 0.95
+    legs = [COCO_KEYPOINTS.index(n) for n in ("left_knee", "right_knee", "left_ankle", "right_ankle")]
+    rows = [int(round(kp[k, 1])) for k in legs]
+    hidden = instance.copy()
+    hidden[min(rows) - 2:max(rows) + 3, :] = 99  # something in front of the legs
+    (truth2,) = gt.objects(view, state, hidden)
+    kp2 = np.array(truth2.keypoints_px)
+    assert (kp2[legs, 2] == 1).all()
+    assert (kp2[[COCO_KEYPOINTS.index("nose")], 2] == 2).all()
+    # Seen from behind, the face's keypoints are not visible (the head hides them).
+    back = state.entities["p"]
+    turned = EntityState("p", 7, "person", back.world_from_entity @ np.diag([-1.0, -1.0, 1.0, 1.0]), np.zeros(3), template=back.template, joints=back.joints)
+    model = gt.models[back.template]
+    T = view.world_from_camera
+
+    def project(P):
+        return geometry.project_points(view.K, T, P)[0], np.ones(len(P), bool)
+
+    sil_back = gt.silhouette(view, WorldState(0, 0.0, {"p": turned}), "p")
+    kp3, joints = keypoints_px(model, turned, np.where(sil_back, 7, 0).astype(np.uint32), project, T[:3, 3])
+    assert all(kp3[COCO_KEYPOINTS.index(n)][2] != 2 for n in ("nose", "left_eye", "right_eye"))
+    assert len(joints) == len(JOINTS_3D)
+
+
+def test_a_keypoint_behind_the_camera_is_0():
+    identity = IDS[5]
+    spec, state, view = _one_person_scene(identity)
+    model = people.person_model(identity)
+    e = state.entities["p"]
+    T = view.world_from_camera
+
+    def project(P):
+        cam = (P - T[:3, 3]) @ T[:3, :3]
+        return np.zeros((len(P), 2)), cam[:, 2] > 100.0  # nothing is in front of this camera
+
+    kp, _ = keypoints_px(model, e, np.zeros((120, 80), np.uint32), project, T[:3, 3])
+    assert all(k == (0.0, 0.0, 0) for k in kp)
