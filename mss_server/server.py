@@ -6,6 +6,8 @@ ROUTER socket for control (one reply per request, matched by id), PUB socket for
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import json
 import logging
 import signal
@@ -34,6 +36,27 @@ _CLOSE_LINGER_MS = 500
 # (half-open) connection does not hold a fixed socket identity for ever.
 _HEARTBEAT_IVL_MS = 2_000
 _HEARTBEAT_TIMEOUT_MS = 10_000
+RELEASE_MEMORY_EVERY_S = 30.0
+
+
+def release_free_memory() -> bool:
+    """Give the C heap's free pages back to the system (glibc ``malloc_trim``); False where
+    there is no glibc. Renders allocate and free large buffers (Blender's render result,
+    read-back files, label maps); glibc keeps what was freed for reuse, which shows as slowly
+    growing resident memory under camera churn although the memory in use stays flat
+    (docs/reliability.md, benchmarks/churn.py). A trim takes a few milliseconds."""
+    global _malloc_trim
+    if _malloc_trim is None:
+        name = ctypes.util.find_library("c")
+        libc = ctypes.CDLL(name) if name else None
+        _malloc_trim = getattr(libc, "malloc_trim", False)
+    if not _malloc_trim:
+        return False
+    _malloc_trim(0)
+    return True
+
+
+_malloc_trim = None
 
 
 
@@ -158,6 +181,7 @@ class Server:
     def serve_forever(self) -> None:
         poller = zmq.Poller()
         poller.register(self.router, zmq.POLLIN)
+        release_at = time.monotonic() + RELEASE_MEMORY_EVERY_S
         log.info("serving %s on %s, frames on %s", self.service.spec.name, self.bind, self.publish_endpoint)
         try:
             while not self._stop.is_set():
@@ -166,6 +190,9 @@ class Server:
                 if dict(poller.poll(wait * 1000.0)).get(self.router):
                     self._receive()
                 self._send(self.service.poll(time.monotonic()))
+                if time.monotonic() >= release_at:
+                    release_free_memory()
+                    release_at = time.monotonic() + RELEASE_MEMORY_EVERY_S
                 if len(self._identities) > len(self.service.clients) + 256:  # forgotten clients
                     self._identities = {c: i for c, i in self._identities.items() if c in self.service.clients}
                     self._holders = {i: c for i, c in self._holders.items() if c in self.service.clients}

@@ -61,6 +61,47 @@ def test_serve_flags_give_the_access_policy():
     assert (defaults.allow_foreign_control, defaults.max_cameras, defaults.max_pixel_rate) == (False, 32, 8 * 1920 * 1080 * 30)
 
 
+@pytest.mark.parametrize("argv, flag, why", [
+    (["serve", "--max-cameras", "-1"], "--max-cameras", "-1 is below 0"),
+    (["serve", "--max-cameras", "two"], "--max-cameras", "not a whole number"),
+    (["serve", "--max-pixel-rate", "0"], "--max-pixel-rate", "above 0"),
+    (["serve", "--lease-timeout", "-3"], "--lease-timeout", "above 0"),
+    (["serve", "--lease-timeout", "inf"], "--lease-timeout", "finite"),
+    (["serve", "--real-time-factor", "0"], "--real-time-factor", "above 0"),
+    (["serve", "--record-step", "nan"], "--record-step", "finite"),
+    (["serve", "--samples", "0"], "--samples", "below 1"),
+    (["serve", "--workers", "-2"], "--workers", "below 0"),
+    (["serve", "--bind", "tcp://127.0.0.1:99999"], "--bind", "not in 1…65535"),
+    (["serve", "--bind", "127.0.0.1:5555"], "--bind", "not an endpoint"),
+    (["serve", "--publish", "tcp://:5556"], "--publish", "needs a host and a port"),
+    (["serve", "--worker-bind", "tcp://127.0.0.1:0"], "--worker-bind", "not in 1…65535"),
+    (["worker", "--heartbeat", "0"], "--heartbeat", "above 0"),
+    (["worker", "--liveness", "0"], "--liveness", "below 1"),
+    (["worker", "--connect", "tcp://h:70000"], "--connect", "not in 1…65535"),
+    (["cameras", "--timeout", "0"], "--timeout", "above 0"),
+    (["cameras", "--timeout", "-1"], "--timeout", "above 0"),
+    (["snapshot", "--camera", "c", "--out", "x.png", "--timeout", "-1"], "--timeout", "above 0"),
+    (["snapshot", "--camera", "c", "--out", "x.png", "--connect", "tcp://h:99999"], "--connect", "not in 1…65535"),
+    (["record", "--cameras", "c", "--frames", "0", "--out", "d"], "--frames", "below 1"),
+    (["record", "--cameras", "c", "--frames", "3", "--out", "d", "--timeout", "0"], "--timeout", "above 0"),
+    (["control", "--timeout", "-5"], "--timeout", "above 0"),
+    (["insert", "--fps", "0"], "--fps", "above 0"),
+    (["render", "--out", "o", "--samples", "-1"], "--samples", "below 1"),
+])
+def test_invalid_flags_are_refused_with_a_clear_error(argv, flag, why, capsys):
+    with pytest.raises(SystemExit) as stopped:
+        build_parser().parse_args(argv)
+    err = capsys.readouterr().err
+    assert stopped.value.code == 2 and f"argument {flag}" in err and why in err, err
+
+
+def test_valid_flags_still_parse():
+    args = build_parser().parse_args(["serve", "--max-cameras", "0", "--lease-timeout", "0.5", "--bind", "tcp://*:6000",
+                                      "--publish", "ipc:///tmp/mss.pub", "--worker-bind", "tcp://[::1]:6002"])
+    assert (args.max_cameras, args.lease_timeout, args.bind, args.worker_bind) == (0, 0.5, "tcp://*:6000", "tcp://[::1]:6002")
+    assert build_parser().parse_args(["cameras", "--timeout", "0.25"]).timeout == 0.25
+
+
 def test_mss_keys_writes_key_pairs_and_never_overwrites(tmp_path, capsys):
     assert cli_main(["keys", "--out", str(tmp_path), "--names", "server,alice"]) == 0
     assert sorted(f.name for f in tmp_path.iterdir()) == ["alice.key", "alice.key_secret", "server.key", "server.key_secret"]
@@ -400,6 +441,33 @@ def test_with_curve_an_identity_is_not_usable_under_another_key(serve, keys):
             forger.close()
         alice._socket = alice._connect()  # as a retry would: alice goes on, her camera intact
         assert alice.get_camera("mine").owner == owner and alice.reconnects == 0
+
+
+def test_replies_never_go_to_a_connection_that_last_spoke_under_another_key():
+    from mss_server.service import Outgoing
+
+    server = Server(scenes.load("test"), FakeRenderer(), "tcp://127.0.0.1:*", settings=ServiceSettings())
+    sent = []
+
+    class Recorder:
+        def send_multipart(self, frames, copy=True):
+            sent.append(frames[0])
+
+    real, server.router = server.router, Recorder()
+    try:
+        identity = b"shared-identity#0"
+        alice = server._client_id(identity, "A" * 40)
+        server._send([Outgoing(alice, p.ErrorReply(id=1, code="internal", message="for alice"))])
+        assert sent == [identity]
+        mallory = server._client_id(identity, "M" * 40)  # the identity, now under another key
+        assert mallory != alice
+        server._send([Outgoing(alice, p.ErrorReply(id=2, code="internal", message="for alice only"))])
+        assert sent == [identity]  # alice's answer is not sent to mallory's connection
+        server._send([Outgoing(mallory, p.ErrorReply(id=3, code="not_owner", message="for mallory"))])
+        assert sent == [identity, identity]
+    finally:
+        server.router = real
+        server.close()
 
 
 def test_a_request_that_arrives_as_the_server_stops_is_answered_shutting_down():
