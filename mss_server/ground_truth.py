@@ -37,7 +37,7 @@ from mss_server.world import EntityState, WorldState
 from mss_server import keypoints
 from scenes.meshes import EntityModel, entity_models
 from scenes.people import PersonModel
-from scenes.spec import MeshShape, SceneSpec
+from scenes.spec import MeshShape, Plane, SceneSpec
 
 log = logging.getLogger(__name__)
 
@@ -70,12 +70,29 @@ def _split(model: EntityModel) -> _Shape:
         return _Shape(faces.ravel(), faces[:, [1, 2, 0]].ravel(), np.repeat(np.arange(n, dtype=np.intp), 3),
                       np.arange(0, 3 * n, 3, dtype=np.intp), tuple(faces), closed_faces=faces)
     pieces = []  # (vertex indices, triangles)
+    convex = []  # (part, vertex indices, triangles) of the closed convex parts
     for k, part in enumerate(model.parts):
         faces = model.faces[model.face_part == k]
         if isinstance(part.shape, MeshShape) and not part.shape.convex:
             pieces += [(tri, tri[None]) for tri in faces]
         elif len(faces):
-            pieces.append((np.unique(faces), faces))
+            convex.append((part, np.unique(faces), faces))
+    # A convex part inside another one that moves with it (a car's seats inside its glass)
+    # adds nothing to any silhouette: the projection of a subset is a subset, near plane or not.
+    vertices = np.asarray(model.vertices, dtype=float)
+
+    lo = [vertices[idx].min(axis=0) for _, idx, _ in convex]
+    hi = [vertices[idx].max(axis=0) for _, idx, _ in convex]
+
+    def within(i: int, j: int) -> bool:
+        (a, idx, _), (b, _, faces_b) = convex[i], convex[j]
+        return (i != j and a.joint == b.joint and not isinstance(b.shape, Plane) and bool(np.all(lo[i] >= lo[j]) and np.all(hi[i] <= hi[j]))
+                and _inside(vertices[idx], vertices, faces_b))
+
+    for i, (_, idx, faces) in enumerate(convex):
+        # Of two equal parts, the first stays.
+        if not any(within(i, j) and (j < i or not within(j, i)) for j in range(len(convex))):
+            pieces.append((idx, faces))
     edge_a, edge_b, edge_piece, first = [], [], [], []
     for p, (_, faces) in enumerate(pieces):
         pairs = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
@@ -86,6 +103,16 @@ def _split(model: EntityModel) -> _Shape:
         edge_piece.append(np.full(len(pairs), p, dtype=np.intp))
     return _Shape(np.concatenate(edge_a), np.concatenate(edge_b), np.concatenate(edge_piece), np.array(first, dtype=np.intp),
                   tuple(v for v, _ in pieces))
+
+
+def _inside(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, tol_m: float = 1e-6) -> bool:
+    """Whether every point lies in the closed convex mesh ``faces`` (outward triangles)."""
+    tri = vertices[faces]
+    normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    ok = np.linalg.norm(normal, axis=1) > 1e-12  # degenerate triangles bound nothing
+    normal, origin = normal[ok], tri[ok, 0]
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    return bool(np.all(points @ normal.T - np.einsum("ij,ij->i", normal, origin) <= tol_m))
 
 
 def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:

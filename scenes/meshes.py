@@ -74,7 +74,7 @@ class EntityModel:
     faces: np.ndarray  # M×3 int32
     face_part: np.ndarray  # M, the part of each triangle
     vertex_part: np.ndarray  # N, the part of each vertex
-    vertex_joint: tuple[tuple[str, np.ndarray], ...]  # joint → indices of the vertices it moves, children first
+    vertex_joint: tuple[tuple[str, np.ndarray | slice], ...]  # joint → the vertices it moves (indices or a slice), children first
 
     @classmethod
     def build(cls, parts, joints=()) -> "EntityModel":
@@ -95,7 +95,10 @@ class EntityModel:
         # axle, then the axle steers with the wheel on it.
         for j in reversed(list(joints)):
             moved = [k for k, p in enumerate(parts) if on(p.joint, j.name)]
-            vertex_joint.append((j.name, np.nonzero(np.isin(vertex_part, moved))[0]))
+            idx = np.nonzero(np.isin(vertex_part, moved))[0]
+            if len(idx) and idx[-1] - idx[0] + 1 == len(idx):  # one run of vertices (a wheel): a slice is cheaper to index
+                idx = slice(int(idx[0]), int(idx[-1]) + 1)
+            vertex_joint.append((j.name, idx))
         return cls(tuple(parts), {j.name: j for j in joints}, vertices, faces, face_part, vertex_part, tuple(vertex_joint))
 
     def posed(self, joint_angles: dict[str, float]) -> np.ndarray:

@@ -123,19 +123,18 @@ def wheel_rig(template: EntityTemplate) -> WheelRig | None:
                     float(spin[0].pivot_m[2]), float(max(xs) - min(xs)))
 
 
-def _wheel_parts(name: str, radius: float, width: float, outward: float, joint: str, rim=RIM, spokes: int = 5) -> list[EntityPart]:
+def _wheel_parts(name: str, radius: float, width: float, outward: float, joint: str, rim=RIM, spokes: int = 2) -> list[EntityPart]:
     """A tyre, a rim and spokes (so a turning wheel shows it turns), around the joint's pivot;
     ``outward`` is +1 for a wheel on the left side, -1 on the right."""
-    tyre = Cylinder(radius_m=radius, height_m=width, sections=16)
-    disc = Cylinder(radius_m=radius * 0.62, height_m=0.02, sections=12)
-    spoke = Box(size_m=(radius * 0.5, 0.03, radius * 0.11))
+    tyre = Cylinder(radius_m=radius, height_m=width, sections=14)
+    disc = Cylinder(radius_m=radius * 0.62, height_m=0.02, sections=10)
+    spoke = Box(size_m=(radius * 1.1, 0.03, radius * 0.12))  # a bar across the hub: two spokes
     y_face = outward * (width / 2 + 0.005)
     parts = [part(tyre, TYRE, roughness=0.9, joint=joint, rotation_deg=(90.0, 0.0, 0.0)),
              part(disc, rim, (0.0, y_face, 0.0), roughness=0.3, metallic=0.8, joint=joint, rotation_deg=(90.0, 0.0, 0.0))]
     for k in range(spokes):
-        a = 2 * math.pi * k / spokes
-        parts.append(part(spoke, TRIM, (math.cos(a) * radius * 0.33, y_face + outward * 0.012, math.sin(a) * radius * 0.33), roughness=0.4,
-                          joint=joint, rotation_deg=(0.0, -math.degrees(a), 0.0)))
+        a = math.pi * k / spokes
+        parts.append(part(spoke, TRIM, (0.0, y_face + outward * 0.012, 0.0), roughness=0.4, joint=joint, rotation_deg=(0.0, -math.degrees(a), 0.0)))
     return parts
 
 
@@ -252,11 +251,12 @@ def _car_body(s: CarShape, choices) -> list[EntityPart]:
               part(bumper, TRIM, (-L + 0.04, 0.0, s.clearance + 0.12), roughness=0.6),
               part(grille, TRIM, (L - 0.06, 0.0, s.nose_top - 0.12), roughness=0.5)]
     parts += mirrors(s.name, x_ws - 0.15, hw, b + 0.06, choices)
-    # Seen through the glass: the seats' backs and headrests, the dashboard.
-    front_seat, rear_seat = x_ws - 0.95, x_ws - 1.85
-    parts += [part(Box(size_m=(0.35, s.width - 0.45, 0.2)), INTERIOR, (x_ws - 0.25, 0.0, b - 0.05), roughness=0.8)]
-    parts += [part(Box(size_m=(0.14, s.width - 0.5, 0.6)), INTERIOR, (x, 0.0, b + 0.05), roughness=0.8)
-              for x in (front_seat, rear_seat) if x > x_rw + 0.15]
+    # Seen through the glass: the seats' backs and the dashboard, inside the glass (so ground
+    # truth drops them as pieces: they never change a silhouette).
+    rake = (x_ws - x_rf) / (top - b)
+    parts += [part(Box(size_m=(0.3, s.width - 0.5, 0.12)), INTERIOR, (x_ws - 0.12 * rake - 0.25, 0.0, b + 0.04), roughness=0.8)]
+    parts += [part(Box(size_m=(0.14, s.width - 0.6, 0.4)), INTERIOR, (x, 0.0, b + 0.18), roughness=0.8)
+              for x in (x_rf - 0.7, x_rr + 0.1) if x > x_rw + 0.3]
     return parts
 
 

@@ -180,3 +180,18 @@ def test_the_world_shows_what_the_traffic_says_brakes_indicators_and_wheels():
     finally:
         world.close()
     assert seen_brake and seen_blink and seen_steer  # the run had braking, lane changes or turns, and steering
+
+
+def test_ground_truth_drops_only_pieces_inside_another_that_moves_with_them():
+    from mss_server.ground_truth import _split
+
+    big, small = Box(size_m=(2, 2, 2)), Box(size_m=(0.5, 0.5, 0.5))
+    joint = [Joint(name="j", pivot_m=(0, 0, 0))]
+    inside = EntityModel.build([EntityPart(shape=big), EntityPart(shape=small, offset_m=(0.5, 0.5, 0.5))])
+    poking_out = EntityModel.build([EntityPart(shape=big), EntityPart(shape=small, offset_m=(0.9, 0.0, 0.0))])
+    on_a_joint = EntityModel.build([EntityPart(shape=big), EntityPart(shape=small, joint="j")], joint)
+    twins = EntityModel.build([EntityPart(shape=big), EntityPart(shape=big)])
+    assert [len(_split(m).piece_vertices) for m in (inside, poking_out, on_a_joint, twins)] == [1, 2, 2, 1]
+    # The seats inside a car's glass are dropped; its wheels, lamps and plates are not.
+    t = TEMPLATES["sedan"]
+    assert len(_split(_model(t)).piece_vertices) == len(t.parts) - 4
