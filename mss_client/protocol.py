@@ -48,8 +48,9 @@ LensModel = Literal["pinhole", "brown_conrady", "fisheye"]
 
 class SensorModel(Message):
     """A physically based image sensor (docs/sensor.md), applied to the rendered RGB: the
-    render is the scene's linear radiance at ``REFERENCE_EXPOSURE_S`` and ISO 100 (linear 1.0
-    fills the well then); the sensor collects ``exposure_s`` worth of it (times
+    render, times ``scene_light``, is the scene's linear radiance at ``REFERENCE_EXPOSURE_S`` and
+    ISO 100 (linear 1.0 fills the well then; a night scene is rendered to look bright, so
+    ``scene_light`` 0.01 makes it 100× darker to the sensor); the sensor collects ``exposure_s`` worth of it (times
     ``vignetting`` towards the corners and ``white_balance`` per channel) as electrons, adds
     Poisson shot noise and Gaussian read noise, amplifies by ``iso / 100`` (full well = white
     at ISO 100) and clips. ``auto_exposure`` steers exposure time (then ISO, up to ``max_iso``)
@@ -58,6 +59,7 @@ class SensorModel(Message):
     same in a replay."""
 
     exposure_s: Annotated[float, Field(gt=0, le=1)] = 0.01
+    scene_light: Annotated[float, Field(ge=1e-5, le=1e3)] = 1.0
     iso: Annotated[float, Field(ge=25, le=409600)] = 100.0
     full_well_e: Annotated[float, Field(ge=100, le=1e6)] = 6000.0
     read_noise_e: Annotated[float, Field(ge=0, le=1000)] = 3.0

@@ -184,6 +184,11 @@ def test_noise_follows_the_photon_transfer_curve_within_5_percent():
     # The curve's slope is the gain (var = g · mean + read floor).
     slope = np.polyfit(means, variances, 1)[0]
     assert slope == pytest.approx(g, rel=0.05)
+    # A scene 10× darker to the sensor than its render: a tenth of the electrons, the same curve.
+    dim = model.model_copy(update={"scene_light": 0.1})
+    level = noise.expose_linear(np.full((200, 200, 3), 0.4, np.float32), dim, exposure, np.random.default_rng(9))
+    mean_e = 0.04 * model.full_well_e * model.exposure_s / p.REFERENCE_EXPOSURE_S
+    assert level.mean() == pytest.approx(g * mean_e, rel=0.05) and level.var() == pytest.approx(g * g * (mean_e + 16.0), rel=0.05)
 
 
 def test_noise_is_seeded_by_camera_and_tick():

@@ -1,10 +1,11 @@
 """A physically based image sensor (``mss_client.protocol.SensorModel``), in numpy.
 
-The rendered RGB (8-bit sRGB) is read as the scene's linear radiance at the reference
-exposure (``REFERENCE_EXPOSURE_S`` at ISO 100: linear 1.0 fills the well). Per pixel and
+The rendered RGB (8-bit sRGB, linearised), times ``scene_light``, is read as the scene's linear
+radiance at the reference exposure (``REFERENCE_EXPOSURE_S`` at ISO 100: linear 1.0 fills the
+well). Per pixel and
 channel, in electrons:
 
-    mean_e = radiance × vignetting(u, v) × white_balance[c] × full_well_e × exposure_s / REFERENCE_EXPOSURE_S
+    mean_e = render × scene_light × vignetting(u, v) × white_balance[c] × full_well_e × exposure_s / REFERENCE_EXPOSURE_S
     e      = min(Poisson(mean_e), full_well_e) + Normal(0, read_noise_e)
     level  = clip(e × (iso / 100) / full_well_e, 0, 1)           (linear, then sRGB-encoded to 8 bits)
 
@@ -72,7 +73,7 @@ def vignetting_map(width_px: int, height_px: int, corner_level: float) -> np.nda
 def expose_linear(radiance: np.ndarray, model: SensorModel, exposure: Exposure, rng: np.random.Generator,
                   vignette: np.ndarray | None = None) -> np.ndarray:
     """Linear levels (float32, clipped to [0, 1]) of an H×W×3 linear radiance image."""
-    gain_e = model.full_well_e * exposure.exposure_s / REFERENCE_EXPOSURE_S
+    gain_e = model.scene_light * model.full_well_e * exposure.exposure_s / REFERENCE_EXPOSURE_S
     mean_e = radiance.astype(np.float32) * np.asarray(model.white_balance, np.float32) * np.float32(gain_e)
     if vignette is not None:
         mean_e *= vignette[..., None]
