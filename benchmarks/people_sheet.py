@@ -14,20 +14,15 @@ import math
 import cv2
 import numpy as np
 
+from benchmarks.people import sheet_spec
 from mss_client import geometry
 from mss_server.renderer import CameraView, RenderPass, RenderQuality
 from mss_server.world import EntityState, WorldState
 from scenes import people
 from scenes.people import gait
-from scenes.spec import Lighting, Plane, SceneObject, SceneSpec
+
 
 SPACING_M = 4.0
-
-
-def sheet_spec() -> SceneSpec:
-    return SceneSpec(name="people_sheet", description="identities on a floor",
-                     objects=[SceneObject(name="floor", shape=Plane(size_m=(400.0, 400.0)), class_name="sidewalk", color_rgb=(150, 150, 148))],
-                     lighting=Lighting(sun_elevation_deg=50.0, sun_azimuth_deg=200.0), background_class="sky")
 
 
 def identities(count: int, seed: int = 2026) -> list[int]:

@@ -1,0 +1,278 @@
+"""Do detectors trained on real photographs believe our people? OpenCV's HOG people detector
+and Haar cascades on MSS renders, beside the same detectors on real photographs.
+
+    .venv/bin/python -m benchmarks.people [--quick] [--json out.json]
+
+- **HOG** (``cv2.HOGDescriptor_getDefaultPeopleDetector``, trained on INRIA pedestrians) runs on
+  whole frames of every scene camera of eps_full and city_day at 640×480, at several
+  instants. Eligible people are ≥ 96 px tall, ≥ 80 % visible and untruncated; a detection
+  matches a person when its IoU with the person's box framed as HOG frames people (the tight
+  box grown to 128/96 of its height, width half the height) is ≥ 0.5; detections on people
+  who are not eligible are ignored, the rest are false positives. Reported: recall at the
+  lowest score threshold whose precision is ≥ 0.8.
+- **Haar full body** (``haarcascade_fullbody.xml``) on crops of the same people (box + 25 %),
+  and **Haar frontal face** (``haarcascade_frontalface_default.xml``) on close-ups: random
+  identities facing the camera (±20°) 240–320 px tall in the scene's light.
+- **Real photographs** that a package ships (scikit-image's ``camera``, a standing man, and
+  ``astronaut``; and its ``lfw_subset`` faces from Labeled Faces in the Wild), through the
+  same detectors and thresholds.
+
+Engines: Workbench (the default preview preset) and ``cycles_fast``. Figures depend on the
+render, not on the machine; the run time does.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+
+import cv2
+import numpy as np
+
+import scenes
+from mss_client import geometry
+from mss_server.cameras import scene_camera_view
+from mss_server.ground_truth import GroundTruth
+from mss_server.renderer import PRESETS, CameraView, RenderPass, RenderQuality
+from mss_server.world import EntityState, World, WorldState
+from scenes.spec import Lighting, Plane, SceneObject, SceneSpec
+
+MIN_HEIGHT_PX = 96
+MIN_VISIBLE = 0.8
+MIN_PRECISION = 0.8
+FACE_MIN_HEIGHT_PX = 200
+
+
+def _hog() -> cv2.HOGDescriptor:
+    hog = cv2.HOGDescriptor()
+    hog.setSVMDetector(cv2.HOGDescriptor_getDefaultPeopleDetector())
+    return hog
+
+
+def hog_detect(hog, rgb: np.ndarray) -> list[tuple[tuple[float, float, float, float], float]]:
+    bgr = cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)
+    boxes, weights = hog.detectMultiScale(bgr, hitThreshold=-0.5, winStride=(4, 4), padding=(8, 8), scale=1.05)
+    return [((float(x), float(y), float(x + w), float(y + h)), float(s)) for (x, y, w, h), s in zip(boxes, np.ravel(weights))]
+
+
+def hog_frame(box) -> tuple[float, float, float, float]:
+    """A tight person box framed as HOG's training windows frame people (96 of 128 px tall)."""
+    x0, y0, x1, y1 = box
+    h = (y1 - y0) * 128 / 96
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    return cx - h / 4, cy - h / 2, cx + h / 4, cy + h / 2
+
+
+def iou(a, b) -> float:
+    ix = max(0.0, min(a[2], b[2]) - max(a[0], b[0]))
+    iy = max(0.0, min(a[3], b[3]) - max(a[1], b[1]))
+    inter = ix * iy
+    union = (a[2] - a[0]) * (a[3] - a[1]) + (b[2] - b[0]) * (b[3] - b[1]) - inter
+    return inter / union if union > 0 else 0.0
+
+
+def recall_at_precision(frames: list[tuple[list, list, list]], min_precision: float = MIN_PRECISION) -> dict:
+    """frames: (detections [(box, score)], eligible boxes, ignored boxes). Greedy matching per
+    frame by score; the recall at the lowest threshold with precision ≥ min_precision."""
+    scored = []  # (score, is_true_positive)  — ignored detections dropped
+    n_gt = sum(len(e) for _, e, _ in frames)
+    for dets, eligible, ignored in frames:
+        taken = set()
+        for box, score in sorted(dets, key=lambda d: -d[1]):
+            best, k = max(((iou(box, hog_frame(g)), k) for k, g in enumerate(eligible) if k not in taken), default=(0.0, -1))
+            if best >= 0.5:
+                taken.add(k)
+                scored.append((score, True))
+            elif any(iou(box, hog_frame(g)) >= 0.5 for g in ignored):
+                continue
+            else:
+                scored.append((score, False))
+    scored.sort(key=lambda s: -s[0])
+    tp = fp = 0
+    best = {"recall": 0.0, "precision": None, "threshold": None}
+    for score, true in scored:
+        tp, fp = tp + true, fp + (not true)
+        precision = tp / (tp + fp)
+        if precision >= min_precision and n_gt and tp / n_gt >= best["recall"]:
+            best = {"recall": tp / n_gt, "precision": precision, "threshold": score}
+    best["eligible"] = n_gt
+    return best
+
+
+def _cascade(name: str) -> cv2.CascadeClassifier:
+    c = cv2.CascadeClassifier(cv2.data.haarcascades + name)
+    if c.empty():
+        raise RuntimeError(f"OpenCV ships no {name}")
+    return c
+
+
+def haar_hit(cascade, rgb: np.ndarray, box, min_size_px: int, region=None) -> bool:
+    """Does the cascade fire on the crop around ``box`` (with its detection's centre in
+    ``region``, a box relative to the crop, when given)?"""
+    x0, y0, x1, y1 = box
+    H, W = rgb.shape[:2]
+    pad_x, pad_y = 0.25 * (x1 - x0), 0.25 * (y1 - y0) * 0.5
+    cx0, cy0 = int(max(0, x0 - pad_x)), int(max(0, y0 - pad_y))
+    cx1, cy1 = int(min(W, x1 + pad_x)), int(min(H, y1 + pad_y))
+    crop = cv2.cvtColor(np.ascontiguousarray(rgb[cy0:cy1, cx0:cx1]), cv2.COLOR_RGB2GRAY)
+    found = cascade.detectMultiScale(crop, scaleFactor=1.05, minNeighbors=3, minSize=(min_size_px, min_size_px))
+    if len(found) == 0:
+        return False
+    if region is None:
+        return True
+    rx0, ry0, rx1, ry1 = region
+    for fx, fy, fw, fh in found:
+        u, v = cx0 + fx + fw / 2, cy0 + fy + fh / 2
+        if rx0 <= u <= rx1 and ry0 <= v <= ry1:
+            return True
+    return False
+
+
+def scene_frames(renderer, name: str, quality: RenderQuality, instants_s, width_px=640, height_px=480):
+    """(rgb, eligible boxes, ignored boxes) for every scene camera at every instant."""
+    spec = scenes.load(name)
+    world = World(spec)
+    gt = GroundTruth(spec)
+    renderer.load_scene(spec)
+    out = []
+    try:
+        for t in instants_s:
+            state = world.state_at(0, t)
+            renderer.set_world_state(state)
+            for cam in spec.cameras:
+                if cam.parent is not None:
+                    continue
+                view = scene_camera_view(spec, cam, state, width_px, height_px)
+                r = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), quality)
+                truths = [o for o in gt.objects(view, state, r.instance) if o.class_name == "person" and o.box_px]
+                eligible = [o.box_px for o in truths if o.box_px[3] - o.box_px[1] >= MIN_HEIGHT_PX and o.visible_fraction >= MIN_VISIBLE and o.truncation == 0]
+                ignored = [o.box_px for o in truths if o.box_px not in eligible]
+                out.append((r.rgb, eligible, ignored))
+    finally:
+        world.close()
+    return out
+
+
+def sheet_spec() -> SceneSpec:
+    return SceneSpec(name="people_sheet", description="identities on a floor",
+                     objects=[SceneObject(name="floor", shape=Plane(size_m=(400.0, 400.0)), class_name="sidewalk", color_rgb=(150, 150, 148))],
+                     lighting=Lighting(sun_elevation_deg=50.0, sun_azimuth_deg=200.0), background_class="sky")
+
+
+def closeup_frames(renderer, quality: RenderQuality, count: int, seed: int = 99):
+    """Random identities facing the camera, 240–320 px tall, on the sheet floor under the sun."""
+    try:
+        from scenes import people
+        from scenes.people import gait
+    except ImportError:  # before the people issue: the box person template
+        people = None
+    rng = np.random.default_rng(seed)
+    spec = sheet_spec()
+    if people is None:
+        from scenes.templates import person
+
+        spec = spec.model_copy(update={"templates": [person()]})
+    renderer.load_scene(spec)
+    frames = []
+    for k in range(count):
+        yaw = math.radians(180.0 + rng.uniform(-20, 20))
+        pose = np.eye(4)
+        pose[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
+        if people is not None:
+            identity = people.identity_for(seed, f"closeup.{k}")
+            model = people.person_model(identity)
+            template, joints, height = people.template_name(identity), gait.walk(rng.uniform(0, 6.3), 1.2, model.legs), model.height_m
+        else:
+            template, joints, height = "person", {}, 1.66
+        entity = EntityState("p", 5, "person", pose, np.zeros(3), template=template, joints=joints)
+        state = WorldState(tick=k, sim_time_s=0.0, entities={"p": entity})
+        renderer.set_world_state(state)
+        tall_px = rng.uniform(240, 320)
+        fov = 2 * math.degrees(math.atan(480 / tall_px * height / 2 / 4.0)) * 640 / 480
+        view = CameraView(name="close", width_px=640, height_px=480, fov_deg=min(fov, 120.0),
+                          world_from_camera=geometry.look_at(eye_m=[-4.0, 0.0, 0.55 * height + 0.3], target_m=[0.0, 0.0, 0.55 * height]))
+        r = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), quality)
+        ys, xs = np.nonzero(r.instance == 5)
+        if len(ys):
+            frames.append((r.rgb, (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)))
+    return frames
+
+
+def real_photos() -> dict:
+    from skimage import data
+
+    hog = _hog()
+    face = _cascade("haarcascade_frontalface_default.xml")
+    body = _cascade("haarcascade_fullbody.xml")
+    camera = cv2.cvtColor(data.camera(), cv2.COLOR_GRAY2RGB)
+    astronaut = data.astronaut()
+    dets = hog_detect(hog, camera)
+    faces = data.lfw_subset()[:100]  # the first 100 are faces
+    hits = 0
+    for f in faces:
+        img = cv2.resize((f * 255).astype(np.uint8), (100, 100), interpolation=cv2.INTER_CUBIC)
+        img = cv2.copyMakeBorder(img, 30, 30, 30, 30, cv2.BORDER_REPLICATE)
+        hits += len(face.detectMultiScale(img, scaleFactor=1.05, minNeighbors=3, minSize=(40, 40))) > 0
+    gray_astro = cv2.cvtColor(astronaut, cv2.COLOR_RGB2GRAY)
+    return {
+        "camera_hog_best_score": max((s for _, s in dets), default=None),
+        "camera_hog_found": bool(dets),
+        "camera_haar_fullbody_found": len(body.detectMultiScale(cv2.cvtColor(camera, cv2.COLOR_RGB2GRAY), 1.05, 3)) > 0,
+        "astronaut_face_found": len(face.detectMultiScale(gray_astro, 1.05, 3, minSize=(40, 40))) > 0,
+        "lfw_face_hit_rate": hits / len(faces),
+    }
+
+
+def measure(quick: bool = False) -> dict:
+    from mss_server.blender import BlenderRenderer
+
+    hog = _hog()
+    body = _cascade("haarcascade_fullbody.xml")
+    face = _cascade("haarcascade_frontalface_default.xml")
+    instants = (20.0, 35.0) if quick else (20.0, 30.0, 40.0, 50.0, 60.0)
+    qualities = {"workbench": PRESETS["preview"]} if quick else {"workbench": PRESETS["preview"], "cycles_fast": PRESETS["cycles_fast"]}
+    rows = []
+    with BlenderRenderer() as renderer:
+        for qname, quality in qualities.items():
+            for scene in ("eps_full", "city_day"):
+                t0 = time.perf_counter()
+                frames = scene_frames(renderer, scene, quality, instants)
+                dets = [(hog_detect(hog, rgb), e, i) for rgb, e, i in frames]
+                hog_result = recall_at_precision(dets)
+                crops = [(rgb, b) for rgb, e, _ in frames for b in e]
+                body_hits = [haar_hit(body, rgb, b, 24) for rgb, b in crops]
+                rows.append({"scene": scene, "engine": qname, "frames": len(frames), "eligible": hog_result["eligible"],
+                             "hog_recall": hog_result["recall"], "hog_precision": hog_result["precision"],
+                             "haar_fullbody_hit_rate": float(np.mean(body_hits)) if body_hits else None,
+                             "seconds": round(time.perf_counter() - t0, 1)})
+                print(rows[-1], flush=True)
+            close = closeup_frames(renderer, quality, 12 if quick else 40)
+            face_hits = []
+            for rgb, (x0, y0, x1, y1) in close:
+                if y1 - y0 >= FACE_MIN_HEIGHT_PX:
+                    head = (x0, y0, x1, y0 + 0.2 * (y1 - y0))
+                    face_hits.append(haar_hit(face, rgb, (x0, y0, x1, y1), 16, region=head))
+            hog_close = recall_at_precision([(hog_detect(hog, rgb), [b], []) for rgb, b in close])
+            rows.append({"scene": "closeups", "engine": qname, "frames": len(close), "eligible": len(close),
+                         "hog_recall": hog_close["recall"], "hog_precision": hog_close["precision"],
+                         "haar_face_hit_rate": float(np.mean(face_hits)) if face_hits else None})
+            print(rows[-1], flush=True)
+    return {"rows": rows, "real_photos": real_photos()}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="Workbench only, fewer instants and close-ups")
+    parser.add_argument("--json", help="write the figures here")
+    args = parser.parse_args()
+    result = measure(args.quick)
+    print(json.dumps(result, indent=1))
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(result, f, indent=1)
+
+
+if __name__ == "__main__":
+    main()
