@@ -2,8 +2,8 @@
 
     .venv/bin/python -m benchmarks.scene_budget [--cycles]
 
-Budget (issue: scenes): a hall frame ≤ 50 ms and a city frame ≤ 100 ms with Workbench, ≤ 1 s
-and ≤ 2 s with Cycles at 4 samples. Prints a Markdown table.
+Budget (issue 13): a hall frame ≤ 60 ms and a city frame ≤ 120 ms with Workbench (the fast
+preset, no anti-aliasing), Cycles ≤ 20× that. Prints a Markdown table.
 """
 
 from __future__ import annotations
@@ -17,7 +17,8 @@ from mss_server.cameras import scene_camera_view
 from mss_server.renderer import RenderPass, RenderQuality
 from mss_server.world import state_at_once
 
-CASES = [("eps_lite", "corner_sw", 50), ("eps_full", "corner_sw", 50), ("city_day", "junction_1", 100), ("city_night", "overview", 100)]
+CASES = [("eps_lite", "corner_sw", 60), ("eps_full", "corner_sw", 60), ("city_day", "junction_1", 120), ("city_night", "overview", 120)]
+BUDGET_MS = {name: budget for name, _, budget in CASES}
 CYCLES = {"cycles_4spp_ms": RenderQuality(engine="cycles", samples=4), "cycles_1spp_denoise_ms": RenderQuality(engine="cycles", samples=1, denoise=True)}
 
 

@@ -191,7 +191,7 @@ def _glass_facade(rng, tint):
     frame = 6.0
     mull = (x < frame / 2) | (x > SIZE_PX - frame / 2) | (np.abs(x - SIZE_PX / 2) < frame / 2)
     spandrel = y > SIZE_PX * (1 - 0.28)  # image rows go down: the bottom of the storey
-    transom = (np.abs(y - SIZE_PX * 0.72) < frame / 2) | (y < frame / 2)
+    transom = (np.abs(y - SIZE_PX * 0.72) < frame / 2) | (y < frame / 2) | (y > SIZE_PX - frame / 2)
     frames = (mull | transom).astype(np.float64)
     # Panes: a sky reflection gradient (paler up high) and a faint blind/interior behind.
     sky = np.array([0.55, 0.66, 0.78])

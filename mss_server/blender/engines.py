@@ -7,8 +7,13 @@ from which semantic classes follow by lookup. Depth comes from the same render's
 
 from __future__ import annotations
 
+import time
+from dataclasses import dataclass
+from typing import Literal
+
 import bpy
 
+from mss_server.blender import readback
 from mss_server.renderer import RenderQuality
 
 _ENGINE_IDS = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES", "eevee": "BLENDER_EEVEE"}
@@ -35,7 +40,24 @@ def workbench_aa(samples: int) -> str:
     return _WORKBENCH_AA[-1][1]
 
 
-def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality) -> None:
+@dataclass(frozen=True)
+class WorkbenchLook:
+    """Workbench's optional shading effects for the RGB pass."""
+
+    shadows: bool = False  # the sun's direction (scene.display.light_direction)
+    cavity: Literal["off", "SCREEN", "WORLD", "BOTH"] = "off"
+
+
+def workbench_look(samples: int) -> WorkbenchLook:
+    """The defaults per preset, measured at VGA (benchmarks/workbench_look.py, docs/scenes.md):
+    without anti-aliasing (the fast preset, held to the scene budget) screen-space cavity only;
+    with it (quality over speed) shadows and both cavities."""
+    if samples > 1:
+        return WorkbenchLook(shadows=True, cavity="BOTH")
+    return WorkbenchLook(shadows=False, cavity="SCREEN")
+
+
+def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: WorkbenchLook | None = None) -> None:
     scene.render.engine = _ENGINE_IDS[quality.engine]
     scene.render.film_transparent = False
     if quality.engine == "workbench":
@@ -44,11 +66,12 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality) -> None:
         # The active image texture of each material (scenes/textures.py, people's clothes);
         # a material without one shows its colour.
         shading.color_type = "TEXTURE"
-        # Shadows cost 2–3× the render in the city (430 vs 180 ms at VGA, measured): only
-        # with anti-aliasing, i.e. when the caller chose quality over speed.
-        shading.show_shadows = quality.samples > 1
+        look = look or workbench_look(quality.samples)
+        shading.show_shadows = look.shadows
         shading.shadow_intensity = 0.5
-        shading.show_cavity = False
+        shading.show_cavity = look.cavity != "off"
+        if look.cavity != "off":
+            shading.cavity_type = look.cavity
         shading.show_specular_highlight = True
         shading.show_object_outline = False
         scene.display.render_aa = workbench_aa(quality.samples)
@@ -86,3 +109,15 @@ def configure_labels(scene: bpy.types.Scene) -> None:
     shading.show_xray = False
     scene.display.render_aa = "OFF"
     _color_management(scene, "Raw")
+
+
+def timed_rgb_render_ms(quality: RenderQuality, look: WorkbenchLook | None = None) -> float:
+    """Blender's render call alone for the RGB pass with ``look`` (for benchmarks: the current
+    scene and its current camera)."""
+    scene = bpy.context.scene
+    configure_rgb(scene, quality, look)
+    scene.render.use_compositing = False
+    t0 = time.perf_counter()
+    with readback.quiet_stdout():
+        bpy.ops.render.render(write_still=False, scene=scene.name)
+    return (time.perf_counter() - t0) * 1e3

@@ -20,7 +20,11 @@ RAIN_FALL_MPS = 9.0
 BUMP_STRENGTH = 0.5
 BUMP_DISTANCE_M = 0.01
 EXPOSURE_PROPERTY = engines.EXPOSURE_PROPERTY
-PHYSICAL_SKY_STRENGTH = 1.0  # the multiple-scattering sky without its sun disc, next to a sun lamp of ~4 W/m²
+# The multiple-scattering sky (without its sun disc) next to a sun lamp of 2–4 W/m²: at 0.3 the
+# sky gives ~12–15 % of a sunlit surface's light, as a clear day's diffuse share; at 1.0 it gave
+# about half and sunlit surfaces looked blue-grey (measured on the texture swatches).
+PHYSICAL_SKY_STRENGTH = 0.3
+SUN_COLOR = (1.0, 0.95, 0.88)  # the sun through the atmosphere, a little warm
 
 
 def srgb_to_linear(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
@@ -206,8 +210,7 @@ def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
         bpy_sun = bpy.data.lights.new("sun", "SUN")
         bpy_sun.energy = light.sun_strength
         bpy_sun.angle = math.radians(0.53)
-        if light.night:
-            bpy_sun.color = (0.6, 0.7, 1.0)  # moonlight
+        bpy_sun.color = (0.6, 0.7, 1.0) if light.night else SUN_COLOR  # moonlight or sunlight
         bpy_sun_obj = bpy.data.objects.new("sun", bpy_sun)
         # A sun shines along its local -Z, so its +Z points at the sun.
         bpy_sun_obj.rotation_euler = sun_dir.to_track_quat("Z", "Y").to_euler()

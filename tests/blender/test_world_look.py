@@ -1,0 +1,83 @@
+"""The world's look (issue 13): every procedural texture renders in all three engines, Workbench
+shows image textures and keeps the colour of untextured materials, and a sunlit test scene's
+mean luminance lands in the band docs/scenes.md gives for each engine."""
+
+import numpy as np
+import pytest
+
+from benchmarks.exposure import luminance_stats
+from mss_client import geometry
+from mss_server.renderer import CameraView, RenderPass, RenderQuality
+from mss_server.world import state_at_once
+from scenes import textures
+from scenes.spec import Box, Lighting, Plane, SceneObject, SceneSpec
+
+KINDS = sorted(textures.KINDS)
+QUALITIES = {"workbench": RenderQuality(engine="workbench", samples=1), "cycles": RenderQuality(engine="cycles", samples=4),
+             "eevee": RenderQuality(engine="eevee", samples=4)}
+# Mean Rec. 709 luma (0–255) of the lit test scene below at 64×48 (docs/scenes.md, "Light and exposure").
+LUMA_BAND = {"workbench": (60, 190), "cycles": (60, 190), "eevee": (60, 190)}
+
+
+def _swatches() -> SceneSpec:
+    """One 2 m square per texture in a row of columns, a plain red box, seen from above."""
+    objects = [SceneObject(name=f"swatch_{k}", shape=Plane(size_m=(2.0, 2.0)), class_name="other", position_m=(2.2 * (i % 7), 2.2 * (i // 7), 0.0),
+                           color_rgb=textures.KINDS[k].default_rgb, texture=k) for i, k in enumerate(KINDS)]
+    objects.append(SceneObject(name="plain_red", shape=Box(size_m=(2.0, 2.0, 0.1)), class_name="other", position_m=(2.2 * 6, 2.2, 0.0),
+                               color_rgb=(220, 30, 30)))
+    return SceneSpec(name="swatches", description="texture swatches", objects=objects,
+                     lighting=Lighting(sun_elevation_deg=60.0, sun_strength=3.0, physical_sky=True, exposure_ev=-2.0))
+
+
+def _top_view(width_px: int, height_px: int) -> CameraView:
+    return CameraView(name="top", width_px=width_px, height_px=height_px, fov_deg=60.0,
+                      world_from_camera=geometry.look_at(eye_m=[6.6, 1.1, 13.0], target_m=[6.6, 1.1, 0.0], up=(0.0, 1.0, 0.0)))
+
+
+def _pixel_of(view: CameraView, point_m) -> tuple[int, int]:
+    uv, _ = geometry.project_points(view.K, view.world_from_camera, [point_m])
+    return int(round(uv[0, 1])), int(round(uv[0, 0]))
+
+
+@pytest.fixture(scope="module")
+def swatch_renders(renderer):
+    spec = _swatches()
+    renderer.load_scene(spec)
+    renderer.set_world_state(state_at_once(spec))
+    view = _top_view(128, 64)
+    return spec, view, {engine: renderer.render(view, frozenset({RenderPass.RGB}), q).rgb for engine, q in QUALITIES.items()}
+
+
+@pytest.mark.parametrize("engine", sorted(QUALITIES))
+def test_every_texture_renders_without_the_missing_texture_magenta(swatch_renders, engine):
+    spec, view, rgb = swatch_renders[0], swatch_renders[1], swatch_renders[2][engine]
+    px = rgb.astype(int)
+    magenta = (px[..., 0] > 200) & (px[..., 2] > 200) & (px[..., 1] < 60)
+    assert not magenta.any(), f"{engine}: {magenta.sum()} magenta pixels (a missing image)"
+    for i, kind in enumerate(KINDS):
+        r, c = _pixel_of(view, (2.2 * (i % 7), 2.2 * (i // 7), 0.0))
+        patch = px[r - 3:r + 4, c - 3:c + 4].reshape(-1, 3)
+        assert patch.std(axis=0).max() > 0.5, f"{engine}: {kind} renders as one flat colour"
+        # The swatch looks like its texture's colour (hue order of the channels), not a default grey.
+        tint = np.asarray(textures.KINDS[kind].default_rgb)
+        if np.ptp(tint) > 30:
+            assert np.argmax(patch.mean(axis=0)) == np.argmax(tint), f"{engine}: {kind} {patch.mean(axis=0)} vs its tint {tint}"
+
+
+def test_workbench_shows_the_image_and_keeps_the_colour_of_a_material_without_one(swatch_renders):
+    spec, view, rgb = swatch_renders[0], swatch_renders[1], swatch_renders[2]["workbench"]
+    r, c = _pixel_of(view, (2.2 * 6, 2.2, 0.05))
+    red = rgb[r - 2:r + 3, c - 2:c + 3].reshape(-1, 3).mean(axis=0)
+    assert red[0] > 120 and red[1] < 60 and red[2] < 60, red
+    # Bricks with mortar: the image itself, not the material's flat colour.
+    i = KINDS.index("brick")
+    r, c = _pixel_of(view, (2.2 * (i % 7), 2.2 * (i // 7), 0.0))
+    assert rgb[r - 4:r + 5, c - 4:c + 5].astype(float).std() > 4.0
+
+
+@pytest.mark.parametrize("engine", sorted(QUALITIES))
+def test_a_sunlit_scene_is_exposed_within_the_documented_band(swatch_renders, engine):
+    mean, clipped = luminance_stats(swatch_renders[2][engine])
+    lo, hi = LUMA_BAND[engine]
+    assert lo <= mean <= hi, f"{engine}: mean luma {mean:.0f} outside [{lo}, {hi}]"
+    assert clipped <= 0.02
