@@ -46,7 +46,10 @@ def srgb_to_linear(rgb: np.ndarray) -> np.ndarray:
 
 def linear_to_srgb(level: np.ndarray) -> np.ndarray:
     """8-bit sRGB of linear levels in [0, 1] (through a 4096-entry table)."""
-    return _LINEAR_TO_SRGB[np.clip(np.rint(level * (_ENCODE_LEVELS - 1)), 0, _ENCODE_LEVELS - 1).astype(np.intp)]
+    index = np.multiply(level, np.float32(_ENCODE_LEVELS - 1), dtype=np.float32)
+    np.clip(index, 0, _ENCODE_LEVELS - 1, out=index)
+    index += np.float32(0.5)  # round half up (non-negative)
+    return _LINEAR_TO_SRGB[index.astype(np.int16)]
 
 
 @dataclass
@@ -77,11 +80,12 @@ def expose_linear(radiance: np.ndarray, model: SensorModel, exposure: Exposure, 
     mean_e = radiance.astype(np.float32) * np.asarray(model.white_balance, np.float32) * np.float32(gain_e)
     if vignette is not None:
         mean_e *= vignette[..., None]
-    electrons = mean_e.copy()
-    low = mean_e < _POISSON_BELOW_E
-    electrons[low] = rng.poisson(mean_e[low])
-    high = ~low
-    electrons[high] += np.sqrt(mean_e[high]) * rng.standard_normal(int(high.sum()), dtype=np.float32)
+    electrons = rng.standard_normal(mean_e.shape, dtype=np.float32)
+    electrons *= np.sqrt(mean_e)
+    electrons += mean_e
+    low = np.nonzero((mean_e < _POISSON_BELOW_E).reshape(-1))[0]
+    if len(low):
+        electrons.reshape(-1)[low] = rng.poisson(mean_e.reshape(-1)[low])
     np.minimum(electrons, np.float32(model.full_well_e), out=electrons)
     if model.read_noise_e > 0:
         electrons += np.float32(model.read_noise_e) * rng.standard_normal(electrons.shape, dtype=np.float32)
