@@ -10,13 +10,15 @@ from mss_client import geometry
 from mss_server.renderer import CameraView, RenderPass, RenderQuality
 from mss_server.world import state_at_once
 from scenes import textures
+from scenes.city import DAY_EXPOSURE_EV
 from scenes.spec import Box, Lighting, Plane, SceneObject, SceneSpec
 
 KINDS = sorted(textures.KINDS)
 QUALITIES = {"workbench": RenderQuality(engine="workbench", samples=1), "cycles": RenderQuality(engine="cycles", samples=4),
              "eevee": RenderQuality(engine="eevee", samples=4)}
-# Mean Rec. 709 luma (0–255) of the lit test scene below at 64×48 (docs/scenes.md, "Light and exposure").
-LUMA_BAND = {"workbench": (60, 190), "cycles": (60, 190), "eevee": (60, 190)}
+# Mean Rec. 709 luma (0–255) of the sunlit swatches below at 128×64 (docs/scenes.md, "Light and exposure"):
+# measured 113 / 113 / 117 (Workbench studio light; Cycles and EEVEE under AgX at the city's day exposure).
+LUMA_BAND = {"workbench": (90, 140), "cycles": (90, 140), "eevee": (90, 140)}
 
 
 def _swatches() -> SceneSpec:
@@ -26,7 +28,7 @@ def _swatches() -> SceneSpec:
     objects.append(SceneObject(name="plain_red", shape=Box(size_m=(2.0, 2.0, 0.1)), class_name="other", position_m=(2.2 * 6, 2.2, 0.0),
                                color_rgb=(220, 30, 30)))
     return SceneSpec(name="swatches", description="texture swatches", objects=objects,
-                     lighting=Lighting(sun_elevation_deg=60.0, sun_strength=3.0, physical_sky=True, exposure_ev=-2.0))
+                     lighting=Lighting(sun_elevation_deg=60.0, sun_strength=3.0, physical_sky=True, exposure_ev=DAY_EXPOSURE_EV))
 
 
 def _top_view(width_px: int, height_px: int) -> CameraView:
@@ -77,7 +79,9 @@ def test_workbench_shows_the_image_and_keeps_the_colour_of_a_material_without_on
 
 @pytest.mark.parametrize("engine", sorted(QUALITIES))
 def test_a_sunlit_scene_is_exposed_within_the_documented_band(swatch_renders, engine):
-    mean, clipped = luminance_stats(swatch_renders[2][engine])
+    _, view, rgb = swatch_renders
+    (r0, c0), (r1, c1) = _pixel_of(view, (-0.9, 3.1, 0.0)), _pixel_of(view, (14.1, -0.9, 0.0))  # the swatches, no background
+    mean, clipped = luminance_stats(rgb[engine][min(r0, r1):max(r0, r1), min(c0, c1):max(c0, c1)])
     lo, hi = LUMA_BAND[engine]
     assert lo <= mean <= hi, f"{engine}: mean luma {mean:.0f} outside [{lo}, {hi}]"
     assert clipped <= 0.02
