@@ -4,8 +4,9 @@ and Haar cascades on MSS renders, beside the same detectors on real photographs.
     .venv/bin/python -m benchmarks.people [--quick] [--json out.json]
 
 - **HOG** (``cv2.HOGDescriptor_getDefaultPeopleDetector``, trained on INRIA pedestrians) runs on
-  whole frames of every scene camera of eps_full and city_day at 640×480, at several
-  instants. Eligible people are ≥ 96 px tall, ≥ 80 % visible and untruncated; a detection
+  whole frames of every scene camera of eps_full and city_day at 640×480, and of four
+  eye-level views of random walkers (5–9 m away: the scene cameras see few people ≥ 96 px
+  tall), at several instants. Eligible people are ≥ 96 px tall, ≥ 80 % visible and untruncated; a detection
   matches a person when its IoU with the person's box framed as HOG frames people (the tight
   box grown to 128/96 of its height, width half the height) is ≥ 0.5; detections on people
   who are not eligible are ignored, the rest are false positives. Reported: recall at the
@@ -130,8 +131,26 @@ def haar_hit(cascade, rgb: np.ndarray, box, min_size_px: int, region=None) -> bo
     return False
 
 
-def scene_frames(renderer, name: str, quality: RenderQuality, instants_s, width_px=640, height_px=480):
-    """(rgb, eligible boxes, ignored boxes) for every scene camera at every instant."""
+def walker_views(state: WorldState, count: int, width_px: int, height_px: int, seed: int) -> list[CameraView]:
+    """Eye-level cameras 5–9 m in front of random walkers (within ±60° of their heading),
+    where people are as large as a detector expects them; the scene around them as it is."""
+    rng = np.random.default_rng(seed)
+    walkers = sorted(n for n, e in state.entities.items() if e.class_name == "person")
+    views = []
+    for k, name in enumerate(rng.choice(walkers, size=min(count, len(walkers)), replace=False) if walkers else []):
+        e = state.entities[name]
+        heading = math.atan2(e.world_from_entity[1, 0], e.world_from_entity[0, 0]) + math.radians(rng.uniform(-60, 60))
+        d = rng.uniform(5.0, 9.0)
+        foot = e.world_from_entity[:3, 3]
+        eye = foot + np.array([d * math.cos(heading), d * math.sin(heading), 1.6])
+        views.append(CameraView(name=f"walker_view_{k}", width_px=width_px, height_px=height_px, fov_deg=60.0,
+                                world_from_camera=geometry.look_at(eye_m=eye, target_m=foot + np.array([0.0, 0.0, 0.9]))))
+    return views
+
+
+def scene_frames(renderer, name: str, quality: RenderQuality, instants_s, width_px=640, height_px=480, walker_views_per_instant=4):
+    """(rgb, eligible boxes, ignored boxes) for every scene camera, and a few eye-level views
+    of walkers (:func:`walker_views`), at every instant."""
     spec = scenes.load(name)
     world = World(spec)
     gt = GroundTruth(spec)
@@ -141,10 +160,9 @@ def scene_frames(renderer, name: str, quality: RenderQuality, instants_s, width_
         for t in instants_s:
             state = world.state_at(0, t)
             renderer.set_world_state(state)
-            for cam in spec.cameras:
-                if cam.parent is not None:
-                    continue
-                view = scene_camera_view(spec, cam, state, width_px, height_px)
+            views = [scene_camera_view(spec, cam, state, width_px, height_px) for cam in spec.cameras if cam.parent is None]
+            views += walker_views(state, walker_views_per_instant, width_px, height_px, seed=int(t * 10))
+            for view in views:
                 r = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), quality)
                 truths = [o for o in gt.objects(view, state, r.instance) if o.class_name == "person" and o.box_px]
                 eligible = [o.box_px for o in truths if o.box_px[3] - o.box_px[1] >= MIN_HEIGHT_PX and o.visible_fraction >= MIN_VISIBLE and o.truncation == 0]
@@ -210,18 +228,21 @@ def real_photos() -> dict:
     astronaut = data.astronaut()
     dets = hog_detect(hog, camera)
     faces = data.lfw_subset()[:100]  # the first 100 are faces
-    hits = 0
+    hits = {100: 0, 32: 0}  # faces 100 px wide, and 32 px (as large as the close-ups' faces)
     for f in faces:
-        img = cv2.resize((f * 255).astype(np.uint8), (100, 100), interpolation=cv2.INTER_CUBIC)
-        img = cv2.copyMakeBorder(img, 30, 30, 30, 30, cv2.BORDER_REPLICATE)
-        hits += len(face.detectMultiScale(img, scaleFactor=1.05, minNeighbors=3, minSize=(40, 40))) > 0
+        for size in hits:
+            img = cv2.resize((f * 255).astype(np.uint8), (size, size), interpolation=cv2.INTER_AREA if size < 25 else cv2.INTER_CUBIC)
+            pad = size // 3
+            img = cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
+            hits[size] += len(face.detectMultiScale(img, scaleFactor=1.05, minNeighbors=3, minSize=(16, 16))) > 0
     gray_astro = cv2.cvtColor(astronaut, cv2.COLOR_RGB2GRAY)
     return {
         "camera_hog_best_score": max((s for _, s in dets), default=None),
         "camera_hog_found": bool(dets),
         "camera_haar_fullbody_found": len(body.detectMultiScale(cv2.cvtColor(camera, cv2.COLOR_RGB2GRAY), 1.05, 3)) > 0,
         "astronaut_face_found": len(face.detectMultiScale(gray_astro, 1.05, 3, minSize=(40, 40))) > 0,
-        "lfw_face_hit_rate": hits / len(faces),
+        "lfw_face_hit_rate_100px": hits[100] / len(faces),
+        "lfw_face_hit_rate_32px": hits[32] / len(faces),
     }
 
 

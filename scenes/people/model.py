@@ -29,6 +29,7 @@ RECTS: dict[str, tuple[int, int, int, int]] = {
     "hair": (224, 0, 32, 32), "hat": (224, 32, 32, 32), "bag": (224, 64, 32, 32), "case": (224, 96, 32, 32),
     "skirt": (128, 96, 96, 32),
 }
+FACE_GAIN = 2.5  # the head's map gives the face 2.5× the texels of its back
 U_MARGIN = 0.05  # azimuth painted beyond [0, 1] on each side, for the faces across the seam
 
 # COCO's 17 keypoints, in COCO's order.
@@ -54,7 +55,7 @@ def _region_axes(pivots: dict[str, np.ndarray], H: float) -> dict:
     down = -z
     axes = {
         "torso": (np.array([-0.008 * H, 0, 0]), down, x, -0.87 * H, -0.43 * H),
-        "head": (np.array([0.004 * H, 0, 0]), down, x, -1.0 * H, -0.845 * H),
+        "head": (np.array([0.004 * H, 0, 0]), down, x, -1.0 * H, -0.845 * H, FACE_GAIN),
     }
     for s in "lr":
         top, tip = pivots[f"upper_arm_{s}"], pivots[f"hand_tip_{s}"]
@@ -65,15 +66,20 @@ def _region_axes(pivots: dict[str, np.ndarray], H: float) -> dict:
     return axes
 
 
-def _cylinder_uv(points: np.ndarray, origin, axis, front, v0, v1) -> tuple[np.ndarray, np.ndarray]:
-    """Azimuth (0.5 = the front, 0/1 = the back) and position along the axis (0 … 1)."""
+def _cylinder_uv(points: np.ndarray, origin, axis, front, v0, v1, front_gain: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """Azimuth (0.5 = the front, 0/1 = the back) and position along the axis (0 … 1). A
+    ``front_gain`` k > 1 gives the front k times the texels of a uniform map (the face), with
+    s → (1 + k') s / (1 + k' |s|), k' = k - 1: monotonic, and the seam stays at the back."""
     r = points - origin
     t = r @ axis
     e1 = front - (front @ axis) * axis
     e1 /= np.linalg.norm(e1)
     e2 = np.cross(axis, e1)
-    phi = np.arctan2(r @ e2, r @ e1)
-    return 0.5 + phi / (2 * math.pi), np.clip((t - v0) / (v1 - v0), 0.0, 1.0)
+    s = np.arctan2(r @ e2, r @ e1) / math.pi
+    if front_gain != 1.0:
+        k = front_gain - 1.0
+        s = (1 + k) * s / (1 + k * np.abs(s))
+    return 0.5 + 0.5 * s, np.clip((t - v0) / (v1 - v0), 0.0, 1.0)
 
 
 def rect_uv(rect: str, u: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -282,7 +288,7 @@ class PersonModel:
         style = ident.hair_style
         if style in ("medium", "long", "ponytail"):
             shell = 0.97 if style == "ponytail" else 1.0
-            pieces.append(_rigid_piece(_ellipsoid(hp(-0.012, 0, 0.951), hr(0.062, 0.0515, 0.058) * shell), "head", "hair", head_origin))
+            pieces.append(_rigid_piece(_ellipsoid(hp(-0.016, 0, 0.956), hr(0.062, 0.0515, 0.056) * shell), "head", "hair", head_origin))
         if style == "long":
             pieces.append(_rigid_piece(_ellipsoid(hp(-0.052, 0, 0.875), hr(0.026, 0.048, 0.085)), "head", "hair", head_origin))
         if style == "ponytail":

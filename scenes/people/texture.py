@@ -188,13 +188,20 @@ def _head(ident: Identity, model: PersonModel, rng) -> np.ndarray:
     bx, by = px("brow")
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     face_w = abs(ex - rx)
+    # Relief under flat light, the cue a face detector keys on: dark sockets and brows across
+    # a lighter nose bridge and cheeks, a darker mouth.
     for cx in (ex, rx):  # eye sockets
-        d = ((xx - cx) / (0.45 * face_w)) ** 2 + ((yy - ey) / (0.3 * face_w)) ** 2
-        out *= (1.0 - 0.16 * np.exp(-d))[..., None]
+        d = ((xx - cx) / (0.42 * face_w)) ** 2 + ((yy - ey + 0.05 * face_w) / (0.3 * face_w)) ** 2
+        out *= (1.0 - 0.3 * np.exp(-d))[..., None]
+    bridge = ((xx - 0.5 * (ex + rx)) / (0.16 * face_w)) ** 2 + ((yy - 0.5 * (ey + ny)) / (0.45 * face_w)) ** 2
+    out *= (1.0 + 0.1 * np.exp(-bridge))[..., None]
+    for cx in (ex, rx):  # cheeks
+        d = ((xx - cx) / (0.35 * face_w)) ** 2 + ((yy - 0.5 * (ny + my)) / (0.25 * face_w)) ** 2
+        out *= (1.0 + 0.06 * np.exp(-d))[..., None]
     # Hair on the scalp: above a hairline (higher at the front), unless bald.
     hair = _rgb(ident.hair_rgb)
     front = np.clip(1.0 - np.abs(u - 0.5) / 0.22, 0, 1)  # 1 at the face's centre
-    hairline_v = by - 0.06 * h - 0.03 * h * front  # pixels from the top
+    hairline_v = by - 0.1 * h - 0.06 * h * front  # pixels from the top: a forehead above the brows
     hairline_v = np.where(np.abs(u - 0.5) < 0.22, hairline_v, (ey + 0.25 * (ny - ey)))  # sides and back lower
     if ident.hair_style != "bald":
         scalp = yy < hairline_v
@@ -204,22 +211,30 @@ def _head(ident: Identity, model: PersonModel, rng) -> np.ndarray:
             out[back] = hair
     # Eyebrows, eyes (white, iris, pupil), nose shadow, lips; a beard; glasses.
     dark = hair * 0.8 if ident.hair_style != "bald" else skin * 0.45
+    def pt(x, y):
+        return int(round(x)), int(round(y))
+
+    brow_px = max(1, int(round(0.07 * face_w)))
     for cx in (ex, rx):
-        cv2.ellipse(out, (int(round(cx)), int(round(by))), (max(2, int(0.28 * face_w)), 1), 0, 180, 360, dark.tolist(), 1, cv2.LINE_AA)
-        cv2.ellipse(out, (int(round(cx)), int(round(ey))), (max(2, int(0.2 * face_w)), max(1, int(0.09 * face_w))), 0, 0, 360,
-                    (235, 230, 225), -1, cv2.LINE_AA)
-        iris = (60, 45, 30) if rng.random() < 0.7 else (70, 100, 130)
-        cv2.circle(out, (int(round(cx)), int(round(ey))), max(1, int(0.08 * face_w)), iris, -1, cv2.LINE_AA)
-        cv2.ellipse(out, (int(round(cx)), int(round(ey))), (max(2, int(0.22 * face_w)), max(1, int(0.1 * face_w))), 0, 180, 360,
-                    (skin * 0.4).tolist(), 1, cv2.LINE_AA)
-    cv2.ellipse(out, (int(round(nx)), int(round(ny + 0.02 * h))), (max(2, int(0.14 * face_w)), 1), 0, 0, 180, (skin * 0.6).tolist(), 1, cv2.LINE_AA)
-    lips = np.asarray(_LIP_RGB, np.float32) * 0.5 + skin * 0.5
-    cv2.ellipse(out, (int(round(mx)), int(round(my))), (max(2, int(0.28 * face_w)), max(1, int(0.07 * face_w))), 0, 0, 360, lips.tolist(), -1, cv2.LINE_AA)
-    cv2.line(out, (int(mx - 0.28 * face_w), int(my)), (int(mx + 0.28 * face_w), int(my)), (skin * 0.45).tolist(), 1, cv2.LINE_AA)
-    if ident.beard:
+        cv2.ellipse(out, pt(cx, by), (max(2, int(0.3 * face_w)), max(1, int(0.06 * face_w))), 0, 190, 350, dark.tolist(), brow_px, cv2.LINE_AA)
+        cv2.ellipse(out, pt(cx, ey), (max(2, int(0.17 * face_w)), max(1, int(0.08 * face_w))), 0, 0, 360, (225, 220, 215), -1, cv2.LINE_AA)
+        iris = (55, 40, 28) if rng.random() < 0.7 else (60, 90, 120)
+        cv2.circle(out, pt(cx, ey), max(1, int(0.075 * face_w)), iris, -1, cv2.LINE_AA)
+        cv2.circle(out, pt(cx, ey), max(1, int(0.035 * face_w)), (10, 10, 10), -1, cv2.LINE_AA)
+        cv2.ellipse(out, pt(cx, ey), (max(2, int(0.18 * face_w)), max(1, int(0.09 * face_w))), 0, 180, 360,
+                    (skin * 0.3).tolist(), max(1, int(round(0.05 * face_w))), cv2.LINE_AA)  # upper lid and lashes
+    for side in (-1, 1):  # the nose's sides and tip
+        cv2.line(out, pt(nx + side * 0.12 * face_w, ey + 0.15 * face_w), pt(nx + side * 0.14 * face_w, ny), (skin * 0.8).tolist(), 1, cv2.LINE_AA)
+    cv2.ellipse(out, pt(nx, ny + 0.02 * h), (max(2, int(0.16 * face_w)), max(1, int(0.05 * face_w))), 0, 0, 180, (skin * 0.55).tolist(), 1, cv2.LINE_AA)
+    lips = np.asarray(_LIP_RGB, np.float32) * 0.6 + skin * 0.4
+    cv2.ellipse(out, pt(mx, my), (max(2, int(0.23 * face_w)), max(1, int(0.07 * face_w))), 0, 0, 360, lips.tolist(), -1, cv2.LINE_AA)
+    cv2.line(out, pt(mx - 0.23 * face_w, my), pt(mx + 0.23 * face_w, my), (skin * 0.4).tolist(), max(1, int(round(0.03 * face_w))), cv2.LINE_AA)
+    if ident.beard:  # jaw and chin below the nose, the lips left clear
         cx_, cy_ = px("chin")
-        beard = (np.abs(u - 0.5) < 0.2) & (yy > ny + 0.04 * h) & (yy < cy_ + 0.06 * h) & ~((np.abs(xx - mx) < 0.25 * face_w) & (np.abs(yy - my) < 0.05 * h))
-        out[beard] = 0.35 * out[beard] + 0.65 * hair
+        jaw = ((xx - mx) / (0.62 * face_w)) ** 2 + ((yy - 0.5 * (ny + cy_)) / (0.75 * (cy_ - ny) + 1.0)) ** 2 < 1.0
+        lips_clear = ((xx - mx) / (0.32 * face_w)) ** 2 + ((yy - my) / (0.12 * face_w + 1.0)) ** 2 < 1.0
+        beard = jaw & (yy > ny + 0.03 * h) & ~lips_clear
+        out[beard] = 0.3 * out[beard] + 0.7 * hair
     if "glasses" in ident.accessories:
         frame = (25, 25, 25)
         for cx in (ex, rx):
