@@ -31,7 +31,7 @@ def measure(reps: int = 5) -> list[dict]:
         "cavity screen": engines.WorkbenchLook(cavity="SCREEN"),
         "cavity world": engines.WorkbenchLook(cavity="WORLD"),
         "shadows": engines.WorkbenchLook(shadows=True),
-        "shadows + cavity both": engines.WorkbenchLook(shadows=True, cavity="BOTH"),
+        "shadows + cavity screen": engines.WorkbenchLook(shadows=True, cavity="SCREEN"),
     }
     rows = []
     with BlenderRenderer() as renderer:

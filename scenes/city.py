@@ -33,11 +33,12 @@ def _left_normals(line: np.ndarray) -> np.ndarray:
     return np.column_stack([-d[:, 1], d[:, 0]])
 
 
-def _streets(net) -> tuple[list[SceneObject], list]:
+def _streets(net, holes: list) -> tuple[list[SceneObject], list]:
     roads = [_lane_polygon(l) for l in net.lanes if l.kind == "road"]
     roads += [Polygon(j.polygon_m) for j in net.junctions if len(j.polygon_m) >= 3]
     road_area = unary_union([p.buffer(0) for p in roads if p.is_valid or p.buffer(0).is_valid])
     walks = unary_union([_lane_polygon(l) for l in net.lanes if l.kind == "sidewalk"]).difference(road_area.buffer(-0.01))
+    holes += [road_area, walks]
     meshes_road = [pg.flat(p, 0.0) for p in getattr(road_area, "geoms", [road_area]) if p.area > 0]
     walk_parts = [pg.prism_top_and_sides(p, -0.05, SIDEWALK_HEIGHT_M) for p in getattr(walks, "geoms", [walks]) if p.area > 0.5]
     meshes_walk, meshes_kerb = [t for t, _ in walk_parts], [k for _, k in walk_parts]
@@ -86,7 +87,7 @@ def _building(rng: random.Random, footprint: Polygon, height: float, facades: di
                 (windows_lit if rng.random() < 0.35 else windows_dark).append(window)
 
 
-def _blocks(spec: TrafficSpec, rng: random.Random, night: bool):
+def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
     inset = spec.lanes_per_direction * spec.lane_width_m + spec.sidewalk_width_m + 1.5
     facades: dict[int, list] = {}
     lit, dark, plazas, grass, trunks, crowns, furniture = [], [], [], [], [], [], []
@@ -94,6 +95,7 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool):
     for i in range(spec.grid_x - 1):
         for j in range(spec.grid_y - 1):
             block = rect(i * spec.block_m + inset, j * spec.block_m + inset, (i + 1) * spec.block_m - inset, (j + 1) * spec.block_m - inset)
+            holes.append(block)
             if rng.random() < 0.2:  # a park
                 grass.append(pg.flat(block, 0.02))
                 x0, y0, x1, y1 = block.bounds
@@ -189,7 +191,7 @@ GROUND_M = 1800.0  # the ground reaches this far from the grid (the default far 
 OUTER_FACADES = [((92, 98, 110), "glass_facade"), ((150, 140, 122), "glass_facade"), ((110, 120, 118), "glass_facade")]
 
 
-def _surroundings(spec: TrafficSpec, bounds, rng: random.Random) -> list[SceneObject]:
+def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list) -> list[SceneObject]:
     """Static and cheap: the street grid continues ``OUTER_RINGS`` blocks beyond the simulated
     one (asphalt, paved blocks, buildings without separate windows: their facade texture has
     them), and a skyline of towers on the horizon."""
@@ -205,8 +207,10 @@ def _surroundings(spec: TrafficSpec, bounds, rng: random.Random) -> list[SceneOb
     cells = [(i * b + inset, j * b + inset, (i + 1) * b - inset, (j + 1) * b - inset)
              for i in range(-OUTER_RINGS, g - 1 + OUTER_RINGS) for j in range(-OUTER_RINGS, spec.grid_y - 1 + OUTER_RINGS)
              if not (0 <= i < g - 1 and 0 <= j < spec.grid_y - 1)]
-    plazas = [pg.flat(rect(c[0] - spec.sidewalk_width_m, c[1] - spec.sidewalk_width_m, c[2] + spec.sidewalk_width_m, c[3] + spec.sidewalk_width_m), 0.02)
-              for c in cells]
+    grow = inset - road_w / 2  # paved up to the road's edge
+    paved = [rect(c[0] - grow, c[1] - grow, c[2] + grow, c[3] + grow) for c in cells]
+    plazas = [pg.flat(p, 0.02) for p in paved]
+    holes += [roads, *paved]
     facades: dict[int, list] = {}
     for footprint, height in pg.city_blocks(rng, cells, [12.8, 16.0, 22.4, 28.8, 38.4, 48.0]):
         facades.setdefault(rng.randrange(len(OUTER_FACADES)), []).append(pg.prism(footprint, 0.0, height))
@@ -230,10 +234,13 @@ def _surroundings(spec: TrafficSpec, bounds, rng: random.Random) -> list[SceneOb
     return [o for o in objects if o is not None]
 
 
-def _ground(bounds) -> SceneObject:
+def _ground(bounds, holes: list) -> SceneObject:
+    """The grass field, with holes where roads, sidewalks and blocks lie: flat layers a few
+    centimetres apart fought in the depth buffer from afar (the overview camera's roads came
+    out as grass in the labels)."""
     x0, y0, x1, y1 = bounds
-    field = rect(x0 - GROUND_M, y0 - GROUND_M, x1 + GROUND_M, y1 + GROUND_M)
-    return pg.merged_object("ground", [pg.flat(field, -0.03)], "vegetation", color_rgb=(95, 125, 70), roughness=0.95, texture="grass", texture_scale_m=1.5, texture_seed=1)
+    field = rect(x0 - GROUND_M, y0 - GROUND_M, x1 + GROUND_M, y1 + GROUND_M).difference(unary_union([h.buffer(-0.05) for h in holes]))
+    return pg.merged_object("ground", [pg.flat(p, -0.03) for p in getattr(field, "geoms", [field]) if p.area > 0.01], "vegetation", color_rgb=(95, 125, 70), roughness=0.95, texture="grass", texture_scale_m=1.5, texture_seed=1)
 
 
 def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traffic: TrafficSpec | None = None) -> SceneSpec:
@@ -244,10 +251,12 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
     lighting = Lighting.at_time_of_day(hour)
     lighting = lighting.model_copy(update={"exposure_ev": NIGHT_EXPOSURE_EV if lighting.night else DAY_EXPOSURE_EV})
     rng = random.Random(seed)
-    streets, sidewalks = _streets(net)
-    blocks, roofs = _blocks(traffic, rng, lighting.night)
+    holes: list = []  # what the ground leaves out
+    streets, sidewalks = _streets(net, holes)
+    blocks, roofs = _blocks(traffic, rng, lighting.night, holes)
     furniture, lamps, lights = _street_furniture(sidewalks, net.signals, lighting.night, rng)
-    objects = [_ground(net.bounds_m), *streets, *blocks, *furniture, *_surroundings(traffic, net.bounds_m, random.Random(seed + 1))]
+    surroundings = _surroundings(traffic, net.bounds_m, random.Random(seed + 1), holes)
+    objects = [_ground(net.bounds_m, holes), *streets, *blocks, *furniture, *surroundings]
     x0, y0, x1, y1 = net.bounds_m
     cx, cy, b = (x0 + x1) / 2, (y0 + y1) / 2, traffic.block_m
     alt = [(cx - 1.2 * b, cy - 1.2 * b, 35.0), (cx + 1.2 * b, cy - 1.0 * b, 40.0), (cx + 1.0 * b, cy + 1.2 * b, 30.0), (cx - 1.1 * b, cy + 1.0 * b, 45.0)]

@@ -50,11 +50,12 @@ class WorkbenchLook:
 
 def workbench_look(samples: int) -> WorkbenchLook:
     """The defaults per preset, measured at VGA (benchmarks/workbench_look.py, docs/scenes.md):
-    without anti-aliasing (the fast preset, held to the scene budget) screen-space cavity only;
-    with it (quality over speed) shadows and both cavities."""
+    shadows cost 6–7× the plain render in eps_full and city_day and screen-space cavity
+    1.2–2×, so the fast preset (no anti-aliasing, held to the scene budget) has neither; with
+    anti-aliasing (quality over speed) the sun's shadows and screen-space cavity."""
     if samples > 1:
-        return WorkbenchLook(shadows=True, cavity="BOTH")
-    return WorkbenchLook(shadows=False, cavity="SCREEN")
+        return WorkbenchLook(shadows=True, cavity="SCREEN")
+    return WorkbenchLook()
 
 
 def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: WorkbenchLook | None = None) -> None:
