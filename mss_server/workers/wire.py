@@ -78,6 +78,11 @@ def spec_digest(spec) -> str:
 # added to EntityState travels without a change here.
 _ENTITY_FIELDS = [f.name for f in dataclasses.fields(EntityState)]
 _ENTITY_ARRAYS = ("world_from_entity", "velocity_mps")
+_ENTITY_SETS = {f.name for f in dataclasses.fields(EntityState) if str(f.type).startswith("frozenset")}  # as sorted lists
+
+
+def _jsonable(value):
+    return sorted(value) if isinstance(value, frozenset) else value
 
 
 def encode_state(state: WorldState) -> tuple[dict, list]:
@@ -85,7 +90,7 @@ def encode_state(state: WorldState) -> tuple[dict, list]:
     (lane changes...): they are the frames' metadata, which the server keeps."""
     entities = list(state.entities.values())
     buffers = [np.ascontiguousarray(np.array([getattr(e, f) for e in entities], dtype=np.float64)) for f in _ENTITY_ARRAYS]
-    rows = [{f: getattr(e, f) for f in _ENTITY_FIELDS if f not in _ENTITY_ARRAYS} for e in entities]
+    rows = [{f: _jsonable(getattr(e, f)) for f in _ENTITY_FIELDS if f not in _ENTITY_ARRAYS} for e in entities]
     meta = {"tick": state.tick, "sim_time_s": state.sim_time_s, "signals": state.signals, "entities": rows}
     return meta, buffers
 
@@ -102,6 +107,7 @@ def decode_state(meta: dict, buffers: list) -> WorldState:
         arrays[name] = flat.reshape(len(rows), *shape)
     entities = {}
     for k, row in enumerate(rows):
+        row = {f: frozenset(v) if f in _ENTITY_SETS else v for f, v in row.items()}
         e = EntityState(**row, **{name: a[k].copy() for name, a in arrays.items()})
         entities[e.name] = e
     return WorldState(tick=int(meta["tick"]), sim_time_s=float(meta["sim_time_s"]), entities=entities, signals=dict(meta["signals"]))
