@@ -153,6 +153,7 @@ def test_sigkill_and_restart_restore_every_camera_and_the_client_goes_on(tmp_pat
     proc = _serve(endpoint, "--state", str(state))
     c = other = None
     try:
+        Client(endpoint, timeout_s=60.0).close()  # wait until it serves (hello is tried once)
         # Retries that outlast a restart: 6 tries of 5 s.
         c = Client(endpoint, timeout_s=5.0, retries=5)
         other = Client(endpoint, timeout_s=5.0, retries=5)
