@@ -236,3 +236,22 @@ def test_a_keypoint_behind_the_camera_is_0():
 
     kp, _ = keypoints_px(model, e, np.zeros((120, 80), np.uint32), project, T[:3, 3])
     assert all(k == (0.0, 0.0, 0) for k in kp)
+
+
+def test_batched_bone_transforms_equal_the_composition_of_each_rotation():
+    m = people.person_model(IDS[6])
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        pose = {n: float(rng.uniform(-1.0, 1.0)) for n in skeleton.DOFS}
+        clamped = skeleton.clamp_pose(pose)
+        expected = []
+        for k, bone in enumerate(skeleton.BONE_NAMES):
+            R = np.eye(3)
+            for name, (b, axis, sign) in skeleton.DOFS.items():
+                if b == bone and clamped[name]:
+                    R = R @ skeleton._rotation(axis, sign * clamped[name])
+            own = np.eye(4)
+            own[:3, :3], own[:3, 3] = R, m.pivots[bone] - R @ m.pivots[bone]
+            parent = skeleton.PARENT_INDEX[k]
+            expected.append(own if parent < 0 else expected[parent] @ own)
+        np.testing.assert_allclose(skeleton.bone_transforms(m.pivots, pose), np.array(expected)[:, :3, :], atol=1e-12)

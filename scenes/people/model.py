@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from functools import lru_cache
+from functools import cached_property, lru_cache
 
 import numpy as np
 import trimesh
@@ -330,7 +330,7 @@ class PersonModel:
             pieces.append(_Piece(v, f, wb, w, _corner_uv(f, u, vv, "skirt")))
         return pieces
 
-    @property
+    @cached_property
     def legs(self) -> gait.Legs:
         """This body's leg geometry, for the walk's inverse kinematics."""
         p = self.pivots

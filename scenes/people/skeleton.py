@@ -127,29 +127,70 @@ def clamp_pose(pose: dict[str, float]) -> dict[str, float]:
     return out
 
 
+_DOF_NAMES = tuple(DOFS)
+_DOF_BONE = np.array([BONE_INDEX[DOFS[n][0]] for n in _DOF_NAMES])
+_DOF_AXIS = np.array(["xyz".index(DOFS[n][1]) for n in _DOF_NAMES])
+_DOF_SIGN = np.array([DOFS[n][2] for n in _DOF_NAMES])
+_DOF_LO = np.array([LIMITS_RAD[n][0] for n in _DOF_NAMES])
+_DOF_HI = np.array([LIMITS_RAD[n][1] for n in _DOF_NAMES])
+_DOF_INDEX = {n: k for k, n in enumerate(_DOF_NAMES)}
+# Each bone's own rotations, in DOFS order (at most two per bone), and the bones by depth in
+# the tree, so a level's transforms are one batched product with their parents'.
+_BONE_DOFS = [[k for k in range(len(_DOF_NAMES)) if _DOF_BONE[k] == b] for b in range(len(BONE_NAMES))]
+
+
+def _depth(k: int) -> int:
+    return 0 if PARENT_INDEX[k] < 0 else 1 + _depth(PARENT_INDEX[k])
+
+
+_LEVELS = [np.array([k for k in range(len(BONE_NAMES)) if _depth(k) == d]) for d in range(max(map(_depth, range(len(BONE_NAMES)))) + 1)]
+_PARENTS = np.array(PARENT_INDEX)
+
+
+def _angles(pose: dict[str, float]) -> np.ndarray:
+    a = np.zeros(len(_DOF_NAMES))
+    for name, angle in pose.items():
+        k = _DOF_INDEX.get(name)
+        if k is None:
+            raise ValueError(f"unknown joint angle {name!r}; known: {', '.join(sorted(LIMITS_RAD))}")
+        a[k] = angle
+    return np.clip(a, _DOF_LO, _DOF_HI)
+
+
 def bone_transforms(pivots: dict[str, np.ndarray], pose: dict[str, float]) -> np.ndarray:
     """Each bone's 3×4 rigid transform (B×3×4, float64) from its rest place to its posed
-    place: parent's transform, then the bone's own rotations about its pivot. All angles
-    zero gives exact identities, so the rest pose reproduces the bind mesh exactly."""
-    local: dict[int, np.ndarray] = {}
-    for name, angle in clamp_pose(pose).items():
-        if angle:
-            bone, axis, sign = DOFS[name]
-            k = BONE_INDEX[bone]
-            R = _rotation(axis, sign * angle)
-            local[k] = local[k] @ R if k in local else R
-    out = np.empty((len(BONE_NAMES), 4, 4))
-    for k, bone in enumerate(BONE_NAMES):
-        parent = PARENT_INDEX[k]
-        R = local.get(k)
-        if R is None:  # a bone that does not turn moves with its parent
-            out[k] = out[parent] if parent >= 0 else np.eye(4)
-            continue
-        c = pivots[bone]
-        own = np.eye(4)
-        own[:3, :3] = R
-        own[:3, 3] = c - R @ c  # rotation about the pivot: x → R (x - c) + c
-        out[k] = out[parent] @ own if parent >= 0 else own
+    place: parent's transform, then the bone's own rotations (in :data:`DOFS` order) about
+    its pivot. All angles zero gives exact identities, so the rest pose reproduces the bind
+    mesh exactly."""
+    theta = _angles(pose) * _DOF_SIGN
+    c, s = np.cos(theta), np.sin(theta)
+    R = np.zeros((len(theta), 3, 3))
+    for axis, (i, j) in enumerate(((1, 2), (0, 2), (0, 1))):  # the plane each axis turns
+        sel = _DOF_AXIS == axis
+        R[sel, axis, axis] = 1.0
+        R[sel, i, i] = c[sel]
+        R[sel, j, j] = c[sel]
+        # x: [[1,0,0],[0,c,-s],[0,s,c]]; y: [[c,0,s],[0,1,0],[-s,0,c]]; z: [[c,-s,0],[s,c,0],[0,0,1]]
+        sign = -1.0 if axis != 1 else 1.0
+        R[sel, i, j] = sign * s[sel]
+        R[sel, j, i] = -sign * s[sel]
+    own = np.tile(np.eye(4), (len(BONE_NAMES), 1, 1))
+    centres = np.array([pivots[b] for b in BONE_NAMES])
+    for b, dofs in enumerate(_BONE_DOFS):
+        turning = [k for k in dofs if theta[k] != 0.0]
+        if turning:
+            Rb = R[turning[0]]
+            for k in turning[1:]:
+                Rb = Rb @ R[k]
+            own[b, :3, :3] = Rb
+            own[b, :3, 3] = centres[b] - Rb @ centres[b]  # rotation about the pivot: x → R (x - c) + c
+    out = np.empty_like(own)
+    for level in _LEVELS:
+        parents = _PARENTS[level]
+        if parents[0] < 0:
+            out[level] = own[level]
+        else:
+            out[level] = out[parents] @ own[level]
     return out[:, :3, :]
 
 
