@@ -19,23 +19,35 @@ from mss_server.world import state_at_once
 
 CASES = [("eps_lite", "corner_sw", 60), ("eps_full", "corner_sw", 60), ("city_day", "junction_1", 120), ("city_night", "overview", 120)]
 BUDGET_MS = {name: budget for name, _, budget in CASES}
+# The people issue's densities: the full hall with 200 people, the city with 150 pedestrians,
+# each seen after 30 s (when the hall has filled), budgets × 1.5.
+DENSE_CASES = [("eps_full", "corner_sw", 90, 200), ("city_day", "junction_1", 180, 150)]
+
+
+def dense_spec(name: str, people: int):
+    """The scene with ``people`` walkers: the hall's crowd, or the city's pedestrians."""
+    spec = scenes.load(name)
+    if spec.crowd is not None:
+        return spec.model_copy(update={"crowd": spec.crowd.model_copy(update={"agents": people})})
+    return spec.model_copy(update={"traffic": spec.traffic.model_copy(update={"pedestrians": people})})
 CYCLES = {"cycles_4spp_ms": RenderQuality(engine="cycles", samples=4), "cycles_1spp_denoise_ms": RenderQuality(engine="cycles", samples=1, denoise=True)}
 
 
-def measure(cycles: bool = False, reps: int = 5) -> dict:
+def measure(cycles: bool = False, reps: int = 5, dense: bool = False) -> dict:
     from mss_server.blender import BlenderRenderer  # here, so the tables import without Blender
 
     rows = []
+    cases = [(n, c, b, None) for n, c, b in CASES] + (DENSE_CASES if dense else [])
     with BlenderRenderer() as renderer:
-        for name, camera, budget in CASES:
-            spec = scenes.load(name)
-            state = state_at_once(spec)
+        for name, camera, budget, people in cases:
+            spec = scenes.load(name) if people is None else dense_spec(name, people)
+            state = state_at_once(spec) if people is None else state_at_once(spec, sim_time_s=30.0)
             renderer.load_scene(spec)
             renderer.set_world_state(state)
             view = scene_camera_view(spec, spec.camera(camera), state, 640, 480)
             quality = RenderQuality(engine="workbench", samples=1)
             renderer.bare_render_ms(view, quality)
-            row = {"scene": name, "camera": camera, "objects": renderer.visible_mesh_objects(), "budget_ms": budget,
+            row = {"scene": name, "camera": camera, "people": sum(e.class_name == "person" for e in state.entities.values()), "objects": renderer.visible_mesh_objects(), "budget_ms": budget,
                    "workbench_ms": tables.median([renderer.bare_render_ms(view, quality)[0] for _ in range(reps)]),
                    "labels_ms": tables.median([renderer.render(view, frozenset({RenderPass.SEMANTIC}), quality).timings_ms["label_render"]
                                                for _ in range(reps)])}
@@ -48,7 +60,7 @@ def measure(cycles: bool = False, reps: int = 5) -> dict:
     return {"width_px": 640, "height_px": 480, "repeats": reps, "cycles": cycles, "rows": rows}
 
 
-COLUMNS = [("scene", "scene", ""), ("camera", "camera", ""), ("objects", "objects", "d"), ("Workbench RGB (ms)", "workbench_ms", ".0f"),
+COLUMNS = [("scene", "scene", ""), ("camera", "camera", ""), ("people", "people", "d"), ("objects", "objects", "d"), ("Workbench RGB (ms)", "workbench_ms", ".0f"),
            ("label pass (ms)", "labels_ms", ".0f"), ("budget (ms)", "budget_ms", "d")]
 CYCLES_COLUMNS = [("Cycles 4 spp (ms)", "cycles_4spp_ms", ".0f"), ("Cycles 1 spp + denoise (ms)", "cycles_1spp_denoise_ms", ".0f"),
                   ("Cycles budget (ms)", "cycles_budget_ms", "d")]
@@ -57,8 +69,9 @@ CYCLES_COLUMNS = [("Cycles 4 spp (ms)", "cycles_4spp_ms", ".0f"), ("Cycles 1 spp
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--cycles", action="store_true", help="also Cycles at 4 samples (slow)")
+    parser.add_argument("--dense", action="store_true", help="also the hall with 200 people and the city with 150 pedestrians")
     args = parser.parse_args()
-    result = measure(args.cycles)
+    result = measure(args.cycles, dense=args.dense)
     print(f"Machine: {describe('bpy')}. 640×480, medians of 5 after a warm-up.\n")
     print(tables.markdown(result["rows"], COLUMNS + (CYCLES_COLUMNS if args.cycles else [])))
 

@@ -68,7 +68,7 @@ def _world_step(quick: bool) -> dict:
 def _scene_budget(quick: bool) -> dict:
     from benchmarks import scene_budget
 
-    return scene_budget.measure(cycles=not quick, reps=3 if quick else 5)
+    return scene_budget.measure(cycles=not quick, reps=3 if quick else 5, dense=not quick)
 
 
 def _pareto(quick: bool) -> dict:
