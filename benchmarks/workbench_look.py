@@ -23,10 +23,11 @@ from mss_server.world import state_at_once
 CASES = [("eps_full", "corner_sw"), ("city_day", "junction_1")]
 
 
-def measure(reps: int = 5) -> list[dict]:
+def measure(reps: int = 5, quick: bool = False) -> list[dict]:
     from mss_server.blender import BlenderRenderer, engines
 
     looks = {
+        "flat colours (no textures)": engines.WorkbenchLook(textures=False),
         "plain": engines.WorkbenchLook(),
         "cavity screen": engines.WorkbenchLook(cavity="SCREEN"),
         "cavity world": engines.WorkbenchLook(cavity="WORLD"),
@@ -42,11 +43,18 @@ def measure(reps: int = 5) -> list[dict]:
             renderer.set_world_state(state)
             view = scene_camera_view(spec, spec.camera(camera), state, 640, 480)
             for samples in (1, 8):
+                if samples > 1 and quick:
+                    continue
                 quality = RenderQuality(engine="workbench", samples=samples)
                 renderer.bare_render_ms(view, quality)  # places the camera, warms up
+                for look in looks.values():
+                    engines.timed_rgb_render_ms(quality, look)  # warm-up
+                times: dict[str, list[float]] = {label: [] for label in looks}
+                for _ in range(reps):  # interleaved, so a change in the machine's load hits every look alike
+                    for label, look in looks.items():
+                        times[label].append(engines.timed_rgb_render_ms(quality, look))
                 for label, look in looks.items():
-                    engines.timed_rgb_render_ms(quality, look)
-                    ms = tables.median([engines.timed_rgb_render_ms(quality, look) for _ in range(reps)])
+                    ms = tables.median(times[label])
                     default = engines.workbench_look(samples) == look
                     rows.append({"scene": name, "camera": camera, "aa_samples": samples, "look": label, "ms": ms,
                                  "budget_ms": BUDGET_MS[name] if samples == 1 else None, "default": "default" if default else ""})
@@ -60,8 +68,9 @@ COLUMNS = [("scene", "scene", ""), ("camera", "camera", ""), ("AA samples", "aa_
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--reps", type=int, default=5)
+    parser.add_argument("--quick", action="store_true", help="only without anti-aliasing (the fast preset)")
     args = parser.parse_args()
-    rows = measure(args.reps)
+    rows = measure(args.reps, args.quick)
     print(f"Machine: {describe('bpy')}. 640×480, Workbench RGB, medians of {args.reps} after a warm-up.\n")
     print(tables.markdown(rows, COLUMNS))
 

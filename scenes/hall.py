@@ -82,13 +82,11 @@ def _outside(floor: Polygon, openings, seed: int) -> list:
             for k in range(int((fx1 - fx0) // 3.0)):
                 for f in range(int((height - 1.0) // 3.2)):
                     windows.append(pg.facade_quad(1.4, 1.5, (fx0 + 1.5 + 3.0 * k, fy1 + 0.03, f * 3.2 + 1.6), 0.0))
-    split = {c: [pg.split_top(m) for m in meshes] for c, meshes in facades.items()}
     looks = [((165, 92, 72), "brick"), ((196, 192, 182), "concrete"), ((222, 214, 196), "plaster")]
-    trunks, crowns, poles = [], [], []
+    trunks, crowns = [], []
     for k, xt in enumerate(np.arange(x0 - 70, x1 + 70, 12.0)):
         trunks.append(pg.cylinder(0.18, 3.0, (xt, yk + 1.0, 0.0), 8))
         crowns.append(pg.sphere(rng.uniform(1.6, 2.2), (xt, yk + 1.0, 4.6), 1))
-        poles.append(pg.cylinder(0.09, 7.0, (xt + 6.0, walk.bounds[1] + 0.6, 0.15), 8))
     # The corridor behind the east opening: floor, two walls, an end wall and a ceiling at door height.
     corridor = []
     for p in getattr(openings, "geoms", [openings]):
@@ -99,25 +97,21 @@ def _outside(floor: Polygon, openings, seed: int) -> list:
                          pg.prism(rect(bx1 - 0.01, by0 - 0.2, far, by0), 0.0, DOOR_HEIGHT_M),
                          pg.prism(rect(bx1 - 0.01, by1, far, by1 + 0.2), 0.0, DOOR_HEIGHT_M), pg.prism(rect(far, by0, far + 0.2, by1), 0.0, DOOR_HEIGHT_M)]
     objects = [
-        pg.merged_object("thresholds", thresholds, "structure", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
         pg.merged_object("forecourt", [pg.flat(p, -0.005) for p in getattr(forecourt, "geoms", [forecourt]) if p.area > 0.01] + [fore_top, walk_top],
                          "sidewalk", color_rgb=(178, 172, 162), roughness=0.8, texture="paving"),
         pg.merged_object("kerbs", [fore_kerb, walk_kerb], "sidewalk", color_rgb=(165, 162, 155), roughness=0.8, texture="kerb"),
         pg.merged_object("street", [pg.flat(road, -0.05)], "road", color_rgb=(62, 62, 66), roughness=0.8, texture="asphalt"),
         pg.merged_object("street_markings", [m for m in marks if m is not None], "road", color_rgb=(235, 235, 230), roughness=0.6),
-        pg.merged_object("corridor", corridor, "structure", color_rgb=(215, 210, 198), roughness=0.8, texture="plaster", texture_seed=2),
         pg.merged_object("ground", [pg.flat(rect(x0 - 400, y0 - 400, x1 + 400, y1 + 400), -0.1)], "vegetation", color_rgb=(80, 125, 55),
                          roughness=0.95, texture="grass"),
         pg.merged_object("street_trees", trunks, "vegetation", color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
         pg.merged_object("street_crowns", crowns, "vegetation", color_rgb=(70, 125, 55), roughness=0.8, texture="foliage", texture_scale_m=1.5),
-        pg.merged_object("street_poles", poles, "pole_sign", color_rgb=(110, 114, 118), roughness=0.4, texture="metal"),
         pg.merged_object("windows_across", windows, "building", color_rgb=(55, 70, 85), roughness=0.05),
-        pg.merged_object("roofs_across", [t for parts in split.values() for t, _ in parts], "building", color_rgb=(120, 118, 112),
-                         roughness=0.9, texture="concrete", texture_seed=5),
     ]
-    objects += [pg.merged_object(f"buildings_across_{c}", [sd for _, sd in parts], "building", color_rgb=looks[c][0], roughness=0.9,
-                                 texture=looks[c][1], texture_seed=c) for c, parts in sorted(split.items())]
-    return objects
+    objects += [pg.merged_object(f"buildings_across_{c}", meshes, "building", color_rgb=looks[c][0], roughness=0.9,
+                                 texture=looks[c][1], texture_seed=c) for c, meshes in sorted(facades.items())]
+    # The thresholds are floor and the corridor is wall: the hall's own objects take them (one object less each).
+    return objects, thresholds, corridor
 
 
 def build(full: bool, seed: int = 0) -> SceneSpec:
@@ -155,16 +149,17 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
             if floor.buffer(-1.0).contains(Polygon([(x - 0.6, y - 0.6), (x + 0.6, y - 0.6), (x + 0.6, y + 0.6), (x - 0.6, y + 0.6)])):
                 panels.append(pg.box((1.2, 1.2, 0.05), (x, y, WALL_HEIGHT_M - 0.03)))
                 lights.append(PointLight(position_m=(x, y, WALL_HEIGHT_M - 0.4), power_w=900.0, color_rgb=(255, 244, 229), night_only=False))
+    outside, thresholds, corridor = _outside(floor, openings, seed)
     objects = [
-        pg.merged_object("floor", [pg.flat(floor, 0.0)], "structure", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
+        pg.merged_object("floor", [pg.flat(floor, 0.0), *thresholds], "structure", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
         pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M)], "structure", color_rgb=(235, 235, 232), roughness=0.9, texture="plaster", texture_seed=1),
-        pg.merged_object("walls", walls, "structure", color_rgb=(225, 220, 205), roughness=0.8, texture="plaster"),
+        pg.merged_object("walls", walls + corridor, "structure", color_rgb=(225, 220, 205), roughness=0.8, texture="plaster"),
         pg.merged_object("stairs_and_pillars", structure, "structure", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),
         pg.merged_object("furniture", furniture, "other", color_rgb=(150, 105, 65), roughness=0.5, texture="wood"),
         pg.merged_object("glass", glass, "structure", color_rgb=(90, 120, 140), roughness=0.05),
         pg.merged_object("light_panels", panels, "structure", color_rgb=(255, 250, 240), roughness=0.3, emissive=True),
     ]
-    objects += _outside(floor, openings, seed)
+    objects += outside
     h = WALL_HEIGHT_M - 0.6
     door = next(a for a in crowd.entrances if a.name == "main_door")
     dx = sum(p[0] for p in door.polygon_m) / len(door.polygon_m)

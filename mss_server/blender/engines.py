@@ -46,6 +46,7 @@ class WorkbenchLook:
 
     shadows: bool = False  # the sun's direction (scene.display.light_direction)
     cavity: Literal["off", "SCREEN", "WORLD", "BOTH"] = "off"
+    textures: bool = True  # image textures (colour mode TEXTURE) or the materials' flat colours (MATERIAL)
 
 
 def workbench_look(samples: int) -> WorkbenchLook:
@@ -62,12 +63,12 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: Workbenc
     scene.render.engine = _ENGINE_IDS[quality.engine]
     scene.render.film_transparent = False
     if quality.engine == "workbench":
+        look = look or workbench_look(quality.samples)
         shading = scene.display.shading
         shading.light = "STUDIO"
         # The active image texture of each material (scenes/textures.py, people's clothes);
         # a material without one shows its colour.
-        shading.color_type = "TEXTURE"
-        look = look or workbench_look(quality.samples)
+        shading.color_type = "TEXTURE" if look.textures else "MATERIAL"
         shading.show_shadows = look.shadows
         shading.shadow_intensity = 0.5
         shading.show_cavity = look.cavity != "off"
