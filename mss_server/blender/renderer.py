@@ -1,4 +1,12 @@
-"""BlenderRenderer: renders one camera view at a time to numpy arrays, passes on request."""
+"""BlenderRenderer: renders camera views to numpy arrays, passes on request.
+
+``render`` draws one view; ``render_many`` draws the views due at one instant, those that
+share a size (and, for RGB, a quality) in ONE Blender render call through Blender's
+multi-view (``render.use_multiview``, ``views_format='MULTIVIEW'``: one render view per camera,
+each finding its camera by ``camera_suffix``). Bit-identical to rendering each alone
+(tests/blender/test_multiview.py) and cheaper, since Blender syncs the scene and sets up the
+engine once per call instead of once per camera (benchmarks/multiview.py, docs/benchmarks.md).
+"""
 
 from __future__ import annotations
 
@@ -16,6 +24,13 @@ from mss_server.world import WorldState
 from scenes.spec import SceneSpec
 
 log = logging.getLogger(__name__)
+
+# RGB engines whose views are batched (measured: benchmarks/multiview.py). Labels are always
+# Workbench and always batched.
+BATCH_ENGINES = frozenset({"workbench"})
+MIN_BATCH_VIEWS = 2  # measured: two views in one call already cost less than two calls
+_BATCH_CAMERA = "mssbatch"  # slot cameras mssbatch_v0, mssbatch_v1, …; views v0, v1, … (suffix _v0, …)
+Job = tuple[CameraView, frozenset[RenderPass], RenderQuality]
 
 
 def _render_still(scene: bpy.types.Scene, path: str) -> None:
@@ -37,7 +52,9 @@ class BlenderRenderer:
         self._built: scene_build.BuiltScene | None = None
         self._semantic_lut = np.zeros(1, dtype=np.uint8)
         self._depth_output = None  # the compositor's File Output node
+        self._batch_slots: dict[str, bpy.types.Object] = {}  # render view name → its slot camera
         self.render_calls = 0  # Blender render calls made (tests check that unasked passes cost none)
+        self.batched_calls = 0  # of which multi-view calls (several cameras in one)
 
     # -- scene -----------------------------------------------------------------------------
     def load_scene(self, spec: SceneSpec) -> None:
@@ -54,6 +71,7 @@ class BlenderRenderer:
                 self._pool.add_model(entity.name, entity.parts, [])
         self._spec = spec
         self._bpy_cameras = {}
+        self._batch_slots = {}
         # instance id → class id; index 0 (no object) is the background's class. Entities
         # that appear later (traffic) extend it in set_world_state.
         labelled = [(o.instance_id, o.class_name) for o in [*spec.objects, *spec.entities]]
@@ -147,20 +165,34 @@ class BlenderRenderer:
         return out
 
     def _render_rgb(self, scene, quality: RenderQuality, out: RenderOutput) -> None:
-        engines.configure_rgb(scene, quality)
-        scene.render.use_compositing = False
         path = self._scratch.file("rgb.tga")
         t0 = time.perf_counter()
-        _render_still(scene, path)
+        self._rgb_render_call(scene, quality, path)
         t1 = time.perf_counter()
         out.rgb = readback.read_tga_rgb(path)
-        self.render_calls += 1
         out.timings_ms["rgb_render"] = (t1 - t0) * 1e3
         out.timings_ms["rgb_readback"] = (time.perf_counter() - t1) * 1e3
 
+    def _rgb_render_call(self, scene, quality: RenderQuality, path: str) -> None:
+        engines.configure_rgb(scene, quality)
+        scene.render.use_compositing = False
+        _render_still(scene, path)
+        self.render_calls += 1
+
     def _render_labels(self, scene, passes: frozenset[RenderPass], out: RenderOutput) -> None:
-        engines.configure_labels(scene)
         want_depth = RenderPass.DEPTH in passes
+        path = self._scratch.file("label.tga")
+        t0 = time.perf_counter()
+        self._label_render_call(scene, want_depth, path)
+        t1 = time.perf_counter()
+        self._read_labels(path, self._scratch.file("label_depth.exr") if want_depth else None, passes, out)
+        out.timings_ms["label_render"] = (t1 - t0) * 1e3
+        out.timings_ms["label_readback"] = (time.perf_counter() - t1) * 1e3
+
+    def _label_render_call(self, scene, want_depth: bool, path: str) -> None:
+        """One Workbench render of flat instance-id colours (every view of the scene's
+        multi-view when it is on); the compositor writes depth beside it when asked."""
+        engines.configure_labels(scene)
         scene.render.use_compositing = want_depth
         bpy_world = scene.world
         sky = tuple(bpy_world.color)
@@ -168,29 +200,120 @@ class BlenderRenderer:
         rain = self._built.rain
         if rain is not None:
             rain.hide_render = True  # labels show the objects behind the rain
-        path = self._scratch.file("label.tga")
-        t0 = time.perf_counter()
         try:
             _render_still(scene, path)
         finally:
             bpy_world.color = sky
             if rain is not None:
                 rain.hide_render = False
-        t1 = time.perf_counter()
         self.render_calls += 1
+
+    def _read_labels(self, path: str, depth_path: str | None, passes: frozenset[RenderPass], out: RenderOutput) -> None:
         instance = readback.instance_ids_from_bgr(readback.read_tga_bgr(path))
-        if int(instance.max(initial=0)) >= len(self._semantic_lut):
-            raise RenderError(f"label render holds id {int(instance.max())}, which no object has")
+        top = int(instance.max(initial=0))
+        if top >= len(self._semantic_lut):
+            raise RenderError(f"label render holds id {top}, which no object has")
         if RenderPass.INSTANCE in passes:
             out.instance = instance
         if RenderPass.SEMANTIC in passes:
             out.semantic = self._semantic_lut[instance]
-        if want_depth:
-            depth = readback.read_exr_gray(self._scratch.file("label_depth.exr"))
+        if depth_path is not None:
+            depth = readback.read_exr_gray(depth_path)
             depth[instance == 0] = np.inf
             out.depth = depth
-        out.timings_ms["label_render"] = (t1 - t0) * 1e3
-        out.timings_ms["label_readback"] = (time.perf_counter() - t1) * 1e3
+
+    # -- many views in one call --------------------------------------------------------------
+    def render_many(self, jobs: list[Job]) -> list[RenderOutput | Exception]:
+        """Render every job at the current world state; one result per job, in order: its
+        output, or the exception that stopped it (a failed call fails only its own group).
+
+        RGB jobs with the same size and quality (of an engine in ``BATCH_ENGINES``) render in
+        one multi-view call, label jobs with the same size (and depth asked or not) in another;
+        a group of fewer than ``MIN_BATCH_VIEWS`` renders alone, as :meth:`render` does."""
+        if self._spec is None:
+            raise RenderError("no scene loaded: call load_scene(spec) first")
+        names = [view.name for view, _, _ in jobs]
+        if len(set(names)) != len(names):
+            raise RenderError("a batch renders each camera once")
+        outs: list[RenderOutput | Exception] = [RenderOutput(view=view) for view, _, _ in jobs]
+        rgb_groups: dict[tuple, list[int]] = {}
+        label_groups: dict[tuple, list[int]] = {}
+        for k, (view, passes, quality) in enumerate(jobs):
+            if RenderPass.RGB in passes:
+                batchable = quality.engine in BATCH_ENGINES
+                rgb_groups.setdefault((view.width_px, view.height_px, quality, None if batchable else k), []).append(k)
+            if passes & LABEL_PASSES:
+                label_groups.setdefault((view.width_px, view.height_px, RenderPass.DEPTH in passes), []).append(k)
+        scene = bpy.context.scene
+        for (_, _, quality, _), ks in rgb_groups.items():
+            self._group(scene, jobs, ks, outs, "rgb", lambda sc, path, q=quality: self._rgb_render_call(sc, q, path),
+                        lambda k, path, _d: setattr(outs[k], "rgb", readback.read_tga_rgb(path)))
+        for (_, _, want_depth), ks in label_groups.items():
+            self._group(scene, jobs, ks, outs, "label", lambda sc, path, d=want_depth: self._label_render_call(sc, d, path),
+                        lambda k, path, depth_path: self._read_labels(path, depth_path, jobs[k][1], outs[k]), want_depth)
+        return outs
+
+    def _group(self, scene, jobs, ks: list[int], outs: list, kind: str, render_call, read, want_depth: bool = False) -> None:
+        """Render the jobs ``ks`` (one size) in one call and read each view's files into its output."""
+        ks = [k for k in ks if not isinstance(outs[k], Exception)]
+        if not ks:
+            return
+        t0 = time.perf_counter()
+        try:
+            if len(ks) < MIN_BATCH_VIEWS:
+                scene.camera = self._camera_for(scene, jobs[ks[0]][0])
+                paths = [(self._scratch.file(f"{kind}.tga"), self._scratch.file("label_depth.exr"))]
+                render_call(scene, paths[0][0])
+            else:
+                self._multiview_on(scene, [jobs[k][0] for k in ks])
+                try:
+                    render_call(scene, self._scratch.file(f"{kind}.tga"))
+                finally:
+                    self._multiview_off(scene)
+                paths = [(self._scratch.file(f"{kind}_v{i}.tga"), self._scratch.file(f"label_depth_v{i}.exr")) for i in range(len(ks))]
+        except Exception as exc:
+            for k in ks:
+                outs[k] = exc
+            return
+        t1 = time.perf_counter()
+        per_view_ms = (t1 - t0) * 1e3 / len(ks)
+        for k, (path, depth_path) in zip(ks, paths):
+            t2 = time.perf_counter()
+            try:
+                read(k, path, depth_path if want_depth else None)
+            except Exception as exc:
+                outs[k] = exc
+                continue
+            outs[k].timings_ms[f"{kind}_render"] = per_view_ms
+            outs[k].timings_ms[f"{kind}_readback"] = (time.perf_counter() - t2) * 1e3
+
+    def _multiview_on(self, scene, views: list[CameraView]) -> None:
+        """One render view per camera, each with its own slot camera placed at its view."""
+        render = scene.render
+        existing = {v.name for v in render.views}
+        for i, view in enumerate(views):
+            name = f"v{i}"
+            if name not in existing:
+                render.views.new(name).camera_suffix = f"_{name}"
+            slot = self._batch_slots.get(name)
+            if slot is None:
+                wanted = f"{_BATCH_CAMERA}_{name}"
+                slot = self._batch_slots[name] = camera_mapping.new_camera(scene, wanted)
+                if slot.name != wanted:  # Blender finds a view's camera by this exact name
+                    raise RenderError(f"Blender named the batch camera {slot.name!r}: an object {wanted!r} exists already")
+            camera_mapping.place_camera(scene, slot, view)
+        used = {f"v{i}" for i in range(len(views))}
+        for v in render.views:
+            v.use = v.name in used
+        render.use_multiview = True
+        render.views_format = "MULTIVIEW"
+        render.image_settings.views_format = "INDIVIDUAL"
+        scene.camera = self._batch_slots["v0"]
+        self.batched_calls += 1
+
+    @staticmethod
+    def _multiview_off(scene) -> None:
+        scene.render.use_multiview = False
 
     # -- measurement -----------------------------------------------------------------------
     def bare_render_ms(self, view: CameraView, quality: RenderQuality, file_format: str | None = None) -> tuple[float, str | None]:
