@@ -68,7 +68,7 @@ def _cmd_serve(args: argparse.Namespace) -> int:
         print(f"mss serve: {exc}", file=sys.stderr)
         return 2
     try:
-        spec = load_scene_or_blend(args.scene)
+        spec = _serve_spec(args) or load_scene_or_blend(args.scene)
         quality = _quality(args)
     except (KeyError, ValueError) as exc:
         print(f"mss serve: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
@@ -110,6 +110,29 @@ def _cmd_serve(args: argparse.Namespace) -> int:
     server.serve_forever()
     print("mss serve: stopped", flush=True)
     return 0
+
+
+def _serve_spec(args: argparse.Namespace):
+    """The scene of --scenario and the knobs (--seed --hour --weather --people --vehicles), or None."""
+    knobs = {k: getattr(args, k) for k in ("seed", "hour", "weather", "people", "vehicles")}
+    if args.scenario is None and all(v is None for v in knobs.values()):
+        return None
+    from scenes import scenario as sc
+
+    base = sc.load_scenario(args.scenario) if args.scenario else sc.for_scene(args.scene)
+    chosen = sc.with_overrides(base, **knobs)
+    if chosen.rig:
+        print(f"mss serve: scenario {chosen.name!r}: its cameras are in {chosen.rig} (Client.create_rig, mss record --rig)", flush=True)
+    return sc.build(chosen)
+
+
+def _add_scenario_flags(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--scenario", help="a scenario file or a shipped one by name (scenes/scenarios/, docs/scenarios.md)")
+    p.add_argument("--seed", type=_count(0), help="the world's seed: traffic, crowd and the people's looks")
+    p.add_argument("--hour", type=_finite, help="time of day, 0-24")
+    p.add_argument("--weather", choices=["clear", "overcast", "fog", "rain"])
+    p.add_argument("--people", type=_count(0), help="people in the hall (up to 400)")
+    p.add_argument("--vehicles", type=_count(0), help="motor vehicles in the city (up to 600)")
 
 
 def _cmd_worker(args: argparse.Namespace) -> int:
@@ -218,6 +241,43 @@ def _cmd_snapshot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_record_ray(args: argparse.Namespace, cameras: list[str], reid: dict | None) -> int:
+    """mss record --ray: the recording rendered by Ray actors (mss_server/distributed/ray_record.py)."""
+    from mss_client.dataset import DatasetError
+    from mss_client.errors import MSSError
+    from mss_server.distributed.ray_record import RayMissing, import_ray, record_on_ray
+    from mss_server.renderer import PRESETS
+
+    try:
+        import_ray()
+    except RayMissing as exc:
+        print(f"mss record: {exc}", file=sys.stderr)
+        return 2
+    if not args.scene:
+        print("mss record: --ray needs --scene (the actors build it; no server is asked)", file=sys.stderr)
+        return 2
+    if args.quality is not None and args.quality not in PRESETS:
+        print(f"mss record: unknown quality preset {args.quality!r}; presets: {', '.join(PRESETS)}", file=sys.stderr)
+        return 2
+    try:
+        counts = record_on_ray(args.out, args.frames, args.scene, cameras=cameras, rig=args.rig, passes=args.passes.split(","),
+                               depth_format=args.depth_format, depth_scale_m=args.depth_scale_m, reid=reid,
+                               quality=PRESETS[args.quality] if args.quality else None, replay_world=args.replay_world,
+                               record_world=args.record_world, address=None if args.ray == "local" else args.ray,
+                               actors_per_node=args.actors_per_node, chunk_frames=args.chunk_frames)
+    except KeyboardInterrupt:
+        print(f"mss record: interrupted; the frames so far are in {args.out} with their ground truth: "
+              "run the same command again to record the rest", file=sys.stderr)
+        return 130
+    except (MSSError, DatasetError, ValueError, KeyError) as exc:
+        print(f"mss record: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
+        return 1
+    frames = ", ".join(f"{cam} {n}" for cam, n in counts["frames"].items())
+    print(f"{args.out}: frames {frames}; {counts['coco_annotations']} boxes, {counts['world_events']} world events, "
+          f"{counts['view_events']} view events, {counts['handovers']} hand-overs")
+    return 0
+
+
 def _cmd_record(args: argparse.Namespace) -> int:
     from mss_client.dataset import DatasetError
     from mss_client.errors import MSSError
@@ -227,6 +287,8 @@ def _cmd_record(args: argparse.Namespace) -> int:
 
     cameras = [c for c in (args.cameras or "").split(",") if c]
     reid = {"min_height_px": args.reid_min_height, "min_visibility": args.reid_min_visibility} if args.reid else None
+    if args.ray is not None:
+        return _cmd_record_ray(args, cameras, reid)
     try:
         # With --owner-key: the owner of the cameras a program made with the same key; no
         # goodbye at the end, which would delete that program's cameras.
@@ -379,6 +441,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--workers", type=_count(0), default=0, help="render worker processes to start (0: render in this process)")
     p.add_argument("--worker-bind", type=_endpoint, help="where render workers connect (default: the control port + 2; "
                                          "bind a non-loopback address to let `mss worker` join from other machines)")
+    _add_scenario_flags(p)
     p.set_defaults(func=_cmd_serve)
 
     p = sub.add_parser("worker", help="a render worker for a server's pool (mss serve --workers / --worker-bind)")
@@ -419,11 +482,20 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
     p.add_argument("--depth-format", choices=["exr", "png"], default="exr",
                    help="exr: float32 metres (default); png: uint16 at --depth-scale-m metres per unit")
-    p.add_argument("--depth-scale-m", type=float, default=1 / 32, help="depth PNG: metres per unit (default 1/32: up to 2048 m)")
+    p.add_argument("--depth-scale-m", type=_positive, default=1 / 32, help="depth PNG: metres per unit (default 1/32: up to 2048 m)")
     p.add_argument("--reid", action="store_true", help="also export person crops in the Market-1501 layout (DIR/reid/)")
-    p.add_argument("--reid-min-height", type=int, default=32, metavar="PX", help="ReID: smallest crop height (default 32)")
+    p.add_argument("--reid-min-height", type=_count(1), default=32, metavar="PX", help="ReID: smallest crop height (default 32)")
     p.add_argument("--reid-min-visibility", type=float, default=0.5, help="ReID: least fraction seen (default 0.5)")
     p.add_argument("--owner-key", help="act as the owner of the cameras a program made with Client(..., owner_key=KEY)")
+    ray = p.add_argument_group("Ray (the ray extra: pip install 'mss[ray]'; docs/scale_out.md)")
+    ray.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",
+                     help="render on Ray actors instead of a server: no ADDRESS = a local Ray, else ray://HOST:10001 or auto")
+    ray.add_argument("--scene", help="--ray: the scene (name or .blend)")
+    ray.add_argument("--replay-world", metavar="FILE", help="--ray: the world recording to render (else one is recorded first)")
+    ray.add_argument("--record-world", metavar="FILE", help="--ray: where to record the world (default DIR/world.jsonl.gz)")
+    ray.add_argument("--quality", help="--ray: a render preset (preview, workbench, cycles_fast, cycles, eevee; default preview)")
+    ray.add_argument("--actors-per-node", type=_count(1), default=1, help="--ray: Blender actors per node (default 1, with every CPU)")
+    ray.add_argument("--chunk-frames", type=_count(1), help="--ray: frames per task (default: about 4 tasks per actor, at most 100)")
     p.set_defaults(func=_cmd_record)
 
     # The GUI tools (the gui extra: OpenCV with windows; docs/gui.md).

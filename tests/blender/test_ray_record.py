@@ -1,0 +1,147 @@
+"""`mss record --ray` (mss_server/distributed/ray_record.py) against the single process: a
+local Ray with 2 actors writes the dataset that `mss record` writes against `mss serve
+--mode on_demand --replay-world FILE`, byte for byte (2 tiny cameras at different rates, few
+frames), also when an actor is killed mid-run, and when the run is interrupted and resumed."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from mss_client.client import Client
+from tests.ports import free_port_run
+
+ray = pytest.importorskip("ray", reason="the Ray tests need the ray extra: pip install 'mss[ray]'")
+
+from mss_server.distributed.ray_record import WORLD_FILE, record_on_ray  # noqa: E402
+
+pytestmark = [pytest.mark.blender, pytest.mark.slow]
+
+RIG = """
+[defaults]
+width_px = 32
+height_px = 24
+fps = 5
+type = "fixed"
+
+[[camera]]
+name = "west"
+position_m = [-14, -9, 4]
+look_at_m = [0, 0, 1]
+
+[[camera]]
+name = "east"
+position_m = [12, -10, 5]
+look_at_m = [0, 0, 1]
+fps = 3
+"""
+FRAMES = 6
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+@pytest.fixture(scope="module")
+def rig(tmp_path_factory):
+    path = tmp_path_factory.mktemp("rig") / "rig.toml"
+    path.write_text(RIG)
+    return path
+
+
+@pytest.fixture(scope="module")
+def ray_dataset(local_ray, rig, tmp_path_factory):
+    out = tmp_path_factory.mktemp("ray") / "data"
+    record_on_ray(out, FRAMES, "test", rig=rig, actors_per_node=2, chunk_frames=2, progress=None)
+    return out
+
+
+def _files(root: Path) -> dict[str, bytes]:
+    """Every file's bytes, with what differs between any two runs taken out: the frames'
+    wall-clock times and the run log (dataset.json's ``runs``), and the kept world file."""
+    files = {}
+    for path in sorted(root.rglob("*")):
+        rel = path.relative_to(root).as_posix()
+        if not path.is_file() or rel == WORLD_FILE:
+            continue
+        data = path.read_bytes()
+        if path.name == "frames.jsonl":
+            lines = [json.loads(line) for line in data.splitlines()]
+            for line in lines:
+                line["header"].pop("wall_time_s")
+            data = json.dumps(lines).encode()
+        elif path.name == "dataset.json":
+            manifest = json.loads(data)
+            manifest.pop("runs")
+            data = json.dumps(manifest).encode()
+        files[rel] = data
+    return files
+
+
+def _single_process(world: Path, rig: Path, out: Path) -> None:
+    endpoint = f"tcp://127.0.0.1:{free_port_run()}"
+    server = subprocess.Popen([sys.executable, "-m", "mss_client.cli", "serve", "--scene", "test", "--bind", endpoint,
+                               "--mode", "on_demand", "--replay-world", str(world)],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    try:
+        Client(endpoint, timeout_s=60.0).close()  # waits for Blender to load
+        result = subprocess.run([sys.executable, "-m", "mss_client.cli", "record", "--connect", endpoint, "--rig", str(rig),
+                                 "--frames", str(FRAMES), "--out", str(out)], capture_output=True, text=True, timeout=300)
+        assert result.returncode == 0, result.stderr
+    finally:
+        server.kill()
+        server.wait(timeout=10)
+
+
+def test_two_actors_write_the_single_process_dataset_byte_for_byte(ray_dataset, rig, tmp_path):
+    reference = tmp_path / "single"
+    _single_process(ray_dataset / WORLD_FILE, rig, reference)
+    ours, theirs = _files(ray_dataset), _files(reference)
+    assert sorted(ours) == sorted(theirs)
+    assert len([f for f in ours if f.endswith(".png")]) == 2 * FRAMES * 3  # rgb, semantic, instance per frame
+    differ = [name for name in ours if ours[name] != theirs[name]]
+    assert differ == []
+    manifest = json.loads((ray_dataset / "dataset.json").read_text())
+    nodes = manifest["runs"][-1]["ray"]["nodes"]
+    assert sum(n["frames"] for n in nodes.values()) == 2 * FRAMES and sum(n["actors"] for n in nodes.values()) == 2
+
+
+def test_an_actor_killed_mid_run_loses_no_frame_and_duplicates_none(ray_dataset, rig, tmp_path):
+    out = tmp_path / "killed"
+    killed, first_pids, result_pids = [], [], []
+
+    def kill_one(result, actors):
+        result_pids.append(result["pid"])
+        if not killed:  # after the first task: the other actor is rendering its task now
+            first_pids.extend(ray.get([a.pid.remote() for a in actors]))
+            victim = next(pid for pid in first_pids if pid != result["pid"])
+            os.kill(victim, signal.SIGKILL)
+            killed.append(victim)
+
+    record_on_ray(out, FRAMES, "test", rig=rig, replay_world=str(ray_dataset / WORLD_FILE), actors_per_node=2, chunk_frames=2,
+                  progress=None, on_result=kill_one)
+    assert killed and set(result_pids) - set(first_pids)  # the restarted actor finished the killed one's tasks
+    assert _files(out) == _files(ray_dataset)
+
+
+def test_an_interrupted_run_resumes_to_the_same_dataset(ray_dataset, rig, tmp_path):
+    out = tmp_path / "resumed"
+
+    def interrupt(result, actors):
+        raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        record_on_ray(out, FRAMES, "test", rig=rig, replay_world=str(ray_dataset / WORLD_FILE), actors_per_node=2,
+                      chunk_frames=2, progress=None, on_result=interrupt)
+    first = json.loads((out / "dataset.json").read_text())["runs"][-1]["last_frames"]
+    assert 0 < sum(first.values()) < 2 * FRAMES
+    record_on_ray(out, FRAMES, "test", rig=rig, replay_world=str(ray_dataset / WORLD_FILE), actors_per_node=2, chunk_frames=2,
+                  progress=None)
+    assert _files(out) == _files(ray_dataset)
