@@ -80,6 +80,8 @@ case "$job" in
     if [ ! -x .venv-gui/bin/python ]; then "$python" -m venv .venv-gui; fi
     .venv-gui/bin/python -m pip install -q --upgrade pip
     .venv-gui/bin/python -m pip install -q -e ".[gui]"
+    # The Ray tests (tests/blender/test_ray_record.py) need the optional ray extra.
+    .venv/bin/python -m pip install -q -e ".[server,dev,ray]"
     .venv/bin/python -m pytest
     ;;
 esac

@@ -15,7 +15,10 @@ import pytest
 from mss_client.client import Client
 from tests.ports import free_port_run
 
-ray = pytest.importorskip("ray", reason="the Ray tests need the ray extra: pip install 'mss[ray]'")
+if os.environ.get("CI"):
+    import ray  # in CI (bootstrap.sh test installs the extra) a missing ray is a failure, never a skip
+else:
+    ray = pytest.importorskip("ray", reason="the Ray tests need the ray extra: pip install 'mss[ray]'")
 
 from mss_server.distributed.ray_record import WORLD_FILE, record_on_ray  # noqa: E402
 
