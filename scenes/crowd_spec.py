@@ -104,6 +104,25 @@ def box(name: str, x0: float, y0: float, x1: float, y1: float) -> Area:
     return Area(name=name, polygon_m=[(x0, y0), (x1, y0), (x1, y1), (x0, y1)])
 
 
+# Crowd anomalies (scenarios, docs/scenarios.md), through each agent's desired speed in JuPedSim:
+# - runs: the person runs at ``speed_mps`` (3.5 m/s: a jog) for the window;
+# - loiters: the person stops where they are and stays for the window.
+CrowdAnomalyType = Literal["runs", "loiters"]
+RUN_SPEED_MPS = 3.5
+
+
+class CrowdAnomaly(StrictModel):
+    """One scripted anomaly of a person, from ``start_s`` for ``duration_s``: ``person`` (a
+    crowd name such as ``person-00003``) or, when None, the first person (in name order)
+    walking at ``start_s`` and not already in an anomaly."""
+
+    type: CrowdAnomalyType
+    start_s: Annotated[float, Field(ge=0, le=86_400)]
+    duration_s: Annotated[float, Field(gt=0, le=86_400)] = 10.0
+    person: Annotated[str, Field(min_length=1, max_length=63)] | None = None
+    speed_mps: Annotated[float, Field(gt=0.5, le=6.0)] = RUN_SPEED_MPS
+
+
 class CrowdSpec(StrictModel):
     """People walking through a hall: they appear at an entrance, visit a few goals and
     linger at each, then leave by an exit; new arrivals keep about ``agents`` in the hall."""
@@ -128,6 +147,7 @@ class CrowdSpec(StrictModel):
     # "entrances": they all start inside the entrances (a room filling up, an evacuation).
     initial_placement: Literal["spread", "entrances"] = "spread"
     seed: int = 0
+    anomalies: list[CrowdAnomaly] = []
 
     @field_validator("linger_s", "goals_per_person")
     @classmethod
@@ -139,6 +159,10 @@ class CrowdSpec(StrictModel):
     @model_validator(mode="after")
     def _step(self) -> "CrowdSpec":
         largest = largest_step_s(self.desired_speed_mps, self.desired_speed_sd_mps, self.radius_m)
+        for a in self.anomalies:  # a runner moves farther per step than any walker
+            if a.type == "runs" and self.step_s * a.speed_mps > self.radius_m:
+                raise ValueError(f"a runner at {a.speed_mps} m/s moves {self.step_s * a.speed_mps:.3f} m per step of {self.step_s} s, "
+                                 f"more than their radius {self.radius_m} m: give a smaller step_s or speed_mps")
         if self.step_s > largest + 1e-12:
             fastest = self.desired_speed_mps + 3 * self.desired_speed_sd_mps
             raise ValueError(
@@ -301,6 +325,7 @@ def floor_area_m2(spec: CrowdSpec) -> float:
 
 __all__ = [
     "Area",
+    "CrowdAnomaly",
     "CLEARANCE_M",
     "CrowdSpec",
     "MAX_STEP_S",

@@ -79,6 +79,27 @@ def _default_vehicles() -> list[VehicleClassSpec]:
     ]
 
 
+# Traffic anomalies (scenarios, docs/scenarios.md), each made through SUMO's own controls:
+# - stalled_vehicle: the vehicle slows to a halt in its lane (setSpeed 0), hazard lights on, and stays;
+# - sudden_stop: it brakes at emergency deceleration to a stop (slowDown, decel limit off) and then drives on;
+# - speeding: it drives at ``speed_factor`` × the limit (setSpeedFactor);
+# - red_light_runner: a vehicle waiting at a red light drives through it (speed mode without right of way).
+TrafficAnomalyType = Literal["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner"]
+
+
+class TrafficAnomaly(StrictModel):
+    """One scripted anomaly: from ``start_s`` for ``duration_s`` (simulation clock), done by
+    ``vehicle`` (a SUMO id such as ``car.3``) or, when None, by the first vehicle (in id order)
+    that fits the anomaly at ``start_s``: moving on a road for most, waiting at a red light for
+    a red-light runner."""
+
+    type: TrafficAnomalyType
+    start_s: Annotated[float, Field(ge=0, le=86_400)]
+    duration_s: Annotated[float, Field(gt=0, le=86_400)] = 20.0
+    vehicle: Annotated[str, Field(min_length=1, max_length=63)] | None = None
+    speed_factor: Annotated[float, Field(gt=1.0, lt=2.0)] = 1.8  # speeding: × the speed limit
+
+
 # LC2013 defaults are lcSpeedGain 1, lcKeepRight 1, lcAssertive 1: a more eager speed gain
 # and a weaker pull back to the right lane make faster drivers pass slower ones in town.
 _DEFAULT_LANE_CHANGE_PARAMS = {"lcSpeedGain": 2.0, "lcKeepRight": 0.3, "lcAssertive": 1.2}
@@ -113,6 +134,7 @@ class TrafficSpec(StrictModel):
     # A vehicle stuck this long (a gridlock) jumps ahead along its route; None: never, and
     # a gridlock then lasts for ever. 300 s is SUMO's own default.
     time_to_teleport_s: Annotated[float, Field(gt=0)] | None = 300.0
+    anomalies: list[TrafficAnomaly] = []
 
     @field_validator("lane_change_params")
     @classmethod

@@ -68,6 +68,7 @@ class PersonState:
     speed_mps: float
     walk_phase_rad: float  # 2π per GAIT_CYCLE_M walked, in [0, 2π)
     walked_m: float = 0.0  # distance walked since arrival (each body's gait sets its own stride from it)
+    anomaly: str = ""  # the scripted anomaly they are in now (CrowdAnomaly.type), "" none
 
     def to_json(self) -> dict:
         return {
@@ -242,6 +243,9 @@ class Crowd:
         # The latest arrivals, goal visits and departures; bounded for long runs.
         self.events: deque[CrowdEvent] = deque(maxlen=100_000)
         self._requested_s = -math.inf
+        # Scripted anomalies: [spec, person name | None, start, end, saved v0], and who is in one now.
+        self._anomaly_runs = [[a, None, None, None, 0.0] for a in sorted(spec.anomalies, key=lambda a: a.start_s)]
+        self.anomaly_active: dict[str, str] = {}
 
         self._place_first_people()
         self._frame = self._still_frame()
@@ -409,6 +413,8 @@ class Crowd:
         if self._sim.iteration_count() % self._arrival_every == 0:
             self._top_up()
         self._release_lingering()
+        if self._anomaly_runs and self.time_s >= -_TIME_EPS_S:
+            self._run_anomalies(self.time_s)
         prev = self._frame
         t0 = self.time_s
         try:
@@ -455,6 +461,48 @@ class Crowd:
             self._exited += 1
             self.events.append(CrowdEvent(t1, person.name, "exit", self._stage_area[person.stage]))
 
+    def _run_anomalies(self, t_s: float) -> None:
+        """Start and end the scripted anomalies through each agent's desired speed: a runner's
+        is raised, a loiterer's set to 0; the model moves them (and everyone around) as ever."""
+        by_name = {p.name: jid for jid, p in self._people.items()}
+        for run in self._anomaly_runs:
+            a, name, start, end, saved = run
+            if start is not None and end is None:
+                jid = by_name.get(name)
+                if jid is None:  # they left the hall
+                    run[3] = t_s
+                    self.anomaly_active.pop(name, None)
+                elif t_s >= start + a.duration_s - _TIME_EPS_S:
+                    run[3] = t_s
+                    self.anomaly_active.pop(name, None)
+                    person = self._people[jid]
+                    person.v0_mps = saved
+                    if not person.lingering:
+                        self._sim.agent(jid).model.v0 = saved
+        walking = {n: v for n, v in zip(self._frame.names, self._frame.speed)}
+        for run in self._anomaly_runs:
+            a, name, start = run[0], run[1], run[2]
+            if start is not None or t_s < a.start_s - _TIME_EPS_S:
+                continue
+            if a.person is not None:
+                pick = a.person if a.person in by_name and a.person not in self.anomaly_active else None
+            else:
+                pick = next((n for n in sorted(by_name) if n not in self.anomaly_active and walking.get(n, 0.0) > 0.5
+                             and not self._people[by_name[n]].lingering), None)
+            if pick is None:
+                continue
+            jid = by_name[pick]
+            person = self._people[jid]
+            run[1], run[2], run[4] = pick, t_s, person.v0_mps
+            self.anomaly_active[pick] = a.type
+            person.v0_mps = a.speed_mps if a.type == "runs" else 0.0
+            if not person.lingering:
+                self._sim.agent(jid).model.v0 = person.v0_mps
+
+    def anomaly_log(self) -> list[dict]:
+        """The scripted anomalies that started: type, person, start_s, end_s (None: still on)."""
+        return [{"type": a.type, "person": name, "start_s": start, "end_s": end} for a, name, start, end, _ in self._anomaly_runs if start is not None]
+
     def _reached(self, agent, person: _Person, t_s: float) -> None:
         """JuPedSim moved ``person`` past the stage they were walking to."""
         area = self._stage_area[person.stage]
@@ -463,8 +511,8 @@ class Crowd:
         self._goal_visits += 1
         linger_s = person.linger_s.popleft()
         self.events.append(CrowdEvent(t_s, person.name, "goal", area))
-        if linger_s <= 0:
-            return
+        if linger_s <= 0 or self.anomaly_active.get(person.name) == "runs":
+            return  # a runner runs on to their next goal
         # A desired speed of 0 makes the model hold them still while others walk around.
         agent.model.v0 = 0.0
         person.lingering = True
@@ -514,8 +562,9 @@ class Crowd:
             dist = f.dist0 + w * (f.dist1 - f.dist0)
         yaw = _wrap_pi(yaw)
         phase = np.mod(2 * math.pi * dist / GAIT_CYCLE_M, 2 * math.pi)
+        odd = self.anomaly_active
         return [
-            PersonState(name, np.array([x, y, 0.0]), float(a), float(v), float(ph), float(d))
+            PersonState(name, np.array([x, y, 0.0]), float(a), float(v), float(ph), float(d), odd.get(name, ""))
             for name, (x, y), a, v, ph, d in zip(f.names, p, yaw, f.speed, phase, dist)
         ]
 

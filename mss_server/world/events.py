@@ -12,6 +12,9 @@ that shows it.
   ``OVERTAKE_MARGIN_M`` along it) since they were both on it, is now clearly ahead, and they
   are in different lanes (passing in one lane is a crash, not an overtake).
 - ``crossing_start`` / ``crossing_end``: a pedestrian steps onto / off a crossing lane.
+- ``anomaly_start`` / ``anomaly_end``: an entity enters / leaves a scripted anomaly (its
+  state's ``anomaly``, set by the simulators: docs/scenarios.md); ``details`` name the
+  ``anomaly`` type, and the end also its ``start_s`` (AI City's anomaly start and end times).
 
 Per-camera events (an object entering or leaving a camera's view, and the hand-over
 between cameras) need the cameras' ground truth; :mod:`mss_client.dataset` derives them.
@@ -25,7 +28,7 @@ import numpy as np
 
 from mss_server.world.world import EntityState, WorldState
 
-EVENT_TYPES = ("lane_change", "overtake", "crossing_start", "crossing_end")
+EVENT_TYPES = ("lane_change", "overtake", "crossing_start", "crossing_end", "anomaly_start", "anomaly_end")
 OVERTAKE_MARGIN_M = 2.0  # how far behind, then ahead, a vehicle must be to have overtaken
 
 
@@ -64,6 +67,7 @@ class EventDetector:
         self.crossing_lane_ids = frozenset(crossing_lane_ids)
         self._prev: WorldState | None = None
         self._lead: dict[tuple[str, str], int] = {}  # (a, b) on one edge: +1 a clearly ahead, -1 behind
+        self._anomalous: dict[str, tuple[str, float, int]] = {}  # entity → (anomaly, start s, instance id)
 
     def update(self, state: WorldState) -> list[Event]:
         prev = self._prev
@@ -72,9 +76,23 @@ class EventDetector:
         self._prev = state
         t = state.sim_time_s
         overtakes = self._overtakes(state, t)  # also learns who leads whom in the first state
+        anomalies = self._anomalies(state, t)
         if prev is None:
-            return []
-        return self._lane_changes(prev, state, t) + overtakes + self._crossings(prev, state, t)
+            return anomalies
+        return self._lane_changes(prev, state, t) + overtakes + self._crossings(prev, state, t) + anomalies
+
+    def _anomalies(self, now: WorldState, t: float) -> list[Event]:
+        out = []
+        for name, (kind, start, iid) in sorted(self._anomalous.items()):
+            e = now.entities.get(name)
+            if e is None or e.anomaly != kind:
+                out.append(Event("anomaly_end", t, name, iid, details={"anomaly": kind, "start_s": start}))
+                del self._anomalous[name]
+        for name, e in sorted(now.entities.items()):
+            if e.anomaly and name not in self._anomalous:
+                self._anomalous[name] = (e.anomaly, t, e.instance_id)
+                out.append(Event("anomaly_start", t, name, e.instance_id, details={"anomaly": e.anomaly}))
+        return out
 
     def _lane_changes(self, prev: WorldState, now: WorldState, t: float) -> list[Event]:
         out = []

@@ -259,6 +259,7 @@ class VehicleState:
     blinker: int  # +1 left, -1 right, 0 none (or hazard lights)
     odometer_m: float = 0.0  # distance driven since it entered (turns its wheels)
     yaw_rate_rps: float = 0.0  # heading change per second, smoothed over SUMO steps (steers its wheels)
+    anomaly: str = ""  # the scripted anomaly it is in now (scenes.traffic_spec.TrafficAnomaly), "" none
 
 
 @dataclass(frozen=True)
@@ -432,6 +433,7 @@ class Traffic:
         self._cur: _Snapshot | None = None
         self._prev: _Snapshot | None = None
         self._time_s = 0.0
+        self._anomalies = None  # scripted anomalies (mss_server/world/anomalies.py), from t = 0
         try:
             self._dt_ms = int(round(libsumo.simulation.getDeltaT() * 1000))
             self._tl_ids = sorted(libsumo.trafficlight.getIDList())
@@ -443,6 +445,10 @@ class Traffic:
             while self._now_ms() < warmup_ms - _EPS_MS:
                 self._step()
             self._t0_ms = self._now_ms()
+            if spec.anomalies:
+                from mss_server.world.anomalies import TrafficAnomalies
+
+                self._anomalies = TrafficAnomalies(libsumo, spec.anomalies, set(self._road_edges))
         except BaseException:
             self.close()
             raise
@@ -494,6 +500,10 @@ class Traffic:
                 self._prev = self._snapshot()  # the lower end of the bracket around t
             self._step()
         self._time_s = t_s
+
+    def anomaly_log(self) -> list[dict]:
+        """The scripted anomalies that started: type, vehicle, start_s, end_s (None: still on)."""
+        return self._anomalies.log() if self._anomalies is not None else []
 
     @property
     def crossing_lane_ids(self) -> frozenset[str]:
@@ -558,6 +568,8 @@ class Traffic:
         # Demand on whole seconds of SUMO time, so it barely depends on the step.
         if self._now_ms() // 1000 != before_ms // 1000:
             self._manage_demand()
+        if self._anomalies is not None:
+            self._anomalies.step((self._now_ms() - self._t0_ms) / 1000)
 
     def _rng(self, key: str) -> random.Random:
         return random.Random(f"{self.spec.seed}/{key}")
@@ -699,6 +711,7 @@ class Traffic:
                 length_m=cls.length_m, width_m=cls.width_m,
                 braking=bool(signals & _BRAKE_LIGHT), blinker=int(left) - int(right),
                 odometer_m=max(0.0, ls.vehicle.getDistance(vid)), yaw_rate_rps=self._turning.get(vid, (0.0, 0.0))[1],
+                anomaly=self._anomalies.active.get(vid, "") if self._anomalies is not None else "",
             )
         persons: dict[str, PersonState] = {}
         for pid in ls.person.getIDList():

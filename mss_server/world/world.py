@@ -27,6 +27,7 @@ class EntityState:
     joints: dict[str, float] = field(default_factory=dict)  # joint name → angle in radians
     lane_id: str = ""  # SUMO lane of a vehicle or pedestrian (for lane-change, overtake, crossing events)
     lamps: frozenset[str] = frozenset()  # a vehicle's lamps lit now: "brake", "indicator_left", "indicator_right"
+    anomaly: str = ""  # the scripted anomaly it is in now (a scenario's; docs/scenarios.md), "" none
 
     def to_json(self) -> dict:
         return {
@@ -157,7 +158,7 @@ class World:
                 heading = np.array([math.cos(v.yaw_rad), math.sin(v.yaw_rad), 0.0])
                 states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template,
                                            joints=vehicle_joints(self._rigs.get(v.template), v.odometer_m, v.yaw_rate_rps, v.speed_mps),
-                                           lane_id=v.lane_id, lamps=vehicle_lamps(v.braking, v.blinker, sim_time_s))
+                                           lane_id=v.lane_id, lamps=vehicle_lamps(v.braking, v.blinker, sim_time_s), anomaly=v.anomaly)
             for person in traffic.persons:
                 states.update(self._pedestrian(f"pedestrian.{person.id}", person, lift_m=KERB_HEIGHT_M))
         if self._crowd is not None:
@@ -172,7 +173,8 @@ class World:
         heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
         position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
         return {name: EntityState(name, self._ids.of(name), "person", _yaw_pose(position, person.yaw_rad), heading * person.speed_mps,
-                                  template=template, joints=joints, lane_id=getattr(person, "lane_id", ""))}
+                                  template=template, joints=joints, lane_id=getattr(person, "lane_id", ""),
+                                  anomaly=getattr(person, "anomaly", ""))}
 
     def _person_look(self, name: str, walked_m: float, speed_mps: float) -> tuple[str, dict[str, float]]:
         identity = people.identity_for(self._people_seed, name)

@@ -1,0 +1,138 @@
+"""Scripted traffic anomalies, done through SUMO's own vehicle controls (never by moving a
+vehicle by hand): speeds, speed factors and speed modes, for a window of the simulation clock.
+
+:class:`TrafficAnomalies` is driven by :class:`mss_server.world.traffic.Traffic` after every
+SUMO step once the warm-up is over. Which vehicle does an anomaly is decided at its start
+time (the one named, or the first in id order that fits), so the same spec and seed pick
+the same vehicle. ``active`` names the anomaly each vehicle is in now; the world puts it in
+the vehicle's state (``EntityState.anomaly``), and :mod:`mss_server.world.events` turns its
+start and end into ``anomaly_start`` / ``anomaly_end`` events.
+"""
+
+from __future__ import annotations
+
+import re
+from dataclasses import dataclass
+
+from scenes.traffic_spec import TrafficAnomaly
+
+# SUMO's speed mode bits: 1 safe speed, 2 max accel, 4 max decel, 8 right of way, 16 brake at red.
+SPEED_MODE_DEFAULT = 31
+SPEED_MODE_NO_DECEL_LIMIT = 31 & ~4
+SPEED_MODE_IGNORE_SIGNALS = 1 | 2 | 4  # keeps its distance to leaders, disregards lights and right of way
+EMERGENCY_DECEL_MPS2 = 8.0  # a sudden stop brakes at about the emergency deceleration of a car
+MOVING_MPS = 3.0  # a vehicle that counts as driving when an anomaly picks one
+RED_LIGHT_NEAR_M = 25.0
+FREE_ROAD_M = 60.0  # a speeder is picked among vehicles with no leader or red light this close  # a red-light runner is picked among vehicles this close to a red light
+
+
+def _order(vid: str) -> tuple:
+    """Ids in natural order: car.2 before car.10."""
+    return tuple(int(p) if p.isdigit() else p for p in re.split(r"(\d+)", vid))
+
+
+@dataclass
+class AnomalyRun:
+    spec: TrafficAnomaly
+    vehicle: str | None = None
+    started_s: float | None = None
+    ended_s: float | None = None
+    phase: str = "pending"  # pending → active → done
+    saved: float | None = None  # what the anomaly changed, to restore (a speed factor)
+
+
+class TrafficAnomalies:
+    def __init__(self, ls, anomalies: list[TrafficAnomaly], road_edges: set[str]) -> None:
+        self._ls = ls
+        self._road_edges = road_edges
+        self.runs = [AnomalyRun(a) for a in sorted(anomalies, key=lambda a: a.start_s)]
+        self.active: dict[str, str] = {}  # vehicle id → anomaly type
+
+    def step(self, t_s: float) -> None:
+        ls = self._ls
+        ids = set(ls.vehicle.getIDList())
+        for run in self.runs:
+            if run.phase == "active" and run.vehicle not in ids:  # it left the network
+                self._end(run, t_s, present=False)
+            elif run.phase == "active" and t_s >= run.started_s + run.spec.duration_s - 1e-9:
+                self._end(run, t_s, present=True)
+            elif run.phase == "active":
+                self._hold(run, t_s)
+        for run in self.runs:
+            if run.phase == "pending" and t_s >= run.spec.start_s - 1e-9:
+                vid = self._pick(run.spec, ids)
+                if vid is not None:
+                    self._start(run, vid, t_s)
+
+    # ------------------------------------------------------------------ choosing
+
+    def _pick(self, a: TrafficAnomaly, ids: set[str]) -> str | None:
+        ls = self._ls
+        busy = set(self.active)
+        if a.vehicle is not None:
+            return a.vehicle if a.vehicle in ids and a.vehicle not in busy else None
+        for vid in sorted(ids - busy, key=_order):
+            if vid.startswith("named."):
+                continue  # a scene's own vehicles (a bus a camera rides) keep their role
+            if ls.vehicle.getRoadID(vid) not in self._road_edges:
+                continue
+            speed = ls.vehicle.getSpeed(vid)
+            if ls.vehicle.getVehicleClass(vid) == "bicycle":
+                continue  # anomalies of motor vehicles (cyclists have their own rules)
+            if a.type == "red_light_runner":
+                tls = ls.vehicle.getNextTLS(vid)
+                if tls and tls[0][3] in "rR" and tls[0][2] < RED_LIGHT_NEAR_M and speed < 0.5:
+                    return vid
+            elif speed > MOVING_MPS:
+                if a.type == "speeding":  # one with free road ahead, so it can speed
+                    leader = ls.vehicle.getLeader(vid, FREE_ROAD_M)
+                    if leader is not None and leader[0]:
+                        continue
+                    tls = ls.vehicle.getNextTLS(vid)
+                    if tls and tls[0][2] < FREE_ROAD_M and tls[0][3] in "rRyY":
+                        continue
+                return vid
+        return None
+
+    # ------------------------------------------------------------------ controls
+
+    def _start(self, run: AnomalyRun, vid: str, t_s: float) -> None:
+        ls, kind = self._ls, run.spec.type
+        run.vehicle, run.started_s, run.phase = vid, t_s, "active"
+        self.active[vid] = kind
+        if kind == "stalled_vehicle":
+            ls.vehicle.setSpeed(vid, 0.0)  # it rolls to a halt at its normal deceleration
+        elif kind == "sudden_stop":
+            ls.vehicle.setSpeedMode(vid, SPEED_MODE_NO_DECEL_LIMIT)
+            ls.vehicle.slowDown(vid, 0.0, max(0.1, ls.vehicle.getSpeed(vid) / EMERGENCY_DECEL_MPS2))
+        elif kind == "speeding":
+            run.saved = ls.vehicle.getSpeedFactor(vid)
+            ls.vehicle.setSpeedFactor(vid, run.spec.speed_factor)
+        elif kind == "red_light_runner":
+            ls.vehicle.setSpeedMode(vid, SPEED_MODE_IGNORE_SIGNALS)
+
+    def _hold(self, run: AnomalyRun, t_s: float) -> None:
+        if run.spec.type == "sudden_stop" and self._ls.vehicle.getSpeed(run.vehicle) < 0.05:
+            self._ls.vehicle.setSpeed(run.vehicle, 0.0)  # stopped: it stays stopped for the window
+
+    def _end(self, run: AnomalyRun, t_s: float, present: bool) -> None:
+        ls, vid = self._ls, run.vehicle
+        run.ended_s, run.phase = t_s, "done"
+        self.active.pop(vid, None)
+        if not present:
+            return
+        kind = run.spec.type
+        if kind in ("stalled_vehicle", "sudden_stop"):
+            ls.vehicle.setSpeed(vid, -1.0)  # back to SUMO's own driving
+        if kind in ("sudden_stop", "red_light_runner"):
+            ls.vehicle.setSpeedMode(vid, SPEED_MODE_DEFAULT)
+        if kind == "speeding":
+            ls.vehicle.setSpeedFactor(vid, run.saved)
+
+    def log(self) -> list[dict]:
+        """Every anomaly that started: type, vehicle, start and end on the simulation clock."""
+        return [{"type": r.spec.type, "vehicle": r.vehicle, "start_s": r.started_s, "end_s": r.ended_s}
+                for r in self.runs if r.started_s is not None]
+
+
+__all__ = ["AnomalyRun", "TrafficAnomalies"]
