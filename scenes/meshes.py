@@ -54,7 +54,7 @@ def parts_geometry(parts) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarra
 
 
 def axis_rotation(axis: str, angle: float) -> np.ndarray:
-    c, s = np.cos(angle), np.sin(angle)
+    c, s = math.cos(angle), math.sin(angle)
     if axis == "x":
         return np.array([[1, 0, 0], [0, c, -s], [0, s, c]], dtype=np.float32)
     if axis == "y":
@@ -108,10 +108,17 @@ class EntityModel:
             angle = joint_angles.get(name, 0.0)
             if angle:
                 joint = self.joints[name]
-                pivot = np.asarray(joint.pivot_m, dtype=np.float32)
+                pivot = _pivot(joint)
                 R = axis_rotation(joint.axis, angle)
                 vertices[idx] = (vertices[idx] - pivot) @ R.T + pivot
         return vertices
+
+
+@lru_cache(maxsize=4096)
+def _pivot(joint: Joint) -> np.ndarray:  # a vehicle is posed every tick: its pivots made once
+    pivot = np.asarray(joint.pivot_m, dtype=np.float32)
+    pivot.setflags(write=False)
+    return pivot
 
 
 class _Models(dict):
