@@ -23,6 +23,7 @@ SPEED_MODE_IGNORE_SIGNALS = 1 | 2 | 4  # keeps its distance to leaders, disregar
 EMERGENCY_DECEL_MPS2 = 8.0  # a sudden stop brakes at about the emergency deceleration of a car
 MOVING_MPS = 3.0  # a vehicle that counts as driving when an anomaly picks one
 RED_LIGHT_NEAR_M = 25.0
+SPEEDER_ACCEL_MPS2 = 4.5
 FREE_ROAD_M = 60.0  # a speeder is picked among vehicles with no leader or red light this close  # a red-light runner is picked among vehicles this close to a red light
 
 
@@ -38,7 +39,8 @@ class AnomalyRun:
     started_s: float | None = None
     ended_s: float | None = None
     phase: str = "pending"  # pending → active → done
-    saved: float | None = None  # what the anomaly changed, to restore (a speed factor)
+    saved: tuple[float, float] | None = None  # what the anomaly changed, to restore (speed factor, acceleration)
+    signal: tuple[str, int] | None = None  # a red-light runner's light: (signal id, link index)
 
 
 class TrafficAnomalies:
@@ -81,8 +83,11 @@ class TrafficAnomalies:
                 continue  # anomalies of motor vehicles (cyclists have their own rules)
             if a.type == "red_light_runner":
                 tls = ls.vehicle.getNextTLS(vid)
+                # Waiting at the red light, first in line (no one between it and the stop line).
                 if tls and tls[0][3] in "rR" and tls[0][2] < RED_LIGHT_NEAR_M and speed < 0.5:
-                    return vid
+                    leader = ls.vehicle.getLeader(vid, tls[0][2] + 1.0)
+                    if leader is None or not leader[0]:
+                        return vid
             elif speed > MOVING_MPS:
                 if a.type == "speeding":  # one with free road ahead, so it can speed
                     leader = ls.vehicle.getLeader(vid, FREE_ROAD_M)
@@ -106,9 +111,13 @@ class TrafficAnomalies:
             ls.vehicle.setSpeedMode(vid, SPEED_MODE_NO_DECEL_LIMIT)
             ls.vehicle.slowDown(vid, 0.0, max(0.1, ls.vehicle.getSpeed(vid) / EMERGENCY_DECEL_MPS2))
         elif kind == "speeding":
-            run.saved = ls.vehicle.getSpeedFactor(vid)
+            run.saved = (ls.vehicle.getSpeedFactor(vid), ls.vehicle.getAccel(vid))
+            # The acceleration first: it gives the vehicle a type of its own, which resets its speed factor.
+            ls.vehicle.setAccel(vid, max(run.saved[1], SPEEDER_ACCEL_MPS2))  # and accelerates hard
             ls.vehicle.setSpeedFactor(vid, run.spec.speed_factor)
         elif kind == "red_light_runner":
+            tls = ls.vehicle.getNextTLS(vid)
+            run.signal = (tls[0][0], int(tls[0][1])) if tls else None
             ls.vehicle.setSpeedMode(vid, SPEED_MODE_IGNORE_SIGNALS)
 
     def _hold(self, run: AnomalyRun, t_s: float) -> None:
@@ -127,11 +136,13 @@ class TrafficAnomalies:
         if kind in ("sudden_stop", "red_light_runner"):
             ls.vehicle.setSpeedMode(vid, SPEED_MODE_DEFAULT)
         if kind == "speeding":
-            ls.vehicle.setSpeedFactor(vid, run.saved)
+            ls.vehicle.setAccel(vid, run.saved[1])
+            ls.vehicle.setSpeedFactor(vid, run.saved[0])
 
     def log(self) -> list[dict]:
         """Every anomaly that started: type, vehicle, start and end on the simulation clock."""
-        return [{"type": r.spec.type, "vehicle": r.vehicle, "start_s": r.started_s, "end_s": r.ended_s}
+        return [{"type": r.spec.type, "vehicle": r.vehicle, "start_s": r.started_s, "end_s": r.ended_s,
+                 **({"signal": r.signal[0], "link_index": r.signal[1]} if r.signal else {})}
                 for r in self.runs if r.started_s is not None]
 
 

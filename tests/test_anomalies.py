@@ -1,0 +1,165 @@
+"""Scripted anomalies: each happens at its time, to its entity, through the simulators'
+controls, and shows in the state (speeds, positions, the light it ran), not only in a log."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from mss_server.world.crowd import Crowd
+from mss_server.world.events import EventDetector
+from mss_server.world.world import EntityState, WorldState
+from scenes.crowd_spec import CrowdAnomaly, CrowdSpec, eps_hall_crowd
+from scenes.traffic_spec import TrafficAnomaly, TrafficSpec
+
+STEP_S = 0.1
+START_S, DURATION_S, RUN_S = 2.0, 6.0, 11.0
+TYPES = ["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner"]
+
+
+def _run_city(spec: TrafficSpec):
+    from mss_server.world.traffic import Traffic, build_network
+
+    with Traffic(spec, build_network(spec)) as traffic:
+        states = [traffic.state_at(k * STEP_S) for k in range(int(RUN_S / STEP_S) + 1)]
+        return states, traffic.anomaly_log(), traffic.collisions
+
+
+@pytest.fixture(scope="module")
+def city():
+    """All four traffic anomalies at once (simultaneous anomalies), in the default city."""
+    spec = TrafficSpec(warmup_s=20.0, anomalies=[
+        TrafficAnomaly(type=t, start_s=START_S, duration_s=DURATION_S, speed_factor=1.6) for t in TYPES])
+    states, log, _ = _run_city(spec)
+    return spec, states, {entry["type"]: entry for entry in log}
+
+
+def _track(states, vid):
+    """(t, speed, lane, anomaly, position) of one vehicle in every state it is in."""
+    out = []
+    for s in states:
+        for v in s.vehicles:
+            if v.id == vid:
+                out.append((s.time_s, v.speed_mps, v.lane_id, v.anomaly, v.position_m))
+    return out
+
+
+def test_every_anomaly_starts_at_its_time_to_a_vehicle_of_its_own(city):
+    _, states, log = city
+    assert sorted(log) == sorted(TYPES)
+    assert len({e["vehicle"] for e in log.values()}) == len(TYPES)  # four vehicles, at the same time
+    for kind, e in log.items():
+        assert e["start_s"] >= START_S - 1e-9 and e["start_s"] < START_S + 1.0, e
+        assert e["end_s"] == pytest.approx(e["start_s"] + DURATION_S, abs=STEP_S + 1e-9), e
+        # The label is on the vehicle's state exactly inside the window.
+        for t, _, _, anomaly, _ in _track(states, e["vehicle"]):
+            inside = e["start_s"] + STEP_S / 2 < t < e["end_s"] - STEP_S / 2
+            outside = t < e["start_s"] - 1e-9 or t > e["end_s"] + STEP_S
+            if inside:
+                assert anomaly == kind, (kind, t)
+            elif outside:
+                assert anomaly == "", (kind, t)
+
+
+def test_stalled_vehicle_comes_to_a_halt_and_stays(city):
+    _, states, log = city
+    e = log["stalled_vehicle"]
+    track = _track(states, e["vehicle"])
+    before = [v for t, v, *_ in track if t <= e["start_s"]]
+    assert before[-1] > 3.0  # it was driving
+    late = [(v, p) for t, v, _, _, p in track if e["start_s"] + 4.0 <= t < e["end_s"]]
+    assert late and all(v == 0.0 for v, _ in late)
+    assert np.linalg.norm(late[-1][1] - late[0][1]) < 1e-6  # not one centimetre
+
+
+def test_sudden_stop_brakes_harder_than_the_vehicle_ever_would(city):
+    spec, states, log = city
+    e = log["sudden_stop"]
+    track = _track(states, e["vehicle"])
+    speeds = [(t, v) for t, v, *_ in track if e["start_s"] - 1e-9 <= t < e["end_s"]]
+    decel = max((a[1] - b[1]) / STEP_S for a, b in zip(speeds, speeds[1:]))
+    normal = max(c.decel_mps2 for c in spec.vehicles)
+    assert decel > normal + 1.0, decel  # beyond its class's comfortable deceleration
+    stopped = [t for t, v in speeds if v < 0.05]
+    assert stopped and stopped[0] - e["start_s"] < 3.0
+    assert all(v < 0.05 for t, v in speeds if t >= stopped[0])  # and it stays stopped in the window
+
+
+def test_speeder_drives_above_the_speed_limit(city):
+    spec, states, log = city
+    e = log["speeding"]
+    track = _track(states, e["vehicle"])
+    inside = max(v for t, v, *_ in track if e["start_s"] <= t <= e["end_s"])
+    assert inside > spec.speed_limit_mps * 1.15, inside
+
+
+def test_red_light_runner_enters_the_junction_on_red(city):
+    _, states, log = city
+    e = log["red_light_runner"]
+    vid, (tl, link) = e["vehicle"], (e["signal"], e["link_index"])
+    previous = None
+    for s in states:
+        v = next((v for v in s.vehicles if v.id == vid), None)
+        if v is None or s.time_s < e["start_s"]:
+            previous = s
+            continue
+        if v.lane_id.startswith(":"):  # its first instant inside the junction
+            assert previous.signals[tl][link] in "rR", (s.time_s, previous.signals[tl])
+            break
+        previous = s
+    else:
+        pytest.fail(f"{vid} never entered the junction")
+
+
+def test_same_spec_same_anomalies():
+    spec = TrafficSpec(warmup_s=10.0, anomalies=[TrafficAnomaly(type="stalled_vehicle", start_s=1.0, duration_s=2.0)])
+    a, log_a, _ = _run_city(spec)
+    b, log_b, _ = _run_city(spec)
+    assert log_a == log_b
+    pa = {v.id: v.position_m for v in a[-1].vehicles}
+    pb = {v.id: v.position_m for v in b[-1].vehicles}
+    assert pa.keys() == pb.keys() and all(np.array_equal(pa[k], pb[k]) for k in pa)
+
+
+def _hall(anomalies):
+    base = eps_hall_crowd(False, seed=4).model_dump()
+    return Crowd(CrowdSpec(**{**base, "warmup_s": 10.0, "anomalies": anomalies}))
+
+
+def test_runner_runs_and_loiterer_stands_still_in_their_windows():
+    crowd = _hall([CrowdAnomaly(type="runs", start_s=1.0, duration_s=4.0), CrowdAnomaly(type="loiters", start_s=1.0, duration_s=4.0)])
+    states = [crowd.state_at(k * 0.05) for k in range(0, 121)]
+    log = {e["type"]: e for e in crowd.anomaly_log()}
+    assert log["runs"]["person"] != log["loiters"]["person"]
+    for e in log.values():
+        assert e["start_s"] == pytest.approx(1.0, abs=0.011) and e["end_s"] == pytest.approx(5.0, abs=0.011)
+
+    def of(name, lo, hi):
+        return [(i * 0.05, p) for i, s in enumerate(states) for p in s if p.id == name and lo <= i * 0.05 <= hi]
+
+    runner = of(log["runs"]["person"], 1.5, 4.9)
+    assert runner and max(p.speed_mps for _, p in runner) > 2.4  # where gait.walk runs
+    assert all(p.anomaly == "runs" for _, p in runner)
+    walker_max = crowd.spec.desired_speed_mps + 3 * crowd.spec.desired_speed_sd_mps
+    assert all(p.speed_mps <= walker_max + 0.05 for s in states for p in s if not p.anomaly)
+    loiterer = of(log["loiters"]["person"], 1.5, 4.9)
+    drift = max(math.dist(p.position_m[:2], loiterer[0][1].position_m[:2]) for _, p in loiterer)
+    assert drift < 0.3, drift  # stands (neighbours may nudge them a little)
+    assert all(p.anomaly == "" for s in states[-10:] for p in s)  # over after the window
+
+
+def _state(t, anomaly):
+    e = EntityState("vehicle.car.1", 7, "car", np.eye(4), np.zeros(3), anomaly=anomaly)
+    return WorldState(tick=0, sim_time_s=t, entities={e.name: e})
+
+
+def test_anomaly_events_start_and_end_with_the_entity_and_its_start_time():
+    detector = EventDetector()
+    events = [ev for t, a in [(0.0, ""), (1.0, "speeding"), (2.0, "speeding"), (3.0, "")] for ev in detector.update(_state(t, a))]
+    assert [(e.type, e.sim_time_s, e.entity, e.instance_id) for e in events] == [
+        ("anomaly_start", 1.0, "vehicle.car.1", 7), ("anomaly_end", 3.0, "vehicle.car.1", 7)]
+    assert events[0].details == {"anomaly": "speeding"} and events[1].details == {"anomaly": "speeding", "start_s": 1.0}
+    # On in the first state: its start is that state.
+    assert [e.type for e in EventDetector().update(_state(0.0, "runs"))] == ["anomaly_start"]
