@@ -43,7 +43,7 @@ def state_for(ids: list[int], yaw_deg: float, phase: float = 0.9, speed_mps: flo
     return WorldState(tick=0, sim_time_s=0.0, entities=entities)
 
 
-def render_sheet(ids: list[int], quality: RenderQuality, tile_w: int = 120, tile_h: int = 200, columns: int = 8) -> np.ndarray:
+def render_sheet(ids: list[int], quality: RenderQuality, tile_w: int = 96, tile_h: int = 160, columns: int = 6) -> np.ndarray:
     from mss_server.blender import BlenderRenderer
 
     tiles = {}
@@ -73,7 +73,7 @@ def main() -> None:
     parser.add_argument("--count", type=int, default=48)
     parser.add_argument("--engine", default="cycles", choices=("workbench", "cycles", "eevee"))
     parser.add_argument("--samples", type=int, default=16)
-    parser.add_argument("--columns", type=int, default=4)
+    parser.add_argument("--columns", type=int, default=6)
     args = parser.parse_args()
     quality = RenderQuality(engine=args.engine, samples=args.samples, denoise=args.engine == "cycles")
     image = render_sheet(identities(args.count), quality, columns=args.columns)
