@@ -1,8 +1,10 @@
 """The renderer seam: what the server asks of a renderer, with no Blender in sight.
 
-A renderer owns a built scene and renders one camera view at a time into numpy arrays.
-The Blender implementation lives in :mod:`mss_server.blender`; tests and the service can
-use any object with the same shape (:class:`Renderer`).
+A renderer owns a built scene and renders camera views into numpy arrays: one at a time
+(``render``, every renderer) and, where it can do better than a loop, the views due at one
+instant together (``render_many``, :class:`BatchRenderer`: Blender's multi-view, the worker
+pool). The Blender implementation lives in :mod:`mss_server.blender`; tests and the service
+can use any object with the same shape (:class:`Renderer`).
 """
 
 from __future__ import annotations
@@ -129,6 +131,31 @@ class Renderer(Protocol):
 
     def close(self) -> None:
         """Release scratch files and scene data."""
+
+
+# One camera's render at an instant: its view, the passes it needs, the quality of its RGB.
+Job = tuple[CameraView, frozenset[RenderPass], RenderQuality]
+
+
+class BatchRenderer(Renderer, Protocol):
+    def render_many(self, jobs: list[Job]) -> list[RenderOutput | Exception]:
+        """Render every job at the current world state; one result per job, in order: its
+        output, or the exception that stopped it (the other jobs go on)."""
+
+
+def render_jobs(renderer: Renderer, jobs: list[Job]) -> list[RenderOutput | Exception]:
+    """``jobs`` through the renderer's ``render_many`` where it has one, else one ``render``
+    at a time, each failure kept in its place."""
+    render_many = getattr(renderer, "render_many", None)
+    if render_many is not None:
+        return render_many(jobs)
+    outs: list[RenderOutput | Exception] = []
+    for view, passes, quality in jobs:
+        try:
+            outs.append(renderer.render(view, passes, quality))
+        except Exception as exc:
+            outs.append(exc)
+    return outs
 
 
 class RenderError(RuntimeError):

@@ -38,3 +38,25 @@ def test_scene_camera_view_at_another_size_and_on_a_moving_parent():
     a = scene_camera_view(spec, spec.camera("bus_front"), state).world_from_camera
     b = scene_camera_view(spec, spec.camera("bus_front"), later).world_from_camera
     assert np.linalg.norm(b[:3, 3] - a[:3, 3]) == pytest.approx(8.0)  # the bus drives 8 m/s
+
+
+def test_render_jobs_loops_where_a_renderer_has_no_batch_method_and_keeps_each_failure_in_place():
+    from mss_client import geometry
+    from mss_server.renderer import CameraView, render_jobs
+    from mss_server.world import World
+    from tests.fakes import FakeRenderer
+
+    spec = scenes.load("test")
+    fake = FakeRenderer(fail_for={"b"})
+    fake.load_scene(spec)
+    fake.set_world_state(World(spec).state_at(0, 0.0))
+    views = [CameraView(name=n, width_px=8, height_px=6, fov_deg=60.0, world_from_camera=geometry.look_at([5, 0, 2], [0, 0, 0])) for n in "abc"]
+    outs = render_jobs(fake, [(v, frozenset({RenderPass.RGB}), RenderQuality()) for v in views])
+    assert [o.view.name for o in (outs[0], outs[2])] == ["a", "c"] and outs[0].rgb.shape == (6, 8, 3)
+    assert isinstance(outs[1], RuntimeError) and "b" in str(outs[1])
+
+    class Batching(FakeRenderer):
+        def render_many(self, jobs):
+            return ["batched"] * len(jobs)
+
+    assert render_jobs(Batching(), [(v, frozenset({RenderPass.RGB}), RenderQuality()) for v in views]) == ["batched"] * 3

@@ -19,7 +19,7 @@ import numpy as np
 from mss_client.semantics import CLASS_BY_NAME
 from mss_server.blender import camera_mapping, engines, readback, scene_build
 from mss_server.blender.entities import EntityPool
-from mss_server.renderer import LABEL_PASSES, CameraView, RenderError, RenderOutput, RenderPass, RenderQuality
+from mss_server.renderer import LABEL_PASSES, CameraView, Job, RenderError, RenderOutput, RenderPass, RenderQuality
 from mss_server.world import WorldState
 from scenes.spec import SceneSpec
 
@@ -30,7 +30,6 @@ log = logging.getLogger(__name__)
 BATCH_ENGINES = frozenset({"workbench"})
 MIN_BATCH_VIEWS = 2  # measured: two views in one call already cost less than two calls
 _BATCH_CAMERA = "mssbatch"  # slot cameras mssbatch_v0, mssbatch_v1, …; views v0, v1, … (suffix _v0, …)
-Job = tuple[CameraView, frozenset[RenderPass], RenderQuality]
 
 
 def _render_still(scene: bpy.types.Scene, path: str) -> None:
