@@ -100,6 +100,9 @@ class Scenario(StrictModel):
     weather: ScenarioWeather = ScenarioWeather()
     population: Population = Population()
     rig: str | None = None  # a rig file, relative to the scenario's folder
+    # The city's junctions per side (4: the shipped 255 m grid). 600 vehicles jam 4 × 4 (about
+    # 430 fit on its roads); a larger grid spreads them (docs/scenarios.md).
+    city_grid: Annotated[int, Field(ge=2, le=12)] | None = None
     events: list[ScenarioEvent] = Field(default_factory=list, alias="event")
 
     model_config = {**StrictModel.model_config, "populate_by_name": True}
@@ -115,6 +118,8 @@ class Scenario(StrictModel):
         p = self.population
         if hall and (p.vehicles or p.cyclists or p.pedestrians):
             raise ValueError("the hall has people, not vehicles, cyclists or pedestrians: set population.people")
+        if hall and self.city_grid is not None:
+            raise ValueError("city_grid is the city's; the hall has a fixed floor plan")
         if not hall and p.people:
             raise ValueError("the city has pedestrians, vehicles and cyclists, not people: set population.pedestrians")
         return self
@@ -127,6 +132,8 @@ class Scenario(StrictModel):
             lines.append(f"hour = {self.hour!r}")
         if self.rig is not None:
             lines.append(f"rig = {_toml(self.rig)}")
+        if self.city_grid is not None:
+            lines.append(f"city_grid = {self.city_grid}")
         lines += ["", "[weather]"] + [f"{k} = {_toml(v)}" for k, v in self.weather.model_dump().items()]
         pop = {k: v for k, v in self.population.model_dump().items() if v is not None}
         lines += ["", "[population]"] + [f"{k} = {v}" for k, v in pop.items()]
@@ -254,8 +261,9 @@ def _city(s: Scenario) -> SceneSpec:
             vehicles.append(v.model_copy(update={"count": v.count if p.cyclists is None else p.cyclists}))
     anomalies = [TrafficAnomaly(type=e.type, start_s=e.start_s, duration_s=e.duration_s, vehicle=e.entity, speed_factor=e.speed_factor)
                  for e in s.events]
+    grid = {} if s.city_grid is None else {"grid_x": s.city_grid, "grid_y": s.city_grid}
     traffic = TrafficSpec(vehicles=vehicles, pedestrians=base.pedestrians if p.pedestrians is None else p.pedestrians,
-                          seed=s.seed, anomalies=anomalies)
+                          seed=s.seed, anomalies=anomalies, **grid)
     spec = city.build(hour=13.0 if s.hour is None else s.hour, weather=_weather(s), seed=CITY_LAYOUT_SEED, traffic=traffic)
     update: dict = {"description": f"{spec.description} — scenario {s.name} (seed {s.seed})"}
     if s.weather.kind == "overcast":
