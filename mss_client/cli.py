@@ -278,6 +278,32 @@ def _cmd_record_ray(args: argparse.Namespace, cameras: list[str], reid: dict | N
     return 0
 
 
+def _cmd_record_vary(args: argparse.Namespace, cameras: list[str], reid: dict | None) -> int:
+    """mss record --scenario FILE --vary N: N runs, seeds from --master-seed, a server each (mss_client/vary.py)."""
+    import shlex
+
+    from mss_client.dataset import DatasetError
+    from mss_client.errors import MSSError
+    from mss_client.vary import record_varied
+
+    if not args.scenario:
+        print("mss record: --vary needs --scenario (each run serves it with its own seed)", file=sys.stderr)
+        return 2
+    try:
+        summary = record_varied(args.scenario, args.vary, args.master_seed, args.out, args.frames, cameras=cameras or None, rig=args.rig,
+                                serve_args=shlex.split(args.serve_args or ""), passes=args.passes.split(","), depth_format=args.depth_format,
+                                timeout_s=max(args.timeout, 60.0), depth_scale_m=args.depth_scale_m, reid=reid)
+    except KeyboardInterrupt:
+        print(f"mss record: interrupted; run the same command again to record the remaining runs into {args.out}", file=sys.stderr)
+        return 130
+    except (MSSError, DatasetError, ValueError) as exc:
+        print(f"mss record: {exc}", file=sys.stderr)
+        return 1
+    seeds = ", ".join(str(r["seed"]) for r in summary["runs"])
+    print(f"{args.out}: {len(summary['runs'])} runs (seeds {seeds}; master seed {args.master_seed}), parameters in runs.json")
+    return 0
+
+
 def _cmd_record(args: argparse.Namespace) -> int:
     from mss_client.dataset import DatasetError
     from mss_client.errors import MSSError
@@ -289,6 +315,8 @@ def _cmd_record(args: argparse.Namespace) -> int:
     reid = {"min_height_px": args.reid_min_height, "min_visibility": args.reid_min_visibility} if args.reid else None
     if args.ray is not None:
         return _cmd_record_ray(args, cameras, reid)
+    if args.vary is not None:
+        return _cmd_record_vary(args, cameras, reid)
     try:
         # With --owner-key: the owner of the cameras a program made with the same key; no
         # goodbye at the end, which would delete that program's cameras.
@@ -478,6 +506,10 @@ def build_parser() -> argparse.ArgumentParser:
     which.add_argument("--cameras", help="comma-separated names of existing cameras")
     which.add_argument("--rig", help="a camera rig file (TOML): its cameras are created for the recording and deleted after")
     p.add_argument("--frames", type=_count(1), required=True, help="frames per camera (an interrupted recording resumes to this count)")
+    p.add_argument("--scenario", help="with --vary: the scenario each run serves (docs/scenarios.md)")
+    p.add_argument("--vary", type=_count(1), metavar="N", help="record N runs of --scenario, each in its own server, seeds from --master-seed")
+    p.add_argument("--master-seed", type=_count(0), default=0, help="--vary: the seed the runs' seeds are drawn from (default 0)")
+    p.add_argument("--serve-args", help="--vary: more flags for each run's mss serve, e.g. \"--engine cycles\"")
     p.add_argument("--out", required=True, help="dataset folder")
     p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
     p.add_argument("--depth-format", choices=["exr", "png"], default="exr",
