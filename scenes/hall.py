@@ -32,13 +32,16 @@ def _walls(crowd: CrowdSpec):
 
 
 def _stairs(area: Polygon, first_step_x: float, steps: int = 16, rise_m: float = 0.18):
-    """Steps climbing west from ``first_step_x`` inside the staircase footprint."""
+    """Steps climbing west from ``first_step_x`` inside the staircase footprint: one column
+    per step (the last one the landing, to the west wall). Columns side by side, not nested
+    prisms: nested ones had coplanar overlapping side faces, black in Cycles and striped
+    (moiré) in Workbench."""
     x0, y0, x1, y1 = area.bounds
     run = (first_step_x - x0) / (steps + 2)
     meshes = []
     for k in range(steps):
         xa = first_step_x - (k + 1) * run
-        meshes.append(pg.prism(rect(x0, y0, xa + run, y1), 0.0, (k + 1) * rise_m))
+        meshes.append(pg.prism(rect(x0 if k == steps - 1 else xa, y0, xa + run, y1), 0.0, (k + 1) * rise_m))
     return meshes
 
 
