@@ -40,7 +40,7 @@ MAX_INFLUENCES = 4
 
 # Texture regions of the body (each vertex's by its dominant bone).
 REGIONS = ("torso", "head", "arm_l", "arm_r", "leg_l", "leg_r")
-_REGION_OF_BONE = {
+REGION_OF_BONE = {
     "pelvis": "torso", "spine": "torso", "chest": "torso", "neck": "torso", "head": "head",
     **{f"{b}_{s}": f"arm_{s}" for s in "lr" for b in ("upper_arm", "forearm", "hand")},
     **{f"{b}_{s}": f"leg_{s}" for s in "lr" for b in ("thigh", "shin", "foot")},
@@ -212,7 +212,7 @@ def _field(points: np.ndarray, prims: list[_Primitive]) -> np.ndarray:
     # (and an arm and the body) stay separate surfaces where they come close.
     groups: dict[str, np.ndarray] = {}
     for prim in prims:
-        group = _REGION_OF_BONE[prim.bone]
+        group = REGION_OF_BONE[prim.bone]
         d = prim.distance(points)
         groups[group] = d if group not in groups else _smooth_min(groups[group], d, BLEND_M)
     trunk = _smooth_min(groups["torso"], groups["head"], BLEND_M)
@@ -288,7 +288,7 @@ def _weights(vertices: np.ndarray, prims: list[_Primitive]) -> tuple[np.ndarray,
 def build_base(build: Build) -> BaseBody:
     vertices, faces, prims, pivots = _surface(build)
     bone, weight = _weights(vertices, prims)
-    region_of_bone = np.array([REGIONS.index(_REGION_OF_BONE[b]) for b in BONE_NAMES])
+    region_of_bone = np.array([REGIONS.index(REGION_OF_BONE[b]) for b in BONE_NAMES])
     # A face's region: the one holding most of its vertices' weight (UVs are per face corner,
     # so a face never straddles two texture regions).
     score = np.zeros((len(faces), len(REGIONS)))

@@ -32,6 +32,12 @@ RECTS: dict[str, tuple[int, int, int, int]] = {
 FACE_GAIN = 2.5  # the head's map gives the face 2.5× the texels of its back
 U_MARGIN = 0.05  # azimuth painted beyond [0, 1] on each side, for the faces across the seam
 
+# How far each garment stands off the skin (metres).
+TOP_THICKNESS_M = {"tshirt": 0.005, "shirt": 0.008, "sweater": 0.012, "hoodie": 0.018, "jacket": 0.02, "coat": 0.025, "dress": 0.005}
+BOTTOM_THICKNESS_M = {"trousers": 0.01, "jeans": 0.009, "shorts": 0.01, "skirt": 0.004}
+SHOE_THICKNESS_M = 0.006
+REGION_INDEX_OF_BONE = [body_mod.REGIONS.index(body_mod.REGION_OF_BONE[b]) for b in BONE_NAMES]
+
 # COCO's 17 keypoints, in COCO's order.
 COCO_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
                   "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip",
@@ -203,8 +209,8 @@ class PersonModel:
         H = ident.height_m
         self.height_m = H
         self.pivots = {k: v * scale for k, v in base.pivots.items()}
-        body_v = base.vertices * scale
         axes = _region_axes(self.pivots, H)
+        body_v = self._dressed(ident, base, base.vertices * scale, axes)
         # Body UVs, per face corner, each face in its own region's map.
         uv = np.zeros((len(base.faces), 3, 2))
         for r, region in enumerate(body_mod.REGIONS):
@@ -272,6 +278,34 @@ class PersonModel:
         self._last_vertices: np.ndarray | None = None
 
     # -- hair, garments and accessories -------------------------------------------------------
+    @staticmethod
+    def _dressed(ident: Identity, base, vertices: np.ndarray, axes) -> np.ndarray:
+        """The body with its clothes' thickness: every vertex a garment covers moved out along
+        its normal (a coat stands 2.5 cm off the body, a t-shirt 6 mm; the step at a hem or
+        cuff reads as one). Topology is unchanged, so skinning and texture map stay valid."""
+        normals = np.asarray(trimesh.Trimesh(vertices, base.faces, process=False).vertex_normals)
+        H = ident.height_m
+        region = np.array(body_mod.REGIONS)[np.array([REGION_INDEX_OF_BONE[b] for b in base.weight_bone[:, 0]])]
+        z = vertices[:, 2] / H
+        top = TOP_THICKNESS_M[ident.top]
+        bottom = BOTTOM_THICKNESS_M[ident.bottom] if ident.top != "dress" else 0.0
+        waist = 0.585 if ident.top != "coat" else 0.5
+        t = np.zeros(len(vertices))
+        torso = region == "torso"
+        t[torso & (z > waist) & (z < 0.83)] = top
+        t[torso & (z <= waist)] = max(bottom, top if ident.top in ("coat", "dress") else 0.0)
+        cover = {"short": 0.3, "long": 0.8}[ident.sleeves]
+        for s in "lr":
+            arm = region == f"arm_{s}"
+            _, v = _cylinder_uv(vertices, *axes[f"arm_{s}"])
+            t[arm & (v < cover)] = top
+            leg = region == f"leg_{s}"
+            _, v = _cylinder_uv(vertices, *axes[f"leg_{s}"])
+            legs_cover = {"shorts": 0.42, "skirt": 0.0}.get(ident.bottom, 0.93) if ident.top != "dress" else 0.0
+            t[leg & (v < legs_cover)] = bottom
+            t[leg & (v > 0.915)] = SHOE_THICKNESS_M
+        return vertices + normals * t[:, None]
+
     def _components(self, ident: Identity, body_v: np.ndarray) -> list[_Piece]:
         H = ident.height_m
         hs = 1.16 if ident.build.startswith("child") else 1.0
