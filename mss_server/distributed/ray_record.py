@@ -34,6 +34,7 @@ import os
 import shutil
 import sys
 import time
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, TextIO
@@ -242,13 +243,23 @@ def schedule(spec, job: RecordJob, record_world: str | None = None) -> tuple[dic
 class RenderActor:
     """A Ray actor: one Blender renderer, the scene built once, any number of tasks."""
 
-    def __init__(self, job_json: str, cores: list[int] | None = None) -> None:
+    def __init__(self, job_json: str, cores: list[int] | None = None, world: bytes | None = None) -> None:
         if cores:  # single-core actors: pin the process (Blender's thread pool then shares those cores)
             os.sched_setaffinity(0, set(cores))
         from mss_server.blender import BlenderRenderer
         from mss_server.render_job import load_scene_or_blend
 
         self.job = RecordJob.model_validate_json(job_json)
+        if world is not None:  # the driver's world recording, on this node's disk (no shared file system needed)
+            import tempfile
+
+            fd, path = tempfile.mkstemp(prefix="mss-world-", suffix=".jsonl.gz")
+            with os.fdopen(fd, "wb") as f:
+                f.write(world)
+            import atexit
+
+            atexit.register(os.unlink, path)
+            self.job = self.job.model_copy(update={"world_path": path})
         t0 = time.perf_counter()
         self.spec = load_scene_or_blend(self.job.scene)
         self.renderer = BlenderRenderer()
@@ -262,12 +273,27 @@ class RenderActor:
         return os.getpid()
 
     def run(self, camera: str, start: int, end: int) -> dict:
+        """Frames ``start`` … ``end - 1`` of ``camera``. The world is replayed from t = 0 for a
+        task, unless it continues this actor's last one (the driver hands an actor the next
+        range of its camera when there is one): then its session just goes on."""
         t0 = time.perf_counter()
-        session = Session(self.spec, self.job, self.renderer, task=(camera, start, end))
+        session = getattr(self, "session", None)
+        if session is None or session.task[0] != camera or session.sink.count.get(camera, 0) != start:
+            if session is not None:
+                session.close()
+            self.session = session = None
+            session = Session(self.spec, self.job, self.renderer, task=(camera, start, end))
+        session.task = (camera, start, end)
+        session.sink.frames = []
+        session.renderer.render_s = 0.0
         try:
             while session.sink.count.get(camera, 0) < end:
                 session.step()
-        finally:
+        except BaseException:
+            session.close()
+            raise
+        self.session = session if not session.done() else None
+        if self.session is None:
             session.close()
         busy = time.perf_counter() - t0
         return {"camera": camera, "start": start, "frames": session.sink.frames, "node": self.node, "busy_s": busy,
@@ -281,6 +307,17 @@ class NodeStats:
     busy_s: float = 0.0
     render_s: float = 0.0
     actors: set = field(default_factory=set)
+
+
+def _write(writer: DatasetWriter, batch: list, previous, written: list) -> None:
+    """One task's frames of one camera, after the camera's previous batch."""
+    if previous is not None:
+        previous.result()
+    for name, index, header_json, parts in batch:
+        if index != writer.frames[name]:
+            raise RuntimeError(f"a task of {name} returned frame {index}, expected {writer.frames[name]}")
+        writer.add(decode_frame(p.FrameHeader.model_validate_json(header_json), parts))
+        written[0] += 1
 
 
 def _tasks(remaining_from: dict[str, int], frames: int, chunk: int) -> list[tuple[str, int, int]]:
@@ -355,7 +392,7 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
         world.parent.mkdir(parents=True, exist_ok=True)
         os.replace(part, world)
     started_ray = not ray.is_initialized()
-    writer = bar = None
+    writer = bar = writing = None
     actors: list = []
     stats: dict[str, NodeStats] = {}
     t_run = time.monotonic()
@@ -380,30 +417,47 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
 
         Actor = ray.remote(max_restarts=-1, max_task_retries=-1)(RenderActor)
         job_json = job.model_dump_json()
-        actors = [Actor.options(num_cpus=cpus, scheduling_strategy=NodeAffinitySchedulingStrategy(node, soft=True)).remote(job_json, cores)
+        world_ref = ray.put(world.read_bytes())
+        actors = [Actor.options(num_cpus=cpus, scheduling_strategy=NodeAffinitySchedulingStrategy(node, soft=True)).remote(job_json, cores, world_ref)
                   for node, cpus, cores in plan]
         inflight: dict = {}
         ready: dict[str, dict[int, list]] = {cam: {} for cam in job.names}
 
+        last: dict = {}  # actor → its last task: the next range of the same camera goes to it when there is one
+
         def submit(actor) -> None:
             if queue:
-                task = queue.pop(0)
+                prev = last.get(actor)
+                follow = [i for i, t in enumerate(queue) if prev is not None and t[0] == prev[0] and t[1] == prev[2]]
+                task = queue.pop(follow[0] if follow else 0)
+                last[actor] = task
                 inflight[actor.run.remote(*task)] = (actor, task)
 
         for actor in actors:  # two each: one rendering, the next already there
             submit(actor)
             submit(actor)
-        done = 0
+        # Decoding and writing (PNG encoding, fsync) in threads, one camera's frames in order:
+        # the driver writes every frame of the cluster (0.2 s for a VGA frame's four passes).
+        writing = ThreadPoolExecutor(max_workers=max(1, min(len(job.names), os.cpu_count() or 1, 8)), thread_name_prefix="mss-write")
+        queued = dict(writer.frames)  # per camera: the next frame handed to the writing threads
+        chain: dict = {}  # per camera: its last write
+        written = [0]
         while inflight:
             finished, _ = ray.wait(list(inflight), num_returns=1, timeout=1.0)
+            seen = {}
             for ref in finished:
                 actor, task = inflight.pop(ref)
                 try:
                     result = ray.get(ref)
-                except ray.exceptions.RayActorError:  # not restartable any more: another actor takes it
+                except ray.exceptions.RayActorError:  # gone for good (its node left): the others take its tasks
                     queue.insert(0, task)
-                    submit(actors[0] if actor not in actors else actor)
+                    if actor in actors:
+                        actors.remove(actor)
+                    if not actors:
+                        raise
+                    submit(min(actors, key=lambda a: sum(1 for x, _ in inflight.values() if x is a)))
                     continue
+                seen[ref] = (actor, result)
                 s = stats.setdefault(result["node"], NodeStats())
                 s.frames += len(result["frames"])
                 s.tasks += 1
@@ -412,23 +466,33 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
                 s.actors.add(result["pid"])
                 ready[result["camera"]][result["start"]] = result["frames"]
                 cam = result["camera"]
-                while writer.frames[cam] in ready[cam]:  # in order per camera: each frame once
-                    for name, index, header_json, parts in ready[cam].pop(writer.frames[cam]):
-                        if index != writer.frames[cam]:
-                            raise RuntimeError(f"task of {name} returned frame {index}, expected {writer.frames[cam]}")
-                        writer.add(decode_frame(p.FrameHeader.model_validate_json(header_json), parts))
-                        done += 1
-                if bar is not None:
-                    bar.update(done)
+                while queued[cam] in ready[cam]:  # in order per camera: each frame once
+                    batch = ready[cam].pop(queued[cam])
+                    queued[cam] += len(batch)
+                    chain[cam] = writing.submit(_write, writer, batch, chain.get(cam), written)
+            for future in chain.values():
+                if future.done() and future.exception() is not None:
+                    raise future.exception()
+            if bar is not None:
+                bar.update(written[0])
+            for actor, result in seen.values():
                 if on_result is not None:
                     on_result(result, actors)
                 submit(actor)
+        for future in chain.values():
+            future.result()
+        if bar is not None:
+            bar.update(written[0])
     except BaseException:
+        if writing is not None:
+            writing.shutdown(wait=True, cancel_futures=False)  # the frames handed over are written first
         if created and out.exists() and (writer is None or not any(writer.frames.values())):
             shutil.rmtree(out, ignore_errors=True)
             writer = None
         raise
     finally:
+        if writing is not None:
+            writing.shutdown(wait=True, cancel_futures=False)  # frames being written complete (Ctrl-C too)
         if bar is not None:
             bar.close()
         try:

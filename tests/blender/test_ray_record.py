@@ -118,19 +118,18 @@ def test_two_actors_write_the_single_process_dataset_byte_for_byte(ray_dataset, 
 
 def test_an_actor_killed_mid_run_loses_no_frame_and_duplicates_none(ray_dataset, rig, tmp_path):
     out = tmp_path / "killed"
-    killed, first_pids, result_pids = [], [], []
+    killed, result_pids = [], []
 
     def kill_one(result, actors):
         result_pids.append(result["pid"])
-        if not killed:  # after the first task: the other actor is rendering its task now
-            first_pids.extend(ray.get([a.pid.remote() for a in actors]))
-            victim = next(pid for pid in first_pids if pid != result["pid"])
-            os.kill(victim, signal.SIGKILL)
-            killed.append(victim)
+        if not killed:  # the actor that just finished a task, with its next one queued or running
+            os.kill(result["pid"], signal.SIGKILL)
+            killed.append(result["pid"])
 
-    record_on_ray(out, FRAMES, "test", rig=rig, replay_world=str(ray_dataset / WORLD_FILE), actors_per_node=2, chunk_frames=2,
+    record_on_ray(out, FRAMES, "test", rig=rig, replay_world=str(ray_dataset / WORLD_FILE), actors_per_node=2, chunk_frames=1,
                   progress=None, on_result=kill_one)
-    assert killed and set(result_pids) - set(first_pids)  # the restarted actor finished the killed one's tasks
+    before = set(result_pids[:1])
+    assert killed and len(set(result_pids) - before) >= 2  # the other actor and the restarted one rendered the rest
     assert _files(out) == _files(ray_dataset)
 
 
