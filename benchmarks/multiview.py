@@ -17,6 +17,9 @@ Variants per instant (N cameras):
 * batch — ``render_many``: one multi-view call for the N cameras;
 * single + gt / batch + gt — the same with the instance pass (ground truth on), and batch + gt
   adds the ground truth's own numpy (``GroundTruth.objects``).
+
+Each variant is timed in wall time and in this process's CPU time (all threads); the fps and
+ratios are per CPU-second, steadier on a shared machine (the JSON has the wall figures too).
 """
 
 from __future__ import annotations
@@ -57,10 +60,13 @@ def scene_views(spec, state, n: int, w: int, h: int) -> list[CameraView]:
     return views
 
 
-def _ms(fn) -> float:
-    t0 = time.perf_counter()
+def _ms(fn) -> tuple[float, float]:
+    """(wall ms, CPU ms of this process, all its threads: Blender's and the software GL's).
+    On a shared machine the CPU time is the steadier figure: other processes' load stretches
+    the wall time, not the work done."""
+    t0, c0 = time.perf_counter(), time.process_time()
     fn()
-    return (time.perf_counter() - t0) * 1e3
+    return (time.perf_counter() - t0) * 1e3, (time.process_time() - c0) * 1e3
 
 
 def measure_scene(name: str, counts: list[int], w: int, h: int, repeats: int) -> dict:
@@ -95,12 +101,19 @@ def measure_scene(name: str, counts: list[int], w: int, h: int, repeats: int) ->
             for fn in variants.values():  # warm: cameras made, views set up, caches filled
                 fn()
             times = {k: [] for k in variants}
+            cpu = {k: [] for k in variants}
             for _ in range(repeats if n < 30 else max(2, repeats // 2)):
                 for k, fn in variants.items():
-                    times[k].append(_ms(fn))
-            med = {k: tables.median(v) for k, v in times.items()}
-            row = {"scene": name, "cameras": n, "width_px": w, "height_px": h, **{f"{k}_ms": m for k, m in med.items()}}
-            row |= {f"{k}_fps": n * 1e3 / m for k, m in med.items()}  # camera-frames per second
+                    wall_ms, cpu_ms = _ms(fn)
+                    times[k].append(wall_ms)
+                    cpu[k].append(cpu_ms)
+            wall = {k: tables.median(v) for k, v in times.items()}
+            med = {k: tables.median(v) for k, v in cpu.items()}  # the ratios below are of CPU time
+            row = {"scene": name, "cameras": n, "width_px": w, "height_px": h, **{f"{k}_wall_ms": m for k, m in wall.items()},
+                   **{f"{k}_cpu_ms": m for k, m in med.items()}}
+            # camera-frames per CPU-second of this process (on 2 cores a quiet machine's wall fps is up to 2× this)
+            row |= {f"{k}_fps": n * 1e3 / m for k, m in med.items()}
+            row |= {f"{k}_wall_fps": n * 1e3 / m for k, m in wall.items()}
             row["batch_over_bare"] = med["bare"] / med["batch"]
             row["batch_over_single"] = med["single"] / med["batch"]
             row["gt_cost_single"] = med["single_gt"] / med["single"]
@@ -124,6 +137,7 @@ def profile_instant(renderer, world, gt, spec, w: int, h: int, repeats: int, n: 
     stages: dict[str, list[float]] = {k: [] for k in ("world_state", "set_world_state", "rgb_render", "rgb_readback", "label_render",
                                                        "label_readback", "ground_truth", "jpeg_encode", "instant")}
     tick, t_s = 2, SIM_TIME_S
+    c_start, t_start = time.process_time(), time.perf_counter()
     for _ in range(repeats + 1):
         tick += 1
         t_s += 1 / 15
@@ -150,7 +164,8 @@ def profile_instant(renderer, world, gt, spec, w: int, h: int, repeats: int, n: 
         stages["ground_truth"].append((t4 - t3) * 1e3)
         stages["jpeg_encode"].append((t5 - t4) * 1e3)
         stages["instant"].append((t5 - t0) * 1e3)
-    return {"cameras": n, "width_px": w, "height_px": h, **{f"{k}_ms": tables.median(v) for k, v in stages.items()}}
+    cpu_share = (time.process_time() - c_start) / (time.perf_counter() - t_start)  # CPU-seconds per wall second
+    return {"cameras": n, "width_px": w, "height_px": h, "cpu_per_wall": cpu_share, **{f"{k}_ms": tables.median(v) for k, v in stages.items()}}
 
 
 COLUMNS = [

@@ -10,7 +10,10 @@ process's main thread; a client in its own process creates the cameras at the sc
 poses (the k-th copy of a pose turned 9°·k, as benchmarks/multiview.py) and counts what
 arrives. Each case runs twice, interleaved: the renderer as it is (``render_many``: the
 cameras of one instant and size in one multi-view call) and one camera at a time (the same
-renderer with ``render_many`` hidden), so the ratio is from one run.
+renderer with ``render_many`` hidden), so the ratio is from one run. Beside the delivered
+(wall-clock) fps, frames per CPU-second of the server process (sampled over the client's
+counting window): on a machine others load, the steadier figure (a quiet 2-core machine
+delivers up to that, times the cores Blender keeps busy).
 """
 
 from __future__ import annotations
@@ -20,6 +23,9 @@ import json
 import subprocess
 import sys
 import threading
+import time
+
+import numpy as np
 
 import scenes
 from benchmarks import tables
@@ -55,7 +61,11 @@ def run_client(endpoint: str, plan: dict) -> dict:
                             fov_deg=cam["fov_deg"], width_px=WIDTH_PX, height_px=HEIGHT_PX, fps=30,
                             passes=["rgb"] if k % 2 == 0 else ["semantic"], ground_truth=plan["ground_truth"])
             names.append(name)
+        start = time.monotonic()
         out = _count_frames(c, names, plan["seconds"])
+        # the counting window, after _count_frames' half-second warm-up (CLOCK_MONOTONIC: the
+        # server's perf_counter reads the same clock)
+        out["window_s"] = (start + 0.5, time.monotonic())
         for name in names:
             c.delete_camera(name)
     return out
@@ -77,12 +87,26 @@ def serve_once(spec, renderer, plan: dict) -> dict:
         finally:
             server.stop()
 
+    samples: list[tuple[float, float]] = []  # (monotonic s, this process's CPU s)
+    stop = threading.Event()
+
+    def sample():
+        while not stop.wait(0.05):
+            samples.append((time.perf_counter(), time.process_time()))
+
+    sampler = threading.Thread(target=sample, daemon=True)
     thread = threading.Thread(target=drive)
+    sampler.start()
     thread.start()
     server.serve_forever()
     thread.join()
+    stop.set()
+    sampler.join()
     if "error" in result:
         raise RuntimeError(f"the benchmark client failed:\n{result['error']}")
+    t, c = np.array(samples).T
+    t0, t1 = result["window_s"]
+    result["server_cpu_s"] = float(np.interp(t1, t, c) - np.interp(t0, t, c))
     return result
 
 
@@ -94,7 +118,7 @@ def camera_poses(spec, state, n: int) -> list[dict]:
     return poses
 
 
-def measure_scene(name: str, counts: list[int], seconds: float, truths: list[bool]) -> list[dict]:
+def measure_scene(name: str, counts: list[int], seconds: float, truths: list[bool], repeats: int = 2) -> list[dict]:
     from mss_server.blender import BlenderRenderer
     from mss_server.world import state_at_once
 
@@ -109,15 +133,18 @@ def measure_scene(name: str, counts: list[int], seconds: float, truths: list[boo
             for truth in truths:
                 plan = {"cameras": poses, "ground_truth": truth, "seconds": seconds}
                 got = {"one_at_a_time": [], "multi_view": []}
-                for _ in range(2):  # A B A B
+                for _ in range(repeats):  # A B A B …
                     got["one_at_a_time"].append(serve_once(spec, OneAtATime(renderer), plan))
                     got["multi_view"].append(serve_once(spec, KeepOpen(renderer), plan))
                 row = {"scene": name, "cameras": n, "ground_truth": truth, "seed_fps": SEED_FPS.get(n)}
                 for variant, runs in got.items():
                     per_camera = [sum(r["camera_fps"]) / n for r in runs]
                     row[f"{variant}_fps"] = tables.median(per_camera)
+                    # frames per CPU-second of the server process: steady on a shared machine
+                    row[f"{variant}_cpu_fps"] = tables.median([r["frames"] * (r["seconds"] / (r["window_s"][1] - r["window_s"][0]))
+                                                               / r["server_cpu_s"] / n for r in runs])
                     row[f"{variant}_dropped"] = sum(r["dropped"] for r in runs)
-                row["multi_view_over_one"] = row["multi_view_fps"] / row["one_at_a_time_fps"]
+                row["multi_view_over_one"] = row["multi_view_cpu_fps"] / row["one_at_a_time_cpu_fps"]
                 rows.append(row)
                 print(json.dumps(row), flush=True)
     finally:
@@ -127,7 +154,8 @@ def measure_scene(name: str, counts: list[int], seconds: float, truths: list[boo
 
 COLUMNS = [("scene", "scene", ""), ("cameras", "cameras", "d"), ("ground truth", lambda r: "on" if r["ground_truth"] else "off", ""),
            ("seed (Unity, GPU) fps/camera", "seed_fps", ".0f"), ("one at a time fps/camera", "one_at_a_time_fps", ".2f"),
-           ("multi-view fps/camera", "multi_view_fps", ".2f"), ("multi-view / one at a time", "multi_view_over_one", ".2f")]
+           ("multi-view fps/camera", "multi_view_fps", ".2f"), ("one at a time, per CPU-s", "one_at_a_time_cpu_fps", ".2f"),
+           ("multi-view, per CPU-s", "multi_view_cpu_fps", ".2f"), ("multi-view / one at a time (CPU)", "multi_view_over_one", ".2f")]
 
 
 def main() -> None:
@@ -139,12 +167,13 @@ def main() -> None:
     parser.add_argument("--counts", default="2,10,30")
     parser.add_argument("--seconds", type=float, default=6.0)
     parser.add_argument("--truth", default="off,on", help="per-object ground truth: off, on or off,on")
+    parser.add_argument("--repeats", type=int, default=2, help="A/B pairs per case")
     parser.add_argument("--json")
     args = parser.parse_args()
     truths = [t == "on" for t in args.truth.split(",")]
     rows = []
     for name in args.scenes.split(","):
-        rows += measure_scene(name, [int(x) for x in args.counts.split(",")], args.seconds, truths)
+        rows += measure_scene(name, [int(x) for x in args.counts.split(",")], args.seconds, truths, args.repeats)
     print(tables.markdown(rows, COLUMNS))
     if args.json:
         with open(args.json, "w") as f:

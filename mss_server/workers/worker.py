@@ -26,7 +26,7 @@ from typing import Callable
 
 import zmq
 
-from mss_server.renderer import Renderer
+from mss_server.renderer import Renderer, render_jobs
 from mss_server.workers import wire
 from scenes.spec import SceneSpec
 
@@ -144,13 +144,19 @@ class Worker:
             for job in header.get("jobs", []):
                 self._to_io(pipe, wire.message("failed", batch=batch, camera=job["view"]["name"], error=f"{type(exc).__name__}: {exc}"))
             return
-        for view, passes, quality in jobs:
+        # The message's cameras together: one multi-view call per size where the renderer batches.
+        try:
+            outs = render_jobs(renderer, jobs)
+        except Exception as exc:  # the batch call itself failed: every camera of it
+            outs = [exc] * len(jobs)
+        for (view, _, _), out in zip(jobs, outs):
             try:
-                out = renderer.render(view, passes, quality)
+                if isinstance(out, Exception):
+                    raise out
                 self.cameras_rendered.add(view.name)
                 reply = wire.result_message(batch, out)
             except Exception as exc:  # one camera fails, the others go on
-                log.exception("render failed for camera %s (batch %d)", view.name, batch)
+                log.error("render failed for camera %s (batch %d)", view.name, batch, exc_info=exc)
                 reply = wire.message("failed", batch=batch, camera=view.name, error=f"{type(exc).__name__}: {exc}")
             self._to_io(pipe, reply, copy=False)
 
