@@ -21,7 +21,7 @@ from scenes.spec import Box, EntityPart
 from scenes.vehicles import plate_text
 
 LAMP_LIT_RGB = {"brake": (255, 35, 25), "indicator_left": (255, 165, 0), "indicator_right": (255, 165, 0)}
-LAMP_LIT_STRENGTH = 8.0  # lit by day too; stronger washes the red out to white
+LAMP_LIT_STRENGTH = 4.0  # lit by day too; stronger washes the red out to white under AgX
 PLATE_PX = (56, 256)  # height, width: ≈ 2 px per mm of a 520 mm plate
 SHARP_ANGLE_DEG = 50.0  # sharper edges stay sharp: the bodies' 45° bevels shade round, a box stays a box
 WORKBENCH_METALLIC = 0.4
