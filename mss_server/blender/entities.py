@@ -14,7 +14,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import bpy
-import numpy as np
 from mathutils import Matrix
 
 from mss_server.blender import scene_build, vehicle_look
@@ -43,12 +42,6 @@ class _Instance:
     pose: dict[str, float] = field(default_factory=dict)
     lamps: frozenset[str] = frozenset()  # the vehicle lamps lit now
     plate: "vehicle_look.Plate | None" = None  # its licence plates' material, when the model has plates
-
-
-def set_positions(mesh: bpy.types.Mesh, vertices: np.ndarray) -> None:
-    """Rewrite a mesh's vertex positions: through the ``position`` attribute, 0.003 ms for a
-    car's 580 vertices where ``vertices.foreach_set("co")`` takes 0.5 ms."""
-    mesh.attributes["position"].data.foreach_set("vector", np.ascontiguousarray(vertices, dtype=np.float32).ravel())
 
 
 class EntityPool:
@@ -101,7 +94,7 @@ class EntityPool:
         inst.obj.hide_render = True
         inst.entity = None
         if inst.pose:  # back to the rest pose, so the next entity starts from it
-            set_positions(inst.obj.data, inst.model.geometry.vertices)
+            scene_build.set_positions(inst.obj.data, inst.model.geometry.vertices)
             inst.obj.data.update()
             inst.pose = {}
         inst.model.free.append(inst)
@@ -111,7 +104,7 @@ class EntityPool:
             return
         vertices = inst.model.geometry.posed(joints)
         mesh = inst.obj.data
-        set_positions(mesh, vertices)
+        scene_build.set_positions(mesh, vertices)
         mesh.update()
         inst.pose = dict(joints)
 

@@ -132,6 +132,6 @@ class PeoplePool:
             key = tuple(sorted(state.joints.items()))
             if key != person.pose_key:
                 mesh = person.obj.data
-                mesh.vertices.foreach_set("co", person.model.posed(state.joints).astype(np.float32).ravel())
+                scene_build.set_positions(mesh, person.model.posed(state.joints))
                 mesh.update()
                 person.pose_key = key
