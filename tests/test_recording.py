@@ -25,6 +25,7 @@ def assert_same_world(a, b):
         assert np.array_equal(ea.world_from_entity, eb.world_from_entity), name
         assert np.array_equal(ea.velocity_mps, eb.velocity_mps), name
         assert ea.joints == eb.joints, name
+        assert ea.lamps == eb.lamps, name  # brake lights and indicators replay too
     assert a.signals == b.signals
 
 
@@ -161,6 +162,7 @@ def test_the_city_and_its_events_come_back_with_the_replay(tmp_path):
     live = _record(spec, path, instants, step_s=1 / 30)
     live_events = [e for s in live for e in s.events]
     assert {e["type"] for e in live_events} & {"lane_change", "overtake", "crossing_start"}
+    assert any(e.lamps for s in live for e in s.entities.values())  # something brakes or signals
     replay = ReplayWorld(path, spec)
     replayed = [replay.state_at(k, t) for k, t in enumerate(instants)]
     for a, b in zip(live, replayed):

@@ -71,7 +71,7 @@ def scene_hash(spec: SceneSpec) -> str:
 
 def _dynamic(e: EntityState) -> list:
     joints = [e.joints[k] for k in sorted(e.joints)]
-    return [e.world_from_entity.ravel().tolist(), e.velocity_mps.tolist(), e.lane_id, joints]
+    return [e.world_from_entity.ravel().tolist(), e.velocity_mps.tolist(), e.lane_id, joints, sorted(e.lamps)]
 
 
 def _static(e: EntityState) -> list:
@@ -256,11 +256,12 @@ def read_states(path: Path) -> Iterator[RecordedState]:
             order = line["order"]
             static = {n: static[n] for n in order}
             entities = {n: entities[n] for n in order if n in entities}
-        for name, pose, velocity, lane_id, joint_values in line.get("e", ()):
+        for name, pose, velocity, lane_id, joint_values, *lamps in line.get("e", ()):  # lamps: absent in older files
             iid, class_name, template, joint_names = static[name]
             pose_m = np.array(pose, dtype=float).reshape(4, 4)
             entities[name] = EntityState(name, iid, class_name, pose_m, np.array(velocity, dtype=float), template=template,
-                                         joints=dict(zip(joint_names, joint_values)), lane_id=lane_id)
+                                         joints=dict(zip(joint_names, joint_values)), lane_id=lane_id,
+                                         lamps=frozenset(lamps[0]) if lamps else frozenset())
         if "signals" in line:
             signals = line["signals"]
         state = WorldState(tick=line["tick"] if line["tick"] is not None else -1, sim_time_s=line["t"],
@@ -283,7 +284,7 @@ def _interpolate(a: WorldState, b: WorldState, w: float, tick: int, t_s: float) 
         pose[:3, 3] = (1 - w) * ea.world_from_entity[:3, 3] + w * eb.world_from_entity[:3, 3]
         joints = {k: (1 - w) * v + w * eb.joints.get(k, v) for k, v in ea.joints.items()}
         out[name] = EntityState(name, ea.instance_id, ea.class_name, pose, (1 - w) * ea.velocity_mps + w * eb.velocity_mps,
-                                template=ea.template, joints=joints, lane_id=ea.lane_id)
+                                template=ea.template, joints=joints, lane_id=ea.lane_id, lamps=ea.lamps)
     return WorldState(tick=tick, sim_time_s=t_s, entities=out, signals=dict(a.signals))
 
 
