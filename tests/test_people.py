@@ -255,3 +255,15 @@ def test_batched_bone_transforms_equal_the_composition_of_each_rotation():
             parent = skeleton.PARENT_INDEX[k]
             expected.append(own if parent < 0 else expected[parent] @ own)
         np.testing.assert_allclose(skeleton.bone_transforms(m.pivots, pose), np.array(expected)[:, :3, :], atol=1e-12)
+
+
+@pytest.mark.slow
+def test_the_cached_body_shapes_are_what_the_builder_makes():
+    """assets/people/bodies.npz is a cache, not a source: rebuilding a build gives it back."""
+    build = body.BUILDS[body.BUILD_INDEX["child_girl"]]  # the smallest grid: the quickest to rebuild
+    fresh = body.build_base(build)
+    cached = body.base_bodies()[body.BUILD_INDEX["child_girl"]]
+    np.testing.assert_array_equal(fresh.faces, cached.faces)
+    np.testing.assert_allclose(fresh.vertices, cached.vertices, atol=1e-6)
+    np.testing.assert_array_equal(fresh.weight_bone, cached.weight_bone)
+    np.testing.assert_allclose(fresh.weight, cached.weight, atol=1e-6)
