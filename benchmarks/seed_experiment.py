@@ -61,11 +61,7 @@ def run_client(endpoint: str, plan: dict) -> dict:
                             fov_deg=cam["fov_deg"], width_px=WIDTH_PX, height_px=HEIGHT_PX, fps=30,
                             passes=["rgb"] if k % 2 == 0 else ["semantic"], ground_truth=plan["ground_truth"])
             names.append(name)
-        start = time.monotonic()
-        out = _count_frames(c, names, plan["seconds"])
-        # the counting window, after _count_frames' half-second warm-up (CLOCK_MONOTONIC: the
-        # server's perf_counter reads the same clock)
-        out["window_s"] = (start + 0.5, time.monotonic())
+        out = _count_frames(c, names, plan["seconds"])  # its window_s: the server's perf_counter reads the same clock
         for name in names:
             c.delete_camera(name)
     return out
@@ -141,8 +137,7 @@ def measure_scene(name: str, counts: list[int], seconds: float, truths: list[boo
                     per_camera = [sum(r["camera_fps"]) / n for r in runs]
                     row[f"{variant}_fps"] = tables.median(per_camera)
                     # frames per CPU-second of the server process: steady on a shared machine
-                    row[f"{variant}_cpu_fps"] = tables.median([r["frames"] * (r["seconds"] / (r["window_s"][1] - r["window_s"][0]))
-                                                               / r["server_cpu_s"] / n for r in runs])
+                    row[f"{variant}_cpu_fps"] = tables.median([r["frames"] / r["server_cpu_s"] / n for r in runs])
                     row[f"{variant}_dropped"] = sum(r["dropped"] for r in runs)
                 row["multi_view_over_one"] = row["multi_view_cpu_fps"] / row["one_at_a_time_cpu_fps"]
                 rows.append(row)

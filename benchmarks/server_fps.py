@@ -109,7 +109,8 @@ def _count_frames(c, names: list[str], seconds: float) -> dict:
     # A count over a window is off by up to one frame per camera (the window's phase); the
     # first-to-last interval is not, where a camera sent at least three frames.
     rates = [(len(t) - 1) / (t[-1] - t[0]) if len(t) >= 3 and t[-1] > t[0] else len(t) / elapsed for t in arrivals.values()]
-    return {"frames": sum(len(t) for t in arrivals.values()), "seconds": elapsed, "dropped": dropped, "camera_fps": rates}
+    return {"frames": sum(len(t) for t in arrivals.values()), "seconds": elapsed, "dropped": dropped, "camera_fps": rates,
+            "window_s": (t0, t0 + elapsed)}  # CLOCK_MONOTONIC, the same clock in every process
 
 
 def _latency(c, name: str, frames: int) -> dict:
