@@ -106,8 +106,11 @@ def box(name: str, x0: float, y0: float, x1: float, y1: float) -> Area:
 
 # Crowd anomalies (scenarios, docs/scenarios.md), through each agent's desired speed in JuPedSim:
 # - runs: the person runs at ``speed_mps`` (3.5 m/s: a jog) for the window;
-# - loiters: the person stops where they are and stays for the window.
-CrowdAnomalyType = Literal["runs", "loiters"]
+# - loiters: the person stops where they are and stays for the window;
+# - against_flow: the person turns round, walks back the way they came (a waypoint up to
+#   AGAINST_FLOW_M behind them) against the people behind, then leaves by the nearest exit.
+CrowdAnomalyType = Literal["runs", "loiters", "against_flow"]
+AGAINST_FLOW_M = 6.0
 RUN_SPEED_MPS = 3.5
 
 

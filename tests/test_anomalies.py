@@ -163,3 +163,16 @@ def test_anomaly_events_start_and_end_with_the_entity_and_its_start_time():
     assert events[0].details == {"anomaly": "speeding"} and events[1].details == {"anomaly": "speeding", "start_s": 1.0}
     # On in the first state: its start is that state.
     assert [e.type for e in EventDetector().update(_state(0.0, "runs"))] == ["anomaly_start"]
+
+
+def test_against_the_flow_turns_round_and_walks_back():
+    crowd = _hall([CrowdAnomaly(type="against_flow", start_s=1.0, duration_s=4.0)])
+    states = [crowd.state_at(k * 0.05) for k in range(0, 101)]
+    (e,) = crowd.anomaly_log()
+    assert e["start_s"] == pytest.approx(1.0, abs=0.011)
+    track = {round(i * 0.05, 2): p for i, s in enumerate(states) for p in s if p.id == e["person"]}
+    heading_before = np.array([math.cos(track[0.95].yaw_rad), math.sin(track[0.95].yaw_rad)])
+    # Within two seconds they walk the other way: their displacement opposes their heading before.
+    moved = track[3.0].position_m[:2] - track[1.0].position_m[:2]
+    assert float(np.linalg.norm(moved)) > 0.5 and float(moved @ heading_before) < 0, (moved, heading_before)
+    assert all(track[t].anomaly == "against_flow" for t in track if 1.05 <= t <= 4.95)

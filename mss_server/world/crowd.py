@@ -34,7 +34,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from scenes.crowd_spec import CrowdSpec, exit_polygon, free_floor, standing_region
+from scenes.crowd_spec import AGAINST_FLOW_M, CrowdSpec, exit_polygon, free_floor, standing_region
 
 # One gait cycle (left step + right step) of an adult at normal speed.
 GAIT_CYCLE_M = 1.4
@@ -225,6 +225,7 @@ class Crowd:
         self._stage_area: dict[int, str] = {}
         self._goal_spots: list[list[int]] = []
         self._exit_stages: list[int] = []
+        self._exit_points: dict[int, tuple[float, float]] = {}
         self._entrances: list[tuple[str, _Sampler]] = []
         self._everywhere: _Sampler | None = None
         self._build_stages()
@@ -267,7 +268,9 @@ class Crowd:
         for a in spec.entrances:
             self._entrances.append((a.name, _Sampler(_largest(home.intersection(a.polygon())))))
         for a in spec.exits:
-            stage = self._sim.add_exit_stage(exit_polygon(a, self.walkable))
+            piece = exit_polygon(a, self.walkable)
+            stage = self._sim.add_exit_stage(piece)
+            self._exit_points[stage] = (piece.centroid.x, piece.centroid.y)
             self._exit_stages.append(stage)
             self._stage_area[stage] = a.name
         for a in spec.goals:
@@ -495,9 +498,38 @@ class Crowd:
             person = self._people[jid]
             run[1], run[2], run[4] = pick, t_s, person.v0_mps
             self.anomaly_active[pick] = a.type
+            if a.type == "against_flow":
+                self._turn_back(jid, person)
+                continue
             person.v0_mps = a.speed_mps if a.type == "runs" else 0.0
             if not person.lingering:
                 self._sim.agent(jid).model.v0 = person.v0_mps
+
+    def _turn_back(self, jid: int, person: _Person) -> None:
+        """Send ``jid`` to a spot behind them, then out by the nearest exit: a new journey."""
+        agent = self._sim.agent(jid)
+        x, y = agent.position
+        row = self._frame.jids.index(jid)
+        yaw = float(self._frame.yaw1[row])
+        home = self._everywhere.poly
+        back = None
+        for d in (AGAINST_FLOW_M, AGAINST_FLOW_M * 2 / 3, AGAINST_FLOW_M / 3):
+            bx, by = x - d * math.cos(yaw), y - d * math.sin(yaw)
+            if shapely.contains_xy(home, bx, by):
+                back = (bx, by)
+                break
+        exits = [(math.dist((x, y), self._exit_points[s]), s) for s in self._exit_stages]
+        out = min(exits)[1]
+        stages = ([self._sim.add_waypoint_stage(back, GOAL_REACH_M)] if back is not None else []) + [out]
+        for s in stages[:-1]:
+            self._stage_area[s] = "against_flow"
+        journey = jps.JourneyDescription(stages)
+        for a, b in zip(stages, stages[1:]):
+            journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
+        self._sim.switch_agent_journey(jid, self._sim.add_journey(journey), stages[0])
+        person.stage = stages[0]
+        # The turn-back waypoint counts as a goal with no lingering, so _reached does not misread it.
+        person.linger_s = deque([0.0] * (len(stages) - 1))
 
     def anomaly_log(self) -> list[dict]:
         """The scripted anomalies that started: type, person, start_s, end_s (None: still on)."""
