@@ -61,6 +61,7 @@ class _Shape:
     # A closed surface split into its triangles (P×3 vertex indices, counter-clockwise from
     # outside): only the triangles facing a camera can bound what it sees of the surface.
     closed_faces: np.ndarray | None = None
+    face_across: np.ndarray | None = None  # F×3: the face on the other side of edge k (vertex k → k+1)
 
 
 def _split(model: EntityModel) -> _Shape:
@@ -68,7 +69,7 @@ def _split(model: EntityModel) -> _Shape:
         faces = np.asarray(model.faces, dtype=np.intp)
         n = len(faces)
         return _Shape(faces.ravel(), faces[:, [1, 2, 0]].ravel(), np.repeat(np.arange(n, dtype=np.intp), 3),
-                      np.arange(0, 3 * n, 3, dtype=np.intp), tuple(faces), closed_faces=faces)
+                      np.arange(0, 3 * n, 3, dtype=np.intp), tuple(faces), closed_faces=faces, face_across=_face_across(faces))
     pieces = []  # (vertex indices, triangles)
     convex = []  # (part, vertex indices, triangles) of the closed convex parts
     for k, part in enumerate(model.parts):
@@ -113,6 +114,19 @@ def _inside(points: np.ndarray, vertices: np.ndarray, faces: np.ndarray, tol_m: 
     normal, origin = normal[ok], tri[ok, 0]
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     return bool(np.all(points @ normal.T - np.einsum("ij,ij->i", normal, origin) <= tol_m))
+
+
+def _face_across(faces: np.ndarray) -> np.ndarray:
+    """For a closed manifold mesh, the face across each edge of each face (F×3)."""
+    start, end = faces.ravel(), faces[:, [1, 2, 0]].ravel()
+    n = int(faces.max()) + 1
+    forward = start.astype(np.int64) * n + end  # each directed edge once: the mesh is oriented
+    backward = end.astype(np.int64) * n + start
+    order = np.argsort(forward)
+    match = order[np.searchsorted(forward[order], backward)]
+    if not np.array_equal(forward[match], backward):
+        raise ValueError("not a closed, consistently oriented surface")
+    return (match // 3).reshape(-1, 3)
 
 
 def box_corners(lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
@@ -199,6 +213,44 @@ def rasterise_pieces(segments: np.ndarray, segment_piece: np.ndarray, piece_item
         counts -= np.bincount((base + end)[ok].astype(np.intp), minlength=size + 1)
     covered = np.cumsum(counts[:size]) > 0
     return [covered[b:b + hi * rl].reshape(hi, rl)[:, :wi] for b, hi, rl, wi in zip(item_base, h, row_len, w)]
+
+
+def rasterise_outline(uv: np.ndarray, faces: np.ndarray, face_across: np.ndarray, cam: np.ndarray, roi) -> np.ndarray:
+    """The pixels of ``roi`` whose centres a closed surface covers, from its outline alone.
+
+    The union of a closed surface's camera-facing triangles is its projection, and it is
+    where their summed coverage (the winding number of their edges) is positive. An edge
+    shared by two facing triangles is crossed once each way and cancels; what is left are
+    the outline edges, tens of times fewer than all edges. Each adds its direction (+1 down,
+    -1 up) at the pixel centres to the right of where it crosses a pixel row (rows half-open
+    at the vertices, so a vertex on a row counts once); a running sum along the row is the
+    winding number. ``uv``: N×2 projected vertices, ``cam`` their camera coordinates (all in
+    front of the camera), ``faces`` counter-clockwise from outside, ``face_across`` each
+    face's neighbours (:func:`_face_across`)."""
+    x0, y0, x1, y1 = roi
+    w, h = x1 - x0, y1 - y0
+    if w <= 0 or h <= 0:
+        return np.zeros((max(h, 0), max(w, 0)), dtype=bool)
+    a, b, c = cam[faces[:, 0]], cam[faces[:, 1]], cam[faces[:, 2]]
+    facing = np.einsum("ij,ij->i", np.cross(b - a, c - a), a) < 0
+    # An edge of a facing triangle is on the outline when the triangle across it faces away.
+    outline = facing[:, None] & ~facing[face_across]
+    start, end = faces[outline], faces[:, [1, 2, 0]][outline]
+    p, q = uv[start], uv[end]
+    v_lo, v_hi = np.minimum(p[:, 1], q[:, 1]), np.maximum(p[:, 1], q[:, 1])
+    first = np.maximum(np.ceil(v_lo), y0).astype(np.intp)
+    last = np.minimum(np.ceil(v_hi), y1).astype(np.intp)  # exclusive
+    count = np.maximum(last - first, 0)
+    seg = np.repeat(np.arange(len(count)), count)
+    row = first[seg] + (np.arange(len(seg)) - np.repeat(np.cumsum(count) - count, count))
+    t = (row - p[seg, 1]) / (q[seg, 1] - p[seg, 1])
+    x = p[seg, 0] + t * (q[seg, 0] - p[seg, 0])
+    col = np.clip(np.ceil(x - x0), 0, w).astype(np.intp)  # the first pixel centre at or right of the crossing
+    direction = np.where(q[seg, 1] > p[seg, 1], 1, -1)
+    events = np.zeros(h * (w + 1), dtype=np.int64)
+    np.add.at(events, (row - y0) * (w + 1) + col, direction)
+    winding = np.cumsum(events.reshape(h, w + 1), axis=1)[:, :w]
+    return winding != 0
 
 
 class GroundTruth:
@@ -378,15 +430,30 @@ class GroundTruth:
         return (local @ pose[:3, :3].T + (pose[:3, 3] - C)) @ R_wc
 
     def _rasterise(self, entities: list[EntityState], rois, K, R_wc, C, near: float) -> list[np.ndarray]:
-        """Each entity's unoccluded silhouette over its region of interest: in batches of about
-        _BATCH_PX pixels of regions, which bounds the memory of a frame full of large objects."""
-        canvases, start, area = [], 0, 0
-        for end, (x0, y0, x1, y1) in enumerate(rois, start=1):
+        """Each entity's unoccluded silhouette over its region of interest. A closed surface
+        wholly in front of the camera by its outline (:func:`rasterise_outline`); the rest in
+        batches of about _BATCH_PX pixels of regions, which bounds the memory of a frame full
+        of large objects."""
+        out: list[np.ndarray | None] = [None] * len(entities)
+        rest = []
+        for k, (entity, roi) in enumerate(zip(entities, rois)):
+            shape = self._shape_of(entity.template)
+            if shape.closed_faces is not None:
+                cam = self._camera_vertices(entity, R_wc, C)
+                if cam[:, 2].min() >= near:
+                    out[k] = rasterise_outline(_project(K, cam), shape.closed_faces, shape.face_across, cam, roi)
+                    continue
+            rest.append(k)
+        start, area = 0, 0
+        for end, k in enumerate(rest, start=1):
+            x0, y0, x1, y1 = rois[k]
             area += max(0, x1 - x0) * max(0, y1 - y0)
-            if area >= _BATCH_PX or end == len(rois):
-                canvases += self._rasterise_batch(entities[start:end], rois[start:end], K, R_wc, C, near)
+            if area >= _BATCH_PX or end == len(rest):
+                chunk = rest[start:end]
+                for j, canvas in zip(chunk, self._rasterise_batch([entities[j] for j in chunk], [rois[j] for j in chunk], K, R_wc, C, near)):
+                    out[j] = canvas
                 start, area = end, 0
-        return canvases
+        return out
 
     def _rasterise_batch(self, entities: list[EntityState], rois, K, R_wc, C, near: float) -> list[np.ndarray]:
         segments, segment_piece, piece_item = [], [], []
