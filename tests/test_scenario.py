@@ -162,3 +162,26 @@ def test_600_vehicles_and_300_pedestrians_all_on_the_road():
           f"{teleports} teleports, {traffic.collisions} collisions")
     # SUMO inserts a vehicle where there is room: the rest wait their turn, none is lost or jumps.
     assert present + waiting == 600 and present >= 300 and len(state.persons) == 300 and teleports == 0
+
+
+def _recorded(spec, path) -> str:
+    import gzip
+
+    from mss_server.world.recording import open_world
+
+    world = open_world(spec, record_path=path)
+    try:
+        for k in range(31):
+            world.state_at(k, k / 10)
+    finally:
+        world.close()
+    with gzip.open(path, "rt", encoding="utf-8") as f:
+        return f.read()
+
+
+def test_same_scenario_and_seed_record_the_same_world_byte_for_byte(tmp_path):
+    s = sc.parse_scenario(GOOD.replace("start_s = 2.0", "start_s = 0.5"))
+    a = _recorded(sc.build(s), tmp_path / "a.jsonl.gz")
+    b = _recorded(sc.build(s), tmp_path / "b.jsonl.gz")
+    assert a == b and '"anomaly_start"' in a and '"anomaly_end"' in a
+    assert _recorded(sc.build(sc.with_overrides(s, seed=6)), tmp_path / "c.jsonl.gz") != a
