@@ -267,3 +267,28 @@ def test_the_cached_body_shapes_are_what_the_builder_makes():
     np.testing.assert_allclose(fresh.vertices, cached.vertices, atol=1e-6)
     np.testing.assert_array_equal(fresh.weight_bone, cached.weight_bone)
     np.testing.assert_allclose(fresh.weight, cached.weight, atol=1e-6)
+
+
+def test_the_outline_rasteriser_equals_rasterising_every_facing_triangle():
+    """Two exact ways to the same silhouette: the outline's winding number (the fast path)
+    and the union of every camera-facing triangle, over whole and clipped regions."""
+    identity = IDS[7]
+    spec, state, _ = _one_person_scene(identity)
+    gt = GroundTruth(spec)
+    entity = state.entities["p"]
+    rng = np.random.default_rng(5)
+    for k in range(12):
+        az = rng.uniform(0, 2 * math.pi)
+        d = rng.uniform(2.5, 12.0)
+        eye = [d * math.cos(az), d * math.sin(az), rng.uniform(0.3, 4.0)]
+        view = CameraView(name="c", width_px=96, height_px=72, fov_deg=float(rng.uniform(20, 70)),
+                          world_from_camera=geometry.look_at(eye_m=eye, target_m=[0.0, 0.0, 0.9]))
+        T = view.world_from_camera
+        gt._use_state(state)
+        rois = [(0, 0, 96, 72), (10, 5, 60, 50), (-20, -10, 40, 90)]
+        fast = gt._rasterise([entity] * len(rois), rois, view.K, T[:3, :3], T[:3, 3], view.near_m)
+        slow = gt._rasterise_batch([entity] * len(rois), rois, view.K, T[:3, :3], T[:3, 3], view.near_m)
+        for f, s in zip(fast, slow):
+            assert f.shape == s.shape
+            assert np.count_nonzero(f ^ s) <= 1, k  # a pixel centre exactly on an edge may go either way
+        assert fast[0].any()
