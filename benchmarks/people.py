@@ -246,14 +246,17 @@ def real_photos() -> dict:
     }
 
 
-def measure(quick: bool = False) -> dict:
+def measure(quick: bool = False, engines: tuple[str, ...] | None = None) -> dict:
     from mss_server.blender import BlenderRenderer
 
     hog = _hog()
     body = _cascade("haarcascade_fullbody.xml")
     face = _cascade("haarcascade_frontalface_default.xml")
     instants = (20.0, 35.0) if quick else (20.0, 30.0, 40.0, 50.0, 60.0)
-    qualities = {"workbench": PRESETS["preview"]} if quick else {"workbench": PRESETS["preview"], "cycles_fast": PRESETS["cycles_fast"]}
+    qualities = {"workbench": PRESETS["preview"], "cycles_fast": PRESETS["cycles_fast"]}
+    if engines is None:
+        engines = ("workbench",) if quick else tuple(qualities)
+    qualities = {k: qualities[k] for k in engines}
     rows = []
     with BlenderRenderer() as renderer:
         for qname, quality in qualities.items():
@@ -286,9 +289,10 @@ def measure(quick: bool = False) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="Workbench only, fewer instants and close-ups")
+    parser.add_argument("--engines", help="comma-separated: workbench,cycles_fast (default: both; --quick: workbench)")
     parser.add_argument("--json", help="write the figures here")
     args = parser.parse_args()
-    result = measure(args.quick)
+    result = measure(args.quick, tuple(args.engines.split(",")) if args.engines else None)
     print(json.dumps(result, indent=1))
     if args.json:
         with open(args.json, "w") as f:
