@@ -142,6 +142,9 @@ class CrowdSpec(StrictModel):
     radius_m: Annotated[float, Field(ge=0.1, le=0.5)] = 0.2  # JuPedSim's default body disc
     linger_s: tuple[Annotated[float, Field(ge=0, le=3600)], Annotated[float, Field(ge=0, le=3600)]] = (5.0, 30.0)
     goals_per_person: tuple[Annotated[int, Field(ge=0, le=20)], Annotated[int, Field(ge=0, le=20)]] = (1, 3)
+    # People come in groups of this many (drawn per group): a group shares its visit — goals,
+    # speed, lingering — and its entrance, so its members walk together. (1, 1): everyone alone.
+    group_size: tuple[Annotated[int, Field(ge=1, le=5)], Annotated[int, Field(ge=1, le=5)]] = (1, 1)
     # JuPedSim's step; 0.01 s is the library's default and recommendation.
     step_s: Annotated[float, Field(gt=0, le=MAX_STEP_S)] = 0.01
     # Simulated before t = 0 so the hall is already lived in when the clock starts.
@@ -152,7 +155,7 @@ class CrowdSpec(StrictModel):
     seed: int = 0
     anomalies: list[CrowdAnomaly] = []
 
-    @field_validator("linger_s", "goals_per_person")
+    @field_validator("linger_s", "goals_per_person", "group_size")
     @classmethod
     def _ordered(cls, v: tuple) -> tuple:
         if v[0] > v[1]:

@@ -77,6 +77,8 @@ class Population(StrictModel):
     vehicles: Annotated[int, Field(ge=0, le=MAX_VEHICLES)] | None = None  # in the city, motor vehicles
     cyclists: Annotated[int, Field(ge=0, le=MAX_CYCLISTS)] | None = None
     pedestrians: Annotated[int, Field(ge=0, le=MAX_PEDESTRIANS)] | None = None
+    # Hall: people come in groups of [min, max] that walk together (CrowdSpec.group_size).
+    group_size: tuple[Annotated[int, Field(ge=1, le=5)], Annotated[int, Field(ge=1, le=5)]] | None = None
 
 
 class ScenarioEvent(StrictModel):
@@ -116,6 +118,8 @@ class Scenario(StrictModel):
                 fits = CROWD_ANOMALIES if hall else TRAFFIC_ANOMALIES
                 raise ValueError(f"event {i + 1}: {e.type!r} does not happen in {where}; there: {', '.join(fits)}")
         p = self.population
+        if not hall and p.group_size is not None:
+            raise ValueError("group_size is the hall's: city pedestrians walk alone")
         if hall and (p.vehicles or p.cyclists or p.pedestrians):
             raise ValueError("the hall has people, not vehicles, cyclists or pedestrians: set population.people")
         if hall and self.city_grid is not None:
@@ -136,7 +140,7 @@ class Scenario(StrictModel):
             lines.append(f"city_grid = {self.city_grid}")
         lines += ["", "[weather]"] + [f"{k} = {_toml(v)}" for k, v in self.weather.model_dump().items()]
         pop = {k: v for k, v in self.population.model_dump().items() if v is not None}
-        lines += ["", "[population]"] + [f"{k} = {v}" for k, v in pop.items()]
+        lines += ["", "[population]"] + [f"{k} = {list(v) if isinstance(v, tuple) else v}" for k, v in pop.items()]
         for e in self.events:
             lines += ["", "[[event]]"] + [f"{k} = {_toml(v)}" for k, v in e.model_dump().items() if v is not None]
         return "\n".join(lines) + "\n"
@@ -281,6 +285,8 @@ def _hall(s: Scenario) -> SceneSpec:
     data = crowd.model_dump()
     if s.population.people is not None:
         data["agents"] = s.population.people
+    if s.population.group_size is not None:
+        data["group_size"] = s.population.group_size
     data["anomalies"] = [CrowdAnomaly(type=e.type, start_s=e.start_s, duration_s=e.duration_s, person=e.entity, speed_mps=e.speed_mps).model_dump()
                          for e in s.events]
     crowd = CrowdSpec(**data)

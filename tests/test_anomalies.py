@@ -176,3 +176,23 @@ def test_against_the_flow_turns_round_and_walks_back():
     moved = track[3.0].position_m[:2] - track[1.0].position_m[:2]
     assert float(np.linalg.norm(moved)) > 0.5 and float(moved @ heading_before) < 0, (moved, heading_before)
     assert all(track[t].anomaly == "against_flow" for t in track if 1.05 <= t <= 4.95)
+
+
+def test_groups_walk_together():
+    """Groups of three share a visit and start side by side: they stay close (median spread
+    ~1–2 m measured) while people alone are spread over the hall (~10–15 m)."""
+
+    def spread(group_size):
+        base = eps_hall_crowd(True, seed=2).model_dump()
+        crowd = Crowd(CrowdSpec(**{**base, "agents": 60, "warmup_s": 0.0, "group_size": group_size}))
+        at = {p.id: p.position_m[:2] for p in crowd.state_at(10.0)}
+        out = []
+        for g in range(0, 60, 3):
+            names = [f"person-{k:05d}" for k in range(g, g + 3)]
+            if all(n in at for n in names):
+                out.append(np.mean([math.dist(at[a], at[b]) for a in names for b in names if a < b]))
+        return float(np.median(out)), len(out)
+
+    together, groups = spread((3, 3))
+    alone, _ = spread((1, 1))
+    assert groups >= 10 and together < 3.0 and alone > 3 * together, (together, alone)

@@ -54,6 +54,7 @@ GOAL_REACH_M = 0.5
 GOAL_SPOTS_MAX = 24
 GOAL_SPOT_SPACING_M = 0.8
 _TIME_EPS_S = 1e-9
+GROUP_SPREAD_M = 1.5  # the first people of a group stand this close to its first member
 
 
 class CrowdSimulationError(RuntimeError):
@@ -248,6 +249,9 @@ class Crowd:
         self._anomaly_runs = [[a, None, None, None, 0.0] for a in sorted(spec.anomalies, key=lambda a: a.start_s)]
         self.anomaly_active: dict[str, str] = {}
 
+        self._group_of: list[int] = []  # person → their group's first member
+        self._group_rng = random.Random(f"{spec.seed}/groups")
+        self._placed_at: dict[int, tuple[float, float]] = {}  # first people: where each group's first member stands
         self._place_first_people()
         self._frame = self._still_frame()
         for _ in range(self._warmup_steps):
@@ -293,12 +297,23 @@ class Crowd:
                 stages.append(stage)
             self._goal_spots.append(stages)
 
+    def _leader(self, k: int) -> int:
+        """The first member of person ``k``'s group (``k`` itself when alone)."""
+        lo, hi = self.spec.group_size
+        if hi == 1:
+            return k
+        while len(self._group_of) <= k:
+            start = len(self._group_of)
+            self._group_of += [start] * self._group_rng.randint(lo, hi)
+        return self._group_of[k]
+
     def _plan(self, k: int, first: bool) -> _Plan:
         """Person ``k``'s visit. Drawn from their own generator, so it does not depend on
         what happened to anyone else (nor on the step size): only where and when they
         appear does."""
         spec = self.spec
-        rng = random.Random(f"{spec.seed}/person/{k}")
+        # A group's members draw their visit from its first member's generator: the same visit.
+        rng = random.Random(f"{spec.seed}/person/{self._leader(k)}")
         lo, hi = spec.goals_per_person
         # The first people are part-way through their visit: some of their goals are done.
         n_goals = min(rng.randint(0 if first else lo, hi), len(self._goal_spots))
@@ -360,6 +375,11 @@ class Crowd:
             if spec.initial_placement == "spread":
                 plan = self._plan(self._next_person, first=True)
                 area, sampler = "spread", self._everywhere
+                near = self._placed_at.get(self._leader(self._next_person))
+                if near is not None:  # the rest of a group stand by its first member
+                    around = self._everywhere.poly.intersection(shapely.Point(near).buffer(GROUP_SPREAD_M))
+                    if isinstance(around, Polygon) and around.area > 0:
+                        sampler = _Sampler(around)
             else:
                 plan = self._plan(self._next_person, first=False)
                 area, sampler = self._entrances[plan.entrance]
@@ -370,6 +390,7 @@ class Crowd:
                     return  # the hall is full; the others arrive through the entrances later
                 continue  # the same person, with fresh candidates
             failures = 0
+            self._placed_at.setdefault(self._leader(self._next_person), xy)
             self._add_person(xy, plan, area)
             occupied = np.vstack([occupied, xy])
 
