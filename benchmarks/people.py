@@ -13,7 +13,8 @@ and Haar cascades on MSS renders, beside the same detectors on real photographs.
   lowest score threshold whose precision is ≥ 0.8.
 - **Haar full body** (``haarcascade_fullbody.xml``) on crops of the same people (box + 25 %),
   and **Haar frontal face** (``haarcascade_frontalface_default.xml``) on close-ups: random
-  identities facing the camera (±20°) 240–320 px tall in the scene's light.
+  identities facing the camera (±20°) 240–320 px tall on a floor under the sun, their crops
+  enlarged ×2 (their faces are ~20 px, below the cascade's 24 px window).
 - **Real photographs** that a package ships (scikit-image's ``camera``, a standing man, and
   ``astronaut``; and its ``lfw_subset`` faces from Labeled Faces in the Wild), through the
   same detectors and thresholds.
@@ -44,6 +45,7 @@ MIN_HEIGHT_PX = 96
 MIN_VISIBLE = 0.8
 MIN_PRECISION = 0.8
 FACE_MIN_HEIGHT_PX = 200
+FACE_UPSCALE = 2.0  # faces of people 200–300 px tall are ~20 px: enlarged ×2 (real faces too)
 
 
 def _hog() -> cv2.HOGDescriptor:
@@ -109,18 +111,23 @@ def _cascade(name: str) -> cv2.CascadeClassifier:
     return c
 
 
-def haar_hit(cascade, rgb: np.ndarray, box, min_size_px: int, region=None) -> bool:
+def haar_hit(cascade, rgb: np.ndarray, box, min_size_px: int, region=None, upscale: float = 1.0) -> bool:
     """Does the cascade fire on the crop around ``box`` (with its detection's centre in
-    ``region``, a box relative to the crop, when given)?"""
+    ``region``, in image pixels, when given)? ``upscale`` enlarges the crop first (bicubic):
+    the frontal-face cascade's smallest window is 24 px, larger than the face of a person
+    200 px tall."""
     x0, y0, x1, y1 = box
     H, W = rgb.shape[:2]
     pad_x, pad_y = 0.25 * (x1 - x0), 0.25 * (y1 - y0) * 0.5
     cx0, cy0 = int(max(0, x0 - pad_x)), int(max(0, y0 - pad_y))
     cx1, cy1 = int(min(W, x1 + pad_x)), int(min(H, y1 + pad_y))
     crop = cv2.cvtColor(np.ascontiguousarray(rgb[cy0:cy1, cx0:cx1]), cv2.COLOR_RGB2GRAY)
+    if upscale != 1.0:
+        crop = cv2.resize(crop, None, fx=upscale, fy=upscale, interpolation=cv2.INTER_CUBIC)
     found = cascade.detectMultiScale(crop, scaleFactor=1.05, minNeighbors=3, minSize=(min_size_px, min_size_px))
     if len(found) == 0:
         return False
+    found = np.asarray(found, dtype=float) / upscale
     if region is None:
         return True
     rx0, ry0, rx1, ry1 = region
@@ -228,12 +235,14 @@ def real_photos() -> dict:
     astronaut = data.astronaut()
     dets = hog_detect(hog, camera)
     faces = data.lfw_subset()[:100]  # the first 100 are faces
-    hits = {100: 0, 32: 0}  # faces 100 px wide, and 32 px (as large as the close-ups' faces)
+    hits = {100: 0, 20: 0}  # faces 100 px wide, and 20 px (the close-ups' faces) enlarged ×2 as theirs are
     for f in faces:
         for size in hits:
             img = cv2.resize((f * 255).astype(np.uint8), (size, size), interpolation=cv2.INTER_AREA if size < 25 else cv2.INTER_CUBIC)
             pad = size // 3
             img = cv2.copyMakeBorder(img, pad, pad, pad, pad, cv2.BORDER_REPLICATE)
+            if size < 25:
+                img = cv2.resize(img, None, fx=FACE_UPSCALE, fy=FACE_UPSCALE, interpolation=cv2.INTER_CUBIC)
             hits[size] += len(face.detectMultiScale(img, scaleFactor=1.05, minNeighbors=3, minSize=(16, 16))) > 0
     gray_astro = cv2.cvtColor(astronaut, cv2.COLOR_RGB2GRAY)
     return {
@@ -242,7 +251,7 @@ def real_photos() -> dict:
         "camera_haar_fullbody_found": len(body.detectMultiScale(cv2.cvtColor(camera, cv2.COLOR_RGB2GRAY), 1.05, 3)) > 0,
         "astronaut_face_found": len(face.detectMultiScale(gray_astro, 1.05, 3, minSize=(40, 40))) > 0,
         "lfw_face_hit_rate_100px": hits[100] / len(faces),
-        "lfw_face_hit_rate_32px": hits[32] / len(faces),
+        "lfw_face_hit_rate_20px_x2": hits[20] / len(faces),
     }
 
 
@@ -277,7 +286,7 @@ def measure(quick: bool = False, engines: tuple[str, ...] | None = None) -> dict
             for rgb, (x0, y0, x1, y1) in close:
                 if y1 - y0 >= FACE_MIN_HEIGHT_PX:
                     head = (x0, y0, x1, y0 + 0.2 * (y1 - y0))
-                    face_hits.append(haar_hit(face, rgb, (x0, y0, x1, y1), 16, region=head))
+                    face_hits.append(haar_hit(face, rgb, (x0, y0, x1, y1), 16, region=head, upscale=FACE_UPSCALE))
             hog_close = recall_at_precision([(hog_detect(hog, rgb), [b], []) for rgb, b in close])
             rows.append({"scene": "closeups", "engine": qname, "frames": len(close), "eligible": len(close),
                          "hog_recall": hog_close["recall"], "hog_precision": hog_close["precision"],

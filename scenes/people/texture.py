@@ -192,7 +192,7 @@ def _head(ident: Identity, model: PersonModel, rng) -> np.ndarray:
     # a lighter nose bridge and cheeks, a darker mouth.
     for cx in (ex, rx):  # eye sockets
         d = ((xx - cx) / (0.42 * face_w)) ** 2 + ((yy - ey + 0.05 * face_w) / (0.3 * face_w)) ** 2
-        out *= (1.0 - 0.3 * np.exp(-d))[..., None]
+        out *= (1.0 - 0.45 * np.exp(-d))[..., None]
     bridge = ((xx - 0.5 * (ex + rx)) / (0.16 * face_w)) ** 2 + ((yy - 0.5 * (ey + ny)) / (0.45 * face_w)) ** 2
     out *= (1.0 + 0.1 * np.exp(-bridge))[..., None]
     for cx in (ex, rx):  # cheeks
