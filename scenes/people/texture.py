@@ -214,12 +214,12 @@ def _head(ident: Identity, model: PersonModel, rng) -> np.ndarray:
     def pt(x, y):
         return int(round(x)), int(round(y))
 
-    brow_px = max(1, int(round(0.07 * face_w)))
+    brow_px = max(1, int(round(0.1 * face_w)))
     for cx in (ex, rx):
         cv2.ellipse(out, pt(cx, by), (max(2, int(0.3 * face_w)), max(1, int(0.06 * face_w))), 0, 190, 350, dark.tolist(), brow_px, cv2.LINE_AA)
         cv2.ellipse(out, pt(cx, ey), (max(2, int(0.17 * face_w)), max(1, int(0.08 * face_w))), 0, 0, 360, (225, 220, 215), -1, cv2.LINE_AA)
         iris = (55, 40, 28) if rng.random() < 0.7 else (60, 90, 120)
-        cv2.circle(out, pt(cx, ey), max(1, int(0.075 * face_w)), iris, -1, cv2.LINE_AA)
+        cv2.circle(out, pt(cx, ey), max(1, int(0.09 * face_w)), iris, -1, cv2.LINE_AA)
         cv2.circle(out, pt(cx, ey), max(1, int(0.035 * face_w)), (10, 10, 10), -1, cv2.LINE_AA)
         cv2.ellipse(out, pt(cx, ey), (max(2, int(0.18 * face_w)), max(1, int(0.09 * face_w))), 0, 180, 360,
                     (skin * 0.3).tolist(), max(1, int(round(0.05 * face_w))), cv2.LINE_AA)  # upper lid and lashes
