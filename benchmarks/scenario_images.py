@@ -14,7 +14,6 @@ import cv2
 import numpy as np
 
 from mss_client import geometry
-from mss_server.blender import BlenderRenderer
 from mss_server.renderer import CameraView, RenderPass, RenderQuality
 from mss_server.world import World
 from mss_server.world.events import EventDetector
@@ -24,6 +23,8 @@ WIDTH_PX, HEIGHT_PX = 320, 240
 
 
 def shot(name: str, path: Path) -> tuple[np.ndarray, str]:
+    from mss_server.blender import BlenderRenderer  # bpy only when rendering (tests import every module)
+
     s = sc.load_scenario(path)
     spec = sc.build(s)
     first = min((e.start_s for e in s.events), default=0.0)
