@@ -292,3 +292,14 @@ def test_the_outline_rasteriser_equals_rasterising_every_facing_triangle():
             assert f.shape == s.shape
             assert np.count_nonzero(f ^ s) <= 1, k  # a pixel centre exactly on an edge may go either way
         assert fast[0].any()
+
+
+def test_many_walkers_at_once_walk_as_each_alone():
+    models = [people.person_model(i) for i in IDS[:8]]
+    rng = np.random.default_rng(3)
+    phases, speeds = rng.uniform(-10, 10, 8), np.array([0.0, 0.2, 0.9, 1.3, 1.3, 2.0, 3.0, float("nan")])
+    pulls, phones = rng.random(8) < 0.3, rng.random(8) < 0.5
+    names, angles = gait.walk_many(phases, speeds, [m.legs for m in models], pulls, phones)
+    for k, m in enumerate(models):
+        alone = gait.walk(phases[k], speeds[k], m.legs, bool(pulls[k]), bool(phones[k]))
+        assert alone == dict(zip(names, angles[k].tolist()))

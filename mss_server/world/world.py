@@ -106,6 +106,7 @@ class World:
         fixed = [o.instance_id for o in spec.objects] + [e.instance_id for e in spec.entities] + [spec.signal_lamps_instance_id or 0]
         self._ids = InstanceIds(max(fixed, default=0) + 1)
         self._traffic = self._crowd = None
+        self._looks: dict[str, _Look] = {}  # walker name → their identity's model name and legs
         # Identities of walkers are seeded by the scene's simulators' seeds: another seed, other people.
         self._people_seed = (spec.crowd.seed if spec.crowd is not None else 0) * 1_000_003 + (spec.traffic.seed if spec.traffic is not None else 0)
         self._named_vehicles: dict[str, str] = {}  # SUMO vehicle id → scene entity name
@@ -159,30 +160,55 @@ class World:
                 states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template,
                                            joints=vehicle_joints(self._rigs.get(v.template), v.odometer_m, v.yaw_rate_rps, v.speed_mps),
                                            lane_id=v.lane_id, lamps=vehicle_lamps(v.braking, v.blinker, sim_time_s), anomaly=v.anomaly)
-            for person in traffic.persons:
-                states.update(self._pedestrian(f"pedestrian.{person.id}", person, lift_m=KERB_HEIGHT_M))
+            walkers = [(f"pedestrian.{person.id}", person, KERB_HEIGHT_M) for person in traffic.persons]
+        else:
+            walkers = []
         if self._crowd is not None:
-            for person in self._crowd.state_at(sim_time_s):
-                states.update(self._pedestrian(f"person.{person.id}", person))
+            walkers += [(f"person.{person.id}", person, 0.0) for person in self._crowd.state_at(sim_time_s)]
+        states.update(self._pedestrians(walkers))
         return WorldState(tick=tick, sim_time_s=sim_time_s, entities=states, signals=signals)
 
-    def _pedestrian(self, name, person, lift_m: float = 0.0) -> dict[str, EntityState]:
-        # Who they are follows from their name; their gait from the distance they walked
-        # (summed per simulator step, so the same whichever instants are asked for).
-        template, joints = self._person_look(name, person.walked_m, person.speed_mps)
-        heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
-        position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
-        return {name: EntityState(name, self._ids.of(name), "person", _yaw_pose(position, person.yaw_rad), heading * person.speed_mps,
-                                  template=template, joints=joints, lane_id=getattr(person, "lane_id", ""),
-                                  anomaly=getattr(person, "anomaly", ""))}
+    def _pedestrians(self, walkers: list[tuple[str, object, float]]) -> dict[str, EntityState]:
+        """Walkers of the crowd and the traffic as people. Who they are follows from their
+        name; their gait from the distance they walked (summed per simulator step, so the
+        same whichever instants are asked for), all walkers' in one vectorised call."""
+        looks = [self._look(name) for name, _, _ in walkers]
+        names, angles = gait.walk_many([2 * math.pi * p.walked_m / look.stride_m for (_, p, _), look in zip(walkers, looks)],
+                                       [p.speed_mps for _, p, _ in walkers], [look.legs for look in looks],
+                                       [look.pull_suitcase for look in looks], [look.phone for look in looks])
+        out = {}
+        for (name, person, lift_m), look, row in zip(walkers, looks, angles.tolist()):
+            heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
+            position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
+            out[name] = EntityState(name, self._ids.of(name), "person", _yaw_pose(position, person.yaw_rad), heading * person.speed_mps,
+                                    template=look.template, joints=dict(zip(names, row)), lane_id=getattr(person, "lane_id", ""),
+                                    anomaly=getattr(person, "anomaly", ""))
+        return out
+
+    def _look(self, name: str) -> "_Look":
+        look = self._looks.get(name)
+        if look is None:
+            identity = people.identity_for(self._people_seed, name)
+            model = people.person_model(identity)
+            look = self._looks[name] = _Look(people.template_name(identity), model.legs, gait.stride_m(model.legs),
+                                             "suitcase" in model.identity.accessories, model.identity.phone_when_idle)
+        return look
 
     def _person_look(self, name: str, walked_m: float, speed_mps: float) -> tuple[str, dict[str, float]]:
-        identity = people.identity_for(self._people_seed, name)
-        model = people.person_model(identity)
-        who = model.identity
-        phase = 2 * math.pi * walked_m / gait.stride_m(model.legs)
-        joints = gait.walk(phase, speed_mps, model.legs, pull_suitcase="suitcase" in who.accessories, phone=who.phone_when_idle)
-        return people.template_name(identity), joints
+        look = self._look(name)
+        joints = gait.walk(2 * math.pi * walked_m / look.stride_m, speed_mps, look.legs, pull_suitcase=look.pull_suitcase, phone=look.phone)
+        return look.template, joints
+
+
+@dataclass(frozen=True)
+class _Look:
+    """What the world needs of a walker's identity: their model's name and their legs."""
+
+    template: str
+    legs: gait.Legs
+    stride_m: float
+    pull_suitcase: bool
+    phone: bool
 
 
 def _follower(entity: SceneEntity):

@@ -16,7 +16,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from scenes.people.skeleton import clamp_pose
+import numpy as np
+
+from scenes.people.skeleton import LIMITS_RAD
 
 STANCE_FRACTION = 0.6
 STRIDE_PER_LEG = 1.33  # one left-right cycle per hip-to-ankle leg length (~1.1 m for a 1.75 m adult)
@@ -52,88 +54,109 @@ def stride_m(legs: Legs) -> float:
     return STRIDE_PER_LEG * legs.length_m
 
 
-def _smoothstep(x: float) -> float:
-    x = min(1.0, max(0.0, x))
+
+
+def _smooth(x: np.ndarray) -> np.ndarray:
+    x = np.clip(x, 0.0, 1.0)
     return x * x * (3 - 2 * x)
 
 
-def _foot(xs: float, S: float, L: float) -> tuple[float, float, bool]:
+def _foot(xs: np.ndarray, S: np.ndarray, L: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Ankle ahead of the hip (m), lift above its standing height (m), in stance? — at
-    ``xs`` of the cycle after this foot's heel strike."""
+    ``xs`` of the cycle after this foot's heel strike (arrays over walkers)."""
     ahead = HEEL_STRIKE_AHEAD * S
-    if xs < STANCE_FRACTION:
-        return ahead - xs * S, 0.0, True
+    stance = xs < STANCE_FRACTION
     s = (xs - STANCE_FRACTION) / (1.0 - STANCE_FRACTION)
     behind = ahead - STANCE_FRACTION * S
-    return behind + (ahead - behind) * _smoothstep(s), SWING_LIFT * L * math.sin(math.pi * s) * (1.3 - 0.6 * s), False
+    ax = np.where(stance, ahead - xs * S, behind + (ahead - behind) * _smooth(s))
+    lift = np.where(stance, 0.0, SWING_LIFT * L * np.sin(np.pi * s) * (1.3 - 0.6 * s))
+    return ax, lift, stance
 
 
-def _ik(x: float, drop: float, legs: Legs) -> tuple[float, float]:
+def _ik(x: np.ndarray, drop: np.ndarray, L1: np.ndarray, L2: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Hip and knee flexion (radians) that put the ankle ``x`` ahead of and ``drop`` below the hip."""
-    L1, L2 = legs.thigh_m, legs.shin_m
-    d = min(math.hypot(x, drop), REACH * (L1 + L2))
-    cos_knee = (d * d - L1 * L1 - L2 * L2) / (2 * L1 * L2)
-    knee = math.acos(min(1.0, max(-1.0, cos_knee)))
-    hip = math.atan2(x, drop) + math.atan2(L2 * math.sin(knee), L1 + L2 * math.cos(knee))
+    d = np.minimum(np.hypot(x, drop), REACH * (L1 + L2))
+    knee = np.arccos(np.clip((d * d - L1 * L1 - L2 * L2) / (2 * L1 * L2), -1.0, 1.0))
+    hip = np.arctan2(x, drop) + np.arctan2(L2 * np.sin(knee), L1 + L2 * np.cos(knee))
     return hip, knee
+
+
+def walk_many(phase_rad, speed_mps, legs: list[Legs], pull_suitcase=None, phone=None) -> tuple[tuple[str, ...], np.ndarray]:
+    """:func:`walk` for many walkers at once: (joint names, N×len(names) angles in radians)."""
+    phase = np.asarray(phase_rad, dtype=float)
+    speed = np.asarray(speed_mps, dtype=float)
+    n = len(phase)
+    pull = np.zeros(n, bool) if pull_suitcase is None else np.asarray(pull_suitcase, bool)
+    on_phone = np.zeros(n, bool) if phone is None else np.asarray(phone, bool)
+    speed = np.where(np.isfinite(speed), np.maximum(speed, 0.0), 0.0)
+    a = _smooth(speed / WALK_FULL_MPS)
+    run = _smooth((speed - RUN_MPS) / 0.8)
+    x = np.where(np.isfinite(phase), np.mod(np.where(np.isfinite(phase), phase, 0.0) / (2 * math.pi), 1.0), 0.0)
+    L1 = np.array([g.thigh_m for g in legs])
+    L2 = np.array([g.shin_m for g in legs])
+    span = np.array([g.hip_z_m - g.ankle_z_m for g in legs])  # hip above a standing ankle
+    heel_to_toe = np.array([g.heel_to_toe_m for g in legs])
+    L = L1 + L2
+    S = STRIDE_PER_LEG * L
+    reach = REACH * L
+    feet = {s: _foot(np.mod(x + offset, 1.0), S, L) for s, offset in (("l", 0.0), ("r", 0.5))}
+    # The pelvis as high as the front stance leg lets it be.
+    height = np.minimum(reach, span)
+    for ax, _, stance in feet.values():
+        front = stance & (ax >= 0)
+        height = np.where(front, np.minimum(height, np.sqrt(np.maximum(reach * reach - ax * ax, 0.0))), height)
+    strike_hip, strike_knee = _ik(HEEL_STRIKE_AHEAD * S, height, L1, L2)
+    strike_ankle = HEEL_STRIKE_TOES_RAD + strike_knee - strike_hip
+    out: dict[str, np.ndarray] = {}
+    hips = {}
+    for s, (ax, lift, stance) in feet.items():
+        # Behind the body: the heel rises rather than the leg stretching.
+        rise = np.where(stance & (ax < 0), np.maximum(0.0, height - np.sqrt(np.maximum(reach * reach - ax * ax, 0.0))), 0.0)
+        hip, knee = _ik(ax, height - rise - lift, L1, L2)
+        # Stance: the foot flat, toes up just after heel strike, down as the heel rises.
+        toes = -np.arcsin(np.minimum(1.0, rise / heel_to_toe))
+        strike = ax > 0.8 * HEEL_STRIKE_AHEAD * S
+        toes = np.where(strike, HEEL_STRIKE_TOES_RAD * (ax - 0.8 * HEEL_STRIKE_AHEAD * S) / (0.2 * HEEL_STRIKE_AHEAD * S), toes)
+        # Swing: a slightly lifted foot, turning to meet the floor at heel strike.
+        xs = np.mod(x + (0.0 if s == "l" else 0.5), 1.0)
+        late = _smooth((xs - 0.8) / 0.2)
+        ankle = np.where(stance, toes + knee - hip, (1 - late) * SWING_ANKLE_RAD + late * strike_ankle)
+        knee = knee * (1.0 + 0.6 * run)
+        hips[s] = hip
+        out[f"hip_{s}.flex"] = a * hip
+        out[f"knee_{s}.flex"] = a * knee + (1 - a) * math.radians(2.0)
+        out[f"ankle_{s}.flex"] = a * ankle
+    mean_hip = 0.5 * (hips["l"] + hips["r"])
+    for s, other in (("l", "r"), ("r", "l")):
+        swing = 0.55 * (hips[other] - mean_hip)
+        out[f"shoulder_{s}.flex"] = a * swing
+        out[f"shoulder_{s}.abd"] = np.full(n, ARMS_DOWN[f"shoulder_{s}.abd"])
+        out[f"elbow_{s}.flex"] = math.radians(8.0) + a * (math.radians(10.0) + 0.45 * np.maximum(swing, 0.0)) + math.radians(70.0) * run
+    turn = np.sin(2 * math.pi * x)
+    out["pelvis.yaw"] = np.radians(a * 3.0 * turn)
+    out["pelvis.roll"] = np.radians(a * 2.5 * np.sin(4 * math.pi * x))
+    out["spine.twist"] = np.radians(-a * 5.0 * turn)
+    out["spine.flex"] = np.radians(2.0 + 8.0 * run)
+    out["head.yaw"] = np.radians(a * 2.0 * turn)
+    out["head.pitch"] = np.zeros(n)
+    for name, angle in PHONE.items():  # standing with a phone: blended out as the walk starts
+        blend = on_phone & ~pull & (a < 1.0)
+        out[name] = np.where(blend, (1 - a) * angle + a * out.get(name, 0.0), out.get(name, np.zeros(n)))
+    for name, angle in PULL_SUITCASE.items():
+        out[name] = np.where(pull, angle, out[name])
+    names = tuple(out)
+    angles = np.stack([out[k] for k in names], axis=1)
+    lo = np.array([LIMITS_RAD[k][0] for k in names])
+    hi = np.array([LIMITS_RAD[k][1] for k in names])
+    return names, np.clip(angles, lo, hi)  # the interpolation may overshoot a key angle by a few degrees
 
 
 def walk(phase_rad: float, speed_mps: float, legs: Legs = ADULT_LEGS, pull_suitcase: bool = False,
          phone: bool = False) -> dict[str, float]:
     """Joint angles (radians) of a person walking at ``speed_mps``, ``phase_rad`` into the
     cycle (0 = left heel strike). At speed 0 this is the standing pose (or the phone pose)."""
-    speed = max(0.0, float(speed_mps)) if math.isfinite(speed_mps) else 0.0
-    a = _smoothstep(speed / WALK_FULL_MPS)
-    run = _smoothstep((speed - RUN_MPS) / 0.8)
-    x = (phase_rad / (2 * math.pi)) % 1.0 if math.isfinite(phase_rad) else 0.0
-    S, L = stride_m(legs), legs.length_m
-    feet = {s: _foot((x + offset) % 1.0, S, L) for s, offset in (("l", 0.0), ("r", 0.5))}
-    span = legs.hip_z_m - legs.ankle_z_m  # hip above a standing ankle
-    reach = REACH * L
-    # The pelvis as high as the front stance leg lets it be.
-    height = min([reach] + [math.sqrt(max(reach * reach - ax * ax, 0.0)) for ax, _, stance in feet.values() if stance and ax >= 0])
-    height = min(height, span)
-    pose: dict[str, float] = {}
-    hips = {}
-    strike_hip, strike_knee = _ik(HEEL_STRIKE_AHEAD * S, height, legs)
-    strike_ankle = HEEL_STRIKE_TOES_RAD + strike_knee - strike_hip
-    for s, (ax, lift, stance) in feet.items():
-        rise = 0.0
-        if stance and ax < 0:  # behind the body: the heel rises rather than the leg stretching
-            rise = max(0.0, height - math.sqrt(max(reach * reach - ax * ax, 0.0)))
-        hip, knee = _ik(ax, height - rise - lift, legs)
-        if stance:  # the foot flat, toes up just after heel strike, down as the heel rises
-            toes = -math.asin(min(1.0, rise / legs.heel_to_toe_m))
-            if ax > 0.8 * HEEL_STRIKE_AHEAD * S:
-                toes = HEEL_STRIKE_TOES_RAD * (ax - 0.8 * HEEL_STRIKE_AHEAD * S) / (0.2 * HEEL_STRIKE_AHEAD * S)
-            ankle = toes + knee - hip
-        else:  # swing: a slightly lifted foot, turning to meet the floor at heel strike
-            xs = (x + (0.0 if s == "l" else 0.5)) % 1.0
-            late = _smoothstep((xs - 0.8) / 0.2)
-            ankle = (1 - late) * SWING_ANKLE_RAD + late * strike_ankle
-        knee *= 1.0 + 0.6 * run
-        hips[s] = hip
-        pose[f"hip_{s}.flex"] = a * hip
-        pose[f"knee_{s}.flex"] = a * knee + (1 - a) * math.radians(2.0)
-        pose[f"ankle_{s}.flex"] = a * ankle
-    mean_hip = 0.5 * (hips["l"] + hips["r"])
-    for s, other in (("l", "r"), ("r", "l")):
-        swing = 0.55 * (hips[other] - mean_hip)
-        pose[f"shoulder_{s}.flex"] = a * swing
-        pose[f"shoulder_{s}.abd"] = ARMS_DOWN[f"shoulder_{s}.abd"]
-        pose[f"elbow_{s}.flex"] = math.radians(8.0) + a * (math.radians(10.0) + 0.45 * max(swing, 0.0)) + math.radians(70.0) * run
-    turn = math.sin(2 * math.pi * x)
-    pose["pelvis.yaw"] = math.radians(a * 3.0 * turn)
-    pose["pelvis.roll"] = math.radians(a * 2.5 * math.sin(4 * math.pi * x))
-    pose["spine.twist"] = math.radians(-a * 5.0 * turn)
-    pose["spine.flex"] = math.radians(2.0 + 8.0 * run)
-    pose["head.yaw"] = math.radians(a * 2.0 * turn)
-    if pull_suitcase:
-        pose.update(PULL_SUITCASE)
-    elif phone and a < 1.0:
-        for name, angle in PHONE.items():
-            pose[name] = (1 - a) * angle + a * pose.get(name, 0.0)
-    return clamp_pose(pose)
+    names, angles = walk_many([phase_rad], [speed_mps], [legs], [pull_suitcase], [phone])
+    return dict(zip(names, angles[0].tolist()))
 
 
 ARMS_DOWN = {"shoulder_l.abd": math.radians(-16.0), "shoulder_r.abd": math.radians(-16.0),
