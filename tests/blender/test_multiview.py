@@ -99,3 +99,21 @@ def test_a_batch_renders_each_camera_once(renderer, test_scene):
     view = _views(spec, state)[0]
     with pytest.raises(Exception, match="each camera once"):
         renderer.render_many([(view, ALL, FAST), (view, ALL, FAST)])
+
+
+def test_without_the_specular_term_rgb_is_bit_identical_too(renderer, test_scene, monkeypatch):
+    from mss_server.blender import engines
+
+    spec, state = test_scene
+    views = _views(spec, state)
+    configure = engines.configure_rgb
+
+    def no_specular(scene, quality, look=None):
+        configure(scene, quality, look)
+        scene.display.shading.show_specular_highlight = False
+
+    monkeypatch.setattr(engines, "configure_rgb", no_specular)
+    rgb = frozenset({RenderPass.RGB})
+    singles = [renderer.render(v, rgb, FAST).rgb for v in views]
+    for out, single in zip(renderer.render_many([(v, rgb, FAST) for v in views]), singles):
+        assert np.array_equal(out.rgb, single), out.view.name
