@@ -57,4 +57,4 @@ def keypoints_px(model: PersonModel, entity: EntityState, instance: np.ndarray, 
         if seen and k in _FACE:  # on the camera's side of the head?
             seen = float(np.dot(keypoints[k] - head, camera_centre_m - head)) > 0.0
         out.append((u, v, 2 if seen else 1))
-    return out, [tuple(float(c) for c in j) for j in joints]
+    return out, [tuple(j) for j in joints.tolist()]
