@@ -57,7 +57,7 @@ def test_render_exr_depth_and_a_subset_of_passes(tmp_path):
         (["--passes", "rgb,normals"], "unknown pass normals"),
         (["--scene", "mars"], "unknown scene 'mars'"),
         (["--cameras", "nope"], "has no camera 'nope'"),
-        (["--engine", "cycles", "--samples", "0"], "greater than or equal to 1"),
+        (["--engine", "cycles", "--samples", "0"], "argument --samples: 0 is below 1"),
         (["--width", "8"], "outside 16"),
         (["--quality", "ultra"], "unknown quality preset 'ultra'; presets: preview"),
     ],
