@@ -495,14 +495,7 @@ class GroundTruth:
         """Convex polygons (pixel coordinates) whose union is the entity's unoccluded silhouette."""
         cam = self._camera_vertices(entity, R_wc, C)
         polygons = []
-        shape = self._shape_of(entity.template)
-        pieces = shape.piece_vertices
-        if shape.closed_faces is not None:  # the triangles facing the camera, and those cut by the near plane
-            f = shape.closed_faces
-            a, b, c = (cam[f[:, k]] for k in range(3))
-            facing = (np.einsum("ij,ij->i", np.cross(b - a, c - a), a) < 0) | (np.minimum(np.minimum(a[:, 2], b[:, 2]), c[:, 2]) < near)
-            pieces = [pieces[k] for k in np.nonzero(facing)[0]]
-        for vertices in pieces:
+        for vertices in self._shape_of(entity.template).piece_vertices:  # closed meshes: _raster_truncation
             piece = cam[vertices]
             if piece[:, 2].max() < near:
                 continue
