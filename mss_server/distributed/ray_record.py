@@ -32,7 +32,9 @@ from __future__ import annotations
 import math
 import os
 import shutil
+import signal
 import sys
+import threading
 import time
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
@@ -393,6 +395,7 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
         os.replace(part, world)
     started_ray = not ray.is_initialized()
     writer = bar = writing = None
+    saved_handlers: dict = {}
     actors: list = []
     stats: dict[str, NodeStats] = {}
     t_run = time.monotonic()
@@ -404,6 +407,8 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
         first = dict(writer.frames)
         todo = {cam: first[cam] for cam in job.names if first[cam] < frames}
         if started_ray:
+            # ray.init installs its own SIGTERM handler (sys.exit); the caller's come back at shutdown.
+            saved_handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
             ray.init(address=address, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
         plan = _node_actors(ray, actors_per_node)
         if not plan:
@@ -510,4 +515,8 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
                 ray.kill(actor)
             if started_ray and ray.is_initialized():
                 ray.shutdown()
+            if threading.current_thread() is threading.main_thread():  # only there can handlers be set
+                for sig, handler in saved_handlers.items():
+                    if handler is not None:
+                        signal.signal(sig, handler)
     return counts

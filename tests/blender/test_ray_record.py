@@ -47,9 +47,13 @@ FRAMES = 6
 
 @pytest.fixture(scope="module")
 def local_ray():
+    # ray.init replaces SIGTERM's handler with one that exits: later tests must get theirs back.
+    handlers = {sig: signal.getsignal(sig) for sig in (signal.SIGTERM, signal.SIGINT)}
     ray.init(num_cpus=2, include_dashboard=False, logging_level="WARNING", log_to_driver=False)
     yield
     ray.shutdown()
+    for sig, handler in handlers.items():
+        signal.signal(sig, handler)
 
 
 @pytest.fixture(scope="module")
