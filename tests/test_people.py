@@ -56,7 +56,7 @@ def test_every_body_build_is_one_closed_surface():
     for base in body.base_bodies():
         mesh = trimesh.Trimesh(base.vertices, base.faces, process=False)
         assert mesh.is_watertight and mesh.euler_number == 2 and mesh.volume > 0, base.build.name
-        assert 1200 <= len(base.faces) <= 2000
+        assert 900 <= len(base.faces) <= 1400
 
 
 def test_joint_limits_hold_over_a_whole_gait_cycle():

@@ -3,7 +3,7 @@
 A body shape is a set of round cones and ellipsoids on the bones (thighs, calves, a pelvis,
 a chest, a head with nose and ears ...), joined by a smooth union of their distance fields;
 marching cubes (scikit-image) turns the field into a surface, Taubin smoothing removes the
-voxel steps and quadric decimation (fast-simplification) brings it to 1,600 triangles —
+voxel steps and quadric decimation (fast-simplification) brings it to 1,100 triangles —
 enough for a smooth outline at 1080p, and cheap on a CPU renderer where 200 people share a
 frame. Skinning weights come from the same primitives: a vertex follows each bone in
 proportion to exp(-(d/σ)²) of its distance d to that bone's primitives (top four, summing
@@ -32,7 +32,7 @@ log = logging.getLogger(__name__)
 
 BODY_VERSION = 3
 ASSET_DIR = Path(__file__).resolve().parents[2] / "assets" / "people"
-TARGET_FACES = 1600
+TARGET_FACES = 1100
 VOXEL_M = 0.011
 BLEND_M = 0.022  # smooth-union radius of the primitives
 WEIGHT_SIGMA_M = 0.03
