@@ -80,11 +80,8 @@ def _create_rig(client: Client, rig, progress: TextIO | None) -> list:
     return client.create_rig(specs)
 
 
-def record(client: Client, out: str | Path, frames: int, cameras: list[str] | None = None, rig: str | Path | None = None,
-           passes: list[str] | None = None, depth_format: str = "exr", progress: TextIO | None = sys.stderr,
-           timeout_s: float = 60.0, depth_scale_m: float = DEFAULT_DEPTH_SCALE_M, reid: dict | bool | None = None) -> dict:
-    """Record ``frames`` frames per camera into ``out`` (see the module text); returns the
-    ground-truth counts of :func:`mss_client.dataset.build_ground_truth`."""
+def checked_arguments(frames: int, passes, depth_format: str) -> list[str]:
+    """The passes to record (all four by default), after checking a recording's arguments."""
     if frames < 1:
         raise InvalidArgument(f"--frames must be at least 1, got {frames}", field="frames")
     passes = list(passes or ["rgb", "semantic", "instance", "depth"])
@@ -93,6 +90,15 @@ def record(client: Client, out: str | Path, frames: int, cameras: list[str] | No
         raise InvalidArgument(f"unknown passes {bad}; passes: {', '.join(PASSES)}", field="passes")
     if depth_format not in DEPTH_FORMATS:
         raise InvalidArgument(f"depth format {depth_format!r}: use one of {', '.join(DEPTH_FORMATS)}", field="depth_format")
+    return passes
+
+
+def record(client: Client, out: str | Path, frames: int, cameras: list[str] | None = None, rig: str | Path | None = None,
+           passes: list[str] | None = None, depth_format: str = "exr", progress: TextIO | None = sys.stderr,
+           timeout_s: float = 60.0, depth_scale_m: float = DEFAULT_DEPTH_SCALE_M, reid: dict | bool | None = None) -> dict:
+    """Record ``frames`` frames per camera into ``out`` (see the module text); returns the
+    ground-truth counts of :func:`mss_client.dataset.build_ground_truth`."""
+    passes = checked_arguments(frames, passes, depth_format)
     out = Path(out)
     created = not out.exists()
     status = client.status()

@@ -31,7 +31,9 @@ class VaryError(MSSError, RuntimeError):
     pass
 
 
-def _free_ports(n: int = 3) -> int:
+def free_port_run(n: int = 3) -> int:
+    """The first of ``n`` consecutive free loopback ports: a server binds control on it, frames
+    on +1 and render workers on +2 (its defaults)."""
     for _ in range(100):
         with socket.socket() as first:
             first.bind(("127.0.0.1", 0))
@@ -83,7 +85,7 @@ def record_varied(scenario_path: str | Path, runs: int, master_seed: int, out: s
             continue
         run_dir.mkdir(exist_ok=True)
         (run_dir / "scenario.toml").write_text(run.to_toml())
-        port = _free_ports()
+        port = free_port_run()
         endpoint = f"tcp://127.0.0.1:{port}"
         log = run_dir / "server.log"
         cmd = [sys.executable, "-m", "mss_client.cli", "serve", "--scenario", str(run_dir / "scenario.toml"),

@@ -45,7 +45,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field
 
 from mss_client import protocol as p
-from mss_client.dataset import DEFAULT_DEPTH_SCALE_M, DEPTH_FORMATS, PASSES, WORLD_EVENTS_FILE, DatasetWriter
+from mss_client.dataset import DEFAULT_DEPTH_SCALE_M, WORLD_EVENTS_FILE, DatasetWriter
 from mss_client.decoding import decode_frame
 from mss_client.errors import InvalidArgument
 from mss_server.renderer import RenderOutput, RenderPass, RenderQuality
@@ -352,18 +352,11 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
     """Record like :func:`mss_client.record.record` does against ``mss serve --mode on_demand
     --replay-world FILE`` (see the module text); returns the ground-truth counts."""
     ray = import_ray()
-    from mss_client.record import Progress
+    from mss_client.record import Progress, checked_arguments
     from mss_server.render_job import load_scene_or_blend
     from mss_server.world.recording import read_header
 
-    if frames < 1:
-        raise InvalidArgument(f"--frames must be at least 1, got {frames}", field="frames")
-    passes = list(passes or ["rgb", "semantic", "instance", "depth"])
-    bad = [x for x in passes if x not in PASSES]
-    if bad:
-        raise InvalidArgument(f"unknown passes {bad}; passes: {', '.join(PASSES)}", field="passes")
-    if depth_format not in DEPTH_FORMATS:
-        raise InvalidArgument(f"depth format {depth_format!r}: use one of {', '.join(DEPTH_FORMATS)}", field="depth_format")
+    passes = checked_arguments(frames, passes, depth_format)
     if actors_per_node < 1:
         raise InvalidArgument(f"actors per node must be at least 1, got {actors_per_node}", field="actors_per_node")
     specs = []
