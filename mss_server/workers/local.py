@@ -1,7 +1,7 @@
 """Worker processes on this machine (``mss serve --workers N``), supervised: one that exits is
 reported to the pool at once (its cameras move without waiting for the heartbeat timeout)
 and started again, with a backoff when it keeps failing. They end with the server: told
-goodbye, then SIGTERM, then SIGKILL; and each asks the kernel to SIGTERM it if the server
+goodbye, then SIGTERM, then SIGKILL; and each asks the kernel to SIGKILL it if the server
 dies without a word (see :func:`mss_server.workers.worker.die_with_parent`).
 """
 

@@ -39,6 +39,7 @@ class _Stopping(Exception):
     pass
 
 _PR_SET_PDEATHSIG = 1
+_ORPHAN_GRACE_S = 5  # a worker whose server is gone exits cleanly within this, or the kernel ends it
 
 
 class Worker:
@@ -234,6 +235,9 @@ class Worker:
                 next_beat_s = now + self.heartbeat_s
                 if self.parent_pid is not None and os.getppid() != self.parent_pid:
                     log.warning("the server process %d is gone: stopping", self.parent_pid)
+                    # SIGALRM's default action ends the process in the kernel: a teardown that
+                    # hangs (Blender's, a ZeroMQ context) cannot leave an orphan behind.
+                    signal.alarm(_ORPHAN_GRACE_S)
                     break
             if now - heard_s > self.heartbeat_s * self.liveness:
                 log.warning("server silent for %.1f s: reconnecting in %.0f s", now - heard_s, backoff_s)
@@ -255,16 +259,19 @@ class Worker:
 
 
 def die_with_parent(parent_pid: int) -> None:
-    """Linux: the kernel sends SIGTERM when the server dies, even by SIGKILL (no orphans).
-    Strictly, when the server's thread that started this process ends: the main thread, or
-    for a restarted worker the supervisor thread, which lives as long as the server."""
+    """Linux: the kernel SIGKILLs this worker when the server dies, even by SIGKILL (no
+    orphans). SIGKILL, not SIGTERM: a worker holds nothing worth saving, and a Python handler
+    runs only when the main thread next runs Python, which a hung Blender or ZeroMQ call
+    would put off for ever (an orphan seen once in CI). Strictly, the signal comes when the
+    server's thread that started this process ends: the main thread, or for a restarted
+    worker the supervisor thread, which lives as long as the server."""
     try:
         libc = ctypes.CDLL(None, use_errno=True)
-        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        libc.prctl(_PR_SET_PDEATHSIG, signal.SIGKILL)
     except (OSError, AttributeError):  # not Linux: the heartbeat's getppid check remains
         pass
     if os.getppid() != parent_pid:  # it died before prctl took effect
-        os.kill(os.getpid(), signal.SIGTERM)
+        os.kill(os.getpid(), signal.SIGKILL)
 
 
 def main(endpoint: str, heartbeat_s: float = 1.0, liveness: int = 5, exit_on_goodbye: bool = False, parent_pid: int | None = None) -> int:

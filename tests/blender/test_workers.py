@@ -175,6 +175,20 @@ def _gone(pid: int) -> bool:
         return True
 
 
+def _where(pid: int) -> str:
+    """A live process's state, parent and each thread's kernel wait channel."""
+    try:
+        with open(f"/proc/{pid}/status") as f:
+            status = dict(line.split(":", 1) for line in f if ":" in line)
+        waits = []
+        for task in os.listdir(f"/proc/{pid}/task"):
+            with open(f"/proc/{pid}/task/{task}/wchan") as f:
+                waits.append(f.read())
+        return f"pid {pid} {status['State'].strip()} ppid {status['PPid'].strip()} waiting in {waits}"
+    except OSError as exc:
+        return f"pid {pid}: {exc}"
+
+
 def test_serve_with_workers_survives_a_killed_worker_and_leaves_no_orphans():
     port = free_port_run(3)
     endpoint = f"tcp://127.0.0.1:{port}"
@@ -201,7 +215,10 @@ def test_serve_with_workers_survives_a_killed_worker_and_leaves_no_orphans():
         # The server dies without a word: the kernel ends its workers (no orphans).
         proc.kill()
         proc.wait(timeout=10)
-        _wait(lambda: all(_gone(p) for p in workers), 30, "the workers to end with the server")
+        try:
+            _wait(lambda: all(_gone(p) for p in workers), 30, "the workers to end with the server")
+        except AssertionError as exc:  # say where the survivors are stuck
+            raise AssertionError(f"{exc}: {[_where(p) for p in workers if not _gone(p)]}") from None
     finally:
         if proc.poll() is None:
             proc.kill()
@@ -220,7 +237,10 @@ def test_serve_with_workers_stops_cleanly_with_its_workers():
         proc.send_signal(signal.SIGTERM)
         out, _ = proc.communicate(timeout=30)
         assert proc.returncode == 0 and "stopped" in out
-        _wait(lambda: all(_gone(p) for p in workers), 30, "the workers to end with the server")
+        try:
+            _wait(lambda: all(_gone(p) for p in workers), 30, "the workers to end with the server")
+        except AssertionError as exc:  # say where the survivors are stuck
+            raise AssertionError(f"{exc}: {[_where(p) for p in workers if not _gone(p)]}") from None
     finally:
         if proc.poll() is None:
             proc.kill()
