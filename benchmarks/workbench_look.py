@@ -27,7 +27,8 @@ def measure(reps: int = 5, quick: bool = False) -> list[dict]:
     from mss_server.blender import BlenderRenderer, engines
 
     looks = {
-        "flat colours (no textures)": engines.WorkbenchLook(textures=False),
+        "flat colours (no textures)": engines.WorkbenchLook(textures=False, planar_shadows=False),
+        "plain, no planar shadows": engines.WorkbenchLook(planar_shadows=False),
         "plain": engines.WorkbenchLook(),
         "cavity screen": engines.WorkbenchLook(cavity="SCREEN"),
         "cavity world": engines.WorkbenchLook(cavity="WORLD"),

@@ -119,20 +119,20 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
                 roofs.append((footprint.centroid.x, footprint.centroid.y, height, fx1 - fx0, fy1 - fy0))
     split = {c: [pg.split_top(m) for m in meshes] for c, meshes in facades.items()}
     objects = [
-        pg.merged_object(f"buildings_{c}", [sides for _, sides in parts], "building", color_rgb=FACADES[c][0], roughness=0.9,
+        pg.merged_object(f"buildings_{c}", [sides for _, sides in parts], "building", casts_shadow=True, color_rgb=FACADES[c][0], roughness=0.9,
                          texture=FACADES[c][1], texture_seed=c)
         for c, parts in sorted(split.items())
     ]
-    objects.append(pg.merged_object("roofs", [top for parts in split.values() for top, _ in parts], "building", color_rgb=(120, 118, 112),
+    objects.append(pg.merged_object("roofs", [top for parts in split.values() for top, _ in parts], "building", casts_shadow=True, color_rgb=(120, 118, 112),
                                     roughness=0.9, texture="concrete", texture_seed=5))
     objects += [
         pg.merged_object("windows_lit", lit, "building", color_rgb=(255, 225, 160) if night else (70, 90, 110), roughness=0.05, emissive=True),
         pg.merged_object("windows", dark, "building", color_rgb=(55, 70, 85), roughness=0.05),
         pg.merged_object("plazas", plazas, "sidewalk", color_rgb=(190, 185, 175), roughness=0.8, texture="paving", texture_scale_m=1.25, texture_seed=1),
         pg.merged_object("lawns", grass, "vegetation", color_rgb=(80, 130, 60), roughness=0.9, texture="grass", texture_scale_m=1.0),
-        pg.merged_object("park_trunks", trunks, "vegetation", color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
-        pg.merged_object("park_crowns", crowns, "vegetation", color_rgb=(60, 115, 50), roughness=0.8, texture="foliage", texture_scale_m=1.5),
-        pg.merged_object("benches", furniture, "other", color_rgb=(120, 85, 55), texture="wood"),
+        pg.merged_object("park_trunks", trunks, "vegetation", casts_shadow=True, color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
+        pg.merged_object("park_crowns", crowns, "vegetation", casts_shadow=True, color_rgb=(60, 115, 50), roughness=0.8, texture="foliage", texture_scale_m=1.5),
+        pg.merged_object("benches", furniture, "other", casts_shadow=True, color_rgb=(120, 85, 55), texture="wood"),
     ]
     return [o for o in objects if o is not None], roofs
 
@@ -172,12 +172,12 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
                                 position_m=(centre[0] - 0.14 * math.cos(head.heading_rad), centre[1] - 0.14 * math.sin(head.heading_rad), centre[2]),
                                 yaw_deg=math.degrees(head.heading_rad)))
     objects = [
-        pg.merged_object("poles", poles, "pole_sign", color_rgb=(110, 114, 118), roughness=0.4, texture="metal"),
-        pg.merged_object("signal_housings", housings, "pole_sign", color_rgb=(30, 30, 30), roughness=0.4),
-        pg.merged_object("lamp_heads", heads, "pole_sign", color_rgb=(255, 235, 200) if night else (200, 200, 200), emissive=True),
-        pg.merged_object("street_trunks", trunks, "vegetation", color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
-        pg.merged_object("street_crowns", crowns, "vegetation", color_rgb=(70, 125, 55), roughness=0.8, texture="foliage", texture_scale_m=1.5, texture_seed=1),
-        pg.merged_object("bins", bins, "other", color_rgb=(40, 90, 50), roughness=0.5, texture="metal", texture_seed=1),
+        pg.merged_object("poles", poles, "pole_sign", casts_shadow=True, color_rgb=(110, 114, 118), roughness=0.4, texture="metal"),
+        pg.merged_object("signal_housings", housings, "pole_sign", casts_shadow=True, color_rgb=(30, 30, 30), roughness=0.4),
+        pg.merged_object("lamp_heads", heads, "pole_sign", casts_shadow=True, color_rgb=(255, 235, 200) if night else (200, 200, 200), emissive=True),
+        pg.merged_object("street_trunks", trunks, "vegetation", casts_shadow=True, color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
+        pg.merged_object("street_crowns", crowns, "vegetation", casts_shadow=True, color_rgb=(70, 125, 55), roughness=0.8, texture="foliage", texture_scale_m=1.5, texture_seed=1),
+        pg.merged_object("bins", bins, "other", casts_shadow=True, color_rgb=(40, 90, 50), roughness=0.5, texture="metal", texture_seed=1),
     ]
     return [o for o in objects if o is not None], lamps, lights
 
@@ -227,9 +227,9 @@ def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list) ->
         pg.merged_object("outer_plazas", plazas, "sidewalk", color_rgb=(178, 172, 162), roughness=0.8, texture="paving", texture_seed=2),
     ]
     split = {c: [pg.split_top(m) for m in meshes] for c, meshes in facades.items()}
-    objects += [pg.merged_object(f"outer_buildings_{c}", [sides for _, sides in parts], "building", color_rgb=OUTER_FACADES[c][0],
+    objects += [pg.merged_object(f"outer_buildings_{c}", [sides for _, sides in parts], "building", casts_shadow=True, color_rgb=OUTER_FACADES[c][0],
                                  roughness=0.6, texture=OUTER_FACADES[c][1], texture_seed=10 + c) for c, parts in sorted(split.items())]
-    objects.append(pg.merged_object("outer_roofs", [top for parts in split.values() for top, _ in parts], "building",
+    objects.append(pg.merged_object("outer_roofs", [top for parts in split.values() for top, _ in parts], "building", casts_shadow=True,
                                     color_rgb=(120, 118, 112), roughness=0.9, texture="concrete", texture_seed=6))
     return [o for o in objects if o is not None]
 
@@ -249,7 +249,9 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
     traffic = traffic or TrafficSpec()
     net = read_network(build_network(traffic))
     lighting = Lighting.at_time_of_day(hour)
-    lighting = lighting.model_copy(update={"exposure_ev": NIGHT_EXPOSURE_EV if lighting.night else DAY_EXPOSURE_EV})
+    # Static shadows on the sidewalks' top: most of a building's shadow falls on walks and plazas.
+    lighting = lighting.model_copy(update={"exposure_ev": NIGHT_EXPOSURE_EV if lighting.night else DAY_EXPOSURE_EV,
+                                           "planar_shadow_ground_z_m": SIDEWALK_HEIGHT_M})
     rng = random.Random(seed)
     holes: list = []  # what the ground leaves out
     streets, sidewalks = _streets(net, holes)

@@ -107,11 +107,11 @@ def _outside(floor: Polygon, openings, seed: int) -> list:
         pg.merged_object("street_markings", [m for m in marks if m is not None], "road", color_rgb=(235, 235, 230), roughness=0.6),
         pg.merged_object("ground", [pg.flat(rect(x0 - 400, y0 - 400, x1 + 400, y1 + 400), -0.1)], "vegetation", color_rgb=(80, 125, 55),
                          roughness=0.95, texture="grass"),
-        pg.merged_object("street_trees", trunks, "vegetation", color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
-        pg.merged_object("street_crowns", crowns, "vegetation", color_rgb=(70, 125, 55), roughness=0.8, texture="foliage", texture_scale_m=1.5),
+        pg.merged_object("street_trees", trunks, "vegetation", casts_shadow=True, color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
+        pg.merged_object("street_crowns", crowns, "vegetation", casts_shadow=True, color_rgb=(70, 125, 55), roughness=0.8, texture="foliage", texture_scale_m=1.5),
         pg.merged_object("windows_across", windows, "building", color_rgb=(55, 70, 85), roughness=0.05),
     ]
-    objects += [pg.merged_object(f"buildings_across_{c}", meshes, "building", color_rgb=looks[c][0], roughness=0.9,
+    objects += [pg.merged_object(f"buildings_across_{c}", meshes, "building", casts_shadow=True, color_rgb=looks[c][0], roughness=0.9,
                                  texture=looks[c][1], texture_seed=c) for c, meshes in sorted(facades.items())]
     # The thresholds are floor and the corridor is wall: the hall's own objects take them (one object less each).
     return objects, thresholds, corridor
@@ -158,7 +158,7 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
         pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M)], "structure", color_rgb=(235, 235, 232), roughness=0.9, texture="plaster", texture_seed=1),
         pg.merged_object("walls", walls + corridor, "structure", color_rgb=(225, 220, 205), roughness=0.8, texture="plaster"),
         pg.merged_object("stairs_and_pillars", structure, "structure", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),
-        pg.merged_object("furniture", furniture, "other", color_rgb=(150, 105, 65), roughness=0.5, texture="wood"),
+        pg.merged_object("furniture", furniture, "other", casts_shadow=True, color_rgb=(150, 105, 65), roughness=0.5, texture="wood"),
         pg.merged_object("glass", glass, "structure", color_rgb=(90, 120, 140), roughness=0.05),
         pg.merged_object("light_panels", panels, "structure", color_rgb=(255, 250, 240), roughness=0.3, emissive=True),
     ]
@@ -181,7 +181,7 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
         templates=[templates.person()],
         cameras=cameras,
         lighting=Lighting(sun_elevation_deg=40.0, sun_azimuth_deg=-70.0, sun_strength=2.0, sky_rgb=(170, 195, 225), physical_sky=True,
-                          exposure_ev=HALL_EXPOSURE_EV),
+                          exposure_ev=HALL_EXPOSURE_EV, planar_shadows="overhead", planar_shadow_opacity=0.4),
         lights=lights,
         background_class="sky",
         crowd=crowd,

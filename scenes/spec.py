@@ -105,6 +105,8 @@ class SceneObject(StrictModel):
     texture_seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 0
     # Glows at night (lit windows, lamp heads); an ordinary surface by day.
     emissive: bool = False
+    # Casts a planar ground shadow in Workbench (buildings, trees, furniture; not the ground itself).
+    casts_shadow: bool = False
     instance_id: Annotated[int, Field(ge=1, le=MAX_INSTANCE_ID)] | None = None
 
     @model_validator(mode="after")
@@ -310,6 +312,11 @@ class Lighting(StrictModel):
     night: bool = False  # emissive parts glow, headlights on
     # Cycles/EEVEE exposure (stops) under the AgX view transform, chosen per scene (benchmarks/exposure.py).
     exposure_ev: Annotated[float, Field(ge=-10, le=10)] = 0.0
+    # Workbench's ground shadows (mss_server/blender/planar_shadows.py): cast along the sun,
+    # straight down (a hall under ceiling lamps), or none. Cycles and EEVEE cast their own.
+    planar_shadows: Literal["sun", "overhead", "off"] = "off"
+    planar_shadow_opacity: Annotated[float, Field(ge=0, le=1)] = 0.5
+    planar_shadow_ground_z_m: FiniteFloat = 0.0  # the plane of static casters' and aircraft's shadows
 
     def sun_direction(self) -> np.ndarray:
         """Unit vector from the scene towards the sun."""
@@ -327,7 +334,7 @@ class Lighting(StrictModel):
             warm = min(1.0, elevation / 20.0)
             sky = tuple(int(round(a + (b - a) * warm)) for a, b in zip((235, 160, 120), (150, 185, 225)))
             return cls(sun_elevation_deg=max(elevation, 1.0), sun_azimuth_deg=azimuth, sun_strength=1.0 + 3.0 * warm,
-                       sky_rgb=sky, sky_strength=1.0, physical_sky=True, night=False)
+                       sky_rgb=sky, sky_strength=1.0, physical_sky=True, night=False, planar_shadows="sun")
         return cls(sun_elevation_deg=35.0, sun_azimuth_deg=azimuth_noon_deg + 40.0, sun_strength=0.05, sky_rgb=(12, 16, 32),
                    sky_strength=0.15, physical_sky=False, night=True)
 

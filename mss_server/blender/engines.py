@@ -13,7 +13,7 @@ from typing import Literal
 
 import bpy
 
-from mss_server.blender import readback
+from mss_server.blender import planar_shadows, readback
 from mss_server.renderer import RenderQuality
 
 _ENGINE_IDS = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES", "eevee": "BLENDER_EEVEE"}
@@ -47,6 +47,7 @@ class WorkbenchLook:
     shadows: bool = False  # the sun's direction (scene.display.light_direction)
     cavity: Literal["off", "SCREEN", "WORLD", "BOTH"] = "off"
     textures: bool = True  # image textures (colour mode TEXTURE) or the materials' flat colours (MATERIAL)
+    planar_shadows: bool = True  # the scene's projected ground shadows (planar_shadows.py), where it has them
 
 
 def workbench_look(samples: int) -> WorkbenchLook:
@@ -55,15 +56,21 @@ def workbench_look(samples: int) -> WorkbenchLook:
     1.2–2×, so the fast preset (no anti-aliasing, held to the scene budget) has neither; with
     anti-aliasing (quality over speed) the sun's shadows and screen-space cavity."""
     if samples > 1:
-        return WorkbenchLook(shadows=True, cavity="SCREEN")
+        return WorkbenchLook(shadows=True, cavity="SCREEN", planar_shadows=False)  # its own shadows instead
     return WorkbenchLook()
+
+
+def look_or_default(quality: RenderQuality, look: WorkbenchLook | None) -> WorkbenchLook:
+    return look or workbench_look(quality.samples)
 
 
 def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: WorkbenchLook | None = None) -> None:
     scene.render.engine = _ENGINE_IDS[quality.engine]
     scene.render.film_transparent = False
+    # Workbench's stand-in for shadows; Cycles and EEVEE cast their own.
+    planar_shadows.show(scene, quality.engine == "workbench" and look_or_default(quality, look).planar_shadows)
     if quality.engine == "workbench":
-        look = look or workbench_look(quality.samples)
+        look = look_or_default(quality, look)
         shading = scene.display.shading
         shading.light = "STUDIO"
         # The active image texture of each material (scenes/textures.py, people's clothes);
@@ -101,6 +108,7 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: Workbenc
 def configure_labels(scene: bpy.types.Scene) -> None:
     scene.render.engine = _ENGINE_IDS["workbench"]
     scene.render.film_transparent = False
+    planar_shadows.show(scene, False)  # labels and depth describe the objects, not their shadows
     shading = scene.display.shading
     shading.light = "FLAT"
     shading.color_type = "OBJECT"

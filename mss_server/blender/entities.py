@@ -14,10 +14,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import bpy
+import numpy as np
 from mathutils import Matrix
 
 from mss_server.blender import scene_build, vehicle_look
 from mss_server.blender.people import PeoplePool
+from mss_server.blender.planar_shadows import PlanarShadows
 from mss_server.world import EntityState
 from scenes import people
 from scenes.meshes import EntityModel
@@ -29,6 +31,7 @@ class _Model:
     name: str
     geometry: EntityModel  # the mesh at rest and how its joints move it (shared with ground truth)
     mesh: bpy.types.Mesh  # shared by every instance when the model has no joints
+    shadow_mesh: bpy.types.Mesh | None = None  # its convex hull: what casts Workbench's planar shadow
     free: list["_Instance"] = field(default_factory=list)
     count: int = 0
 
@@ -45,20 +48,28 @@ class _Instance:
 
 
 class EntityPool:
-    def __init__(self, scene: bpy.types.Scene, library: "scene_build.Library", night: bool) -> None:
+    def __init__(self, scene: bpy.types.Scene, library: "scene_build.Library", night: bool, shadows: PlanarShadows) -> None:
         self.scene = scene
         self.library = library
         self.night = night
+        self.shadows = shadows  # Workbench's ground shadow of each instance
         self.models: dict[str, _Model] = {}
         self.active: dict[str, _Instance] = {}
         self.look = vehicle_look.VehicleLook(library, night)
-        self.people = PeoplePool(scene)  # people: one skinned, textured identity each
+        self.people = PeoplePool(scene, shadows)  # people: one skinned, textured identity each
 
     def add_model(self, name: str, parts: list[EntityPart], joints: list[Joint]) -> None:
         geometry = EntityModel.build(parts, joints)
         mesh = scene_build.mesh_from_arrays(f"model_{name}", geometry.vertices, geometry.faces, geometry.face_part, len(parts))
         vehicle_look.prepare_mesh(mesh, geometry)
-        self.models[name] = _Model(name, geometry, mesh)
+        shadow_mesh = None
+        if self.shadows.enabled:  # a hull has a tenth of a car's triangles and nearly its shadow
+            import trimesh
+
+            hull = trimesh.Trimesh(geometry.vertices, geometry.faces, process=False).convex_hull
+            shadow_mesh = scene_build.mesh_from_arrays(f"model_{name}_shadow", np.asarray(hull.vertices, np.float32),
+                                                       np.asarray(hull.faces, np.int32), np.zeros(len(hull.faces), np.int32), 1)
+        self.models[name] = _Model(name, geometry, mesh, shadow_mesh)
 
     def _new_instance(self, model: _Model) -> _Instance:
         mesh = model.mesh.copy() if model.geometry.joints else model.mesh
@@ -87,6 +98,7 @@ class EntityPool:
         if inst.plate is not None:
             self.look.show_plate(inst.plate, state.instance_id)
         obj.hide_render = False
+        self.shadows.cast(obj, self.shadows.ground_for(state.class_name), mesh=model.shadow_mesh)
         return inst
 
     def _release(self, name: str) -> None:

@@ -18,6 +18,7 @@ import numpy as np
 from mathutils import Matrix
 
 from mss_server.blender import scene_build
+from mss_server.blender.planar_shadows import PlanarShadows
 from mss_server.world import EntityState
 from scenes import people
 from scenes.people.model import ATLAS_PX, PersonModel
@@ -32,12 +33,14 @@ class _Person:
     identity: int
     obj: bpy.types.Object
     model: PersonModel
+    shadow_mesh: bpy.types.Mesh | None = None  # the coarse copy that casts Workbench's planar shadow
     pose_key: tuple | None = None
 
 
 class PeoplePool:
-    def __init__(self, scene: bpy.types.Scene) -> None:
+    def __init__(self, scene: bpy.types.Scene, shadows: PlanarShadows) -> None:
         self.scene = scene
+        self.shadows = shadows
         self.active: dict[str, _Person] = {}  # entity name → its object
         self.spare: OrderedDict[int, list[_Person]] = OrderedDict()  # identity → hidden objects, least recently used first
         self._spare_count = 0
@@ -80,7 +83,12 @@ class PeoplePool:
         self.scene.collection.objects.link(obj)
         obj.material_slots[0].link = "OBJECT"
         obj.material_slots[0].material = self._material(identity)
-        return _Person(identity, obj, model)
+        shadow_mesh = None
+        if self.shadows.enabled:
+            v, f, _ = model.shadow_proxy
+            shadow_mesh = scene_build.mesh_from_arrays(f"person_{identity}_shadow", v.astype(np.float32), f, np.zeros(len(f), np.int32), 1)
+            self.shadows.cast(obj, mesh=shadow_mesh)  # on the plane of the person's feet
+        return _Person(identity, obj, model, shadow_mesh)
 
     # -- coming and going ----------------------------------------------------------------------
     def _acquire(self, state: EntityState, identity: int) -> _Person:
@@ -110,8 +118,11 @@ class PeoplePool:
             if not spares:
                 del self.spare[identity]
             mesh = old.obj.data
+            self.shadows.forget(old.obj)
             bpy.data.objects.remove(old.obj)
             bpy.data.meshes.remove(mesh)
+            if old.shadow_mesh is not None:
+                bpy.data.meshes.remove(old.shadow_mesh)
             if not any(p.identity == identity for p in self.active.values()) and identity not in self.spare:
                 mat = self._materials.pop(identity)
                 image = mat.node_tree.nodes["Image Texture"].image
@@ -134,4 +145,7 @@ class PeoplePool:
                 mesh = person.obj.data
                 scene_build.set_positions(mesh, person.model.posed(state.joints))
                 mesh.update()
+                if person.shadow_mesh is not None:
+                    scene_build.set_positions(person.shadow_mesh, person.model.shadow_posed(state.joints))
+                    person.shadow_mesh.update()
                 person.pose_key = key

@@ -19,6 +19,7 @@ import numpy as np
 from mss_client.semantics import CLASS_BY_NAME
 from mss_server.blender import camera_mapping, engines, readback, scene_build
 from mss_server.blender.entities import EntityPool
+from mss_server.blender.planar_shadows import PlanarShadows
 from mss_server.renderer import LABEL_PASSES, CameraView, Job, RenderError, RenderOutput, RenderPass, RenderQuality
 from mss_server.world import WorldState
 from scenes.spec import SceneSpec
@@ -62,7 +63,7 @@ class BlenderRenderer:
             self._built = self._open_blend(spec)
         else:
             self._built = scene_build.build_scene(spec)
-        self._pool = EntityPool(self._built.scene, self._built.library, spec.lighting.night)
+        self._pool = EntityPool(self._built.scene, self._built.library, spec.lighting.night, self._built.shadows)
         for template in spec.templates:
             self._pool.add_model(template.name, template.parts, template.joints)
         for entity in spec.entities:
@@ -99,7 +100,7 @@ class BlenderRenderer:
             obj.pass_index = instance_id
         if scene.world is None:
             scene.world = bpy.data.worlds.new("world")
-        return scene_build.BuiltScene(scene, scene_build.Library(), None, None)
+        return scene_build.BuiltScene(scene, scene_build.Library(), None, None, PlanarShadows(scene, spec.lighting))
 
     def _setup_outputs(self, scene: bpy.types.Scene) -> None:
         settings = scene.render.image_settings
@@ -137,6 +138,7 @@ class BlenderRenderer:
             frame = self._spec.blend.frame_at(state.sim_time_s)
             self._built.scene.frame_set(int(frame), subframe=frame - int(frame))
         self._pool.apply(state.entities)
+        self._built.shadows.follow()
         if self._built.signals is not None:
             self._built.signals.show(state.signals)
         rain = self._built.rain

@@ -10,6 +10,7 @@ import numpy as np
 from mathutils import Euler, Vector
 
 from mss_server.blender import engines
+from mss_server.blender.planar_shadows import PlanarShadows
 from scenes import textures
 from scenes.meshes import mesh_for
 from scenes.spec import Lighting, SceneSpec, Shape, Sphere, Texture
@@ -271,12 +272,30 @@ def _scene_bounds(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
     return pts.min(axis=0) - 20.0, pts.max(axis=0) + 20.0
 
 
+SHADOW_KEEP = 0.2  # a static shadow's share of its caster's triangles (the outline survives; measured in docs/scenes.md)
+
+
+def _coarse(bpy_mesh: bpy.types.Mesh, min_faces: int = 500) -> bpy.types.Mesh | None:
+    """A decimated copy of a many-triangle static mesh, for its planar shadow (None: use it as it is)."""
+    import fast_simplification
+
+    faces = np.empty(sum(len(p.vertices) for p in bpy_mesh.polygons), np.int32)
+    if len(faces) != 3 * len(bpy_mesh.polygons) or len(bpy_mesh.polygons) < min_faces:
+        return None  # quads or few faces: cheap already
+    vertices = np.empty(3 * len(bpy_mesh.vertices), np.float32)
+    bpy_mesh.vertices.foreach_get("co", vertices)
+    bpy_mesh.polygons.foreach_get("vertices", faces)
+    v, f = fast_simplification.simplify(vertices.reshape(-1, 3), faces.reshape(-1, 3), target_reduction=1.0 - SHADOW_KEEP)
+    return mesh_from_arrays(f"{bpy_mesh.name}_shadow", v.astype(np.float32), f.astype(np.int32), np.zeros(len(f), np.int32), 1)
+
+
 class BuiltScene:
-    def __init__(self, scene, library: Library, rain, signals: "SignalLamps | None") -> None:
+    def __init__(self, scene, library: Library, rain, signals: "SignalLamps | None", shadows: PlanarShadows) -> None:
         self.scene = scene
         self.library = library
         self.rain = rain
         self.signals = signals
+        self.shadows = shadows
 
 
 def build_scene(spec: SceneSpec) -> BuiltScene:
@@ -286,13 +305,16 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
     _build_world(scene, spec)
     library = Library()
     night = spec.lighting.night
+    shadows = PlanarShadows(scene, spec.lighting)
     for obj in spec.objects:
-        new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
-                        obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
-                        texture_scale_m=obj.texture_scale_m, texture_seed=obj.texture_seed)
+        bpy_obj = new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
+                                  obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
+                                  texture_scale_m=obj.texture_scale_m, texture_seed=obj.texture_seed)
+        if obj.casts_shadow:
+            shadows.cast(bpy_obj, spec.lighting.planar_shadow_ground_z_m, moves=False, mesh=_coarse(bpy_obj.data))
     _build_lamps(scene, spec)
     signals = SignalLamps(scene, spec, library) if spec.signal_lamps else None
-    return BuiltScene(scene, library, _build_rain(scene, spec, library), signals)
+    return BuiltScene(scene, library, _build_rain(scene, spec, library), signals, shadows)
 
 
 # SUMO signal characters → (lamp colour, slot height above the yellow lamp in metres).

@@ -31,6 +31,7 @@ RECTS: dict[str, tuple[int, int, int, int]] = {
 }
 FACE_GAIN = 2.5  # the head's map gives the face 2.5× the texels of its back
 U_MARGIN = 0.05  # azimuth painted beyond [0, 1] on each side, for the faces across the seam
+SHADOW_PROXY_FACES = 96  # a planar shadow needs the outline, not the folds (benchmarks/workbench_look.py)
 
 # How far each garment stands off the skin (metres).
 TOP_THICKNESS_M = {"tshirt": 0.005, "shirt": 0.008, "sweater": 0.012, "hoodie": 0.018, "jacket": 0.02, "coat": 0.025, "dress": 0.005}
@@ -393,6 +394,25 @@ class PersonModel:
         out = np.einsum("nij,nj->ni", M[:, :, :3], self.vertices) + M[:, :, 3]
         self._last_pose, self._last_vertices = key, out
         return out
+
+    @cached_property
+    def shadow_proxy(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """A coarse copy of the dressed person for Workbench's planar shadow (about
+        SHADOW_PROXY_FACES triangles, where the full mesh's cost a CPU render 2× a frame):
+        (rest vertices N×3, faces M×3, dense skin weights N×B), each vertex weighted as the
+        full mesh's nearest vertex, so it poses by the same skinning (:meth:`shadow_posed`)."""
+        import fast_simplification
+        from scipy.spatial import cKDTree
+
+        v, f = fast_simplification.simplify(self.vertices, self.faces.astype(np.int64), target_count=SHADOW_PROXY_FACES, agg=7)
+        nearest = cKDTree(self.vertices).query(v)[1]
+        return v, f.astype(np.int32), self._dense_weight[nearest]
+
+    def shadow_posed(self, pose: dict[str, float]) -> np.ndarray:
+        """The shadow proxy's vertices in ``pose`` (person frame), by the skinning of :meth:`posed`."""
+        v, _, weight = self.shadow_proxy
+        M = (weight @ self._posed_bones(pose).reshape(len(BONE_NAMES), 12)).reshape(-1, 3, 4)
+        return np.einsum("nij,nj->ni", M[:, :, :3], v) + M[:, :, 3]
 
     def _grounded(self, T: np.ndarray) -> np.ndarray:
         """Bone transforms lifted or lowered so the lowest heel or toe touches the floor."""

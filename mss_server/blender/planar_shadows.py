@@ -1,0 +1,143 @@
+"""Workbench's shadows at the price of a matrix: each caster drawn a second time, squashed
+onto its ground plane along the light, in translucent black (Blinn's planar projected shadows).
+
+Workbench's own shadows (stencil volumes) cost 6–7× a plain frame on the CPU
+(``benchmarks/workbench_look.py``), so the fast preset had none and the world floated. The
+projection onto the plane z = g along a light direction d is affine, so a shadow is an object
+that *shares its caster's mesh* and carries the matrix ``ground_from_world(d, g) @ caster``:
+nothing is built per frame, a walker's posed vertices serve both, and only the matrix is
+set per tick. Workbench draws only the nearest translucent surface per pixel (its depth
+pre-pass), so overlapping shadows darken once, as one sun's shadows do.
+
+Only the Workbench RGB pass shows them: Cycles and EEVEE cast real shadows, and labels and
+depth describe the objects, not their shadows. The ground is a plane per caster (its own
+feet for a walker, the street for a car or an aircraft), so a shadow does not bend over a
+kerb or climb a wall; docs/scenes.md says so.
+"""
+
+from __future__ import annotations
+
+import bpy
+import numpy as np
+from mathutils import Matrix
+
+from scenes.spec import Lighting
+
+COLLECTION = "mss_planar_shadows"
+LIFT_M = 0.015  # above the ground plane, clear of its depth at 100 m (24-bit depth, 0.1 m near clip)
+SQUASH = 1e-3  # the shadow's height per metre of its caster: a non-singular matrix keeps Blender's normals finite
+AIRBORNE = frozenset({"aircraft"})  # their shadow falls on the ground far below, not at their own height
+
+
+def ground_from_world(direction_to_light: np.ndarray, ground_z_m: float) -> np.ndarray:
+    """4×4: a point p goes to p − d (p_z − g) / d_z, lifted to g + LIFT_M and squashed."""
+    d = np.asarray(direction_to_light, float)
+    if d[2] <= 1e-3:
+        raise ValueError(f"a light at or below the horizon casts no ground shadow: {d}")
+    g = ground_z_m + LIFT_M
+    A = np.eye(4)
+    A[0, 2], A[1, 2] = -d[0] / d[2], -d[1] / d[2]
+    A[2, 2] = SQUASH
+    A[:3, 3] = (d[0] / d[2] * g, d[1] / d[2] * g, g * (1 - SQUASH))
+    return A
+
+
+def light_direction(lighting: Lighting) -> np.ndarray | None:
+    """Towards the light that casts the shadows; None for a scene without planar shadows."""
+    if lighting.planar_shadows == "off":
+        return None
+    if lighting.planar_shadows == "overhead":
+        return np.array([0.0, 0.0, 1.0])
+    d = lighting.sun_direction()
+    return d if d[2] > 0.05 else None  # a sun below 3° casts no useful ground shadow
+
+
+class PlanarShadows:
+    def __init__(self, scene: bpy.types.Scene, lighting: Lighting) -> None:
+        self.direction = light_direction(lighting)
+        self.lighting = lighting
+        # caster name → [caster, shadow, ground z or None (its own), moves]
+        self._casters: dict[str, list] = {}
+        self._ground: dict[float, Matrix] = {}
+        if not self.enabled:  # leave out what the scene does not need
+            return
+        self.collection = bpy.data.collections.new(COLLECTION)
+        scene.collection.children.link(self.collection)
+        self.collection.hide_render = True  # until an RGB pass asks for it (show)
+        # An object's own matrix is stored as location, rotation and scale, which cannot hold
+        # a projection's shear; a parent's inverse matrix is kept as it is. So each shadow is
+        # the child of this empty at the origin: world = I @ projection @ caster's matrix.
+        self.ground = bpy.data.objects.new("planar_shadow_ground", None)
+        self.collection.objects.link(self.ground)
+        self.material = bpy.data.materials.new("planar_shadow")
+        self.material.diffuse_color = (0.0, 0.0, 0.0, lighting.planar_shadow_opacity)
+        self.material.surface_render_method = "BLENDED"  # Workbench blends it over what lies below
+        self.material.roughness, self.material.metallic, self.material.specular_intensity = 1.0, 0.0, 0.0
+
+    @property
+    def enabled(self) -> bool:
+        return self.direction is not None
+
+    def _matrix(self, ground_z_m: float) -> Matrix:
+        m = self._ground.get(ground_z_m)
+        if m is None:
+            m = self._ground[ground_z_m] = Matrix(ground_from_world(self.direction, ground_z_m).tolist())
+        return m
+
+    def cast(self, caster: bpy.types.Object, ground_z_m: float | None = None, moves: bool = True,
+             mesh: bpy.types.Mesh | None = None) -> None:
+        """``caster`` gets a shadow on the plane z = ``ground_z_m``; None: on the plane of its
+        own origin (a walker on stairs). One that ``moves`` is followed by :meth:`follow`.
+        ``mesh``: a coarser stand-in for the caster's own mesh, in the caster's frame (a
+        person's; the caller keeps it posed). Casting again changes the plane (an instance
+        handed to an aircraft)."""
+        if not self.enabled:
+            return
+        entry = self._casters.get(caster.name)
+        if entry is None:
+            shadow = bpy.data.objects.new(f"shadow:{caster.name}", mesh or caster.data)
+            self.collection.objects.link(shadow)
+            shadow.parent = self.ground
+            for slot in shadow.material_slots:
+                slot.link = "OBJECT"
+                slot.material = self.material
+            entry = self._casters[caster.name] = [caster, shadow, ground_z_m, moves]
+        entry[2] = ground_z_m
+        self._place(*entry)
+
+    def ground_for(self, class_name: str) -> float | None:
+        """The shadow plane of an entity of ``class_name``: its own, or the scene's for aircraft."""
+        return self.lighting.planar_shadow_ground_z_m if class_name in AIRBORNE else None
+
+    def _place(self, caster, shadow, ground_z_m: float | None, moves: bool = True) -> None:
+        basis = caster.matrix_basis  # from its location, rotation, scale: current before Blender re-evaluates
+        if ground_z_m is None:
+            ground_z_m = round(basis.translation.z, 2)  # cm steps: a few matrices serve every walker
+        shadow.matrix_parent_inverse = self._matrix(ground_z_m)
+        shadow.matrix_basis = basis
+        if shadow.hide_render != caster.hide_render:
+            shadow.hide_render = caster.hide_render
+
+    def follow(self) -> None:
+        """After the world moved: each moving caster's shadow moves and hides with it."""
+        for entry in self._casters.values():
+            if entry[3]:
+                if entry[0].hide_render:  # a spare: only its visibility
+                    if not entry[1].hide_render:
+                        entry[1].hide_render = True
+                else:
+                    self._place(*entry)
+
+    def forget(self, caster: bpy.types.Object) -> None:
+        """Before ``caster`` is removed from Blender."""
+        entry = self._casters.pop(caster.name, None)
+        if entry is not None:
+            bpy.data.objects.remove(entry[1])
+
+
+def show(scene: bpy.types.Scene, on: bool) -> None:
+    """On for the Workbench RGB pass, off for labels, depth, Cycles and EEVEE (a no-op in a
+    scene without planar shadows)."""
+    collection = scene.collection.children.get(COLLECTION)
+    if collection is not None and collection.hide_render == on:
+        collection.hide_render = not on
