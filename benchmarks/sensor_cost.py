@@ -39,6 +39,8 @@ CONFIGS: list[tuple[str, dict]] = [
     ("noise + auto-exposure + vignetting", {"sensor": p.SensorModel(auto_exposure=True, vignetting=0.6)}),
     ("motion blur, 4 sub-frames", {"motion_blur": p.MotionBlur(shutter_s=1 / 60, subframes=4)}),
     ("motion blur, 8 sub-frames", {"motion_blur": p.MotionBlur(shutter_s=1 / 60, subframes=8)}),
+    ("rolling shutter, 8 bands", {"rolling_shutter": p.RollingShutter(readout_s=1 / 30, bands=8)}),
+    ("rolling shutter, 24 bands", {"rolling_shutter": p.RollingShutter(readout_s=1 / 30, bands=24)}),
 ]
 
 
@@ -61,7 +63,7 @@ def cost(scene: str, reps: int, renderer) -> list[dict]:
         base.update(position_m=sc.position_m, pan_deg=sc.pan_deg, tilt_deg=sc.tilt_deg)
     (created,) = send(p.CreateCamera(id=0, camera=p.CameraSpec(**base)))
     assert isinstance(created, p.CameraCreated), created
-    off = {"lens_model": "pinhole", "dist_coeffs": [], "sensor": False, "motion_blur": False, "fov_deg": 70.0}
+    off = {"lens_model": "pinhole", "dist_coeffs": [], "sensor": False, "motion_blur": False, "rolling_shutter": False, "fov_deg": 70.0}
     times: dict[str, list[float]] = {name: [] for name, _ in CONFIGS}
     cpu_times: dict[str, list[float]] = {name: [] for name, _ in CONFIGS}
     for round_ in range(reps + 1):
@@ -171,6 +173,20 @@ def images(folder: Path, renderer, only: set[str] | None = None) -> list[Path]:
         blurred = _Still("bus_blur", p.CameraParams(width_px=480, height_px=360, fov_deg=60.0, motion_blur=p.MotionBlur(shutter_s=1 / 15, subframes=12)),
                          lambda s: view)
         save("bus_motion_blur.jpg", _shoot(renderer, stage, sharp, state), _shoot(renderer, stage, blurred, state))
+
+        # Rolling shutter: a camera riding the bus, looking out of its side at the street going
+        # by; the rows read later see the street further on, so upright edges lean.
+        def from_the_bus(s):
+            b = s.entities[bus]
+            ahead = b.velocity_mps / max(np.linalg.norm(b.velocity_mps), 1e-9)
+            out = np.cross([0.0, 0.0, 1.0], ahead)  # its left: the far kerb, poles and facades close by
+            eye = b.world_from_entity[:3, 3] + [0.0, 0.0, 2.2] + 1.5 * out
+            return CameraView("bus_side", 480, 360, 60.0, geometry.look_at(eye, eye + out - [0.0, 0.0, 0.05]))
+
+        global_shutter = _Still("bus_side", p.CameraParams(width_px=480, height_px=360, fov_deg=60.0), from_the_bus)
+        rolling = _Still("bus_side", p.CameraParams(width_px=480, height_px=360, fov_deg=60.0,
+                                                    rolling_shutter=p.RollingShutter(readout_s=1 / 15, bands=60)), from_the_bus)
+        save("bus_rolling_shutter.jpg", _shoot(renderer, stage, global_shutter, state), _shoot(renderer, stage, rolling, state))
         print(f"bus {bus} at {speed:.1f} m/s, t = {state.sim_time_s:.0f} s")
 
     # The city at night: the junction as rendered, and through a small sensor that sees the

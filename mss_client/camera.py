@@ -81,6 +81,7 @@ class Camera:
     dist_coeffs = _param("dist_coeffs", "the lens's OpenCV coefficients: k1 k2 p1 p2 [k3 [k4 k5 k6]], or a fisheye's k1…k4")
     sensor = _param("sensor", "noise and exposure (SensorModel), None when off; set False to turn it off")
     motion_blur = _param("motion_blur", "motion blur (MotionBlur: shutter_s, subframes), None when off; set False to turn it off")
+    rolling_shutter = _param("rolling_shutter", "rolling shutter (RollingShutter: readout_s, bands), None when off; set False to turn it off")
 
     type = _state("type", "fixed, mobile or ptz")
     kind = _state("kind", "user (created by a client) or scene (pre-installed)")

@@ -542,6 +542,8 @@ def calibration(frames: dict[str, list[dict]]) -> dict:
         entry = {"camera_id": number, "width_px": first["width_px"], "height_px": first["height_px"], "K": first["K"],
                  "dist_coeffs": first.get("dist_coeffs", [0.0] * 5), "lens_model": first.get("lens_model", "pinhole"),
                  "world_from_camera": first["world_from_camera"], "moving": moving}
+        if first.get("readout_s") is not None:  # a rolling shutter: rows read over this time, the middle one at the frame's instant
+            entry["readout_s"] = first["readout_s"]
         if moving:
             entry["frames"] = [{"frame": r["frame"], "tick": r["header"]["tick"], "sim_time_s": r["header"]["sim_time_s"],
                                 "K": r["header"]["K"], "world_from_camera": r["header"]["world_from_camera"]} for r in records]

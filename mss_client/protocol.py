@@ -86,6 +86,18 @@ class MotionBlur(Message):
     subframes: Annotated[int, Field(ge=2, le=32)] = 8
 
 
+class RollingShutter(Message):
+    """Rolling shutter (docs/sensor.md): rows are read out top to bottom over ``readout_s``,
+    the middle row at the capture instant. The frame is put together from ``bands``
+    horizontal bands, each rendered at the instant of its middle row with every entity moved
+    along its velocity and the camera where it is then (rows within a band share its instant:
+    an error of at most readout_s / (2·bands)). All passes and the 2-D ground truth come from
+    the same bands; 3-D boxes and keypoints are of the capture instant."""
+
+    readout_s: Annotated[float, Field(gt=0, le=1)] = 1 / 30
+    bands: Annotated[int, Field(ge=2, le=256)] = 16
+
+
 class CameraParams(Message):
     """The parameters of a camera that can change while it streams (all optional in
     :class:`SetCamera`). fps above 30 is set to 30 and the reply says so. ``lens_model`` and
@@ -93,7 +105,7 @@ class CameraParams(Message):
     ``brown_conrady`` (cv2.projectPoints' k1 k2 p1 p2 [k3 [k4 k5 k6]]), ``fisheye``
     (cv2.fisheye's k1 k2 k3 k4; K then spans ``fov_deg`` across the width for the ideal
     equidistant lens); a lens whose distortion folds over inside the image is refused.
-    ``sensor`` (noise, exposure) and ``motion_blur`` are off when null."""
+    ``sensor`` (noise, exposure), ``motion_blur`` and ``rolling_shutter`` are off when null."""
 
     width_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_WIDTH_PX)] = 640
     height_px: Annotated[int, Field(ge=MIN_SIZE_PX, le=MAX_HEIGHT_PX)] = 480
@@ -112,6 +124,7 @@ class CameraParams(Message):
     dist_coeffs: Annotated[list[Finite], Field(max_length=8)] = []
     sensor: SensorModel | None = None
     motion_blur: MotionBlur | None = None
+    rolling_shutter: RollingShutter | None = None
 
     @model_validator(mode="after")
     def _unique_passes(self):
@@ -275,6 +288,7 @@ class CameraChanges(Message):
     dist_coeffs: Annotated[list[Finite], Field(max_length=8)] | None = None
     sensor: SensorModel | Literal[False] | None = None  # replaces the whole sensor; false turns it off
     motion_blur: MotionBlur | Literal[False] | None = None  # likewise
+    rolling_shutter: RollingShutter | Literal[False] | None = None  # likewise
 
 
 class SetCamera(Request):
@@ -693,6 +707,9 @@ class FrameHeader(Message):
     # The exposure this frame was taken with, for a camera with a ``sensor`` (auto-exposure changes it).
     exposure_s: float | None = None
     iso: float | None = None
+    # A rolling-shutter camera's readout (first row to last; the middle row is read at
+    # ``sim_time_s``); null for a global shutter.
+    readout_s: float | None = None
     # Per-object ground truth in this camera (ObjectTruth); empty when the camera's
     # ``ground_truth`` is off.
     objects: list[ObjectTruth] = []

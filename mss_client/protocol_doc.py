@@ -163,7 +163,7 @@ REQUESTS = [p.Hello, p.CreateCamera, p.DeleteCamera, p.ListCameras, p.GetCamera,
             p.ZoomCamera, p.SavePreset, p.GotoPreset, p.SetMode, p.RequestFrame, p.GetFrame, p.GetStatus, p.GetMap, p.Goodbye]
 REPLIES = [p.HelloReply, p.CameraCreated, p.CameraDeleted, p.CameraList, p.CameraState, p.ModeSet, p.FrameDone,
            p.FrameReply, p.MapImage, p.Status, p.Bye, p.ErrorReply]
-TYPES = [p.CameraSpec, p.CameraParams, p.CameraChanges, p.PTZLimits, p.CameraInfo, p.CameraStats, p.WorkerStats, p.FrameHeader, p.ObjectTruth, p.PassInfo,
+TYPES = [p.CameraSpec, p.CameraParams, p.CameraChanges, p.SensorModel, p.MotionBlur, p.RollingShutter, p.PTZLimits, p.CameraInfo, p.CameraStats, p.WorkerStats, p.FrameHeader, p.ObjectTruth, p.PassInfo,
          p.PublishedFrame, p.SemanticClassInfo, p.EntityInfo]
 
 EXAMPLE = """## Example exchange

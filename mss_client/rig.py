@@ -21,7 +21,7 @@ its parameters, created in one call with :meth:`Client.create_rig` or ``--rig FI
     ptz = { max_pan_dps = 45 }
 
     [[camera]]
-    name = "hall_fisheye"          # a lens, noise and motion blur (docs/sensor.md)
+    name = "hall_fisheye"          # a lens, noise, motion blur and rolling shutter (docs/sensor.md)
     position_m = [0, 0, 6]
     tilt_deg = -90
     fov_deg = 170
@@ -29,6 +29,7 @@ its parameters, created in one call with :meth:`Client.create_rig` or ``--rig FI
     dist_coeffs = [0.02, -0.01, 0.0, 0.0]
     sensor = { exposure_s = 0.02, iso = 1600, auto_exposure = true }
     motion_blur = { shutter_s = 0.02, subframes = 4 }
+    rolling_shutter = { readout_s = 0.03, bands = 12 }
 
 The fields are those of :class:`mss_client.protocol.CameraSpec` (docs/protocol.md). An
 error names the file, the line and the field.

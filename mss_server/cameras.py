@@ -224,7 +224,7 @@ class Camera:
         if "fps" in changes:
             changes["fps"], notes = fps_note(changes["fps"])
         target_fov = changes.pop("fov_deg", None) if self.type == "ptz" else None
-        merged = self.params.model_dump() | changes | {k: None for k in ("sensor", "motion_blur") if changes.get(k) is False}  # false: off
+        merged = self.params.model_dump() | changes | {k: None for k in ("sensor", "motion_blur", "rolling_shutter") if changes.get(k) is False}  # false: off
         self.params = CameraParams(**merged)  # validates the combination (e.g. unique passes, a lens that folds)
         if target_fov is not None:
             self.target_fov_deg = target_fov  # a PTZ head zooms there at its maximum zoom speed

@@ -14,6 +14,8 @@ from mss_client import protocol as p
 from mss_server.renderer import CameraView, RenderOutput, RenderPass
 from mss_server.sensor import lens as lens_mod
 from mss_server.sensor import noise
+from mss_client.decoding import decode_frame
+from tests.fakes import FakeRenderer
 from tests.test_service import Harness
 
 BROWN = [-0.28, 0.07, 0.0012, -0.0008, -0.006]
@@ -232,6 +234,48 @@ def test_a_camera_without_sensor_effects_gets_its_render_untouched():
     assert frames["noisy"][0].exposure_s == 0.001 and frames["noisy"][0].iso == 3200.0 and frames["pin"][0].exposure_s is None
 
 
+# -- rolling shutter ------------------------------------------------------------------------------------
+class _ClockRenderer(FakeRenderer):
+    """Every depth pixel says the world time it was rendered at (10 m + t): the instant of each band."""
+
+    def render(self, view, passes, quality):
+        out = super().render(view, passes, quality)
+        if out.depth is not None:
+            out.depth[:] = 10.0 + (self.state.sim_time_s if self.state else 0.0)
+        return out
+
+
+def test_a_rolling_shutter_reads_each_band_at_the_instant_of_its_middle_row():
+    h = Harness(renderer=_ClockRenderer())
+    h.one("c1", p.RequestFrame(id=0))  # the world moves on from t = 0
+    h.create(name="rs", passes=["rgb", "depth"], ground_truth=False, rolling_shutter=p.RollingShutter(readout_s=0.024, bands=4))
+    h.create(name="global", passes=["rgb", "depth"], ground_truth=False)
+    (done,) = h.frame()
+    frames = {f.camera: decode_frame(*h.sink.buffer.get(f.camera, f.seq)) for f in done.frames}
+    t = frames["global"].header.sim_time_s
+    assert np.all(frames["global"]["depth"] == np.float32(10.0 + t))
+    rows = frames["rs"]["depth"][:, 0] - 10.0
+    # 24 rows in 4 bands of 6; band b is read at t + ((6b + 3) / 24 − 1/2) · 24 ms: −9, −3, +3, +9 ms.
+    for b, dt_ms in enumerate((-9.0, -3.0, 3.0, 9.0)):
+        assert np.allclose(rows[6 * b:6 * b + 6], t + dt_ms / 1000, atol=1e-5), (b, rows)
+    assert np.all(frames["rs"]["depth"] == frames["rs"]["depth"][:, :1])  # a band is one instant across the row
+    assert frames["rs"]["rgb"].shape == (24, 32, 3)
+    assert h.renderer.state.sim_time_s == t  # the capture instant's world is back for the next camera
+    assert frames["rs"].header.readout_s == 0.024 and frames["global"].header.readout_s is None
+    # Off again: one instant for the whole frame.
+    h.one("c1", p.SetCamera(id=0, name="rs", changes=p.CameraChanges(rolling_shutter=False)))
+    (done,) = h.frame()
+    frame = next(decode_frame(*h.sink.buffer.get(f.camera, f.seq)) for f in done.frames if f.camera == "rs")
+    assert np.all(frame["depth"] == np.float32(10.0 + frame.header.sim_time_s))
+
+
+def test_a_rolling_shutter_is_validated_at_the_boundary():
+    with pytest.raises(ValidationError):
+        p.RollingShutter(readout_s=0.0)
+    with pytest.raises(ValidationError):
+        p.RollingShutter(bands=1)
+
+
 # -- the client side: rig files, the controller's HUD --------------------------------------------------
 def test_a_rig_file_carries_lens_sensor_and_blur_and_names_the_line_of_a_folding_lens():
     from mss_client.rig import RigError, parse_rig
@@ -244,9 +288,11 @@ lens_model = "fisheye"
 dist_coeffs = [0.02, -0.01, 0.0, 0.0]
 sensor = { exposure_s = 0.02, iso = 1600, auto_exposure = true }
 motion_blur = { shutter_s = 0.02, subframes = 4 }
+rolling_shutter = { readout_s = 0.03, bands = 12 }
 """
     (spec,) = parse_rig(rig)
     assert spec.lens_model == "fisheye" and spec.sensor.iso == 1600 and spec.sensor.auto_exposure and spec.motion_blur.subframes == 4
+    assert spec.rolling_shutter == p.RollingShutter(readout_s=0.03, bands=12)
     bad = rig.replace('lens_model = "fisheye"', 'lens_model = "brown_conrady"').replace("[0.02, -0.01, 0.0, 0.0]", "[-0.8, 0, 0, 0, 0]")
     with pytest.raises(RigError, match=r"rig.toml:6: camera 'fish', field dist_coeffs: .*monotonic"):
         parse_rig(bad, "rig.toml")
@@ -264,6 +310,9 @@ def test_the_controller_hud_shows_the_lens_exposure_and_blur_only_when_there():
     params = p.CameraParams(motion_blur=p.MotionBlur(shutter_s=0.01, subframes=4))
     text = controller.sensor_text(frame.header, params)
     assert "lens fisheye [0.02 -0.01 0 0]" in text and "exposure 4.00 ms  ISO 800" in text and "blur 10.0 ms x4" in text
+    assert "rolling" not in text
+    rolling = p.CameraParams(rolling_shutter=p.RollingShutter(readout_s=0.03, bands=12))
+    assert "rolling 30.0 ms /12" in controller.sensor_text(frame.header, rolling)
     assert len(controller.hud_lines(frame, state)) == 2  # the frame stays where frame_rect says
 
 

@@ -241,6 +241,8 @@ def sensor_text(h, params) -> str:
         parts.append(f"exposure {h.exposure_s * 1000:.2f} ms  ISO {h.iso:.0f}" + ("  auto" if params is not None and params.sensor and params.sensor.auto_exposure else ""))
     if params is not None and params.motion_blur:
         parts.append(f"blur {params.motion_blur.shutter_s * 1000:.1f} ms x{params.motion_blur.subframes}")
+    if params is not None and params.rolling_shutter:
+        parts.append(f"rolling {params.rolling_shutter.readout_s * 1000:.1f} ms /{params.rolling_shutter.bands}")
     return "".join(f"  {part}" for part in parts)
 
 

@@ -56,6 +56,8 @@ class SensorStage:
     def jobs(self, params, view: CameraView, passes: frozenset[RenderPass]) -> list[tuple[CameraView, frozenset[RenderPass]]]:
         """The pinhole renders that make this camera's frame at the capture instant (with
         motion blur, RGB comes from the sub-frames instead: see :meth:`finish`)."""
+        if params.rolling_shutter is not None:
+            return []  # every pass comes from the bands, rendered in finish()
         main = passes - {RenderPass.RGB} if params.motion_blur is not None else passes
         if not main:
             return []
@@ -72,13 +74,16 @@ class SensorStage:
                 raise out
         params = camera.params
         plan = lens_mod.plan_of(view, params) if lens_mod.has_lens(params) else None
-        if plan is not None:
-            out = plan.warp(view, outs) if outs else lens_mod.LensOutput(view=view, plan=plan, sources=[])
-        else:
-            out = outs[0] if outs else RenderOutput(view=view)
         blur = params.motion_blur
-        if blur is not None and RenderPass.RGB in passes:
-            out.rgb = self._blurred_rgb(camera, view, plan, state, renderer, quality, blur)
+        if params.rolling_shutter is not None:
+            out = self._rolling(camera, view, plan, state, renderer, quality, passes, params.rolling_shutter, blur)
+        else:
+            if plan is not None:
+                out = plan.warp(view, outs) if outs else lens_mod.LensOutput(view=view, plan=plan, sources=[])
+            else:
+                out = outs[0] if outs else RenderOutput(view=view)
+            if blur is not None and RenderPass.RGB in passes:
+                out.rgb = self._blurred_rgb(camera, view, plan, state, renderer, quality, blur)
         sensor = params.sensor
         if sensor is None:
             self._sensors.pop(camera.name, None)
@@ -108,6 +113,43 @@ class SensorStage:
             renderer.set_world_state(state)
         return linear_to_srgb(total / n)
 
+    @staticmethod
+    def _render_view(v: CameraView, plan, renderer, quality, passes: frozenset[RenderPass]) -> RenderOutput:
+        if plan is None:
+            return renderer.render(v, passes, quality)
+        return plan.warp(v, [renderer.render(s, passes, quality) for s in plan.source_views(v)])
+
+    def _rolling(self, camera, view, plan, state, renderer, quality, passes, rolling, blur) -> RenderOutput:
+        """The frame from horizontal bands, each rendered (lens-warped, blurred) at the instant
+        its middle row is read out; the band holding the middle row gives the frame its other
+        fields (a lens camera's sources, for the ground truth of the capture instant)."""
+        H = view.height_px
+        edges = np.linspace(0, H, min(rolling.bands, H) + 1).round().astype(int)
+        band_passes = passes - {RenderPass.RGB} if blur is not None else passes
+        out = None
+        try:
+            for r0, r1 in zip(edges[:-1], edges[1:]):
+                sub = shifted_state(state, ((r0 + r1) / 2 / H - 0.5) * rolling.readout_s)
+                renderer.set_world_state(sub)
+                v = camera.view(sub)
+                band = self._render_view(v, plan, renderer, quality, band_passes) if band_passes else RenderOutput(view=v)
+                if blur is not None and RenderPass.RGB in passes:
+                    band.rgb = self._blurred_rgb(camera, v, plan, sub, renderer, quality, blur)
+                if out is None:
+                    out = band
+                    arrays = {name: a.copy() for name, a in ((p.value, getattr(band, p.value)) for p in RenderPass) if a is not None}
+                else:
+                    for name, a in arrays.items():
+                        a[r0:r1] = getattr(band, name)[r0:r1]
+                if r0 <= H // 2 < r1:
+                    out = band
+        finally:
+            renderer.set_world_state(state)
+        for name, a in arrays.items():
+            setattr(out, name, a)
+        out.view = view
+        return out
+
     # -- what the frame says --------------------------------------------------------------------
     def objects(self, gt, view: CameraView, params, state: WorldState, out: RenderOutput):
         if isinstance(out, lens_mod.LensOutput):
@@ -115,10 +157,13 @@ class SensorStage:
         return gt.objects(view, state, out.instance)
 
     def header_fields(self, camera: str, params, view: CameraView) -> dict:
-        """K, dist_coeffs and lens_model (and the exposure, for a camera with a sensor)."""
+        """K, dist_coeffs and lens_model (and the exposure, for a camera with a sensor; the
+        readout, for a rolling shutter)."""
         fields = {"K": geometry.lens_intrinsics(view.width_px, view.height_px, view.fov_deg, params.lens_model).tolist(),
                   "dist_coeffs": lens_mod.served_dist_coeffs(params), "lens_model": params.lens_model}
         exposure = self._exposures.get(camera) if params.sensor is not None else None
         if exposure is not None:
             fields["exposure_s"], fields["iso"] = exposure.exposure_s, exposure.iso
+        if params.rolling_shutter is not None:
+            fields["readout_s"] = params.rolling_shutter.readout_s
         return fields

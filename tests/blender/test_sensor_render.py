@@ -186,3 +186,42 @@ def test_a_noisy_camera_keeps_exact_labels_and_reports_its_exposure(served):
     assert np.array_equal(clean["semantic"], noisy["semantic"])
     diff = noisy["rgb"].astype(float) - clean["rgb"].astype(float)
     assert 0.5 < diff.std() < 40 and noisy.header.exposure_s == 0.002 and noisy.header.iso == 800.0
+
+
+def test_a_rolling_shutter_shears_the_passing_bus_by_its_speed_times_each_band_s_delay(served):
+    """From above the bus (8 m/s along the image's x): each band of a rolling-shutter frame shows
+    the bus where it is at that band's readout instant, so its front edge moves along the rows
+    by the image of speed × delay; labels shear with the image."""
+    readout_s, bands, H = 0.5, 12, 120
+    common = dict(type="mobile", position_m=(-5.0, -2.5, 40.0), pan_deg=90.0, tilt_deg=-90.0, width_px=160, height_px=H, fov_deg=30.0, fps=10,
+                  passes=["rgb", "instance"])
+    served.create(name="global", **common)
+    served.create(name="rolling", rolling_shutter=p.RollingShutter(readout_s=readout_s, bands=bands), **common)
+    (instant,) = served.frames(1)
+    sharp, rolling = instant["global"], instant["rolling"]
+    bus = next(e for e in sharp.header.entities if e["name"] == "bus")
+    velocity = np.array(bus["velocity_mps"])
+    roof = np.array(bus["world_from_entity"])[:3, 3] + [0.0, 0.0, 3.0]
+    a, b = geometry.project_points(np.array(sharp.header.K), sharp.world_from_camera, [roof, roof + velocity])[0]
+    speed_px_s = b - a
+    assert abs(speed_px_s[0]) > 20 and abs(speed_px_s[1]) < 0.01 * abs(speed_px_s[0])  # along the rows
+    sign = 1 if speed_px_s[0] > 0 else -1
+    bus_id = bus["instance_id"]
+
+    def front(instance, row):  # the bus's leading column on a row
+        cols = np.nonzero(instance[row] == bus_id)[0]
+        return None if not len(cols) else (cols.max() if sign > 0 else cols.min())
+
+    edges = np.linspace(0, H, bands + 1).round().astype(int)
+    checked = 0
+    for r0, r1 in zip(edges[:-1], edges[1:]):
+        delay_s = ((r0 + r1) / 2 / H - 0.5) * readout_s
+        for row in range(r0, r1):
+            f0, f1 = front(sharp["instance"], row), front(rolling["instance"], row)
+            if f0 is None or f1 is None or not (2 < f0 < 157 and 2 < f1 < 157):
+                continue
+            assert abs((f1 - f0) - speed_px_s[0] * delay_s) <= 1.0, (row, f0, f1, speed_px_s[0] * delay_s)
+            checked += 1
+    assert checked >= 10
+    # The image shears with the labels: the bus's colour moved where its label moved.
+    assert not np.array_equal(rolling["rgb"], sharp["rgb"])
