@@ -108,8 +108,12 @@ def box(name: str, x0: float, y0: float, x1: float, y1: float) -> Area:
 # - runs: the person runs at ``speed_mps`` (3.5 m/s: a jog) for the window;
 # - loiters: the person stops where they are and stays for the window;
 # - against_flow: the person turns round, walks back the way they came (a waypoint up to
-#   AGAINST_FLOW_M behind them) against the people behind, then leaves by the nearest exit.
-CrowdAnomalyType = Literal["runs", "loiters", "against_flow"]
+#   AGAINST_FLOW_M behind them) against the people behind, then leaves by the nearest exit;
+# - falls: the person falls forward where they are (gait.FALL_S), lies face down for the
+#   window and gets up at its end (gait.RISE_S), then walks on. JuPedSim keeps them as a
+#   standing agent of desired speed 0, so others walk round their disc (a lying body is
+#   longer than that disc: people may step over their legs).
+CrowdAnomalyType = Literal["runs", "loiters", "against_flow", "falls"]
 AGAINST_FLOW_M = 6.0
 RUN_SPEED_MPS = 3.5
 

@@ -196,3 +196,47 @@ def test_groups_walk_together():
     together, groups = spread((3, 3))
     alone, _ = spread((1, 1))
     assert groups >= 10 and together < 3.0 and alone > 3 * together, (together, alone)
+
+
+def test_a_faller_stands_still_in_the_crowd_for_the_window_and_knows_how_far_into_it():
+    crowd = _hall([CrowdAnomaly(type="falls", start_s=1.0, duration_s=4.0)])
+    states = [crowd.state_at(k * 0.05) for k in range(0, 121)]
+    (e,) = crowd.anomaly_log()
+    track = [(round(i * 0.05, 2), p) for i, s in enumerate(states) for p in s if p.id == e["person"]]
+    during = [(t, p) for t, p in track if 1.05 <= t <= 4.95]
+    assert during and all(p.anomaly == "falls" and p.anomaly_duration_s == pytest.approx(4.0) for _, p in during)
+    assert all(p.anomaly_elapsed_s == pytest.approx(t - e["start_s"], abs=1e-9) for t, p in during)
+    drift = max(math.dist(p.position_m[:2], during[0][1].position_m[:2]) for _, p in during)
+    assert drift < 0.3, drift
+    assert all(p.anomaly == "" for t, p in track if t >= 5.05)
+
+
+def test_a_fall_goes_down_lies_on_the_floor_and_gets_up_again():
+    from mss_server.world.world import _fallen, _Look
+    from scenes import people
+    from scenes.people import gait
+
+    assert gait.fall_fraction(0.0, 10.0) == 0.0 and gait.fall_fraction(10.0, 10.0) == 0.0
+    assert gait.fall_fraction(gait.FALL_S, 10.0) == 1.0 and gait.fall_fraction(10.0 - gait.RISE_S, 10.0) == 1.0
+    ramp = [gait.fall_fraction(t, 10.0) for t in np.linspace(0.0, gait.FALL_S, 20)]
+    assert all(b >= a for a, b in zip(ramp, ramp[1:]))
+    assert 0.0 < gait.fall_fraction(0.5, 1.0) < 1.0  # a short window falls and rises in proportion
+
+    identity = people.identity_for(1, "person.faller")
+    model = people.person_model(identity)
+    look = _Look(people.template_name(identity), model.legs, gait.stride_m(model.legs), False, False)
+    walking = gait.walk(1.0, 1.3, model.legs)
+    start = np.eye(4)
+    start[:3, 3] = (3.0, -2.0, 0.0)
+    assert _fallen(start, walking, look, 0.0) == (start, walking)
+    tops = []
+    for fraction in (0.25, 0.5, 1.0):
+        pose, joints = _fallen(start, walking, look, fraction)
+        world = model.posed(joints) @ pose[:3, :3].T + pose[:3, 3]
+        assert world[:, 2].min() == pytest.approx(0.0, abs=1e-9)  # on the floor, never through it
+        tops.append(world[:, 2].max())
+    assert tops[0] > tops[1] > tops[2]
+    nose = model.joint_positions(joints)["nose"] @ pose[:3, :3].T + pose[:3, 3]
+    height = model.identity.height_m
+    assert tops[2] < 0.4 * height and nose[2] < 0.35  # lying: a bent leg below knee height, the face near the floor
+    assert nose[0] - start[0, 3] > 0.6 * height  # fallen forward, along the way they faced (+x)

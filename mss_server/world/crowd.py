@@ -70,6 +70,8 @@ class PersonState:
     walk_phase_rad: float  # 2π per GAIT_CYCLE_M walked, in [0, 2π)
     walked_m: float = 0.0  # distance walked since arrival (each body's gait sets its own stride from it)
     anomaly: str = ""  # the scripted anomaly they are in now (CrowdAnomaly.type), "" none
+    anomaly_elapsed_s: float = 0.0  # since it began
+    anomaly_duration_s: float = 0.0  # its whole window
 
     def to_json(self) -> dict:
         return {
@@ -248,6 +250,7 @@ class Crowd:
         # Scripted anomalies: [spec, person name | None, start, end, saved v0], and who is in one now.
         self._anomaly_runs = [[a, None, None, None, 0.0] for a in sorted(spec.anomalies, key=lambda a: a.start_s)]
         self.anomaly_active: dict[str, str] = {}
+        self._anomaly_window: dict[str, tuple[float, float]] = {}  # person → (start_s, duration_s) of their anomaly
 
         self._group_of: list[int] = []  # person → their group's first member
         self._group_rng = random.Random(f"{spec.seed}/groups")
@@ -519,10 +522,11 @@ class Crowd:
             person = self._people[jid]
             run[1], run[2], run[4] = pick, t_s, person.v0_mps
             self.anomaly_active[pick] = a.type
+            self._anomaly_window[pick] = (t_s, a.duration_s)
             if a.type == "against_flow":
                 self._turn_back(jid, person)
                 continue
-            person.v0_mps = a.speed_mps if a.type == "runs" else 0.0
+            person.v0_mps = a.speed_mps if a.type == "runs" else 0.0  # a faller stands still in JuPedSim, as a loiterer
             if not person.lingering:
                 self._sim.agent(jid).model.v0 = person.v0_mps
 
@@ -615,11 +619,14 @@ class Crowd:
             dist = f.dist0 + w * (f.dist1 - f.dist0)
         yaw = _wrap_pi(yaw)
         phase = np.mod(2 * math.pi * dist / GAIT_CYCLE_M, 2 * math.pi)
-        odd = self.anomaly_active
-        return [
-            PersonState(name, np.array([x, y, 0.0]), float(a), float(v), float(ph), float(d), odd.get(name, ""))
-            for name, (x, y), a, v, ph, d in zip(f.names, p, yaw, f.speed, phase, dist)
-        ]
+        odd, window = self.anomaly_active, self._anomaly_window
+        out = []
+        for name, (x, y), a, v, ph, d in zip(f.names, p, yaw, f.speed, phase, dist):
+            kind = odd.get(name, "")
+            start, duration = window.get(name, (t_s, 0.0)) if kind else (t_s, 0.0)
+            out.append(PersonState(name, np.array([x, y, 0.0]), float(a), float(v), float(ph), float(d), kind,
+                                   max(0.0, t_s - start), duration))
+        return out
 
     # -- reporting ----------------------------------------------------------------------------
 

@@ -180,9 +180,12 @@ class World:
         for (name, person, lift_m), look, row in zip(walkers, looks, angles.tolist()):
             heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
             position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
-            out[name] = EntityState(name, self._ids.of(name), "person", _yaw_pose(position, person.yaw_rad), heading * person.speed_mps,
-                                    template=look.template, joints=dict(zip(names, row)), lane_id=getattr(person, "lane_id", ""),
-                                    anomaly=getattr(person, "anomaly", ""))
+            pose, joints = _yaw_pose(position, person.yaw_rad), dict(zip(names, row))
+            anomaly = getattr(person, "anomaly", "")
+            if anomaly == "falls":
+                pose, joints = _fallen(pose, joints, look, gait.fall_fraction(person.anomaly_elapsed_s, person.anomaly_duration_s))
+            out[name] = EntityState(name, self._ids.of(name), "person", pose, heading * person.speed_mps,
+                                    template=look.template, joints=joints, lane_id=getattr(person, "lane_id", ""), anomaly=anomaly)
         return out
 
     def _look(self, name: str) -> "_Look":
@@ -198,6 +201,24 @@ class World:
         look = self._look(name)
         joints = gait.walk(2 * math.pi * walked_m / look.stride_m, speed_mps, look.legs, pull_suitcase=look.pull_suitcase, phone=look.phone)
         return look.template, joints
+
+
+def _fallen(pose: np.ndarray, joints: dict[str, float], look: "_Look", fraction: float) -> tuple[np.ndarray, dict[str, float]]:
+    """A person ``fraction`` of the way down a fall forward: the limbs towards lying, the body
+    pitched forward about the feet and lifted so that its lowest point touches the floor
+    (the same posed mesh the renderer and the ground truth use)."""
+    if fraction <= 0.0:
+        return pose, joints
+    joints = gait.fallen_pose(joints, fraction)
+    pitch = fraction * math.pi / 2
+    c, s = math.cos(pitch), math.sin(pitch)
+    forward = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # +z (up) turns towards +x (ahead)
+    model = people.person_model(people.identity_from_template(look.template))
+    lowest = float((model.posed(joints) @ forward.T)[:, 2].min())
+    tipped = np.eye(4)
+    tipped[:3, :3] = forward
+    tipped[2, 3] = -lowest
+    return pose @ tipped, joints
 
 
 @dataclass(frozen=True)

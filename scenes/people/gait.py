@@ -161,6 +161,33 @@ def walk(phase_rad: float, speed_mps: float, legs: Legs = ADULT_LEGS, pull_suitc
 
 ARMS_DOWN = {"shoulder_l.abd": math.radians(-16.0), "shoulder_r.abd": math.radians(-16.0),
              "elbow_l.flex": math.radians(8.0), "elbow_r.flex": math.radians(8.0)}
+# Lying face down after a fall forward: arms out ahead on the floor (overhead in the body's
+# frame), head turned aside, one knee bent with its foot up. With the body pitched 90° forward about the feet (world.py).
+_D = math.radians
+LYING = {"shoulder_l.flex": _D(165.0), "shoulder_r.flex": _D(150.0), "shoulder_l.abd": _D(20.0), "shoulder_r.abd": _D(35.0),
+         "elbow_l.flex": _D(15.0), "elbow_r.flex": _D(30.0), "hip_l.flex": _D(-4.0), "hip_r.flex": _D(-8.0),
+         "knee_l.flex": _D(10.0), "knee_r.flex": _D(40.0), "ankle_l.flex": _D(-35.0), "ankle_r.flex": _D(-25.0),
+         "head.yaw": _D(65.0), "head.pitch": _D(-10.0)}
+FALL_S = 0.9  # upright to the floor
+RISE_S = 1.6  # back on the feet at the end of the window
+
+
+def fall_fraction(elapsed_s: float, duration_s: float) -> float:
+    """How far down a falling person is: 0 upright, 1 lying; eased in over FALL_S, held, and
+    eased out over the window's last RISE_S (shorter windows fall and rise in proportion)."""
+    fall, rise = FALL_S, RISE_S
+    if duration_s < fall + rise:
+        fall, rise = duration_s * fall / (fall + rise), duration_s * rise / (fall + rise)
+    x = min(elapsed_s / fall, 1.0, max(0.0, (duration_s - elapsed_s) / rise)) if fall > 0 and rise > 0 else 0.0
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)  # smoothstep: no jolt at either end
+
+
+def fallen_pose(joints: dict[str, float], fraction: float) -> dict[str, float]:
+    """The walking ``joints`` blended towards :data:`LYING` by ``fraction``."""
+    return {k: (1.0 - fraction) * joints.get(k, 0.0) + fraction * LYING.get(k, 0.0) for k in {*joints, *LYING}}
+
+
 PULL_SUITCASE = {"shoulder_r.flex": math.radians(-22.0), "shoulder_r.abd": math.radians(-10.0), "elbow_r.flex": math.radians(4.0)}
 PHONE = {"shoulder_r.flex": math.radians(28.0), "shoulder_r.abd": math.radians(-20.0), "elbow_r.flex": math.radians(100.0),
          "head.pitch": math.radians(30.0), "shoulder_l.flex": math.radians(12.0), "elbow_l.flex": math.radians(55.0)}
