@@ -4,15 +4,17 @@ onto its ground plane along the light, in translucent black (Blinn's planar proj
 Workbench's own shadows (stencil volumes) cost 6–7× a plain frame on the CPU
 (``benchmarks/workbench_look.py``), so the fast preset had none and the world floated. The
 projection onto the plane z = g along a light direction d is affine, so a shadow is an object
-that *shares its caster's mesh* and carries the matrix ``ground_from_world(d, g) @ caster``:
-nothing is built per frame, a walker's posed vertices serve both, and only the matrix is
-set per tick. Workbench draws only the nearest translucent surface per pixel (its depth
-pre-pass), so overlapping shadows darken once, as one sun's shadows do.
+whose parent inverse matrix holds ``ground_from_world(d, g)`` and whose own matrix is its
+caster's: moving it is one matrix per tick. Its mesh is a coarse stand-in for the caster's
+(a person's skinned 96-triangle proxy, posed with the person; a vehicle's convex hull; a
+decimated static mesh): Workbench's translucent pass pays per triangle, and full meshes cost
+2× a hall frame. Where shadows overlap, Workbench mostly draws only the nearest translucent
+surface (its depth pre-pass), so overlaps seldom darken twice, as one sun's shadows do not.
 
 Only the Workbench RGB pass shows them: Cycles and EEVEE cast real shadows, and labels and
 depth describe the objects, not their shadows. The ground is a plane per caster (its own
-feet for a walker, the street for a car or an aircraft), so a shadow does not bend over a
-kerb or climb a wall; docs/scenes.md says so.
+feet for a walker, the street for a car, the scene's ground for an aircraft and static
+casters), so a shadow does not bend over a kerb or climb a wall; docs/scenes.md says so.
 """
 
 from __future__ import annotations
