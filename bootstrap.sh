@@ -67,8 +67,9 @@ case "$job" in
   demo)
     # A scene server in the background, a demo client in the foreground, then a clean stop.
     endpoint="tcp://127.0.0.1:${MSS_PORT:-5555}"
-    echo "== mss serve --scene test --bind $endpoint"
-    .venv/bin/mss serve --scene test --bind "$endpoint" &
+    scene="${MSS_SCENE:-city_day}"  # any of `mss scenes`; the test suite's small `test` scene is the quickest
+    echo "== mss serve --scene $scene --bind $endpoint"
+    .venv/bin/mss serve --scene "$scene" --bind "$endpoint" &
     server=$!
     trap 'kill -TERM $server 2>/dev/null; wait $server 2>/dev/null' EXIT
     .venv/bin/python examples/demo_client.py --connect "$endpoint" --out out/demo

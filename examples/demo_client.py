@@ -1,7 +1,9 @@
 """The README's demo: connect to a running `mss serve`, create a camera of every type, take
-frames continuously and on demand, and say what came back and at what fps.
+frames continuously and on demand, and say what came back and at what fps. Any scene: the
+demo's cameras stand where the scene's own cameras do and ride its first vehicle with a
+front mount.
 
-    mss serve --scene test &             # in one shell
+    mss serve --scene city_day &         # in one shell
     python examples/demo_client.py       # in another (or: bash bootstrap.sh demo)
 """
 
@@ -27,16 +29,24 @@ with Client(args.connect, name="demo", timeout_s=30.0) as mss:  # the first call
     print(f"connected: scene {mss.server.scene!r} ({mss.server.scene_description}); protocol v{mss.server.protocol_version}")
     print(f"  scene cameras: {', '.join(mss.server.scene_cameras)}; entities: {', '.join(e.name for e in mss.server.entities)}")
     size = dict(width_px=320, height_px=240)
-    mss.create_camera("fixed_cam", type="fixed", position_m=(-24, -18, 7), look_at_m=(0, 2, 2), fps=5, passes=["rgb", "semantic"], **size)
-    mss.create_camera("mobile_cam", type="mobile", position_m=(18, 10, 3), look_at_m=(0, 0, 1), fps=5, encoding="jpeg", **size)
-    mss.create_camera("ptz_cam", type="ptz", position_m=(0, -8.5, 6), pan_deg=90, tilt_deg=-20, fps=5, **size)
-    mss.create_camera("bus_cam", parent="bus", mount="front", fov_deg=90, fps=5, passes=["rgb", "depth"], **size)
-    mss.set_camera("drone_down", streaming=True, fps=2, **size)  # a scene camera, pre-installed on the drone
-    cameras = ["fixed_cam", "mobile_cam", "ptz_cam", "bus_cam", "drone_down"]
+    # Where the scene's own fixed cameras stand (those not riding an entity).
+    standing = [c for c in (mss.get_camera(n) for n in mss.server.scene_cameras) if c.parent is None]
+    first, second = standing[0], standing[1 % len(standing)]
+    pose = lambda c: dict(position_m=c.position_m, pan_deg=c.pan_deg, tilt_deg=c.tilt_deg, fov_deg=c.params.fov_deg)  # noqa: E731
+    mss.create_camera("fixed_cam", type="fixed", fps=5, passes=["rgb", "semantic"], **pose(first), **size)
+    mss.create_camera("mobile_cam", type="mobile", fps=5, encoding="jpeg", **pose(second), **size)
+    mss.create_camera("ptz_cam", type="ptz", fps=5, **pose(first), **size)
+    vehicle = next(e for e in mss.server.entities if "front" in e.mounts)
+    mss.create_camera("bus_cam", parent=vehicle.name, mount="front", fov_deg=90, fps=5, passes=["rgb", "depth"], **size)
+    cameras = ["fixed_cam", "mobile_cam", "ptz_cam", "bus_cam"]
+    if "drone_down" in mss.server.scene_cameras:  # a scene camera, pre-installed on the drone
+        mss.set_camera("drone_down", streaming=True, fps=2, **size)
+        cameras.append("drone_down")
+    print(f"  cameras at {first.name!r} and {second.name!r}; bus_cam rides {vehicle.name!r}")
     sub = mss.subscribe(*cameras)
 
     print(f"\ncontinuous mode for {args.seconds:g} s: moving the mobile camera, panning the PTZ head …")
-    mss.rotate_camera("ptz_cam", pan_deg=45, tilt_deg=-10)  # the head turns there at its maximum speed
+    mss.rotate_camera("ptz_cam", pan_deg=first.pan_deg + 45, tilt_deg=first.tilt_deg + 10)  # the head turns there at its maximum speed
     counts, last = {c: 0 for c in cameras}, {}
     deadline = time.monotonic() + args.seconds
     while time.monotonic() < deadline:
@@ -61,8 +71,8 @@ with Client(args.connect, name="demo", timeout_s=30.0) as mss:  # the first call
         frames = mss.next_frames(sub)
         h = next(iter(frames.values())).header
         print(f"  tick {h.tick} t={h.sim_time_s:.3f} s: {', '.join(f'{n}#{f.header.seq}' for n, f in sorted(frames.items()))}")
+        last.update(frames)
         time.sleep(0.5)  # a slow algorithm loses nothing
-    last.update(frames)
 
     for name, frame in sorted(last.items()):
         for pass_name, image in frame.passes.items():
@@ -71,9 +81,10 @@ with Client(args.connect, name="demo", timeout_s=30.0) as mss:  # the first call
     ids, n = np.unique(semantic, return_counts=True)
     print("\nfixed_cam sees: " + ", ".join(f"{CLASSES[i].name} {c / semantic.size:.0%}" for i, c in zip(ids, n)))
     print(f"bus_cam depth: nearest {np.min(last['bus_cam']['depth']):.2f} m")
-    print("fixed_cam ground truth (in the frame's header):")
-    for o in last["fixed_cam"].objects:
-        box = "hidden" if o.box_px is None else f"box {list(o.box_px)}"
-        print(f"  {o.name:<7} id {o.instance_id:<8} {o.class_name:<9} {box}, {o.visible_fraction:.0%} visible, "
+    objects = last["fixed_cam"].objects
+    seen = sorted((o for o in objects if o.box_px is not None), key=lambda o: -(o.box_px[2] - o.box_px[0]) * (o.box_px[3] - o.box_px[1]))
+    print(f"fixed_cam ground truth (in the frame's header): {len(objects)} objects, {len(seen)} in view; the largest:")
+    for o in seen[:12]:
+        print(f"  {o.name:<22} id {o.instance_id:<5} {o.class_name:<9} box {list(o.box_px)}, {o.visible_fraction:.0%} visible, "
               f"{o.truncation:.0%} outside the image, 3-D centre ({o.center_m[0]:.1f}, {o.center_m[1]:.1f}, {o.center_m[2]:.1f}) m")
     print(f"wrote {len(list(out.iterdir()))} images to {out}/")

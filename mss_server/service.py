@@ -501,7 +501,7 @@ class Service:
             scene_description=self.spec.description,
             classes=[p.SemanticClassInfo(id=c.id, name=c.name, rgb=c.rgb) for c in CLASSES],
             scene_cameras=[c.name for c in self.spec.cameras],
-            entities=[p.EntityInfo(name=e.name, class_name=e.class_name, instance_id=e.instance_id, mounts=[m.name for m in e.mounts])
+            entities=[p.EntityInfo(name=e.name, class_name=e.class_name, instance_id=e.instance_id, mounts=[m.name for m in self.spec.entity_model(e)[2]])
                       for e in self.spec.entities],
             publish_endpoint=self.settings.publish_endpoint, mode=self.mode, real_time_factor=self.real_time_factor,
             lease_timeout_s=self.settings.lease_timeout_s,

@@ -55,6 +55,24 @@ def test_hello_describes_the_scene(h):
     assert len(reply.classes) == 12 and reply.classes[6].name == "person"
     assert {"corner", "bus_front", "drone_down"} <= set(reply.scene_cameras)
     assert {e.name for e in reply.entities} == {"bus", "walker", "drone"}
+    assert {e.name: e.mounts for e in reply.entities}["bus"] == ["front"]
+
+
+def test_hello_lists_the_mounts_an_entity_has_from_its_template():
+    """An entity drawn by a scene template (the city's bus line, drones) rides on the template's mounts."""
+    from scenes import templates
+    from scenes.spec import SceneEntity
+
+    h = Harness()
+    drone = templates.drone().model_copy(update={"name": "quad"})
+    spec = h.spec.model_copy(update={"templates": [*h.spec.templates, drone],
+                                     "entities": [*h.spec.entities, SceneEntity(name="quad_1", class_name="aircraft", template="quad",
+                                                                                position_m=(0.0, 0.0, 20.0), instance_id=900)]})
+    h.svc.close()
+    h.svc = Service(spec, h.renderer, h.sink, ServiceSettings(mode="on_demand"), h.now)
+    reply = h.one("c1", p.Hello(id=0, client_name="tester"))
+    quad = next(e for e in reply.entities if e.name == "quad_1")
+    assert quad.mounts == [m.name for m in drone.mounts] and "belly" in quad.mounts
 
 
 def test_duplicate_name_is_rejected_naming_the_conflict(h):
