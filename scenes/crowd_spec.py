@@ -9,11 +9,12 @@ entrance, exit and goal has room for a person that can reach it from the others.
 
 from __future__ import annotations
 
+import math
 from typing import Annotated, Literal
 
 import shapely
 from pydantic import Field, field_validator, model_validator
-from shapely.geometry import MultiPolygon, Polygon
+from shapely.geometry import MultiPolygon, Point, Polygon
 from shapely.validation import explain_validity
 
 from scenes.spec import StrictModel
@@ -130,6 +131,28 @@ class CrowdAnomaly(StrictModel):
     speed_mps: Annotated[float, Field(gt=0.5, le=6.0)] = RUN_SPEED_MPS
 
 
+class Queue(StrictModel):
+    """A line of people waiting at a goal (JuPedSim's queue stage): everyone who visits
+    ``goal`` joins it instead of lingering there. Its waiting points run from ``head_m``
+    back along ``direction`` every ``spacing_m``; the person at the head is served for a
+    time drawn from ``service_s`` and then walks on to their next goal, and the line moves up."""
+
+    goal: Annotated[str, Field(min_length=1, max_length=63)]
+    head_m: Point2
+    direction: Point2  # from the head towards the back of the line
+    places: Annotated[int, Field(ge=2, le=40)] = 8
+    spacing_m: Annotated[float, Field(ge=0.5, le=3.0)] = 0.7
+    service_s: tuple[Annotated[float, Field(gt=0, le=3600)], Annotated[float, Field(gt=0, le=3600)]] = (4.0, 12.0)
+
+    def points(self) -> list[tuple[float, float]]:
+        """The waiting points, head first."""
+        dx, dy = self.direction
+        n = math.hypot(dx, dy)
+        if n < 1e-9:
+            raise ValueError(f"queue at {self.goal!r}: direction {self.direction} has no length")
+        return [(self.head_m[0] + k * self.spacing_m * dx / n, self.head_m[1] + k * self.spacing_m * dy / n) for k in range(self.places)]
+
+
 class CrowdSpec(StrictModel):
     """People walking through a hall: they appear at an entrance, visit a few goals and
     linger at each, then leave by an exit; new arrivals keep about ``agents`` in the hall."""
@@ -158,6 +181,7 @@ class CrowdSpec(StrictModel):
     initial_placement: Literal["spread", "entrances"] = "spread"
     seed: int = 0
     anomalies: list[CrowdAnomaly] = []
+    queues: list[Queue] = []  # goals served one person at a time (a counter, a machine)
 
     @field_validator("linger_s", "goals_per_person", "group_size")
     @classmethod
@@ -220,6 +244,20 @@ class CrowdSpec(StrictModel):
                 f"{', '.join(cut_off)} cannot be reached from the rest: a passage is narrower than {width:.2f} m "
                 f"(a person's width {2 * self.radius_m:.2f} m plus {2 * CLEARANCE_M:.2f} m clearance)"
             )
+        goal_names = {a.name for a in self.goals}
+        queued = [q.goal for q in self.queues]
+        for q in self.queues:
+            if q.goal not in goal_names:
+                raise ValueError(f"queue at {q.goal!r}: no goal has that name; goals: {', '.join(sorted(goal_names)) or 'none'}")
+            if queued.count(q.goal) > 1:
+                raise ValueError(f"goal {q.goal!r} has more than one queue")
+            if q.service_s[0] > q.service_s[1]:
+                raise ValueError(f"queue at {q.goal!r}: service_s {q.service_s} runs backwards: give (min, max)")
+            home = next(iter(common))
+            for k, pt in enumerate(q.points()):
+                if not regions[home].contains(Point(pt)):
+                    raise ValueError(f"queue at {q.goal!r}: waiting point {k} {tuple(round(c, 2) for c in pt)} is not where a person "
+                                     f"of radius {self.radius_m} m stands clear of walls and obstacles: give fewer places or another direction")
         for a in self.exits:
             # JuPedSim places an exit by its polygon's centroid, which must be walkable.
             piece = exit_polygon(a, free)
@@ -301,6 +339,9 @@ def eps_hall_crowd(full: bool, seed: int = 0) -> CrowdSpec:
             box("vending", 27, 1.0, 31, 2.4),
         ]
         agents = 60  # "several people walking": 60 keeps a Workbench frame near the 50 ms budget
+        # Visitors line up at the counter (clear of pillar_3) and at the machines, out into the hall.
+        queues = [Queue(goal="reception", head_m=(22.6, 8.6), direction=(0.0, -1.0), places=10, service_s=(2.0, 6.0)),
+                  Queue(goal="vending", head_m=(29.0, 1.3), direction=(0.0, 1.0), places=6, service_s=(3.0, 9.0))]
     else:
         walkable = [(0.0, 0.0), (20.0, 0.0), (20.0, 12.5), (0.0, 12.5)]
         door = box("main_door", 8, 0, 12, 1.2)
@@ -317,6 +358,7 @@ def eps_hall_crowd(full: bool, seed: int = 0) -> CrowdSpec:
             box("info_board", 0.3, 3, 2.3, 7),
         ]
         agents = 30
+        queues = [Queue(goal="reception", head_m=(14.5, 6.5), direction=(0.0, -1.0), places=8, service_s=(1.5, 4.5))]
     return CrowdSpec(
         walkable_m=walkable,
         obstacles=obstacles,
@@ -325,6 +367,7 @@ def eps_hall_crowd(full: bool, seed: int = 0) -> CrowdSpec:
         goals=goals,
         agents=agents,
         seed=seed,
+        queues=queues,
     )
 
 
@@ -338,6 +381,7 @@ __all__ = [
     "CrowdAnomaly",
     "CLEARANCE_M",
     "CrowdSpec",
+    "Queue",
     "MAX_STEP_S",
     "box",
     "eps_hall_crowd",

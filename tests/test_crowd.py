@@ -349,3 +349,50 @@ def test_a_thousand_people_in_the_full_hall():
     s = crowd.stats()
     assert s.people + s.waiting_to_enter == 1000 and s.people > 900
     assert s.max_overlap_m < 0.02
+
+
+# -- queues ---------------------------------------------------------------------------------------
+def test_visitors_line_up_at_the_counter_and_are_served_one_at_a_time():
+    """The full hall's reception and vending machines are JuPedSim queues: the people in a
+    line stand along it, head first, no more walk to it than it has places, and the line is
+    served one person at a time (each then visits the goal and walks on)."""
+    spec = eps_hall_crowd(True, seed=4)
+    crowd = Crowd(spec)
+    queues = {q.goal: q for q in spec.queues}
+    served_before = {g: line["served"] for g, line in crowd.queue_lines().items()}
+    longest = dict.fromkeys(queues, 0)
+    off_axis = []
+    for k in range(0, 121):
+        t = k * 0.5
+        crowd.state_at(t)
+        where = crowd.jupedsim_positions()
+        for goal, line in crowd.queue_lines().items():
+            q = queues[goal]
+            assert line["targeting"] <= q.places, (t, goal, line)  # a full line is skipped, not crowded
+            head, (dx, dy) = np.array(q.head_m), np.array(q.direction) / np.hypot(*q.direction)
+            for name in line["people"]:
+                rel = np.array(where[name]) - head
+                along, across = rel @ [dx, dy], abs(rel @ [-dy, dx])
+                # One who just joined may still be walking to their place: within 2 m of the line.
+                assert across < 2.0 and -0.5 < along < q.spacing_m * (q.places - 1) + 2.0, (t, goal, name, along, across)
+                off_axis.append(across)
+            longest[goal] = max(longest[goal], len(line["people"]))
+    # Standing on it: measured median 0.00 m, 90th percentile 0.15 m off the line's axis.
+    assert np.median(off_axis) < 0.1 and np.percentile(off_axis, 90) < 0.4, np.percentile(off_axis, [50, 90, 99])
+    after = crowd.queue_lines()
+    # Served one at a time: no more than one person per shortest service time.
+    for goal, q in queues.items():
+        served = after[goal]["served"] - served_before[goal]
+        assert 3 <= served <= 60.0 / q.service_s[0] + 1, (goal, served)
+        assert longest[goal] >= 3, (goal, longest)  # a line, not a person or two
+    visits = [e for e in crowd.events if e.kind == "goal" and e.area == "reception"]
+    assert visits  # the served count as visitors of their goal
+
+
+def test_a_queue_whose_places_are_not_walkable_is_refused_naming_the_point():
+    spec = eps_hall_crowd(True)
+    bad = spec.queues[0].model_copy(update={"places": 20})  # 20 × 0.7 m south of the counter runs through the south wall
+    with pytest.raises(ValidationError, match=r"queue at 'reception': waiting point 1[0-9]"):
+        CrowdSpec(**{**spec.model_dump(), "queues": [bad.model_dump()]})
+    with pytest.raises(ValidationError, match=r"queue at 'nowhere': no goal has that name"):
+        CrowdSpec(**{**spec.model_dump(), "queues": [{**bad.model_dump(), "goal": "nowhere", "places": 3}]})

@@ -180,7 +180,8 @@ def _recorded(spec, path) -> str:
 
 
 def test_same_scenario_and_seed_record_the_same_world_byte_for_byte(tmp_path):
-    s = sc.parse_scenario(GOOD.replace("start_s = 2.0", "start_s = 0.5"))
+    # The loiterer's window (0.5–2.5 s) starts and ends within the 3 s recorded.
+    s = sc.parse_scenario(GOOD.replace("start_s = 2.0", "start_s = 0.5").replace("duration_s = 3.0", "duration_s = 2.0"))
     a = _recorded(sc.build(s), tmp_path / "a.jsonl.gz")
     b = _recorded(sc.build(s), tmp_path / "b.jsonl.gz")
     assert a == b and '"anomaly_start"' in a and '"anomaly_end"' in a

@@ -26,7 +26,7 @@ import heapq
 import math
 import random
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Literal
 
 import jupedsim as jps
@@ -34,7 +34,7 @@ import numpy as np
 import shapely
 from shapely.geometry import Polygon
 
-from scenes.crowd_spec import AGAINST_FLOW_M, CrowdSpec, exit_polygon, free_floor, standing_region
+from scenes.crowd_spec import AGAINST_FLOW_M, CrowdSpec, Queue, exit_polygon, free_floor, standing_region
 
 # One gait cycle (left step + right step) of an adult at normal speed.
 GAIT_CYCLE_M = 1.4
@@ -50,6 +50,7 @@ FIRST_PLACEMENT_ROUNDS = 20
 # A goal is reached within this distance of the spot a person picked in it; people then
 # stand where they are, so the goal fills from its edge rather than piling on one point.
 GOAL_REACH_M = 0.5
+QUEUE_HEAD_REACH_M = 0.3  # the person at the head of a line is served once this close to its head point
 # Spots per goal that people pick from, spread over the goal with this spacing at least.
 GOAL_SPOTS_MAX = 24
 GOAL_SPOT_SPACING_M = 0.8
@@ -120,6 +121,18 @@ class _Person:
     stage: int  # the stage JuPedSim has them walk to now
     linger_s: deque[float]  # at the goals still ahead
     lingering: bool = False
+    route: list[int] = field(default_factory=list)  # the stages still ahead, the one they walk to first
+
+
+@dataclass
+class _Queue:
+    spec: "Queue"
+    stage: object  # JuPedSim's NotifiableQueueStage
+    rng: random.Random  # service times, per queue: they do not depend on anyone else's draws
+    head: int | None = None  # the agent at the head of the line
+    served_from_s: float | None = None  # when the head reached the counter
+    service_s: float = 0.0
+    served: int = 0
 
 
 @dataclass
@@ -231,6 +244,7 @@ class Crowd:
         self._exit_points: dict[int, tuple[float, float]] = {}
         self._entrances: list[tuple[str, _Sampler]] = []
         self._everywhere: _Sampler | None = None
+        self._queues: dict[int, _Queue] = {}  # queue stage → its line and who is being served
         self._build_stages()
 
         self._people: dict[int, _Person] = {}
@@ -280,7 +294,15 @@ class Crowd:
             self._exit_points[stage] = (piece.centroid.x, piece.centroid.y)
             self._exit_stages.append(stage)
             self._stage_area[stage] = a.name
+        queue_of = {q.goal: q for q in spec.queues}
         for a in spec.goals:
+            if a.name in queue_of:  # one queue stage: its visitors line up on its waiting points
+                q = queue_of[a.name]
+                stage = self._sim.add_queue_stage(q.points())
+                self._stage_area[stage] = a.name
+                self._queues[stage] = _Queue(q, self._sim.get_stage(stage), random.Random(f"{spec.seed}/queue/{a.name}"))
+                self._goal_spots.append([stage])
+                continue
             region = home.intersection(a.polygon())
             sampler = _Sampler(_largest(region))
             want = int(min(GOAL_SPOTS_MAX, max(1, region.area / GOAL_SPOT_SPACING_M**2)))
@@ -324,7 +346,9 @@ class Crowd:
         stages = [rng.choice(self._goal_spots[g]) for g in goals] + [rng.choice(self._exit_stages)]
         mean, sd = spec.desired_speed_mps, spec.desired_speed_sd_mps
         v0 = min(max(rng.gauss(mean, sd), mean - 3 * sd, 0.2), mean + 3 * sd)
-        linger = [rng.uniform(*spec.linger_s) for _ in goals]
+        queued = {k for k, a in enumerate(spec.goals) if any(q.goal == a.name for q in spec.queues)}
+        # At a queued goal the wait is the line and the service: no lingering after it.
+        linger = [0.0 if g in queued else x for g, x in zip(goals, (rng.uniform(*spec.linger_s) for _ in goals))]
         entrance = rng.randrange(len(self._entrances))
         return _Plan(stages=stages, v0_mps=float(v0), linger_s=linger, entrance=entrance, yaw_rad=rng.uniform(-math.pi, math.pi))
 
@@ -349,21 +373,43 @@ class Crowd:
         self._place_attempts[k] = attempt + 1
         return None
 
-    def _add_person(self, xy: tuple[float, float], plan: _Plan, area: str) -> None:
-        journey = jps.JourneyDescription(plan.stages)
-        for a, b in zip(plan.stages, plan.stages[1:]):
+    def _queue_full(self, stage: int, joining: bool = False) -> bool:
+        """A line with as many people in it or on their way to it as it has places (besides
+        the one ``joining``, who JuPedSim counts already)."""
+        q = self._queues.get(stage)
+        return q is not None and q.stage.count_targeting() - joining >= q.spec.places
+
+    def _journey(self, stages: list[int]) -> int:
+        journey = jps.JourneyDescription(stages)
+        for a, b in zip(stages, stages[1:]):
             journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
+        return self._sim.add_journey(journey)
+
+    def _skip_full_queue(self, jid: int, person: _Person) -> None:
+        """Someone about to walk to a line that is full goes on to their next goal instead
+        (and does not come back): no crowd piles up behind its last place."""
+        if len(person.route) > 1 and self._queue_full(person.route[0], joining=True):
+            person.route.pop(0)
+            person.linger_s.popleft()
+            self._sim.switch_agent_journey(jid, self._journey(person.route), person.route[0])
+            person.stage = person.route[0]
+
+    def _add_person(self, xy: tuple[float, float], plan: _Plan, area: str) -> None:
+        stages, linger = list(plan.stages), list(plan.linger_s)
+        while len(stages) > 1 and self._queue_full(stages[0]):
+            stages.pop(0)
+            linger.pop(0)
         params = jps.CollisionFreeSpeedModelAgentParameters(
             position=xy,
             v0=plan.v0_mps,
             radius=self.spec.radius_m,
-            journey_id=self._sim.add_journey(journey),
-            stage_id=plan.stages[0],
+            journey_id=self._journey(stages),
+            stage_id=stages[0],
         )
         jid = self._sim.add_agent(params)
         name = f"person-{self._next_person:05d}"
         self._next_person += 1
-        self._people[jid] = _Person(name=name, v0_mps=plan.v0_mps, stage=plan.stages[0], linger_s=deque(plan.linger_s))
+        self._people[jid] = _Person(name=name, v0_mps=plan.v0_mps, stage=stages[0], linger_s=deque(linger), route=stages)
         # A heading for the instant before their first step (JuPedSim has none yet); the
         # first step replaces it with the direction they set off in.
         self._spawned[jid] = (xy[0], xy[1], plan.yaw_rad)
@@ -436,10 +482,43 @@ class Crowd:
                 self._sim.agent(jid).model.v0 = person.v0_mps
                 person.lingering = False
 
+    def _serve_queues(self, t_s: float) -> None:
+        """The person at the head of each line, once they stand at its head, is served for a
+        time drawn from the queue's ``service_s``, then released (JuPedSim's ``pop``): they
+        walk on to their next goal and the line moves up."""
+        for q in self._queues.values():
+            line = q.stage.enqueued()
+            if not line:
+                q.head = None
+                continue
+            head = line[0]
+            if head != q.head:
+                q.head, q.served_from_s = head, None
+            if q.served_from_s is None:
+                if math.dist(self._sim.agent(head).position, q.spec.head_m) <= QUEUE_HEAD_REACH_M:
+                    q.served_from_s, q.service_s = t_s, q.rng.uniform(*q.spec.service_s)
+            elif t_s - q.served_from_s >= q.service_s - _TIME_EPS_S:
+                q.stage.pop(1)
+                q.served += 1
+                q.head, q.served_from_s = None, None
+
+    def queue_lengths(self) -> dict[str, int]:
+        """How many people stand in each goal's line now."""
+        return {self._stage_area[stage]: q.stage.count_enqueued() for stage, q in self._queues.items()}
+
+    def queue_lines(self) -> dict[str, dict]:
+        """Each queued goal's line now: who stands in it, head first; how many walk to it or
+        stand in it (``targeting``); how many it has served."""
+        return {self._stage_area[stage]: {"people": [self._people[j].name for j in q.stage.enqueued() if j in self._people],
+                                          "targeting": q.stage.count_targeting(), "served": q.served}
+                for stage, q in self._queues.items()}
+
     def _step(self) -> None:
         if self._sim.iteration_count() % self._arrival_every == 0:
             self._top_up()
         self._release_lingering()
+        if self._queues:
+            self._serve_queues(self.time_s)
         if self._anomaly_runs and self.time_s >= -_TIME_EPS_S:
             self._run_anomalies(self.time_s)
         prev = self._frame
@@ -460,6 +539,10 @@ class Crowd:
             if person.stage != (stage := a.stage_id):
                 self._reached(a, person, t1)
                 person.stage = stage
+                if person.route and person.route[0] != stage:
+                    person.route.pop(0)  # the stage they reached
+                if self._queues:
+                    self._skip_full_queue(a.id, person)
 
         # Each person's pose at the start of this step: last step's end, or where they were placed.
         row = dict(zip(prev.jids, range(len(prev.jids))))
@@ -553,6 +636,7 @@ class Crowd:
             journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
         self._sim.switch_agent_journey(jid, self._sim.add_journey(journey), stages[0])
         person.stage = stages[0]
+        person.route = list(stages)
         # The turn-back waypoint counts as a goal with no lingering, so _reached does not misread it.
         person.linger_s = deque([0.0] * (len(stages) - 1))
 
