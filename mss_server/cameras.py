@@ -193,6 +193,15 @@ class Camera:
             self.pan_deg, self.tilt_deg = pan, tilt
         return notes
 
+    def _check_lens_at(self, fov_deg: float, what: str) -> None:
+        """A lens that would fold over inside the image at ``fov_deg`` is refused before the
+        camera changes (the renderer could not make its frames)."""
+        prm = self.params
+        if prm.lens_model != "pinhole" or prm.dist_coeffs:
+            problem = geometry.lens_problem(prm.width_px, prm.height_px, fov_deg, prm.lens_model, prm.dist_coeffs)
+            if problem:
+                raise CameraError("bad_request", f"camera {self.name!r}: {what} {fov_deg:g}°: {problem}")
+
     def zoom(self, fov_deg: float, relative: bool) -> list[str]:
         fov = (self.target_fov_deg + fov_deg) if relative else fov_deg
         notes = []
@@ -200,6 +209,7 @@ class Camera:
             clipped = float(np.clip(fov, 1.0, 170.0))
             notes.append(f"fov {fov:g}° is outside 1…170°: set to {clipped:g}°")
             fov = clipped
+        self._check_lens_at(fov, "zoom to")
         self.target_fov_deg = fov
         if self.type != "ptz":
             self.params = self.params.model_copy(update={"fov_deg": fov})
@@ -213,6 +223,7 @@ class Camera:
         self._require_ptz("presets")
         if preset not in self.presets:
             raise CameraError("not_found", f"camera {self.name!r} has no preset {preset!r}; it has: {', '.join(self.presets) or 'none'}")
+        self._check_lens_at(self.presets[preset][2], f"preset {preset!r} zooms to")  # the lens may have changed since
         self.target_pan_deg, self.target_tilt_deg, self.target_fov_deg = self.presets[preset]
 
     def _require_ptz(self, what: str) -> None:
@@ -225,7 +236,15 @@ class Camera:
             changes["fps"], notes = fps_note(changes["fps"])
         target_fov = changes.pop("fov_deg", None) if self.type == "ptz" else None
         merged = self.params.model_dump() | changes | {k: None for k in ("sensor", "motion_blur", "rolling_shutter") if changes.get(k) is False}  # false: off
-        self.params = CameraParams(**merged)  # validates the combination (e.g. unique passes, a lens that folds)
+        params = CameraParams(**merged)  # validates the combination (e.g. unique passes, a lens that folds)
+        if self.type == "ptz":  # the head zooms on towards its target with the new lens
+            old, self.params = self.params, params
+            try:
+                self._check_lens_at(self.target_fov_deg if target_fov is None else target_fov, "the head zooms to")
+            except CameraError:
+                self.params = old
+                raise
+        self.params = params
         if target_fov is not None:
             self.target_fov_deg = target_fov  # a PTZ head zooms there at its maximum zoom speed
         elif "fov_deg" in changes:

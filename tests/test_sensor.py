@@ -121,6 +121,30 @@ def test_a_set_camera_that_makes_the_lens_fold_is_refused_and_changes_nothing():
     assert h.svc.cameras["c"].params.dist_coeffs == BROWN
 
 
+def test_a_zoom_that_would_make_the_lens_fold_is_refused_and_changes_nothing():
+    h = Harness()
+    strong = [-0.2, 0.02, 0.0, 0.0, 0.0]  # folds beyond ~90–120° across (32 × 24 and 640 × 480 alike)
+    assert p.CameraParams(lens_model="brown_conrady", dist_coeffs=strong, fov_deg=60.0)  # fine at 60°
+    with pytest.raises(ValidationError):
+        p.CameraParams(lens_model="brown_conrady", dist_coeffs=strong, fov_deg=150.0)  # folds at 150°
+    for kind in ("ptz", "mobile"):
+        assert isinstance(h.create(name=kind, type=kind, lens_model="brown_conrady", dist_coeffs=strong, fov_deg=60.0), p.CameraCreated)
+        reply = h.one("c1", p.ZoomCamera(id=0, name=kind, fov_deg=150.0))
+        assert isinstance(reply, p.ErrorReply) and reply.code == "bad_request" and "zoom to 150°" in reply.message, reply
+        cam = h.svc.cameras[kind]
+        assert cam.params.fov_deg == 60.0 and cam.target_fov_deg == 60.0
+    # A PTZ head's target is checked against a new lens too, and a preset against the lens it has now.
+    h.one("c1", p.SavePreset(id=0, name="ptz", preset="wide"))
+    reply = h.one("c1", p.SetCamera(id=0, name="ptz", changes=p.CameraChanges(fov_deg=150.0)))
+    assert isinstance(reply, p.ErrorReply) and reply.code == "bad_request"
+    assert h.svc.cameras["ptz"].target_fov_deg == 60.0
+    assert isinstance(h.one("c1", p.SetCamera(id=0, name="ptz", changes=p.CameraChanges(lens_model="pinhole", dist_coeffs=[]))), p.CameraState)
+    assert isinstance(h.one("c1", p.ZoomCamera(id=0, name="ptz", fov_deg=150.0)), p.CameraState)  # a pinhole zooms anywhere
+    reply = h.one("c1", p.SetCamera(id=0, name="ptz", changes=p.CameraChanges(lens_model="brown_conrady", dist_coeffs=strong)))
+    assert isinstance(reply, p.ErrorReply) and "the head zooms to 150°" in reply.message  # that lens cannot reach its target
+    assert h.svc.cameras["ptz"].params.lens_model == "pinhole"
+
+
 def test_the_frame_header_serves_the_lens_as_opencv_reads_it():
     h = Harness()
     h.create(name="bc", lens_model="brown_conrady", dist_coeffs=BROWN[:4], passes=["rgb", "depth", "semantic"])
