@@ -10,7 +10,9 @@ entrance, exit and goal has room for a person that can reach it from the others.
 from __future__ import annotations
 
 import math
-from typing import Annotated, Literal
+from typing import Annotated, ClassVar, Literal
+
+import numpy as np
 
 import shapely
 from pydantic import Field, field_validator, model_validator
@@ -153,6 +155,32 @@ class Queue(StrictModel):
         return [(self.head_m[0] + k * self.spacing_m * dx / n, self.head_m[1] + k * self.spacing_m * dy / n) for k in range(self.places)]
 
 
+class Seat(StrictModel):
+    """A bench people sit on while they linger at ``goal``: its seat's centre line from
+    ``from_m`` to ``to_m`` at ``height_m``, the sitter facing ``facing_deg`` (counter-clockwise
+    from +X). Each sits down on the point of the line nearest to where JuPedSim holds them
+    (``END_MARGIN_M`` in from its ends); JuPedSim keeps them standing at the goal meanwhile
+    (the seat lies inside an obstacle, where no one walks)."""
+
+    goal: Annotated[str, Field(min_length=1, max_length=63)]
+    from_m: Point2
+    to_m: Point2
+    height_m: Annotated[float, Field(ge=0.2, le=1.0)] = 0.45
+    facing_deg: Annotated[float, Field(ge=-360, le=360)] = 0.0
+
+    END_MARGIN_M: ClassVar[float] = 0.3
+
+    def place_for(self, xy) -> tuple[float, float]:
+        """Where on the seat someone standing at ``xy`` sits."""
+        a, b = np.asarray(self.from_m, float), np.asarray(self.to_m, float)
+        length = float(np.linalg.norm(b - a))
+        if length < 1e-9:
+            return tuple(a)
+        u = (b - a) / length
+        s = float(np.clip((np.asarray(xy, float) - a) @ u, min(self.END_MARGIN_M, length / 2), max(length - self.END_MARGIN_M, length / 2)))
+        return tuple(a + s * u)
+
+
 class CrowdSpec(StrictModel):
     """People walking through a hall: they appear at an entrance, visit a few goals and
     linger at each, then leave by an exit; new arrivals keep about ``agents`` in the hall."""
@@ -182,6 +210,7 @@ class CrowdSpec(StrictModel):
     seed: int = 0
     anomalies: list[CrowdAnomaly] = []
     queues: list[Queue] = []  # goals served one person at a time (a counter, a machine)
+    seats: list[Seat] = []  # goals where people sit while they linger (benches)
 
     @field_validator("linger_s", "goals_per_person", "group_size")
     @classmethod
@@ -245,6 +274,11 @@ class CrowdSpec(StrictModel):
                 f"(a person's width {2 * self.radius_m:.2f} m plus {2 * CLEARANCE_M:.2f} m clearance)"
             )
         goal_names = {a.name for a in self.goals}
+        for seat in self.seats:
+            if seat.goal not in goal_names:
+                raise ValueError(f"seat at {seat.goal!r}: no goal has that name; goals: {', '.join(sorted(goal_names)) or 'none'}")
+        if len({seat.goal for seat in self.seats}) != len(self.seats):
+            raise ValueError("a goal has more than one seat")
         queued = [q.goal for q in self.queues]
         for q in self.queues:
             if q.goal not in goal_names:
@@ -342,6 +376,10 @@ def eps_hall_crowd(full: bool, seed: int = 0) -> CrowdSpec:
         # Visitors line up at the counter (clear of pillar_3) and at the machines, out into the hall.
         queues = [Queue(goal="reception", head_m=(22.6, 8.6), direction=(0.0, -1.0), places=10, service_s=(2.0, 6.0)),
                   Queue(goal="vending", head_m=(29.0, 1.3), direction=(0.0, 1.0), places=6, service_s=(3.0, 9.0))]
+        # Each desk row's bench runs along its north edge (scenes/hall.py): those who linger
+        # north of a row sit on its bench, facing the desk (south).
+        seats = [Seat(goal="benches_a", from_m=(3.0, 3.875), to_m=(9.0, 3.875), facing_deg=-90.0),
+                 Seat(goal="benches_b", from_m=(3.0, 11.075), to_m=(9.0, 11.075), facing_deg=-90.0)]
     else:
         walkable = [(0.0, 0.0), (20.0, 0.0), (20.0, 12.5), (0.0, 12.5)]
         door = box("main_door", 8, 0, 12, 1.2)
@@ -359,6 +397,7 @@ def eps_hall_crowd(full: bool, seed: int = 0) -> CrowdSpec:
         ]
         agents = 30
         queues = [Queue(goal="reception", head_m=(14.5, 6.5), direction=(0.0, -1.0), places=8, service_s=(1.5, 4.5))]
+        seats = []
     return CrowdSpec(
         walkable_m=walkable,
         obstacles=obstacles,
@@ -368,6 +407,7 @@ def eps_hall_crowd(full: bool, seed: int = 0) -> CrowdSpec:
         agents=agents,
         seed=seed,
         queues=queues,
+        seats=seats,
     )
 
 
@@ -382,6 +422,7 @@ __all__ = [
     "CLEARANCE_M",
     "CrowdSpec",
     "Queue",
+    "Seat",
     "MAX_STEP_S",
     "box",
     "eps_hall_crowd",

@@ -133,9 +133,11 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
             furniture.append(pg.prism(poly, 0.0, 1.1))
         elif name.startswith("bench_row"):
             bx0, by0, bx1, by1 = poly.bounds
-            furniture.append(pg.prism(rect(bx0, by0, bx1, by1), 0.7, 0.76))  # desk top
+            # A desk, and its bench along the north edge, open above so people sit on it
+            # (crowd_spec's seats) with their knees under the desk top.
+            furniture.append(pg.prism(rect(bx0, by0, bx1, by1 - 0.3), 0.7, 0.76))  # desk top
             for px in (bx0 + 0.1, bx1 - 0.15):
-                furniture.append(pg.prism(rect(px, by0 + 0.05, px + 0.05, by1 - 0.05), 0.0, 0.7))
+                furniture.append(pg.prism(rect(px, by0 + 0.05, px + 0.05, by1 - 0.35), 0.0, 0.7))
             furniture.append(pg.prism(rect(bx0, by1 - 0.25, bx1, by1), 0.0, 0.45))  # the bench
         elif name == "vending_machines":
             furniture.append(pg.prism(poly, 0.0, 1.9))

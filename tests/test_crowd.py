@@ -396,3 +396,44 @@ def test_a_queue_whose_places_are_not_walkable_is_refused_naming_the_point():
         CrowdSpec(**{**spec.model_dump(), "queues": [bad.model_dump()]})
     with pytest.raises(ValidationError, match=r"queue at 'nowhere': no goal has that name"):
         CrowdSpec(**{**spec.model_dump(), "queues": [{**bad.model_dump(), "goal": "nowhere", "places": 3}]})
+
+
+# -- seats ----------------------------------------------------------------------------------------
+def test_people_lingering_at_the_benches_sit_on_them_and_stand_up_before_leaving():
+    from mss_server.world.world import _Look, _seated
+    from scenes import people
+    from scenes.people import gait
+
+    spec = eps_hall_crowd(True, seed=4)
+    seat = next(s for s in spec.seats if s.goal == "benches_a")
+    crowd = Crowd(spec)
+    at_benches = [p for t in (0.0, 5.0, 10.0) for p in crowd.state_at(t) if p.linger_goal == "benches_a"]
+    assert at_benches, "nobody lingers at the benches in 10 s"
+    for p in at_benches:
+        assert p.linger_elapsed_s >= 0 and p.linger_left_s >= 0 and p.speed_mps < 0.3
+
+    assert gait.sit_fraction(0.0, 20.0) == 0.0 and gait.sit_fraction(gait.SIT_S, 20.0) == 1.0
+    assert gait.sit_fraction(10.0, 0.0) == 0.0 and gait.sit_fraction(1.0, 1.0) == 0.0  # a short stop: standing
+    identity = people.identity_for(4, "person.sitter")
+    model = people.person_model(identity)
+    look = _Look(people.template_name(identity), model.legs, gait.stride_m(model.legs), False, False)
+    standing = np.eye(4)
+    standing[:3, 3] = (5.0, 4.9, 0.0)  # where JuPedSim holds them, north of the bench
+    assert _seated(standing, {}, look, seat, 0.0) == (standing, {})
+    pose, joints = _seated(standing, {}, look, seat, 1.0)
+    assert np.allclose(pose[:2, 3], seat.place_for((5.0, 4.9))) and seat.place_for((5.0, 4.9))[1] == pytest.approx(3.875)
+    assert math.degrees(math.atan2(pose[1, 0], pose[0, 0])) == pytest.approx(-90.0)  # facing the desk
+    hip = model.joint_positions(joints)["thigh_l"] @ pose[:3, :3].T + pose[:3, 3]
+    assert hip[2] >= seat.height_m + 0.05  # on the seat, not through it
+    assert abs(hip[1] - 3.875) < 0.1  # over the bench's strip (3.75–4.0)
+    world = model.posed(joints) @ pose[:3, :3].T + pose[:3, 3]
+    assert world[:, 2].min() >= -1e-9  # the feet on (or above) the floor
+    knee = model.joint_positions(joints)["shin_l"] @ pose[:3, :3].T + pose[:3, 3]
+    assert knee[1] < hip[1] - 0.3 and knee[2] < 0.7  # thighs forward under the desk top (0.7 m)
+
+
+def test_a_seat_at_an_unknown_goal_is_refused():
+    spec = eps_hall_crowd(True)
+    bad = {**spec.seats[0].model_dump(), "goal": "nowhere"}
+    with pytest.raises(ValidationError, match=r"seat at 'nowhere': no goal has that name"):
+        CrowdSpec(**{**spec.model_dump(), "seats": [bad]})

@@ -73,6 +73,9 @@ class PersonState:
     anomaly: str = ""  # the scripted anomaly they are in now (CrowdAnomaly.type), "" none
     anomaly_elapsed_s: float = 0.0  # since it began
     anomaly_duration_s: float = 0.0  # its whole window
+    linger_goal: str = ""  # the goal they stand (or sit) at now, "" when not lingering
+    linger_elapsed_s: float = 0.0
+    linger_left_s: float = 0.0
 
     def to_json(self) -> dict:
         return {
@@ -122,6 +125,7 @@ class _Person:
     linger_s: deque[float]  # at the goals still ahead
     lingering: bool = False
     route: list[int] = field(default_factory=list)  # the stages still ahead, the one they walk to first
+    linger_window: tuple[str, float, float] | None = None  # (goal, from_s, until_s) while lingering
 
 
 @dataclass
@@ -481,6 +485,7 @@ class Crowd:
             if person is not None:
                 self._sim.agent(jid).model.v0 = person.v0_mps
                 person.lingering = False
+                person.linger_window = None
 
     def _serve_queues(self, t_s: float) -> None:
         """The person at the head of each line, once they stand at its head, is served for a
@@ -658,6 +663,7 @@ class Crowd:
         agent.model.v0 = 0.0
         person.lingering = True
         release = self._sim.iteration_count() + max(1, round(linger_s / self._dt))
+        person.linger_window = (area, t_s, t_s + (release - self._sim.iteration_count()) * self._dt)
         self._linger_seq += 1
         heapq.heappush(self._lingering, (release, self._linger_seq, agent.id))
 
@@ -704,12 +710,14 @@ class Crowd:
         yaw = _wrap_pi(yaw)
         phase = np.mod(2 * math.pi * dist / GAIT_CYCLE_M, 2 * math.pi)
         odd, window = self.anomaly_active, self._anomaly_window
+        lingering = {pp.name: pp.linger_window for pp in self._people.values() if pp.linger_window is not None}
         out = []
         for name, (x, y), a, v, ph, d in zip(f.names, p, yaw, f.speed, phase, dist):
             kind = odd.get(name, "")
             start, duration = window.get(name, (t_s, 0.0)) if kind else (t_s, 0.0)
+            goal, since, until = lingering.get(name, ("", t_s, t_s))
             out.append(PersonState(name, np.array([x, y, 0.0]), float(a), float(v), float(ph), float(d), kind,
-                                   max(0.0, t_s - start), duration))
+                                   max(0.0, t_s - start), duration, goal, max(0.0, t_s - since), max(0.0, until - t_s)))
         return out
 
     # -- reporting ----------------------------------------------------------------------------

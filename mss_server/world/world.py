@@ -110,6 +110,7 @@ class World:
         # Identities of walkers are seeded by the scene's simulators' seeds: another seed, other people.
         self._people_seed = (spec.crowd.seed if spec.crowd is not None else 0) * 1_000_003 + (spec.traffic.seed if spec.traffic is not None else 0)
         self._named_vehicles: dict[str, str] = {}  # SUMO vehicle id → scene entity name
+        self._seats = {seat.goal: seat for seat in spec.crowd.seats} if spec.crowd is not None else {}  # goal → its bench
         self._rigs = {t.name: wheel_rig(t) for t in spec.templates}  # which joints turn each template's wheels
         if spec.traffic is not None:
             from mss_server.world.traffic import Traffic, build_network
@@ -184,6 +185,9 @@ class World:
             anomaly = getattr(person, "anomaly", "")
             if anomaly == "falls":
                 pose, joints = _fallen(pose, joints, look, gait.fall_fraction(person.anomaly_elapsed_s, person.anomaly_duration_s))
+            elif getattr(person, "linger_goal", "") in self._seats:
+                seat = self._seats[person.linger_goal]
+                pose, joints = _seated(pose, joints, look, seat, gait.sit_fraction(person.linger_elapsed_s, person.linger_left_s))
             out[name] = EntityState(name, self._ids.of(name), "person", pose, heading * person.speed_mps,
                                     template=look.template, joints=joints, lane_id=getattr(person, "lane_id", ""), anomaly=anomaly)
         return out
@@ -201,6 +205,26 @@ class World:
         look = self._look(name)
         joints = gait.walk(2 * math.pi * walked_m / look.stride_m, speed_mps, look.legs, pull_suitcase=look.pull_suitcase, phone=look.phone)
         return look.template, joints
+
+
+_BUTTOCK_M = 0.09  # the seat's surface below the hip joint of someone sitting on it
+
+
+def _seated(pose: np.ndarray, joints: dict[str, float], look: "_Look", seat, fraction: float) -> tuple[np.ndarray, dict[str, float]]:
+    """Someone lingering at a goal with a seat, ``fraction`` of the way down onto it: moved from
+    where JuPedSim holds them to their place on the seat, turned to face as it does, their hips
+    lowered onto it (lifted for short legs, whose feet then hang) and their limbs seated."""
+    if fraction <= 0.0:
+        return pose, joints
+    joints = gait.seated_pose(joints, fraction)
+    model = people.person_model(people.identity_from_template(look.template))
+    hip_z = float(model.joint_positions(joints)["thigh_l"][2])
+    lift = max(0.0, seat.height_m + _BUTTOCK_M - hip_z) * fraction
+    here, there = pose[:2, 3], np.asarray(seat.place_for(pose[:2, 3]))
+    xy = here + fraction * (there - here)
+    yaw_now = math.atan2(pose[1, 0], pose[0, 0])
+    turn = math.remainder(math.radians(seat.facing_deg) - yaw_now, 2 * math.pi)
+    return _yaw_pose(np.array([xy[0], xy[1], pose[2, 3] + lift]), yaw_now + fraction * turn), joints
 
 
 def _fallen(pose: np.ndarray, joints: dict[str, float], look: "_Look", fraction: float) -> tuple[np.ndarray, dict[str, float]]:

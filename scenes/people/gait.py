@@ -188,6 +188,31 @@ def fallen_pose(joints: dict[str, float], fraction: float) -> dict[str, float]:
     return {k: (1.0 - fraction) * joints.get(k, 0.0) + fraction * LYING.get(k, 0.0) for k in {*joints, *LYING}}
 
 
+# Sitting on a bench at a desk: thighs level, shins down, a slight lean, hands on the desk.
+SEATED = {"hip_l.flex": _D(88.0), "hip_r.flex": _D(84.0), "knee_l.flex": _D(86.0), "knee_r.flex": _D(94.0),
+          "ankle_l.flex": _D(2.0), "ankle_r.flex": _D(-4.0), "spine.flex": _D(8.0), "head.pitch": _D(12.0),
+          "shoulder_l.flex": _D(38.0), "shoulder_r.flex": _D(34.0), "shoulder_l.abd": _D(-12.0), "shoulder_r.abd": _D(-12.0),
+          "elbow_l.flex": _D(70.0), "elbow_r.flex": _D(75.0)}
+SIT_S = 1.2  # from standing at the goal to seated
+STAND_S = 1.0  # back up before walking on
+MIN_SIT_S = 4.0  # a shorter stop is spent standing
+
+
+def sit_fraction(elapsed_s: float, left_s: float) -> float:
+    """How far seated someone lingering for ``elapsed_s`` (``left_s`` to go) is: 0 standing,
+    1 seated; eased over SIT_S after they stop and STAND_S before they leave."""
+    if elapsed_s + left_s < MIN_SIT_S:
+        return 0.0
+    x = min(elapsed_s / SIT_S, left_s / STAND_S, 1.0)
+    x = min(max(x, 0.0), 1.0)
+    return x * x * (3.0 - 2.0 * x)
+
+
+def seated_pose(joints: dict[str, float], fraction: float) -> dict[str, float]:
+    """The standing ``joints`` blended towards :data:`SEATED` by ``fraction``."""
+    return {k: (1.0 - fraction) * joints.get(k, 0.0) + fraction * SEATED.get(k, 0.0) for k in {*joints, *SEATED}}
+
+
 PULL_SUITCASE = {"shoulder_r.flex": math.radians(-22.0), "shoulder_r.abd": math.radians(-10.0), "elbow_r.flex": math.radians(4.0)}
 PHONE = {"shoulder_r.flex": math.radians(28.0), "shoulder_r.abd": math.radians(-20.0), "elbow_r.flex": math.radians(100.0),
          "head.pitch": math.radians(30.0), "shoulder_l.flex": math.radians(12.0), "elbow_l.flex": math.radians(55.0)}
