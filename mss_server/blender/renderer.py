@@ -14,14 +14,17 @@ import logging
 import time
 
 import bpy
+import cv2
 import numpy as np
 
+from mss_client import geometry
 from mss_client.semantics import CLASS_BY_NAME
 from mss_server.blender import camera_mapping, engines, readback, scene_build
 from mss_server.blender.entities import EntityPool
 from mss_server.blender.planar_shadows import PlanarShadows
 from mss_server.renderer import LABEL_PASSES, CameraView, Job, RenderError, RenderOutput, RenderPass, RenderQuality
 from mss_server.world import WorldState
+from scenes import sky
 from scenes.spec import SceneSpec
 
 log = logging.getLogger(__name__)
@@ -51,6 +54,7 @@ class BlenderRenderer:
         self._pool: EntityPool | None = None
         self._built: scene_build.BuiltScene | None = None
         self._semantic_lut = np.zeros(1, dtype=np.uint8)
+        self._sky: np.ndarray | None = None  # the painted day sky of the scene (scenes/sky.py), Workbench only
         self._depth_output = None  # the compositor's File Output node
         self._batch_slots: dict[str, bpy.types.Object] = {}  # render view name → its slot camera
         self.render_calls = 0  # Blender render calls made (tests check that unasked passes cost none)
@@ -70,6 +74,10 @@ class BlenderRenderer:
             if entity.template is None:
                 self._pool.add_model(entity.name, entity.parts, [])
         self._spec = spec
+        light = spec.lighting
+        # By day outdoors Workbench's flat background colour becomes the painted sky (scenes/sky.py).
+        self._sky = (sky.sky_image(tuple(light.sky_rgb), light.sun_azimuth_deg, light.sun_elevation_deg)
+                     if spec.blend is None and light.physical_sky and not light.night else None)
         self._bpy_cameras = {}
         self._batch_slots = {}
         # instance id → class id; index 0 (no object) is the background's class. Entities
@@ -170,15 +178,37 @@ class BlenderRenderer:
         t0 = time.perf_counter()
         self._rgb_render_call(scene, quality, path)
         t1 = time.perf_counter()
-        out.rgb = readback.read_tga_rgb(path)
+        out.rgb = self._read_rgb(path, out.view)
         out.timings_ms["rgb_render"] = (t1 - t0) * 1e3
         out.timings_ms["rgb_readback"] = (time.perf_counter() - t1) * 1e3
 
     def _rgb_render_call(self, scene, quality: RenderQuality, path: str) -> None:
         engines.configure_rgb(scene, quality)
         scene.render.use_compositing = False
-        _render_still(scene, path)
+        painted_sky = quality.engine == "workbench" and self._sky is not None
+        scene.render.film_transparent = painted_sky  # the background's alpha says where the sky goes
+        scene.render.image_settings.color_mode = "RGBA" if painted_sky else "RGB"
+        try:
+            _render_still(scene, path)
+        finally:
+            scene.render.image_settings.color_mode = "RGB"
         self.render_calls += 1
+
+    def _read_rgb(self, path: str, view: CameraView) -> np.ndarray:
+        """An RGB render as RGB; where it is transparent (the background of a Workbench render
+        by day), the painted sky along each pixel's ray, blended by the alpha."""
+        pixels = readback.read_tga_bgr(path)
+        if pixels.shape[2] != 4:
+            return cv2.cvtColor(pixels, cv2.COLOR_BGR2RGB)
+        rgb = cv2.cvtColor(pixels, cv2.COLOR_BGRA2RGB)
+        behind = pixels[..., 3] < 255
+        if self._sky is None or view.ortho_width_m is not None or not behind.any():
+            return rgb
+        ys, xs = np.nonzero(behind)
+        rays = geometry.pixel_rays(view.K, np.column_stack([xs, ys])) @ view.world_from_camera[:3, :3].T
+        a = pixels[ys, xs, 3:4].astype(np.float32) / 255.0
+        rgb[ys, xs] = np.clip(rgb[ys, xs] * a + sky.sky_along(self._sky, rays) * (1.0 - a) + 0.5, 0, 255).astype(np.uint8)
+        return rgb
 
     def _render_labels(self, scene, passes: frozenset[RenderPass], out: RenderOutput) -> None:
         want_depth = RenderPass.DEPTH in passes
@@ -248,7 +278,7 @@ class BlenderRenderer:
         scene = bpy.context.scene
         for (_, _, quality, _), ks in rgb_groups.items():
             self._group(scene, jobs, ks, outs, "rgb", lambda sc, path, q=quality: self._rgb_render_call(sc, q, path),
-                        lambda k, path, _d: setattr(outs[k], "rgb", readback.read_tga_rgb(path)))
+                        lambda k, path, _d: setattr(outs[k], "rgb", self._read_rgb(path, jobs[k][0])))
         for (_, _, want_depth), ks in label_groups.items():
             self._group(scene, jobs, ks, outs, "label", lambda sc, path, d=want_depth: self._label_render_call(sc, d, path),
                         lambda k, path, depth_path: self._read_labels(path, depth_path, jobs[k][1], outs[k]), want_depth)
