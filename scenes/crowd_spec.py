@@ -252,6 +252,16 @@ class CrowdSpec(StrictModel):
             raise ValueError("people need at least one entrance")
         if self.agents > 0 and not self.exits:
             raise ValueError("people need at least one exit")
+        goal_names = {a.name for a in self.goals}
+        for kind, goals in (("seat", [x.goal for x in self.seats]), ("queue", [x.goal for x in self.queues])):
+            for g in goals:
+                if g not in goal_names:
+                    raise ValueError(f"{kind} at {g!r}: no goal has that name; goals: {', '.join(sorted(goal_names)) or 'none'}")
+            if len(set(goals)) != len(goals):
+                raise ValueError(f"a goal has more than one {kind}")
+        for q in self.queues:
+            if q.service_s[0] > q.service_s[1]:
+                raise ValueError(f"queue at {q.goal!r}: service_s {q.service_s} runs backwards: give (min, max)")
         areas = [("entrance", a) for a in self.entrances] + [("exit", a) for a in self.exits] + [("goal", a) for a in self.goals]
         if not areas:
             return self
@@ -273,20 +283,7 @@ class CrowdSpec(StrictModel):
                 f"{', '.join(cut_off)} cannot be reached from the rest: a passage is narrower than {width:.2f} m "
                 f"(a person's width {2 * self.radius_m:.2f} m plus {2 * CLEARANCE_M:.2f} m clearance)"
             )
-        goal_names = {a.name for a in self.goals}
-        for seat in self.seats:
-            if seat.goal not in goal_names:
-                raise ValueError(f"seat at {seat.goal!r}: no goal has that name; goals: {', '.join(sorted(goal_names)) or 'none'}")
-        if len({seat.goal for seat in self.seats}) != len(self.seats):
-            raise ValueError("a goal has more than one seat")
-        queued = [q.goal for q in self.queues]
         for q in self.queues:
-            if q.goal not in goal_names:
-                raise ValueError(f"queue at {q.goal!r}: no goal has that name; goals: {', '.join(sorted(goal_names)) or 'none'}")
-            if queued.count(q.goal) > 1:
-                raise ValueError(f"goal {q.goal!r} has more than one queue")
-            if q.service_s[0] > q.service_s[1]:
-                raise ValueError(f"queue at {q.goal!r}: service_s {q.service_s} runs backwards: give (min, max)")
             home = next(iter(common))
             for k, pt in enumerate(q.points()):
                 if not regions[home].contains(Point(pt)):
