@@ -33,6 +33,7 @@ log = logging.getLogger(__name__)
 # Workbench and always batched.
 BATCH_ENGINES = frozenset({"workbench"})
 MIN_BATCH_VIEWS = 2  # measured: two views in one call already cost less than two calls
+SKY_VIEWS_KEPT = 16  # views whose whole sky is kept (3.7 MB each at VGA)
 _BATCH_CAMERA = "mssbatch"  # slot cameras mssbatch_v0, mssbatch_v1, …; views v0, v1, … (suffix _v0, …)
 
 
@@ -55,6 +56,8 @@ class BlenderRenderer:
         self._built: scene_build.BuiltScene | None = None
         self._semantic_lut = np.zeros(1, dtype=np.uint8)
         self._sky: np.ndarray | None = None  # the painted day sky of the scene (scenes/sky.py), Workbench only
+        self._sky_views: dict[tuple, np.ndarray] = {}  # a view seen twice → its whole sky image (oldest first)
+        self._sky_seen: dict[tuple, None] = {}
         self._depth_output = None  # the compositor's File Output node
         self._batch_slots: dict[str, bpy.types.Object] = {}  # render view name → its slot camera
         self.render_calls = 0  # Blender render calls made (tests check that unasked passes cost none)
@@ -78,6 +81,7 @@ class BlenderRenderer:
         # By day outdoors Workbench's flat background colour becomes the painted sky (scenes/sky.py).
         self._sky = (sky.sky_image(tuple(light.sky_rgb), light.sun_azimuth_deg, light.sun_elevation_deg)
                      if spec.blend is None and light.physical_sky and not light.night else None)
+        self._sky_views, self._sky_seen = {}, {}
         self._bpy_cameras = {}
         self._batch_slots = {}
         # instance id → class id; index 0 (no object) is the background's class. Entities
@@ -205,10 +209,29 @@ class BlenderRenderer:
         if self._sky is None or view.ortho_width_m is not None or not behind.any():
             return rgb
         ys, xs = np.nonzero(behind)
-        rays = geometry.pixel_rays(view.K, np.column_stack([xs, ys])) @ view.world_from_camera[:3, :3].T
         a = pixels[ys, xs, 3:4].astype(np.float32) / 255.0
-        rgb[ys, xs] = np.clip(rgb[ys, xs] * a + sky.sky_along(self._sky, rays) * (1.0 - a) + 0.5, 0, 255).astype(np.uint8)
+        rgb[ys, xs] = np.clip(rgb[ys, xs] * a + self._sky_at(view, ys, xs) * (1.0 - a) + 0.5, 0, 255).astype(np.uint8)
         return rgb
+
+    def _sky_at(self, view: CameraView, ys: np.ndarray, xs: np.ndarray) -> np.ndarray:
+        """The sky behind pixels (ys, xs) of ``view``. A view seen again (a fixed camera's next
+        frame) gets its whole sky image made once and kept: 10 ms a VGA frame become 1."""
+        key = (view.width_px, view.height_px, view.fov_deg, view.world_from_camera.tobytes())
+        whole = self._sky_views.get(key)
+        if whole is None and key in self._sky_seen:
+            grid = geometry.pixel_grid(view.width_px, view.height_px)
+            rays = geometry.pixel_rays(view.K, grid) @ view.world_from_camera[:3, :3].T
+            # float32 as the per-pixel path computes it: a frame is the same, cached or not.
+            whole = self._sky_views[key] = sky.sky_along(self._sky, rays).reshape(view.height_px, view.width_px, 3)
+            while len(self._sky_views) > SKY_VIEWS_KEPT:
+                self._sky_views.pop(next(iter(self._sky_views)))
+        if whole is not None:
+            return whole[ys, xs]
+        self._sky_seen[key] = None
+        while len(self._sky_seen) > 4 * SKY_VIEWS_KEPT:
+            self._sky_seen.pop(next(iter(self._sky_seen)))
+        rays = geometry.pixel_rays(view.K, np.column_stack([xs, ys])) @ view.world_from_camera[:3, :3].T
+        return sky.sky_along(self._sky, rays)
 
     def _render_labels(self, scene, passes: frozenset[RenderPass], out: RenderOutput) -> None:
         want_depth = RenderPass.DEPTH in passes

@@ -37,6 +37,9 @@ def test_background_pixels_show_the_sky_along_their_rays_and_labels_do_not(rende
     want = sky.sky_along(sky.sky_image(light.sky_rgb, light.sun_azimuth_deg, light.sun_elevation_deg), rays)
     assert np.abs(out.rgb[background].astype(float) - want).max() <= 1.0
     assert out.rgb[background].std(axis=0).max() > 3  # a gradient and clouds, not one flat colour
+    # A view seen again has its whole sky kept: the same frame, byte for byte.
+    again = [renderer.render(VIEW, frozenset({RenderPass.RGB}), RenderQuality(engine="workbench")).rgb for _ in range(2)]
+    assert all(np.array_equal(out.rgb, rgb) for rgb in again)
     # Without a physical sky (an indoor or analytic scene) the flat background colour stays.
     renderer.load_scene(_spec(False))
     renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}))
