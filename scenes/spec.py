@@ -301,6 +301,9 @@ class SceneCamera(StrictModel):
         return geometry.pose(geometry.rotation_from_pan_tilt_roll(pan, tilt), self.position_m)
 
 
+NIGHT_WORKBENCH_EV = -1.6  # walls at a quarter of their day's linear level, lit windows still bright (docs/scenes.md)
+
+
 class Lighting(StrictModel):
     sun_elevation_deg: Annotated[float, Field(ge=-90, le=90)] = 50.0
     sun_azimuth_deg: FiniteFloat = 135.0  # counter-clockwise from world +X
@@ -312,6 +315,9 @@ class Lighting(StrictModel):
     night: bool = False  # emissive parts glow, headlights on
     # Cycles/EEVEE exposure (stops) under the AgX view transform, chosen per scene (benchmarks/exposure.py).
     exposure_ev: Annotated[float, Field(ge=-10, le=10)] = 0.0
+    # Workbench's exposure (stops, Standard view transform): it lights every scene with the
+    # same studio light, so a night scene is darkened here instead.
+    workbench_exposure_ev: Annotated[float, Field(ge=-10, le=10)] = 0.0
     # Workbench's ground shadows (mss_server/blender/planar_shadows.py): cast along the sun,
     # straight down (a hall under ceiling lamps), or none. Cycles and EEVEE cast their own.
     planar_shadows: Literal["sun", "overhead", "off"] = "off"
@@ -336,7 +342,7 @@ class Lighting(StrictModel):
             return cls(sun_elevation_deg=max(elevation, 1.0), sun_azimuth_deg=azimuth, sun_strength=1.0 + 3.0 * warm,
                        sky_rgb=sky, sky_strength=1.0, physical_sky=True, night=False, planar_shadows="sun")
         return cls(sun_elevation_deg=35.0, sun_azimuth_deg=azimuth_noon_deg + 40.0, sun_strength=0.05, sky_rgb=(12, 16, 32),
-                   sky_strength=0.15, physical_sky=False, night=True)
+                   sky_strength=0.15, physical_sky=False, night=True, workbench_exposure_ev=NIGHT_WORKBENCH_EV)
 
 
 class Weather(StrictModel):

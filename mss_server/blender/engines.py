@@ -22,6 +22,7 @@ _WORKBENCH_AA = ((1, "OFF"), (5, "5"), (8, "8"), (11, "11"), (16, "16"), (32, "3
 
 
 EXPOSURE_PROPERTY = "mss_exposure_ev"  # set by scene_build from the scene's Lighting.exposure_ev
+WORKBENCH_EXPOSURE_PROPERTY = "mss_workbench_exposure_ev"  # and from its workbench_exposure_ev
 
 
 def _color_management(scene: bpy.types.Scene, view_transform: str, exposure_ev: float = 0.0) -> None:
@@ -84,7 +85,7 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: Workbenc
         shading.show_specular_highlight = True
         shading.show_object_outline = False
         scene.display.render_aa = workbench_aa(quality.samples)
-        _color_management(scene, "Standard")
+        _color_management(scene, "Standard", float(scene.get(WORKBENCH_EXPOSURE_PROPERTY, 0.0)))
     elif quality.engine == "cycles":
         cycles = scene.cycles
         cycles.device = "CPU"

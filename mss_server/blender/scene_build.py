@@ -302,6 +302,7 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
     """Reset and build ``spec``'s static world (entities are added by the entity pool)."""
     scene = reset_to_empty()
     scene[EXPOSURE_PROPERTY] = spec.lighting.exposure_ev
+    scene[engines.WORKBENCH_EXPOSURE_PROPERTY] = spec.lighting.workbench_exposure_ev
     _build_world(scene, spec)
     library = Library()
     night = spec.lighting.night

@@ -45,3 +45,19 @@ def test_background_pixels_show_the_sky_along_their_rays_and_labels_do_not(rende
     renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}))
     flat = renderer.render(VIEW, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), RenderQuality(engine="workbench"))
     assert (flat.rgb[flat.instance == 0] == (150, 185, 225)).all()
+
+
+def test_workbench_exposes_a_night_scene_by_its_own_stops(renderer):
+    """Workbench lights every scene with one studio light; a scene's ``workbench_exposure_ev``
+    darkens its render by that many stops (in linear light). The city at night uses it."""
+    linear = {}
+    for ev in (0.0, -1.6):
+        spec = _spec(False)
+        spec = spec.model_copy(update={"lighting": spec.lighting.model_copy(update={"workbench_exposure_ev": ev})})
+        renderer.load_scene(spec)
+        renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}))
+        out = renderer.render(VIEW, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), RenderQuality(engine="workbench"))
+        floor = out.instance != 0
+        linear[ev] = (((out.rgb[floor].astype(float) / 255 + 0.055) / 1.055) ** 2.4).mean()
+    assert linear[-1.6] / linear[0.0] == pytest.approx(2 ** -1.6, rel=0.1)
+    assert Lighting.at_time_of_day(23.0).workbench_exposure_ev < 0.0 == Lighting.at_time_of_day(13.0).workbench_exposure_ev
