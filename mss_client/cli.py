@@ -266,14 +266,22 @@ def _cmd_record_ray(args: argparse.Namespace, cameras: list[str], reid: dict | N
                                record_world=args.record_world, address=None if args.ray == "local" else args.ray,
                                actors_per_node=args.actors_per_node, chunk_frames=args.chunk_frames)
     except KeyboardInterrupt:
-        print(f"mss record: interrupted; the frames so far are in {args.out} with their ground truth: "
-              "run the same command again to record the rest", file=sys.stderr)
-        return 130
+        return _record_interrupted(args.out)
     except (MSSError, DatasetError, ValueError, KeyError) as exc:
         print(f"mss record: {exc.args[0] if isinstance(exc, KeyError) else exc}", file=sys.stderr)
         return 1
+    return _record_done(args.out, counts)
+
+
+def _record_interrupted(out: str) -> int:
+    print(f"mss record: interrupted; the frames so far are in {out} with their ground truth: "
+          "run the same command again to record the rest", file=sys.stderr)
+    return 130
+
+
+def _record_done(out: str, counts: dict) -> int:
     frames = ", ".join(f"{cam} {n}" for cam, n in counts["frames"].items())
-    print(f"{args.out}: frames {frames}; {counts['coco_annotations']} boxes, {counts['world_events']} world events, "
+    print(f"{out}: frames {frames}; {counts['coco_annotations']} boxes, {counts['world_events']} world events, "
           f"{counts['view_events']} view events, {counts['handovers']} hand-overs")
     return 0
 
@@ -328,16 +336,11 @@ def _cmd_record(args: argparse.Namespace) -> int:
                             depth_format=args.depth_format, timeout_s=max(args.timeout, 60.0), depth_scale_m=args.depth_scale_m,
                             reid=reid)
     except KeyboardInterrupt:
-        print(f"mss record: interrupted; the frames so far are in {args.out} with their ground truth: "
-              "run the same command again to record the rest", file=sys.stderr)
-        return 130
+        return _record_interrupted(args.out)
     except (MSSError, DatasetError, ValueError) as exc:
         print(f"mss record: {exc}", file=sys.stderr)
         return 1
-    frames = ", ".join(f"{cam} {n}" for cam, n in counts["frames"].items())
-    print(f"{args.out}: frames {frames}; {counts['coco_annotations']} boxes, {counts['world_events']} world events, "
-          f"{counts['view_events']} view events, {counts['handovers']} hand-overs")
-    return 0
+    return _record_done(args.out, counts)
 
 
 def _cmd_control(args: argparse.Namespace) -> int:

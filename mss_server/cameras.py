@@ -193,10 +193,10 @@ class Camera:
             self.pan_deg, self.tilt_deg = pan, tilt
         return notes
 
-    def _check_lens_at(self, fov_deg: float, what: str) -> None:
-        """A lens that would fold over inside the image at ``fov_deg`` is refused before the
-        camera changes (the renderer could not make its frames)."""
-        prm = self.params
+    def _check_lens_at(self, fov_deg: float, what: str, params: CameraParams | None = None) -> None:
+        """A lens (``params``', by default the camera's) that would fold over inside the image
+        at ``fov_deg`` is refused before the camera changes (the renderer could not make its frames)."""
+        prm = params or self.params
         if prm.lens_model != "pinhole" or prm.dist_coeffs:
             problem = geometry.lens_problem(prm.width_px, prm.height_px, fov_deg, prm.lens_model, prm.dist_coeffs)
             if problem:
@@ -238,12 +238,7 @@ class Camera:
         merged = self.params.model_dump() | changes | {k: None for k in ("sensor", "motion_blur", "rolling_shutter") if changes.get(k) is False}  # false: off
         params = CameraParams(**merged)  # validates the combination (e.g. unique passes, a lens that folds)
         if self.type == "ptz":  # the head zooms on towards its target with the new lens
-            old, self.params = self.params, params
-            try:
-                self._check_lens_at(self.target_fov_deg if target_fov is None else target_fov, "the head zooms to")
-            except CameraError:
-                self.params = old
-                raise
+            self._check_lens_at(self.target_fov_deg if target_fov is None else target_fov, "the head zooms to", params)
         self.params = params
         if target_fov is not None:
             self.target_fov_deg = target_fov  # a PTZ head zooms there at its maximum zoom speed

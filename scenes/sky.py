@@ -18,6 +18,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
+from scenes.textures import _smooth_step as smooth_step
 from scenes.textures import fbm
 
 WIDTH_PX, HEIGHT_PX = 1024, 256  # azimuth 0…360°, elevation MIN_ELEVATION_DEG…90°
@@ -67,8 +68,7 @@ def sky_image(sky_rgb: tuple[int, int, int], sun_azimuth_deg: float, sun_elevati
     threshold = float(np.quantile(field + 0.35 * detail, 1.0 - cover)) if cover > 0 else np.inf
     cloud = np.clip((density - threshold) / 0.8, 0.0, 1.0) * up
     # Thinning into the haze below 15°, where the layer's detail would be finer than a texel.
-    fade = np.clip((np.degrees(el) - 3.0) / 12.0, 0.0, 1.0)
-    cloud *= fade * fade * (3.0 - 2.0 * fade)
+    cloud *= smooth_step(np.degrees(el), 3.0, 15.0)
     shade = 0.82 + 0.18 * np.clip((density - threshold) / 1.5, 0.0, 1.0)  # thicker clouds lit brighter on top
     white = np.stack([248.0 * shade, 248.0 * shade, 250.0 * shade], axis=-1)
     sky = sky + (white - sky) * cloud[..., None] ** 0.8

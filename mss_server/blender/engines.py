@@ -61,17 +61,13 @@ def workbench_look(samples: int) -> WorkbenchLook:
     return WorkbenchLook()
 
 
-def look_or_default(quality: RenderQuality, look: WorkbenchLook | None) -> WorkbenchLook:
-    return look or workbench_look(quality.samples)
-
-
 def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: WorkbenchLook | None = None) -> None:
     scene.render.engine = _ENGINE_IDS[quality.engine]
     scene.render.film_transparent = False
+    look = look or workbench_look(quality.samples)
     # Workbench's stand-in for shadows; Cycles and EEVEE cast their own.
-    planar_shadows.show(scene, quality.engine == "workbench" and look_or_default(quality, look).planar_shadows)
+    planar_shadows.show(scene, quality.engine == "workbench" and look.planar_shadows)
     if quality.engine == "workbench":
-        look = look_or_default(quality, look)
         shading = scene.display.shading
         shading.light = "STUDIO"
         # The active image texture of each material (scenes/textures.py, people's clothes);

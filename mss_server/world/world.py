@@ -216,8 +216,8 @@ def _seated(pose: np.ndarray, joints: dict[str, float], look: "_Look", seat, fra
     lowered onto it (lifted for short legs, whose feet then hang) and their limbs seated."""
     if fraction <= 0.0:
         return pose, joints
-    joints = gait.seated_pose(joints, fraction)
-    model = people.person_model(people.identity_from_template(look.template))
+    joints = gait.toward_pose(joints, gait.SEATED, fraction)
+    model = look.model
     hip_z = float(model.joint_positions(joints)["thigh_l"][2])
     lift = max(0.0, seat.height_m + _BUTTOCK_M - hip_z) * fraction
     here, there = pose[:2, 3], np.asarray(seat.place_for(pose[:2, 3]))
@@ -233,11 +233,11 @@ def _fallen(pose: np.ndarray, joints: dict[str, float], look: "_Look", fraction:
     (the same posed mesh the renderer and the ground truth use)."""
     if fraction <= 0.0:
         return pose, joints
-    joints = gait.fallen_pose(joints, fraction)
+    joints = gait.toward_pose(joints, gait.LYING, fraction)
     pitch = fraction * math.pi / 2
     c, s = math.cos(pitch), math.sin(pitch)
     forward = np.array([[c, 0.0, s], [0.0, 1.0, 0.0], [-s, 0.0, c]])  # +z (up) turns towards +x (ahead)
-    model = people.person_model(people.identity_from_template(look.template))
+    model = look.model
     lowest = float((model.posed(joints) @ forward.T)[:, 2].min())
     tipped = np.eye(4)
     tipped[:3, :3] = forward
@@ -254,6 +254,11 @@ class _Look:
     stride_m: float
     pull_suitcase: bool
     phone: bool
+
+    @property
+    def model(self) -> "people.PersonModel":
+        """The identity's body (cached by scenes.people)."""
+        return people.person_model(people.identity_from_template(self.template))
 
 
 def _follower(entity: SceneEntity):

@@ -179,13 +179,12 @@ def fall_fraction(elapsed_s: float, duration_s: float) -> float:
     if duration_s < fall + rise:
         fall, rise = duration_s * fall / (fall + rise), duration_s * rise / (fall + rise)
     x = min(elapsed_s / fall, 1.0, max(0.0, (duration_s - elapsed_s) / rise)) if fall > 0 and rise > 0 else 0.0
-    x = min(max(x, 0.0), 1.0)
-    return x * x * (3.0 - 2.0 * x)  # smoothstep: no jolt at either end
+    return float(_smooth(x))  # no jolt at either end
 
 
-def fallen_pose(joints: dict[str, float], fraction: float) -> dict[str, float]:
-    """The walking ``joints`` blended towards :data:`LYING` by ``fraction``."""
-    return {k: (1.0 - fraction) * joints.get(k, 0.0) + fraction * LYING.get(k, 0.0) for k in {*joints, *LYING}}
+def toward_pose(joints: dict[str, float], target: dict[str, float], fraction: float) -> dict[str, float]:
+    """``joints`` blended towards ``target`` (:data:`LYING`, :data:`SEATED`) by ``fraction``."""
+    return {k: (1.0 - fraction) * joints.get(k, 0.0) + fraction * target.get(k, 0.0) for k in {*joints, *target}}
 
 
 # Sitting on a bench at a desk: thighs level, shins down, a slight lean, hands on the desk.
@@ -203,14 +202,7 @@ def sit_fraction(elapsed_s: float, left_s: float) -> float:
     1 seated; eased over SIT_S after they stop and STAND_S before they leave."""
     if elapsed_s + left_s < MIN_SIT_S:
         return 0.0
-    x = min(elapsed_s / SIT_S, left_s / STAND_S, 1.0)
-    x = min(max(x, 0.0), 1.0)
-    return x * x * (3.0 - 2.0 * x)
-
-
-def seated_pose(joints: dict[str, float], fraction: float) -> dict[str, float]:
-    """The standing ``joints`` blended towards :data:`SEATED` by ``fraction``."""
-    return {k: (1.0 - fraction) * joints.get(k, 0.0) + fraction * SEATED.get(k, 0.0) for k in {*joints, *SEATED}}
+    return float(_smooth(min(elapsed_s / SIT_S, left_s / STAND_S)))
 
 
 PULL_SUITCASE = {"shoulder_r.flex": math.radians(-22.0), "shoulder_r.abd": math.radians(-10.0), "elbow_r.flex": math.radians(4.0)}

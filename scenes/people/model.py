@@ -389,9 +389,7 @@ class PersonModel:
         key = tuple(sorted(pose.items()))
         if key == self._last_pose:
             return self._last_vertices
-        T = self._posed_bones(pose)
-        M = (self._dense_weight @ T.reshape(len(T), 12)).reshape(-1, 3, 4)  # each vertex's blended transform
-        out = np.einsum("nij,nj->ni", M[:, :, :3], self.vertices) + M[:, :, 3]
+        out = _skinned(self.vertices, self._dense_weight, self._posed_bones(pose))
         self._last_pose, self._last_vertices = key, out
         return out
 
@@ -411,8 +409,7 @@ class PersonModel:
     def shadow_posed(self, pose: dict[str, float]) -> np.ndarray:
         """The shadow proxy's vertices in ``pose`` (person frame), by the skinning of :meth:`posed`."""
         v, _, weight = self.shadow_proxy
-        M = (weight @ self._posed_bones(pose).reshape(len(BONE_NAMES), 12)).reshape(-1, 3, 4)
-        return np.einsum("nij,nj->ni", M[:, :, :3], v) + M[:, :, 3]
+        return _skinned(v, weight, self._posed_bones(pose))
 
     def _grounded(self, T: np.ndarray) -> np.ndarray:
         """Bone transforms lifted or lowered so the lowest heel or toe touches the floor."""
@@ -450,6 +447,12 @@ class PersonModel:
                  "right_elbow": "forearm_r", "left_wrist": "hand_l", "right_wrist": "hand_r", "left_hip": "thigh_l",
                  "right_hip": "thigh_r", "left_knee": "shin_l", "right_knee": "shin_r", "left_ankle": "foot_l", "right_ankle": "foot_r"}
         return np.stack([j[names.get(k, k)] for k in COCO_KEYPOINTS])
+
+
+def _skinned(vertices: np.ndarray, dense_weight: np.ndarray, T: np.ndarray) -> np.ndarray:
+    """Linear blend skinning: each vertex by its weights' blend of the bones' 3×4 transforms ``T``."""
+    M = (dense_weight @ T.reshape(len(T), 12)).reshape(-1, 3, 4)  # each vertex's blended transform
+    return np.einsum("nij,nj->ni", M[:, :, :3], vertices) + M[:, :, 3]
 
 
 @lru_cache(maxsize=4096)

@@ -13,6 +13,7 @@ from pathlib import Path
 import pytest
 
 from mss_client.client import Client
+from tests.blender.test_record_cli import RIG as RECORD_RIG
 from tests.ports import free_port_run
 
 if os.environ.get("CI"):
@@ -24,24 +25,7 @@ from mss_server.distributed.ray_record import WORLD_FILE, record_on_ray  # noqa:
 
 pytestmark = [pytest.mark.blender, pytest.mark.slow]
 
-RIG = """
-[defaults]
-width_px = 32
-height_px = 24
-fps = 5
-type = "fixed"
-
-[[camera]]
-name = "west"
-position_m = [-14, -9, 4]
-look_at_m = [0, 0, 1]
-
-[[camera]]
-name = "east"
-position_m = [12, -10, 5]
-look_at_m = [0, 0, 1]
-fps = 3
-"""
+RIG = RECORD_RIG + "fps = 3\n"  # mss record's rig, its last camera (east) at another rate
 FRAMES = 6
 
 
