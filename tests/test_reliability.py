@@ -505,3 +505,69 @@ def test_a_curve_server_that_cannot_bind_leaves_no_thread_behind(serve, keys):
         Server(scenes.load("test"), FakeRenderer(), first.bind, settings=ServiceSettings(),
                curve=(str(keys / "server" / "server.key_secret"), str(keys / "clients")))
     assert threading.active_count() == before
+
+
+# -- memory under camera churn (issue 18, finding 5) -------------------------------------------
+
+def _names_held(obj, prefix: str, depth: int = 2, skip: tuple[str, ...] = ()) -> set[str]:
+    """Every string key or member starting with ``prefix`` in ``obj``'s attributes (dicts,
+    sets, lists, deques), ``depth`` objects deep, but for the attributes named in ``skip``:
+    what a deleted camera could leave behind."""
+    found: set[str] = set()
+    for attr, value in vars(obj).items():
+        if attr in skip:
+            continue
+        items = value.keys() if isinstance(value, dict) else value if isinstance(value, (set, frozenset, list, tuple)) else ()
+        try:
+            found |= {k for k in items if isinstance(k, str) and k.startswith(prefix)}
+        except TypeError:
+            pass
+        if depth > 1 and hasattr(value, "__dict__") and not isinstance(value, (type, threading.Thread)):
+            found |= _names_held(value, prefix, depth - 1)
+    return found
+
+
+def test_camera_churn_leaves_no_per_camera_state_behind():
+    """Create, render, delete 300 uniquely named cameras (lens, sensor noise and auto exposure,
+    ground truth, streaming through the threaded publisher): afterwards nothing in the service,
+    the publisher, its frame buffer or the sensor stage is keyed by any of them, and the
+    renderer was told to drop each camera and each of its lens source views."""
+    from tests.test_service import Harness
+
+    h = Harness()
+    h.sink = h.svc.sink = Publisher(None, None, threaded=True)
+    try:
+        for k in range(300):
+            name = f"churn_{k}"
+            created = h.create(name=name, fps=10, passes=["rgb", "depth"], ground_truth=True, lens_model="brown_conrady",
+                               dist_coeffs=[-0.28, 0.07, 0.0012, -0.0008, -0.006], fov_deg=60.0,
+                               sensor=p.SensorModel(auto_exposure=True))
+            assert isinstance(created, p.CameraCreated), created
+            assert any(isinstance(r, p.FrameDone) for r in h.frame())
+            assert isinstance(h.one("c1", p.DeleteCamera(id=0, name=name)), p.CameraDeleted)
+            h.now += 0.1
+        h.sink.flush()
+        # (the fake renderer's own log of dropped cameras is checked below, not searched)
+        assert _names_held(h.svc, "churn_", depth=3, skip=("renderer",)) == set() and _names_held(h.sink, "churn_", depth=3) == set()
+        assert {n for n in h.renderer.dropped if n.startswith("churn_")} >= {f"churn_{k}" for k in range(300)}
+        assert {n for n in h.renderer.dropped if n.startswith("churn_7~")}  # the lens camera's source views too
+    finally:
+        h.sink.close()
+
+
+def test_the_server_gives_the_heaps_free_pages_back_while_it_serves(monkeypatch):
+    import mss_server.server as server_mod
+
+    if sys.platform.startswith("linux"):
+        assert server_mod.release_free_memory() is True  # glibc's malloc_trim is found and called
+    calls = []
+    monkeypatch.setattr(server_mod, "RELEASE_MEMORY_EVERY_S", 0.05)
+    monkeypatch.setattr(server_mod, "release_free_memory", lambda: calls.append(time.monotonic()) or True)
+    srv = Server(scenes.load("test"), FakeRenderer(), "tcp://127.0.0.1:*", settings=ServiceSettings())
+    thread = threading.Thread(target=srv.serve_forever, daemon=True)
+    thread.start()
+    try:
+        _wait_for(lambda: len(calls) >= 3, "three trims")
+    finally:
+        srv.stop()
+        thread.join(timeout=10)
