@@ -416,6 +416,14 @@ def _finite(text: str) -> float:
     return value
 
 
+def _fraction(text: str) -> float:
+    """An argparse type: a number in 0 … 1 (fractions: visibility)."""
+    value = _finite(text)
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"{text} is not in 0 … 1")
+    return value
+
+
 def _endpoint(text: str) -> str:
     """An argparse type: a ZeroMQ endpoint; tcp:// needs a host and a port in 1…65535 (or *)."""
     scheme, sep, rest = text.partition("://")
@@ -520,7 +528,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--depth-scale-m", type=_positive, default=1 / 32, help="depth PNG: metres per unit (default 1/32: up to 2048 m)")
     p.add_argument("--reid", action="store_true", help="also export person crops in the Market-1501 layout (DIR/reid/)")
     p.add_argument("--reid-min-height", type=_count(1), default=32, metavar="PX", help="ReID: smallest crop height (default 32)")
-    p.add_argument("--reid-min-visibility", type=float, default=0.5, help="ReID: least fraction seen (default 0.5)")
+    p.add_argument("--reid-min-visibility", type=_fraction, default=0.5, help="ReID: least fraction seen (default 0.5)")
     p.add_argument("--owner-key", help="act as the owner of the cameras a program made with Client(..., owner_key=KEY)")
     ray = p.add_argument_group("Ray (the ray extra: pip install 'mss[ray]'; docs/scale_out.md)")
     ray.add_argument("--ray", nargs="?", const="local", metavar="ADDRESS",

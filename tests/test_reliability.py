@@ -84,6 +84,8 @@ def test_serve_flags_give_the_access_policy():
     (["snapshot", "--camera", "c", "--out", "x.png", "--connect", "tcp://h:99999"], "--connect", "not in 1…65535"),
     (["record", "--cameras", "c", "--frames", "0", "--out", "d"], "--frames", "below 1"),
     (["record", "--cameras", "c", "--frames", "3", "--out", "d", "--timeout", "0"], "--timeout", "above 0"),
+    (["record", "--cameras", "c", "--frames", "3", "--out", "d", "--reid", "--reid-min-visibility", "1.5"], "--reid-min-visibility", "not in 0 … 1"),
+    (["record", "--cameras", "c", "--frames", "3", "--out", "d", "--reid", "--reid-min-visibility", "nan"], "--reid-min-visibility", "finite"),
     (["control", "--timeout", "-5"], "--timeout", "above 0"),
     (["insert", "--fps", "0"], "--fps", "above 0"),
     (["render", "--out", "o", "--samples", "-1"], "--samples", "below 1"),
