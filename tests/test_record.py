@@ -74,3 +74,19 @@ def test_the_same_owner_key_records_the_cameras_a_program_made(server, tmp_path)
         with Client(server.bind, timeout_s=5.0, owner_key="another") as stranger:
             with pytest.raises(NotOwner):
                 stranger.set_camera("mine", fps=2)
+
+
+def test_mss_record_owner_key_records_a_programs_cameras_and_a_refused_run_leaves_no_files(server, tmp_path, capsys):
+    from mss_client.cli import main
+
+    with Client(server.bind, timeout_s=5.0, owner_key="lab-7") as program:
+        program.create_camera("mine", width_px=32, height_px=24, fps=10)
+        base = ["record", "--connect", server.bind, "--cameras", "mine", "--frames", "2", "--passes", "rgb"]
+        assert main(base + ["--out", str(tmp_path / "refused")]) == 1  # without the key: another owner's camera
+        err = capsys.readouterr().err
+        assert "not_owner" in err or "owner" in err, err
+        assert not (tmp_path / "refused").exists()
+        assert main(base + ["--out", str(tmp_path / "ds"), "--owner-key", "lab-7"]) == 0
+        lines = (tmp_path / "ds" / "mine" / "frames.jsonl").read_text().splitlines()
+        assert [json.loads(x)["frame"] for x in lines] == [0, 1]
+        assert program.get_camera("mine").owner == program.server.client_id  # no goodbye: the program keeps its camera
