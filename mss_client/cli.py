@@ -314,7 +314,7 @@ def _cmd_record_vary(args: argparse.Namespace, cameras: list[str], reid: dict | 
 
 def _cmd_record(args: argparse.Namespace) -> int:
     from mss_client.dataset import DatasetError
-    from mss_client.errors import MSSError
+    from mss_client.errors import MSSError, NotOwner
     from mss_client.record import record
 
     from mss_client.client import Client
@@ -339,6 +339,9 @@ def _cmd_record(args: argparse.Namespace) -> int:
         return _record_interrupted(args.out)
     except (MSSError, DatasetError, ValueError) as exc:
         print(f"mss record: {exc}", file=sys.stderr)
+        if isinstance(exc, NotOwner) and args.owner_key is None:
+            print("mss record: a camera your program made with Client(..., owner_key=KEY) is recorded with --owner-key KEY",
+                  file=sys.stderr)
         return 1
     return _record_done(args.out, counts)
 

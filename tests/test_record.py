@@ -84,7 +84,7 @@ def test_mss_record_owner_key_records_a_programs_cameras_and_a_refused_run_leave
         base = ["record", "--connect", server.bind, "--cameras", "mine", "--frames", "2", "--passes", "rgb"]
         assert main(base + ["--out", str(tmp_path / "refused")]) == 1  # without the key: another owner's camera
         err = capsys.readouterr().err
-        assert "not_owner" in err or "owner" in err, err
+        assert "[not_owner]" in err and "--owner-key KEY" in err, err
         assert not (tmp_path / "refused").exists()
         assert main(base + ["--out", str(tmp_path / "ds"), "--owner-key", "lab-7"]) == 0
         lines = (tmp_path / "ds" / "mine" / "frames.jsonl").read_text().splitlines()
