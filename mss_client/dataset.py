@@ -355,10 +355,10 @@ def _coco_keypoints(o: dict) -> tuple[list[float], int] | None:
 def coco(frames: dict[str, list[dict]]) -> dict:
     """COCO instances: an annotation per object with visible pixels (``iscrowd`` 0, its exact
     mask as RLE, ``area`` its pixel count, ``bbox`` its tight box), person keypoints when the
-    headers carry them; ``categories`` are the classes of the objects listed, with the
-    semantic class ids as category ids."""
+    headers carry them; ``categories`` are the classes annotated (an object listed only
+    while fully hidden adds none), with the semantic class ids as category ids."""
     images, annotations = [], []
-    listed: set[int] = set()
+    annotated: set[int] = set()
     with_keypoints = False
     for cam, records in frames.items():
         for r in records:
@@ -368,9 +368,9 @@ def coco(frames: dict[str, list[dict]]) -> dict:
                            "height": h["height_px"], "camera": cam, "frame": r["frame"], "frame_number": r["frame"] + 1,
                            "tick": h["tick"], "sim_time_s": h["sim_time_s"]})
             for o in h["objects"]:
-                listed.add(o["class_id"])
                 if o["box_px"] is None:
                     continue
+                annotated.add(o["class_id"])
                 x0, y0, x1, y1 = o["box_px"]
                 ann = {"id": len(annotations) + 1, "image_id": image_id, "category_id": o["class_id"],
                        "bbox": [x0, y0, x1 - x0, y1 - y0], "area": o["visible_px"], "iscrowd": 0,
@@ -386,7 +386,7 @@ def coco(frames: dict[str, list[dict]]) -> dict:
                 annotations.append(ann)
     categories = []
     for c in CLASSES:
-        if c.id in listed:
+        if c.id in annotated:
             category = {"id": c.id, "name": c.name, "supercategory": c.name}
             if c.name == "person" and with_keypoints:
                 category.update(keypoints=COCO_KEYPOINTS, skeleton=COCO_SKELETON)

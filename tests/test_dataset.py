@@ -129,6 +129,16 @@ def test_coco_boxes_areas_masks_and_categories(tmp_path):
     assert len(c["annotations"]) == 6 and "keypoints" not in first and "keypoints" not in c["categories"][0]
 
 
+def test_coco_lists_only_the_classes_it_annotates(tmp_path):
+    a, b = _scenario()
+    hidden_bus = HIDDEN.model_copy(update={"instance_id": 12, "name": "bus.12", "class_name": "bus_truck", "class_id": 8})
+    frames = a[:2] + [_frame("a", 2, 2, [_obj(**CAR, box=(21, 10, 31, 20)), hidden_bus])] + b
+    _write(tmp_path, frames)
+    c = json.loads((tmp_path / "coco.json").read_text())
+    assert {x["category_id"] for x in c["annotations"]} == {x["id"] for x in c["categories"]} == {6, 7}  # no bus: never seen
+    assert "3,12," in (tmp_path / "a" / "gt" / "gt.txt").read_text()  # while gt.txt lists it (conf 0)
+
+
 def test_rle_is_column_major_from_a_run_of_zeros():
     instance = np.zeros((3, 4), np.uint32)
     instance[0, 0] = instance[1, 0] = instance[2, 3] = 4  # first pixel set, last pixel set
