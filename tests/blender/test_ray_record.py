@@ -1,13 +1,15 @@
 """`mss record --ray` (mss_server/distributed/ray_record.py) against the single process: a
 local Ray with 2 actors writes the dataset that `mss record` writes against `mss serve
 --mode on_demand --replay-world FILE`, byte for byte (2 tiny cameras at different rates, few
-frames), also when an actor is killed mid-run, and when the run is interrupted and resumed."""
+frames), also when an actor is killed mid-run, and when the run is interrupted and resumed
+(in process, and by SIGINT to `mss record --ray`, whose same command then resumes)."""
 
 import json
 import os
 import signal
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -135,3 +137,35 @@ def test_an_interrupted_run_resumes_to_the_same_dataset(ray_dataset, rig, tmp_pa
     record_on_ray(out, FRAMES, "test", rig=rig, replay_world=str(ray_dataset / WORLD_FILE), actors_per_node=2, chunk_frames=2,
                   progress=None)
     assert _files(out) == _files(ray_dataset)
+
+
+def test_ctrl_c_stops_mss_record_ray_and_the_same_command_resumes(local_ray, rig, tmp_path):
+    """The CLI: SIGINT mid-run exits 130 with the frames so far; the same command (no
+    --replay-world: it takes DIR's kept world recording) writes the rest, and the result is
+    the dataset of an uninterrupted run over that world."""
+    out, frames = tmp_path / "cli", 40
+    command = [sys.executable, "-m", "mss_client.cli", "record", "--ray", "--scene", "test", "--rig", str(rig), "--frames", str(frames),
+               "--chunk-frames", "1", "--out", str(out)]
+    env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    first_frame = out / "west" / "frames.jsonl"
+    try:
+        deadline = time.monotonic() + 300  # bounds a failing test only: Ray's and the actors' start
+        while not (first_frame.is_file() and first_frame.read_text().count("\n") >= 1) and run.poll() is None:
+            assert time.monotonic() < deadline, "no frame written"
+            time.sleep(0.05)
+        run.send_signal(signal.SIGINT)
+        _, err = run.communicate(timeout=120)
+    finally:
+        if run.poll() is None:
+            run.kill()
+            run.wait()
+    assert run.returncode == 130, err
+    assert "interrupted" in err and "run the same command again" in err
+    done = json.loads((out / "dataset.json").read_text())["runs"][-1]["last_frames"]
+    assert 0 < sum(done.values()) < 2 * frames
+    resumed = subprocess.run(command, capture_output=True, text=True, timeout=600, env=env)
+    assert resumed.returncode == 0, resumed.stderr
+    reference = tmp_path / "reference"
+    record_on_ray(reference, frames, "test", rig=rig, replay_world=str(out / WORLD_FILE), actors_per_node=2, chunk_frames=8, progress=None)
+    assert _files(out) == _files(reference)
