@@ -323,6 +323,9 @@ class Lighting(StrictModel):
     planar_shadows: Literal["sun", "overhead", "off"] = "off"
     planar_shadow_opacity: Annotated[float, Field(ge=0, le=1)] = 0.5
     planar_shadow_ground_z_m: FiniteFloat = 0.0  # the plane of static casters' and aircraft's shadows
+    # Where Workbench's key light comes from (scenes/studio_light.py): the sun, or lamps high
+    # overhead (a hall); either way fixed in the world, not following the camera.
+    workbench_light: Literal["sun", "overhead"] = "sun"
 
     def sun_direction(self) -> np.ndarray:
         """Unit vector from the scene towards the sun."""

@@ -13,7 +13,7 @@ from typing import Literal
 
 import bpy
 
-from mss_server.blender import planar_shadows, readback
+from mss_server.blender import planar_shadows, readback, studio_light
 from mss_server.renderer import RenderQuality
 
 _ENGINE_IDS = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES", "eevee": "BLENDER_EEVEE"}
@@ -70,6 +70,7 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: Workbenc
     if quality.engine == "workbench":
         shading = scene.display.shading
         shading.light = "STUDIO"
+        studio_light.use(scene)  # fixed in the world, from the scene's sun or lamps
         # The active image texture of each material (scenes/textures.py, people's clothes);
         # a material without one shows its colour.
         shading.color_type = "TEXTURE" if look.textures else "MATERIAL"

@@ -10,10 +10,12 @@ import numpy as np
 from mathutils import Euler, Vector
 
 from mss_server.blender import engines
+from mss_server.blender import studio_light as blender_studio_light
 from mss_server.blender.planar_shadows import PlanarShadows
 from scenes import textures
 from scenes.meshes import mesh_for
 from scenes.spec import Lighting, SceneSpec, Shape, Sphere, Texture
+from scenes.studio_light import studio_light_for
 
 EMISSION_STRENGTH = 6.0  # lit windows, lamp heads and headlights at night
 RAIN_FALL_MPS = 9.0
@@ -303,6 +305,7 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
     scene = reset_to_empty()
     scene[EXPOSURE_PROPERTY] = spec.lighting.exposure_ev
     scene[engines.WORKBENCH_EXPOSURE_PROPERTY] = spec.lighting.workbench_exposure_ev
+    blender_studio_light.store(scene, studio_light_for(spec.lighting))
     _build_world(scene, spec)
     library = Library()
     night = spec.lighting.night
