@@ -18,8 +18,9 @@ import numpy as np
 from mathutils import Matrix
 
 from mss_server.blender import scene_build, vehicle_look
-from mss_server.blender.people import PeoplePool
+from mss_server.blender.people import PeoplePool, box_corners, in_any_view, shadow_corners
 from mss_server.blender.planar_shadows import PlanarShadows
+from mss_server.renderer import CameraView
 from mss_server.world import EntityState
 from scenes import people
 from scenes.meshes import EntityModel
@@ -36,13 +37,16 @@ class _Model:
     count: int = 0
 
 
-@dataclass
+@dataclass(eq=False)
 class _Instance:
     obj: bpy.types.Object
     model: _Model
     entity: str | None = None
     instance_id: int = 0
     pose: dict[str, float] = field(default_factory=dict)
+    world_from_entity: np.ndarray = field(default_factory=lambda: np.eye(4))
+    bounds: np.ndarray | None = None  # 2×3: the posed mesh's lowest and highest corner (entity frame)
+    ground_z_m: float | None = None  # its shadow's plane (None: its own origin's)
     lamps: frozenset[str] = frozenset()  # the vehicle lamps lit now
     plate: "vehicle_look.Plate | None" = None  # its licence plates' material, when the model has plates
 
@@ -57,6 +61,7 @@ class EntityPool:
         self.active: dict[str, _Instance] = {}
         self.look = vehicle_look.VehicleLook(library, night)
         self.people = PeoplePool(scene, shadows)  # people: one skinned, textured identity each
+        self.culled: list[_Instance] = []  # hidden for the render call under way: outside all its views
 
     def add_model(self, name: str, parts: list[EntityPart], joints: list[Joint]) -> None:
         geometry = EntityModel.build(parts, joints)
@@ -98,7 +103,9 @@ class EntityPool:
         if inst.plate is not None:
             self.look.show_plate(inst.plate, state.instance_id)
         obj.hide_render = False
-        self.shadows.cast(obj, self.shadows.ground_for(state.class_name), mesh=model.shadow_mesh)
+        inst.ground_z_m = self.shadows.ground_for(state.class_name)
+        self.shadows.cast(obj, inst.ground_z_m, mesh=model.shadow_mesh)
+        inst.bounds = np.stack([model.geometry.vertices.min(axis=0), model.geometry.vertices.max(axis=0)])
         return inst
 
     def _release(self, name: str) -> None:
@@ -119,6 +126,7 @@ class EntityPool:
         scene_build.set_positions(mesh, vertices)
         mesh.update()
         inst.pose = dict(joints)
+        inst.bounds = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
 
     def _light(self, inst: _Instance, lamps: frozenset[str]) -> None:
         if lamps == inst.lamps:
@@ -129,6 +137,7 @@ class EntityPool:
         inst.lamps = lamps
 
     def apply(self, entities: dict[str, EntityState]) -> None:
+        self.uncull()
         humans = {n: e for n, e in entities.items() if people.identity_from_template(e.template) is not None}
         self.people.apply(humans)
         entities = {n: e for n, e in entities.items() if n not in humans}
@@ -141,5 +150,36 @@ class EntityPool:
                     self._release(name)
                 inst = self.active[name] = self._acquire(state)
             inst.obj.matrix_world = Matrix(state.world_from_entity.tolist())
+            inst.world_from_entity = state.world_from_entity
             self._pose(inst, state.joints)
             self._light(inst, state.lamps)
+
+    # -- what a render call draws ------------------------------------------------------------
+    def cull(self, views: list[CameraView]) -> None:
+        """Hide every person and vehicle that ``views`` cannot see, nor its ground shadow,
+        until :meth:`uncull`: Workbench on the CPU pays for each object it is given, in view or
+        not (its depsgraph copy and GPU batches), and a hidden one is neither drawn nor labelled,
+        so the images and labels are the same. The test is each posed mesh's bounding box (and
+        its shadow's) against each view's frustum: conservative, never hides a visible pixel."""
+        self.uncull()
+        self.people.cull(views)
+        insts = [i for i in self.active.values() if i.bounds is not None]
+        if not insts:
+            return
+        corners = box_corners(np.stack([i.bounds for i in insts]), np.stack([i.world_from_entity for i in insts]))
+        seen = in_any_view(corners, views)
+        if self.shadows.enabled:
+            seen |= in_any_view(shadow_corners(self.shadows, corners, [i.ground_z_m for i in insts], [i.world_from_entity for i in insts]), views)
+        for inst, visible in zip(insts, seen):
+            if not visible:
+                inst.obj.hide_render = True
+                self.shadows.cast(inst.obj, inst.ground_z_m, mesh=inst.model.shadow_mesh)  # hides its shadow
+                self.culled.append(inst)
+
+    def uncull(self) -> None:
+        """Show again what :meth:`cull` hid (with its shadow, placed where it is now)."""
+        self.people.uncull()
+        for inst in self.culled:
+            inst.obj.hide_render = False
+            self.shadows.cast(inst.obj, inst.ground_z_m, mesh=inst.model.shadow_mesh)
+        self.culled = []

@@ -18,7 +18,8 @@ import numpy as np
 from mathutils import Matrix
 
 from mss_server.blender import scene_build
-from mss_server.blender.planar_shadows import PlanarShadows
+from mss_server.blender.planar_shadows import PlanarShadows, ground_from_world
+from mss_server.renderer import CameraView
 from mss_server.world import EntityState
 from scenes import people
 from scenes.people.model import ATLAS_PX, PersonModel
@@ -26,15 +27,62 @@ from scenes.people.texture import atlas
 
 SPARE_OBJECTS = 256
 FABRIC_ROUGHNESS = 0.75
+_CORNER = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])  # which of lo/hi per axis, for a box's 8 corners
 
 
-@dataclass
+def box_corners(bounds: np.ndarray, world_from_local: np.ndarray) -> np.ndarray:
+    """N×8×3: the corners of N local boxes (N×2×3: lowest, highest corner) in the world."""
+    local = bounds[:, _CORNER, np.arange(3)]  # N×8×3
+    return np.einsum("nij,nkj->nki", world_from_local[:, :3, :3], local) + world_from_local[:, None, :3, 3]
+
+
+def shadow_corners(shadows: PlanarShadows, corners: np.ndarray, ground_z_m: list, world_from_local: list) -> np.ndarray:
+    """The corners of N boxes squashed onto their planar shadows' planes (planar_shadows.py:
+    the plane of the object's own origin where ``ground_z_m`` is None, in cm steps as there)."""
+    out = np.empty_like(corners)
+    for k, (g, M) in enumerate(zip(ground_z_m, world_from_local)):
+        A = ground_from_world(shadows.direction, round(float(M[2, 3]), 2) if g is None else g)
+        out[k] = corners[k] @ A[:3, :3].T + A[:3, 3]
+    return out
+
+
+def frustum_planes(view: CameraView) -> np.ndarray:
+    """6×4 world planes (n, d) of the volume ``view`` draws: a point x is inside where
+    n·x + d ≥ 0 for all six (the image's four edges, the near and far clip)."""
+    aspect = view.height_px / view.width_px
+    if view.ortho_width_m is None:
+        tx = float(np.tan(np.radians(view.fov_deg) / 2))
+        ty = tx * aspect
+        sides = [(-1, 0, tx, 0), (1, 0, tx, 0), (0, -1, ty, 0), (0, 1, ty, 0)]
+    else:
+        hx = view.ortho_width_m / 2
+        sides = [(-1, 0, 0, hx), (1, 0, 0, hx), (0, -1, 0, hx * aspect), (0, 1, 0, hx * aspect)]
+    camera = np.array([*sides, (0, 0, 1, -view.near_m), (0, 0, -1, view.far_m)], float)  # OpenCV camera axes
+    R, t = view.world_from_camera[:3, :3], view.world_from_camera[:3, 3]
+    n = camera[:, :3] @ R.T
+    return np.column_stack([n, camera[:, 3] - n @ t])
+
+
+def in_any_view(corners: np.ndarray, views: list[CameraView]) -> np.ndarray:
+    """N booleans: may box k (its 8 world corners, N×8×3) show in one of ``views``? False
+    only where all its corners lie outside one plane of every view's frustum."""
+    seen = np.zeros(len(corners), bool)
+    for view in views:
+        planes = frustum_planes(view)
+        side = corners @ planes[:, :3].T + planes[:, 3]  # N×8×6
+        seen |= ~(side < 0).all(axis=1).any(axis=1)
+    return seen
+
+
+@dataclass(eq=False)
 class _Person:
     identity: int
     obj: bpy.types.Object
     model: PersonModel
     shadow_mesh: bpy.types.Mesh | None = None  # the coarse copy that casts Workbench's planar shadow
     pose_key: tuple | None = None
+    bounds: np.ndarray | None = None  # 2×3: the posed mesh's lowest and highest corner (person frame)
+    world_from_entity: np.ndarray | None = None
 
 
 class PeoplePool:
@@ -46,6 +94,7 @@ class PeoplePool:
         self._spare_count = 0
         self._materials: dict[int, bpy.types.Material] = {}
         self.created = 0
+        self.culled: list[_Person] = []  # hidden for the render call under way (cull)
 
     # -- the look of an identity ---------------------------------------------------------------
     def _material(self, identity: int) -> bpy.types.Material:
@@ -130,6 +179,7 @@ class PeoplePool:
                 bpy.data.images.remove(image)
 
     def apply(self, humans: dict[str, EntityState]) -> None:
+        self.uncull()
         for name in [n for n in self.active if n not in humans]:
             self._release(name)
         for name, state in humans.items():
@@ -140,12 +190,39 @@ class PeoplePool:
                     self._release(name)
                 person = self.active[name] = self._acquire(state, identity)
             person.obj.matrix_world = Matrix(state.world_from_entity.tolist())
+            person.world_from_entity = state.world_from_entity
             key = tuple(sorted(state.joints.items()))
             if key != person.pose_key:
                 mesh = person.obj.data
-                scene_build.set_positions(mesh, person.model.posed(state.joints))
+                vertices = person.model.posed(state.joints)
+                scene_build.set_positions(mesh, vertices)
                 mesh.update()
+                person.bounds = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
                 if person.shadow_mesh is not None:
                     scene_build.set_positions(person.shadow_mesh, person.model.shadow_posed(state.joints))
                     person.shadow_mesh.update()
                 person.pose_key = key
+
+    # -- what a render call draws ------------------------------------------------------------
+    def cull(self, views: list[CameraView]) -> None:
+        """Hide the people whom none of ``views`` can see, nor their shadows (EntityPool.cull)."""
+        self.uncull()
+        persons = [p for p in self.active.values() if p.bounds is not None]
+        if not persons:
+            return
+        worlds = np.stack([p.world_from_entity for p in persons])
+        corners = box_corners(np.stack([p.bounds for p in persons]), worlds)
+        seen = in_any_view(corners, views)
+        if self.shadows.enabled:
+            seen |= in_any_view(shadow_corners(self.shadows, corners, [None] * len(persons), worlds), views)
+        for person, visible in zip(persons, seen):
+            if not visible:
+                person.obj.hide_render = True
+                self.shadows.cast(person.obj, mesh=person.shadow_mesh)  # hides its shadow
+                self.culled.append(person)
+
+    def uncull(self) -> None:
+        for person in self.culled:
+            person.obj.hide_render = False
+            self.shadows.cast(person.obj, mesh=person.shadow_mesh)
+        self.culled = []

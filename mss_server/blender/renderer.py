@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import logging
 import time
+from contextlib import contextmanager
 
 import bpy
 import cv2
@@ -171,11 +172,22 @@ class BlenderRenderer:
         scene = bpy.context.scene
         scene.camera = self._camera_for(scene, view)
         out = RenderOutput(view=view)
-        if RenderPass.RGB in passes:
-            self._render_rgb(scene, quality, out)
-        if passes & LABEL_PASSES:
-            self._render_labels(scene, passes, out)
+        with self._drawn_for([view]):
+            if RenderPass.RGB in passes:
+                self._render_rgb(scene, quality, out)
+            if passes & LABEL_PASSES:
+                self._render_labels(scene, passes, out)
         return out
+
+    @contextmanager
+    def _drawn_for(self, views: list[CameraView]):
+        """Blender is given only the entities that one of ``views`` can see (EntityPool.cull)
+        while the block runs."""
+        self._pool.cull(views)
+        try:
+            yield
+        finally:
+            self._pool.uncull()
 
     def _render_rgb(self, scene, quality: RenderQuality, out: RenderOutput) -> None:
         path = self._scratch.file("rgb.tga")
@@ -317,11 +329,13 @@ class BlenderRenderer:
             if len(ks) < MIN_BATCH_VIEWS:
                 scene.camera = self._camera_for(scene, jobs[ks[0]][0])
                 paths = [(self._scratch.file(f"{kind}.tga"), self._scratch.file("label_depth.exr"))]
-                render_call(scene, paths[0][0])
+                with self._drawn_for([jobs[ks[0]][0]]):
+                    render_call(scene, paths[0][0])
             else:
                 self._multiview_on(scene, [jobs[k][0] for k in ks])
                 try:
-                    render_call(scene, self._scratch.file(f"{kind}.tga"))
+                    with self._drawn_for([jobs[k][0] for k in ks]):
+                        render_call(scene, self._scratch.file(f"{kind}.tga"))
                 finally:
                     self._multiview_off(scene)
                 paths = [(self._scratch.file(f"{kind}_v{i}.tga"), self._scratch.file(f"label_depth_v{i}.exr")) for i in range(len(ks))]
@@ -387,10 +401,11 @@ class BlenderRenderer:
                 settings.compression = 0  # PNG: store, the fairest case for a lossless file
                 path = self._scratch.file("bare" + scene.render.file_extension)
                 scene.render.filepath = path
-            t0 = time.perf_counter()
-            with readback.quiet_stdout():
-                bpy.ops.render.render(write_still=file_format is not None, scene=scene.name)
-            return (time.perf_counter() - t0) * 1e3, path
+            t0 = time.perf_counter()  # the culling counts: it is part of every render call now
+            with self._drawn_for([view]):
+                with readback.quiet_stdout():
+                    bpy.ops.render.render(write_still=file_format is not None, scene=scene.name)
+                return (time.perf_counter() - t0) * 1e3, path
         finally:
             settings.file_format, settings.compression = saved_format, saved_compression
 
