@@ -5,8 +5,10 @@ machines, a notice board, ceiling lights."""
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
-from shapely.geometry import Polygon
+from shapely.geometry import LineString, Polygon
 from shapely.geometry import box as rect
 from shapely.ops import unary_union
 
@@ -117,6 +119,81 @@ def _outside(floor: Polygon, openings, seed: int) -> list:
     return objects, thresholds, corridor
 
 
+def _wall_runs(floor: Polygon, openings) -> list[tuple[np.ndarray, np.ndarray, float]]:
+    """The hall's walls seen from inside, door openings cut out: (start, unit direction,
+    length) of each straight run, the room on the run's left."""
+    ring = np.asarray(floor.exterior.coords)
+    if not floor.exterior.is_ccw:
+        ring = ring[::-1]
+    gaps = openings.buffer(0.05)
+    runs = []
+    for a, b in zip(ring[:-1], ring[1:]):
+        edge = LineString([a, b]).difference(gaps)
+        for piece in getattr(edge, "geoms", [edge]):
+            if piece.length > 1.0:
+                p, q = np.asarray(piece.coords[0]), np.asarray(piece.coords[-1])
+                runs.append((p, (q - p) / piece.length, piece.length))
+    return runs
+
+
+def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
+    """What makes a wall a hall's wall: a skirting board, wood panelling to 1.2 m, tall windows
+    high up, closed doors, posters and exit signs over the door openings."""
+    import random
+
+    rng = random.Random(seed + 7)
+    skirting, panelling, panes, frames, doors, door_frames, posters, signs = [], [], [], [], [], [], [], []
+    poster_colours: list = []
+    for start, direction, length in _wall_runs(floor, openings):
+        inward = np.array([-direction[1], direction[0]])
+        yaw = math.atan2(direction[1], direction[0])
+
+        def on_wall(s_m: float, depth_m: float) -> tuple[float, float]:
+            x, y = start + direction * s_m + inward * depth_m
+            return float(x), float(y)
+
+        mid = on_wall(length / 2, 0.012)
+        skirting.append(pg.box((length, 0.024, 0.12), (*mid, 0.06), yaw))
+        panelling.append(pg.facade_quad(length, 1.08, (*on_wall(length / 2, 0.008), 0.66), yaw))
+        # Windows between 3.4 and 5.4 m, 1.8 m wide, one per 3 m of wall, with mullions.
+        for k in range(int((length - 1.0) // 3.0)):
+            s_m = (length - (int((length - 1.0) // 3.0) - 1) * 3.0) / 2 + 3.0 * k
+            x, y = on_wall(s_m, 0.01)
+            panes.append(pg.facade_quad(1.8, 2.0, (x, y, 4.4), yaw))
+            fx, fy = on_wall(s_m, 0.03)
+            frames += [pg.box((1.9, 0.05, 0.08), (fx, fy, z), yaw) for z in (3.38, 5.42)]
+            frames += [pg.box((0.06, 0.05, 2.0), (*on_wall(s_m + ds, 0.03), 4.4), yaw) for ds in (-0.93, 0.0, 0.93)]
+        # Closed doors (offices, toilets) on long runs, away from the corners.
+        if length > 8.0:
+            for s_m in sorted(rng.sample([float(v) for v in np.arange(2.0, length - 2.0, 2.5)], k=min(2, int(length // 8)))):
+                doors.append(pg.box((1.0, 0.05, 2.1), (*on_wall(s_m, 0.025), 1.05), yaw))
+                door_frames.append(pg.box((1.2, 0.03, 2.2), (*on_wall(s_m, 0.015), 1.1), yaw))
+        # Posters at eye height.
+        for s_m in np.arange(1.5, length - 1.0, 4.0):
+            if rng.random() < 0.45:
+                w, h = rng.choice([(0.6, 0.85), (0.85, 0.6), (0.42, 0.6)])
+                posters.append(pg.facade_quad(w, h, (*on_wall(float(s_m) + 0.9, 0.02), 1.65), yaw))
+    for p in getattr(openings, "geoms", [openings]):
+        if p.area > 0.01:
+            c = p.centroid
+            inside = np.array(floor.exterior.interpolate(floor.exterior.project(c)).coords[0])
+            signs.append(pg.box((0.4, 0.05, 0.15), (float(inside[0]), float(inside[1]), DOOR_HEIGHT_M + 0.3)))
+    objects = [
+        pg.merged_object("skirting", skirting, "structure", color_rgb=(70, 66, 62), roughness=0.5),
+        pg.merged_object("wall_panelling", panelling, "structure", color_rgb=(168, 124, 82), roughness=0.5, texture="wood", texture_seed=3),
+        pg.merged_object("windows", panes, "structure", color_rgb=(196, 214, 232), roughness=0.05),
+        pg.merged_object("window_frames", frames, "structure", color_rgb=(60, 64, 70), roughness=0.4, texture="metal"),
+        pg.merged_object("doors", doors, "structure", color_rgb=(120, 84, 56), roughness=0.5, texture="wood", texture_seed=5),
+        pg.merged_object("door_frames", door_frames, "structure", color_rgb=(200, 200, 196), roughness=0.4),
+        pg.merged_object("exit_signs", signs, "structure", color_rgb=(30, 170, 80), roughness=0.3, emissive=True),
+    ]
+    # Posters in a few colours, one object each (a material per colour).
+    palette = [(200, 60, 50), (40, 90, 170), (235, 190, 40), (250, 250, 245), (60, 140, 90), (120, 60, 140)]
+    for k, colour in enumerate(palette):
+        objects.append(pg.merged_object(f"posters_{k}", posters[k::len(palette)], "other", color_rgb=colour, roughness=0.6))
+    return objects
+
+
 def build(full: bool, seed: int = 0) -> SceneSpec:
     crowd = eps_hall_crowd(full, seed)
     floor = Polygon(crowd.walkable_m)
@@ -157,14 +234,14 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
     outside, thresholds, corridor = _outside(floor, openings, seed)
     objects = [
         pg.merged_object("floor", [pg.flat(floor, 0.0), *thresholds], "structure", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
-        pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M)], "structure", color_rgb=(235, 235, 232), roughness=0.9, texture="plaster", texture_seed=1),
+        pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M)], "structure", color_rgb=(212, 212, 208), roughness=0.9, texture="plaster", texture_seed=1),
         pg.merged_object("walls", walls + corridor, "structure", color_rgb=(225, 220, 205), roughness=0.8, texture="plaster"),
         pg.merged_object("stairs_and_pillars", structure, "structure", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),
         pg.merged_object("furniture", furniture, "other", casts_shadow=True, color_rgb=(150, 105, 65), roughness=0.5, texture="wood"),
         pg.merged_object("glass", glass, "structure", color_rgb=(90, 120, 140), roughness=0.05),
         pg.merged_object("light_panels", panels, "structure", color_rgb=(255, 250, 240), roughness=0.3, emissive=True),
     ]
-    objects += outside
+    objects += outside + _wall_dressing(floor, openings, seed)
     h = WALL_HEIGHT_M - 0.6
     door = next(a for a in crowd.entrances if a.name == "main_door")
     dx = sum(p[0] for p in door.polygon_m) / len(door.polygon_m)
