@@ -83,6 +83,9 @@ case "$job" in
     .venv-gui/bin/python -m pip install -q -e ".[gui]"
     # The Ray tests (tests/blender/test_ray_record.py) need the optional ray extra.
     .venv/bin/python -m pip install -q -e ".[server,dev,ray]"
+    # TrackEval (the MOT round trip's HOTA) declares numpy 2, which bpy 5.0 cannot load;
+    # it runs on numpy 1.26 (tests/test_dataset_tools.py), so it goes in without its pins.
+    .venv/bin/python -m pip install -q --no-deps trackeval==1.3.0 tabulate
     .venv/bin/python -m pytest
     ;;
 esac

@@ -1,10 +1,11 @@
 """A recorded dataset read by the field's own tools, as they are: pycocotools decodes every
-mask exactly and scores the ground truth as a perfect detector; py-motmetrics (and TrackEval
-when installed) score gt.txt against itself and a shifted copy; a few-line Market-1501 loader
+mask exactly and scores the ground truth as a perfect detector; py-motmetrics and TrackEval
+(installed by bootstrap.sh test) score gt.txt against itself and a shifted copy; a few-line Market-1501 loader
 reads the ReID export; KITTI's box convention gives back the 3-D boxes of the headers."""
 
 import json
 import math
+import os
 import re
 
 import cv2
@@ -143,7 +144,10 @@ def test_motmetrics_scores_gt_against_itself_and_a_shifted_copy(dataset, tmp_pat
 
 
 def test_trackeval_reads_the_mot_layout_as_it_is(dataset, tmp_path):
-    trackeval = pytest.importorskip("trackeval", reason="TrackEval is not on PyPI for numpy 1.x: pip install --no-deps trackeval tabulate")
+    if os.environ.get("CI"):
+        import trackeval  # bootstrap.sh test installs it: in CI a missing TrackEval is a failure, never a skip
+    else:
+        trackeval = pytest.importorskip("trackeval", reason="TrackEval asks for numpy 2 (MSS keeps 1.x for bpy): pip install --no-deps trackeval tabulate")
     root, _ = dataset
     for name, shift in (("self", 0.0), ("shifted", 30.0)):
         data = tmp_path / "trackers" / name / "data"
