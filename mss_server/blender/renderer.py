@@ -47,9 +47,16 @@ def _render_still(scene: bpy.types.Scene, path: str) -> None:
 
 
 class BlenderRenderer:
-    """Owns bpy for this process. Call from the main thread only."""
+    """Owns bpy for this process. Call from the main thread only.
 
-    def __init__(self) -> None:
+    ``threads``: Blender's render threads (Cycles' tiles, the compositor). None is Blender's
+    own choice, every hardware thread of the machine — too many where the process was given
+    fewer CPUs (a Ray actor's share of a node, a pinned process)."""
+
+    def __init__(self, threads: int | None = None) -> None:
+        if threads is not None and threads < 1:
+            raise ValueError(f"threads must be at least 1, not {threads}")
+        self._threads = threads
         self._scratch = readback.ScratchDir()
         self._spec: SceneSpec | None = None
         self._bpy_cameras: dict[str, bpy.types.Object] = {}
@@ -98,6 +105,9 @@ class BlenderRenderer:
             lut[instance_id] = CLASS_BY_NAME[class_name].id
         self._semantic_lut = lut
         self._setup_outputs(bpy.context.scene)
+        if self._threads is not None:
+            bpy.context.scene.render.threads_mode = "FIXED"
+            bpy.context.scene.render.threads = self._threads
         log.info("built scene %r: %d objects in %.0f ms", spec.name, len(spec.objects), (time.perf_counter() - t0) * 1e3)
 
     @staticmethod

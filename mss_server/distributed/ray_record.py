@@ -245,7 +245,7 @@ def schedule(spec, job: RecordJob, record_world: str | None = None) -> tuple[dic
 class RenderActor:
     """A Ray actor: one Blender renderer, the scene built once, any number of tasks."""
 
-    def __init__(self, job_json: str, cores: list[int] | None = None, world: bytes | None = None) -> None:
+    def __init__(self, job_json: str, cores: list[int] | None = None, world: bytes | None = None, threads: int | None = None) -> None:
         if cores:  # single-core actors: pin the process (Blender's thread pool then shares those cores)
             os.sched_setaffinity(0, set(cores))
         from mss_server.blender import BlenderRenderer
@@ -264,7 +264,8 @@ class RenderActor:
             self.job = self.job.model_copy(update={"world_path": path})
         t0 = time.perf_counter()
         self.spec = load_scene_or_blend(self.job.scene)
-        self.renderer = BlenderRenderer()
+        # Blender's threads: the CPUs Ray gave this actor, not every thread of the node.
+        self.renderer = BlenderRenderer(threads=len(cores) if cores else threads)
         self.renderer.load_scene(self.spec)
         self.load_s = time.perf_counter() - t0
         import ray
@@ -416,7 +417,7 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
         Actor = ray.remote(max_restarts=-1, max_task_retries=-1)(RenderActor)
         job_json = job.model_dump_json()
         world_ref = ray.put(world.read_bytes())
-        actors = [Actor.options(num_cpus=cpus, scheduling_strategy=NodeAffinitySchedulingStrategy(node, soft=True)).remote(job_json, cores, world_ref)
+        actors = [Actor.options(num_cpus=cpus, scheduling_strategy=NodeAffinitySchedulingStrategy(node, soft=True)).remote(job_json, cores, world_ref, max(1, int(cpus)))
                   for node, cpus, cores in plan]
         inflight: dict = {}
         ready: dict[str, dict[int, list]] = {cam: {} for cam in job.names}
