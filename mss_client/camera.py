@@ -82,6 +82,8 @@ class Camera:
     sensor = _param("sensor", "noise and exposure (SensorModel), None when off; set False to turn it off")
     motion_blur = _param("motion_blur", "motion blur (MotionBlur: shutter_s, subframes), None when off; set False to turn it off")
     rolling_shutter = _param("rolling_shutter", "rolling shutter (RollingShutter: readout_s, bands), None when off; set False to turn it off")
+    near_m = _param("near_m", "near clipping plane in metres, None for the default 0.05 m; set False to go back to it")
+    far_m = _param("far_m", "far clipping plane in metres, None for the scene's extent; set False to go back to it")
 
     type = _state("type", "fixed, mobile or ptz")
     kind = _state("kind", "user (created by a client) or scene (pre-installed)")

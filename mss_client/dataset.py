@@ -544,6 +544,8 @@ def calibration(frames: dict[str, list[dict]]) -> dict:
                  "world_from_camera": first["world_from_camera"], "moving": moving}
         if first.get("readout_s") is not None:  # a rolling shutter: rows read over this time, the middle one at the frame's instant
             entry["readout_s"] = first["readout_s"]
+        if first.get("far_m") is not None:  # the clipping planes: depth and ground truth end there
+            entry["near_m"], entry["far_m"] = first["near_m"], first["far_m"]
         if moving:
             entry["frames"] = [{"frame": r["frame"], "tick": r["header"]["tick"], "sim_time_s": r["header"]["sim_time_s"],
                                 "K": r["header"]["K"], "world_from_camera": r["header"]["world_from_camera"]} for r in records]

@@ -125,6 +125,18 @@ class CameraParams(Message):
     sensor: SensorModel | None = None
     motion_blur: MotionBlur | None = None
     rolling_shutter: RollingShutter | None = None
+    # The clipping planes: nothing nearer than near_m or farther than far_m is drawn (depth and
+    # ground truth alike). null: 0.05 m, and the scene's extent (its box's diagonal); every
+    # frame header carries the planes it was rendered with. Depth's relative error grows with
+    # distance / near_m: 1e-3 beyond 1 km at 0.05 m, 1.4e-4 at 10 km at 0.5 m (docs/datasets.md).
+    near_m: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)] | None = None
+    far_m: Annotated[float, Field(gt=0, le=1_000_000, allow_inf_nan=False)] | None = None
+
+    @model_validator(mode="after")
+    def _clip_planes(self):
+        if self.near_m is not None and self.far_m is not None and not self.far_m > self.near_m:
+            raise ValueError(f"far_m ({self.far_m:g}) must be beyond near_m ({self.near_m:g})")
+        return self
 
     @model_validator(mode="after")
     def _unique_passes(self):
@@ -289,6 +301,8 @@ class CameraChanges(Message):
     sensor: SensorModel | Literal[False] | None = None  # replaces the whole sensor; false turns it off
     motion_blur: MotionBlur | Literal[False] | None = None  # likewise
     rolling_shutter: RollingShutter | Literal[False] | None = None  # likewise
+    near_m: Annotated[float, Field(gt=0, le=1000, allow_inf_nan=False)] | Literal[False] | None = None  # false: back to the default
+    far_m: Annotated[float, Field(gt=0, le=1_000_000, allow_inf_nan=False)] | Literal[False] | None = None  # likewise
 
 
 class SetCamera(Request):
@@ -710,6 +724,9 @@ class FrameHeader(Message):
     # A rolling-shutter camera's readout (first row to last; the middle row is read at
     # ``sim_time_s``); null for a global shutter.
     readout_s: float | None = None
+    # The clipping planes this frame was rendered with (the camera's, or the defaults).
+    near_m: float | None = None
+    far_m: float | None = None
     # Per-object ground truth in this camera (ObjectTruth); empty when the camera's
     # ``ground_truth`` is off.
     objects: list[ObjectTruth] = []

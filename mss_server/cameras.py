@@ -20,6 +20,7 @@ from mss_client import geometry
 from mss_client.protocol import MAX_FPS, CameraInfo, CameraParams, CameraSpec, CameraStats, PTZLimits
 from mss_server.renderer import CameraView
 from mss_server.world import WorldState
+from scenes import extent
 from scenes.spec import SceneCamera, SceneSpec
 
 _EPS_S = 1e-9
@@ -76,6 +77,7 @@ class Camera:
     last_error: str | None = None
     charged_to: str | None = None  # a scene camera's stream counts towards this client's quota (mss_server/access.py)
     publish_wall_times: collections.deque = field(default_factory=lambda: collections.deque(maxlen=64))
+    scene_far_m: float = 2000.0  # the far plane when the params name none (scenes.extent.default_far_m)
 
     # -- construction ------------------------------------------------------------------------
     @classmethod
@@ -102,8 +104,9 @@ class Camera:
         cam = cls(
             name=spec.name, kind=kind, type=spec.type, owner=owner, params=params, ptz=spec.ptz,
             position_m=np.asarray(spec.position_m, dtype=float), pan_deg=_wrap_deg(pan), tilt_deg=tilt,
-            parent=spec.parent, mount=spec.mount, parent_from_mount=parent_from_mount,
+            parent=spec.parent, mount=spec.mount, parent_from_mount=parent_from_mount, scene_far_m=extent.default_far_m(scene),
         )
+        cam._check_clip(params)
         cam.target_pan_deg, cam.target_tilt_deg, cam.target_fov_deg = cam.pan_deg, cam.tilt_deg, params.fov_deg
         cam.reschedule(now_s, include_now)
         return cam, notes
@@ -143,10 +146,21 @@ class Camera:
             return self.parent_from_camera()
         return world.entities[self.parent].world_from_entity @ self.parent_from_camera()
 
+    def clip_m(self, params: CameraParams | None = None) -> tuple[float, float]:
+        """(near, far) planes in metres: the camera's own, or the defaults."""
+        params = params or self.params
+        return (params.near_m or extent.DEFAULT_NEAR_M, params.far_m or self.scene_far_m)
+
+    def _check_clip(self, params: CameraParams) -> None:
+        near, far = self.clip_m(params)
+        if not far > near:
+            raise CameraError("bad_request", f"near_m {near:g} is not before the far plane {far:g} m (set far_m too)")
+
     def view(self, world: WorldState) -> CameraView:
         """What the renderer needs to draw this camera in ``world``."""
+        near, far = self.clip_m()
         return CameraView(name=self.name, width_px=self.params.width_px, height_px=self.params.height_px,
-                          fov_deg=self.params.fov_deg, world_from_camera=self.world_from_camera(world))
+                          fov_deg=self.params.fov_deg, world_from_camera=self.world_from_camera(world), near_m=near, far_m=far)
 
     def K(self) -> np.ndarray:
         return geometry.lens_intrinsics(self.params.width_px, self.params.height_px, self.params.fov_deg, self.params.lens_model)
@@ -235,8 +249,10 @@ class Camera:
         if "fps" in changes:
             changes["fps"], notes = fps_note(changes["fps"])
         target_fov = changes.pop("fov_deg", None) if self.type == "ptz" else None
-        merged = self.params.model_dump() | changes | {k: None for k in ("sensor", "motion_blur", "rolling_shutter") if changes.get(k) is False}  # false: off
+        off = ("sensor", "motion_blur", "rolling_shutter", "near_m", "far_m")
+        merged = self.params.model_dump() | changes | {k: None for k in off if changes.get(k) is False}  # false: off, or the default
         params = CameraParams(**merged)  # validates the combination (e.g. unique passes, a lens that folds)
+        self._check_clip(params)
         if self.type == "ptz":  # the head zooms on towards its target with the new lens
             self._check_lens_at(self.target_fov_deg if target_fov is None else target_fov, "the head zooms to", params)
         self.params = params

@@ -86,7 +86,7 @@ class CameraView:
     height_px: int
     fov_deg: float  # horizontal; unused by an orthographic view
     world_from_camera: np.ndarray  # 4×4, OpenCV camera axes
-    near_m: float = 0.05
+    near_m: float = 0.05  # a camera's come from its params or the scene (Camera.clip_m)
     far_m: float = 2000.0
     # Orthographic projection (the top-down map): the view spans this many metres across the
     # image width, pixels square; None is the pinhole camera of ``fov_deg``.

@@ -356,6 +356,7 @@ class Service:
                 camera=cam.name, seq=cam.next_seq, tick=self.tick, sim_time_s=t_s, wall_time_s=self.wall_clock(),
                 width_px=view.width_px, height_px=view.height_px, fov_deg=view.fov_deg, **self.sensor.header_fields(cam.name, cam.params, view),
                 world_from_camera=view.world_from_camera.tolist(), passes=[], entities=entities, objects=objects, events=list(self.state.events),
+                near_m=view.near_m, far_m=view.far_m,
             )
             self.sink.submit(header, out, cam.params, block=self.mode == "on_demand")  # on demand: never dropped
             cam.next_seq += 1

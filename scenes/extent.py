@@ -58,3 +58,24 @@ def scene_bounds_m(spec: SceneSpec) -> tuple[np.ndarray, np.ndarray]:
         raise ValueError(f"scene {spec.name!r} has no static objects: its extent is unknown")
     boxes = [object_bounds_m(o) for o in spec.objects]
     return np.min([b[0] for b in boxes], axis=0), np.max([b[1] for b in boxes], axis=0)
+
+
+DEFAULT_NEAR_M = 0.05
+_FAR_CACHE: dict[int, tuple[object, float]] = {}  # id(spec) → (spec, far plane): a scene is built once, asked per camera
+
+
+def default_far_m(spec: SceneSpec) -> float:
+    """A camera's far plane when it names none: anything in the scene can be seen from
+    anywhere in it — the diagonal of its box, rounded up to 100 m, at least 100 m."""
+    hit = _FAR_CACHE.get(id(spec))
+    if hit is not None and hit[0] is spec:
+        return hit[1]
+    try:
+        lo, hi = scene_bounds_m(spec)
+        far = max(100.0, math.ceil(float(np.linalg.norm(hi - lo)) / 100.0) * 100.0)
+    except ValueError:  # no static objects: the old fixed plane
+        far = 2000.0
+    if len(_FAR_CACHE) > 16:
+        _FAR_CACHE.clear()
+    _FAR_CACHE[id(spec)] = (spec, far)
+    return far
