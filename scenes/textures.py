@@ -114,23 +114,27 @@ def _smooth_step(x: np.ndarray, lo: float, hi: float) -> np.ndarray:
 # Each generator: (rng, tint as sRGB floats 0..1) → (albedo sRGB float H×W×3, roughness, height), floats 0..1.
 
 
+ASPHALT_SIZE_PX = 768  # 12 m at 1.6 cm a pixel, as the others: a 4 m tile's patches read as a checkerboard
+
+
 def _asphalt(rng, tint):
-    grain = fbm(rng, beta=0.3)
-    mid = fbm(rng, beta=2.2)
-    coarse = fbm(rng, beta=3.0)
-    stones = rng.random((SIZE_PX, SIZE_PX)) > 0.985
+    n = ASPHALT_SIZE_PX
+    grain = fbm(rng, n, beta=0.3)
+    mid = fbm(rng, n, beta=2.2)
+    coarse = fbm(rng, n, beta=3.0)
+    stones = rng.random((n, n)) > 0.985
     lum = 1.0 + 0.10 * grain + 0.07 * mid + 0.25 * stones
-    # Patches of newer (darker) asphalt, rectangles that wrap around the edges.
-    patch = np.zeros((SIZE_PX, SIZE_PX), np.float32)
-    for _ in range(2):
-        h, w = rng.integers(30, 90, 2)
-        y0, x0 = rng.integers(0, SIZE_PX, 2)
-        patch[np.ix_((y0 + np.arange(h)) % SIZE_PX, (x0 + np.arange(w)) % SIZE_PX)] = 1.0
-    patch = blur_wrap(patch, 1.0)
-    lum = lum * (1 - 0.25 * patch)
+    # A few patches of newer (darker) asphalt, 1–4 m, irregular edges, wrapping round the tile.
+    patch = np.zeros((n, n), np.float32)
+    for _ in range(int(rng.integers(1, 4))):
+        h, w = rng.integers(n // 12, n // 3, 2)
+        y0, x0 = rng.integers(0, n, 2)
+        patch[np.ix_((y0 + np.arange(h)) % n, (x0 + np.arange(w)) % n)] = 1.0
+    patch = blur_wrap(patch, 1.0) * (0.75 + 0.25 * _smooth_step(fbm(rng, n, beta=2.0), -1.0, 1.0))
+    lum = lum * (1 - 0.2 * patch)
     # Wear: paler, polished areas; cracks where ridged noise is thin.
     wear = _smooth_step(coarse, 0.4, 1.6)
-    ridge = np.abs(fbm(rng, beta=2.6))
+    ridge = np.abs(fbm(rng, n, beta=2.6))
     crack = (1 - _smooth_step(ridge, 0.0, 0.05)) * (1 - patch)
     lum = lum * (1 + 0.18 * wear) * (1 - 0.55 * crack)
     albedo = _tint(tint, lum)
@@ -282,10 +286,11 @@ class TextureKind:
     tile_m: tuple[float, float]  # metres one image covers (u, v) at texture_scale_m = 1
     default_rgb: tuple[int, int, int]
     description: str
+    version: int = 1  # part of the cache's file names: a changed generator is not read from an old cache
 
 
 KINDS: dict[str, TextureKind] = {
-    "asphalt": TextureKind(_asphalt, (4.0, 4.0), (62, 62, 66), "asphalt: aggregate, patches of newer asphalt, wear, cracks"),
+    "asphalt": TextureKind(_asphalt, (12.0, 12.0), (62, 62, 66), "asphalt: aggregate, patches of newer asphalt, wear, cracks", version=2),
     "paving": TextureKind(_paving, (2.0, 2.0), (178, 172, 162), "paving slabs 0.5 m, staggered, stains"),
     "kerb": TextureKind(_kerb, (1.0, 1.0), (160, 158, 152), "kerb stones 1 m long"),
     "brick": TextureKind(_brick, (1.8, 2.4), (168, 90, 70), "running-bond brick 0.225 × 0.075 m with mortar"),
@@ -312,8 +317,9 @@ def generate(kind: str, rgb: tuple[int, int, int] | None = None, seed: int = 0) 
     digest = hashlib.sha256(f"{kind}:{seed}".encode()).digest()
     rng = np.random.default_rng(int.from_bytes(digest[:8], "little"))
     albedo, rough, height = spec.draw(rng, tint)
-    rough = np.broadcast_to(rough, (SIZE_PX, SIZE_PX))
-    height = np.broadcast_to(height, (SIZE_PX, SIZE_PX))
+    size = albedo.shape[:2]
+    rough = np.broadcast_to(rough, size)
+    height = np.broadcast_to(height, size)
     to8 = lambda a: np.clip(np.rint(np.asarray(a, dtype=np.float64) * 255.0), 0, 255).astype(np.uint8)  # noqa: E731
     return TextureMaps(to8(albedo), to8(rough), to8(height))
 
@@ -342,7 +348,8 @@ def texture_files(kind: str, rgb: tuple[int, int, int] | None = None, seed: int 
                   cache_dir: Path = CACHE_DIR) -> tuple[Path, Path]:
     """(albedo PNG, surface PNG: R roughness, G height) of a texture, made if not cached."""
     r, g, b = rgb if rgb is not None else KINDS[kind].default_rgb
-    stem = f"{kind}_s{seed}_{r:02x}{g:02x}{b:02x}"
+    version = KINDS[kind].version
+    stem = f"{kind}_s{seed}_{r:02x}{g:02x}{b:02x}" + (f"_v{version}" if version > 1 else "")
     albedo_path, surface_path = cache_dir / f"{stem}_albedo.png", cache_dir / f"{stem}_surface.png"
     if not (albedo_path.exists() and surface_path.exists()):
         maps = generate(kind, (r, g, b), seed)

@@ -28,8 +28,9 @@ def test_a_texture_is_the_same_for_the_same_seed_and_differs_for_another(kind):
     for name in ("albedo_rgb", "roughness", "height"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert np.abs(a.albedo_rgb.astype(int) - other.albedo_rgb.astype(int)).mean() > 0.5
-    assert a.albedo_rgb.shape == (textures.SIZE_PX, textures.SIZE_PX, 3) and a.albedo_rgb.dtype == np.uint8
-    assert a.roughness.shape == a.height.shape == (textures.SIZE_PX, textures.SIZE_PX)
+    size = textures.ASPHALT_SIZE_PX if kind == "asphalt" else textures.SIZE_PX
+    assert a.albedo_rgb.shape == (size, size, 3) and a.albedo_rgb.dtype == np.uint8
+    assert a.roughness.shape == a.height.shape == (size, size)
 
 
 @pytest.mark.parametrize("kind", sorted(textures.KINDS))
