@@ -13,7 +13,7 @@ from typing import Literal
 
 import bpy
 
-from mss_server.blender import planar_shadows, readback, studio_light
+from mss_server.blender import light_pools, planar_shadows, readback, studio_light
 from mss_server.renderer import RenderQuality
 
 _ENGINE_IDS = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES", "eevee": "BLENDER_EEVEE"}
@@ -67,6 +67,7 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: Workbenc
     look = look or workbench_look(quality.samples)
     # Workbench's stand-in for shadows; Cycles and EEVEE cast their own.
     planar_shadows.show(scene, quality.engine == "workbench" and look.planar_shadows)
+    light_pools.show(scene, quality.engine == "workbench")  # Workbench's stand-in for lamps at night
     if quality.engine == "workbench":
         shading = scene.display.shading
         shading.light = "STUDIO"
@@ -107,6 +108,7 @@ def configure_labels(scene: bpy.types.Scene) -> None:
     scene.render.engine = _ENGINE_IDS["workbench"]
     scene.render.film_transparent = False
     planar_shadows.show(scene, False)  # labels and depth describe the objects, not their shadows
+    light_pools.show(scene, False)
     shading = scene.display.shading
     shading.light = "FLAT"
     shading.color_type = "OBJECT"

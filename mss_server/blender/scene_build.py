@@ -10,6 +10,7 @@ import numpy as np
 from mathutils import Euler, Vector
 
 from mss_server.blender import engines
+from mss_server.blender import light_pools
 from mss_server.blender import studio_light as blender_studio_light
 from mss_server.blender.planar_shadows import PlanarShadows
 from scenes import textures
@@ -317,6 +318,7 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
         if obj.casts_shadow:
             shadows.cast(bpy_obj, spec.lighting.planar_shadow_ground_z_m, moves=False, mesh=_coarse(bpy_obj.data))
     _build_lamps(scene, spec)
+    light_pools.build(scene, spec)
     signals = SignalLamps(scene, spec, library) if spec.signal_lamps else None
     return BuiltScene(scene, library, _build_rain(scene, spec, library), signals, shadows)
 
