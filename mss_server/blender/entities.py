@@ -62,6 +62,7 @@ class EntityPool:
         self.look = vehicle_look.VehicleLook(library, night)
         self.people = PeoplePool(scene, shadows)  # people: one skinned, textured identity each
         self.culled: list[_Instance] = []  # hidden for the render call under way: outside all its views
+        self.culling = True  # False: every entity drawn, at full detail (for measuring what culling saves)
 
     def add_model(self, name: str, parts: list[EntityPart], joints: list[Joint]) -> None:
         geometry = EntityModel.build(parts, joints)
@@ -162,6 +163,8 @@ class EntityPool:
         so the images and labels are the same. The test is each posed mesh's bounding box (and
         its shadow's) against each view's frustum: conservative, never hides a visible pixel."""
         self.uncull()
+        if not self.culling:
+            return
         self.people.cull(views)
         insts = [i for i in self.active.values() if i.bounds is not None]
         if not insts:

@@ -27,6 +27,13 @@ from scenes.people.texture import atlas
 
 SPARE_OBJECTS = 256
 FABRIC_ROUGHNESS = 0.75
+# Level of detail (PeoplePool.level_of_detail, off until ground truth measures the same mesh):
+# a person whose bounding box spans fewer than FAR_BELOW_PX on screen in every view of a render
+# call is drawn by a copy of their mesh decimated to FAR_FACE_RATIO of its triangles (Blender's
+# collapse, which keeps the texture's seams). Workbench on the CPU pays per triangle; at that
+# size the coarse outline is within a pixel of the full one (tests/blender/test_render_people_lod.py).
+FAR_FACE_RATIO = 0.3
+FAR_BELOW_PX = 120.0
 _CORNER = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])  # which of lo/hi per axis, for a box's 8 corners
 
 
@@ -63,6 +70,24 @@ def frustum_planes(view: CameraView) -> np.ndarray:
     return np.column_stack([n, camera[:, 3] - n @ t])
 
 
+def screen_size_px(corners: np.ndarray, views: list[CameraView]) -> np.ndarray:
+    """N: the largest on-screen size (pixels) of each box's diagonal over ``views``, from its
+    centre's depth (infinite for a box reaching behind a camera's near plane)."""
+    centre = corners.mean(axis=1)
+    diagonal = np.linalg.norm(corners.max(axis=1) - corners.min(axis=1), axis=1)
+    size = np.zeros(len(corners))
+    for view in views:
+        if view.ortho_width_m is not None:
+            size = np.maximum(size, diagonal * view.width_px / view.ortho_width_m)
+            continue
+        camera_from_world = np.linalg.inv(view.world_from_camera)
+        depth = centre @ camera_from_world[2, :3] + camera_from_world[2, 3]
+        focal_px = view.width_px / 2 / np.tan(np.radians(view.fov_deg) / 2)
+        near = depth - diagonal / 2 <= view.near_m
+        size = np.maximum(size, np.where(near, np.inf, focal_px * diagonal / np.maximum(depth, 1e-9)))
+    return size
+
+
 def in_any_view(corners: np.ndarray, views: list[CameraView]) -> np.ndarray:
     """N booleans: may box k (its 8 world corners, N×8×3) show in one of ``views``? False
     only where all its corners lie outside one plane of every view's frustum."""
@@ -83,6 +108,10 @@ class _Person:
     pose_key: tuple | None = None
     bounds: np.ndarray | None = None  # 2×3: the posed mesh's lowest and highest corner (person frame)
     world_from_entity: np.ndarray | None = None
+    mesh: bpy.types.Mesh | None = None  # the full mesh (obj.data unless the far one is drawn)
+    pose: dict | None = None
+    far_mesh: bpy.types.Mesh | None = None  # the decimated copy (FAR_FACE_RATIO), made when first needed
+    far_pose_key: tuple | None = None
 
 
 class PeoplePool:
@@ -95,6 +124,13 @@ class PeoplePool:
         self._materials: dict[int, bpy.types.Material] = {}
         self.created = 0
         self.culled: list[_Person] = []  # hidden for the render call under way (cull)
+        self.far: list[_Person] = []  # drawn by their decimated mesh in the render call under way
+        self._far_rest: dict[int, tuple[np.ndarray, np.ndarray, bpy.types.Mesh]] = {}  # identity → rest vertices, skin weights, mesh
+        self._decimating: bpy.types.Scene | None = None
+        # Off by default: ground truth (mss_server/ground_truth.py) measures the full mesh, so a
+        # far copy's silhouette would miss the labels' exact agreement by edge pixels. On, it
+        # saves a fifth of a 200-person hall frame (docs/people.md).
+        self.level_of_detail = False
 
     # -- the look of an identity ---------------------------------------------------------------
     def _material(self, identity: int) -> bpy.types.Material:
@@ -137,7 +173,7 @@ class PeoplePool:
             v, f, _ = model.shadow_proxy
             shadow_mesh = scene_build.mesh_from_arrays(f"person_{identity}_shadow", v.astype(np.float32), f, np.zeros(len(f), np.int32), 1)
             self.shadows.cast(obj, mesh=shadow_mesh)  # on the plane of the person's feet
-        return _Person(identity, obj, model, shadow_mesh)
+        return _Person(identity, obj, model, shadow_mesh, mesh=mesh)
 
     # -- coming and going ----------------------------------------------------------------------
     def _acquire(self, state: EntityState, identity: int) -> _Person:
@@ -166,13 +202,18 @@ class PeoplePool:
             self._spare_count -= 1
             if not spares:
                 del self.spare[identity]
-            mesh = old.obj.data
+            mesh = old.mesh
             self.shadows.forget(old.obj)
             bpy.data.objects.remove(old.obj)
             bpy.data.meshes.remove(mesh)
             if old.shadow_mesh is not None:
                 bpy.data.meshes.remove(old.shadow_mesh)
+            if old.far_mesh is not None:
+                bpy.data.meshes.remove(old.far_mesh)
             if not any(p.identity == identity for p in self.active.values()) and identity not in self.spare:
+                far = self._far_rest.pop(identity, None)
+                if far is not None:
+                    bpy.data.meshes.remove(far[2])
                 mat = self._materials.pop(identity)
                 image = mat.node_tree.nodes["Image Texture"].image
                 bpy.data.materials.remove(mat)
@@ -198,6 +239,7 @@ class PeoplePool:
                 scene_build.set_positions(mesh, vertices)
                 mesh.update()
                 person.bounds = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
+                person.pose = dict(state.joints)
                 if person.shadow_mesh is not None:
                     scene_build.set_positions(person.shadow_mesh, person.model.shadow_posed(state.joints))
                     person.shadow_mesh.update()
@@ -215,14 +257,62 @@ class PeoplePool:
         seen = in_any_view(corners, views)
         if self.shadows.enabled:
             seen |= in_any_view(shadow_corners(self.shadows, corners, [None] * len(persons), worlds), views)
-        for person, visible in zip(persons, seen):
+        small = screen_size_px(corners, views) < FAR_BELOW_PX if self.level_of_detail else np.zeros(len(persons), bool)
+        for person, visible, far in zip(persons, seen, small):
             if not visible:
                 person.obj.hide_render = True
                 self.shadows.cast(person.obj, mesh=person.shadow_mesh)  # hides its shadow
                 self.culled.append(person)
+            elif far:
+                person.obj.data = self._posed_far_mesh(person)
+                self.far.append(person)
 
     def uncull(self) -> None:
         for person in self.culled:
             person.obj.hide_render = False
             self.shadows.cast(person.obj, mesh=person.shadow_mesh)
         self.culled = []
+        for person in self.far:
+            person.obj.data = person.mesh
+        self.far = []
+
+    # -- level of detail -----------------------------------------------------------------------
+    def _far_rest_of(self, person: _Person) -> tuple[np.ndarray, np.ndarray, bpy.types.Mesh]:
+        """The identity's decimated mesh at rest (made once): vertices, dense skin weights
+        (each vertex weighted as the full mesh's nearest vertex, as the shadow proxy is) and
+        the Blender mesh with its texture coordinates."""
+        far = self._far_rest.get(person.identity)
+        if far is None:
+            from scipy.spatial import cKDTree
+
+            if self._decimating is None:  # a scene of its own: evaluating it touches nothing else
+                self._decimating = bpy.data.scenes.new("mss_decimating")
+            scratch = bpy.data.objects.new("decimating", person.mesh.copy())
+            self._decimating.collection.objects.link(scratch)
+            scene_build.set_positions(scratch.data, person.model.vertices)
+            decimate = scratch.modifiers.new("decimate", "DECIMATE")
+            decimate.ratio = FAR_FACE_RATIO
+            decimate.use_collapse_triangulate = True
+            with bpy.context.temp_override(scene=self._decimating, view_layer=self._decimating.view_layers[0]):
+                depsgraph = bpy.context.evaluated_depsgraph_get()
+            mesh = bpy.data.meshes.new_from_object(scratch.evaluated_get(depsgraph))
+            mesh.name = f"person_{person.identity}_far"
+            scratch_mesh = scratch.data
+            bpy.data.objects.remove(scratch)
+            bpy.data.meshes.remove(scratch_mesh)
+            v = np.empty(len(mesh.vertices) * 3, np.float32)
+            mesh.vertices.foreach_get("co", v)
+            v = v.reshape(-1, 3).astype(np.float64)
+            nearest = cKDTree(person.model.vertices).query(v)[1]
+            far = self._far_rest[person.identity] = (v, person.model.dense_weight[nearest], mesh)
+        return far
+
+    def _posed_far_mesh(self, person: _Person) -> bpy.types.Mesh:
+        if person.far_mesh is None:
+            person.far_mesh = self._far_rest_of(person)[2].copy()
+        if person.far_pose_key != person.pose_key:
+            v, weight, _ = self._far_rest_of(person)
+            scene_build.set_positions(person.far_mesh, person.model.skinned(v, weight, person.pose))
+            person.far_mesh.update()
+            person.far_pose_key = person.pose_key
+        return person.far_mesh

@@ -427,6 +427,13 @@ class BlenderRenderer:
             bpy.data.objects.remove(bpy_obj)
             bpy.data.cameras.remove(bpy_cam)
 
+    def set_culling(self, on: bool, level_of_detail: bool = False) -> None:
+        """Off: every entity is given to Blender at full detail in every call (benchmarks measure
+        what culling saves). ``level_of_detail``: far people drawn coarse too (off by default:
+        ground truth measures the full mesh; see PeoplePool.level_of_detail)."""
+        self._pool.culling = on
+        self._pool.people.level_of_detail = level_of_detail
+
     def blender_data_blocks(self) -> dict[str, int]:
         """How many objects, cameras, meshes and materials Blender holds (churn checks)."""
         return {"objects": len(bpy.data.objects), "cameras": len(bpy.data.cameras), "meshes": len(bpy.data.meshes),

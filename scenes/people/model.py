@@ -411,6 +411,16 @@ class PersonModel:
         v, _, weight = self.shadow_proxy
         return _skinned(v, weight, self._posed_bones(pose))
 
+    @property
+    def dense_weight(self) -> np.ndarray:
+        """N×B: each vertex's skin weight per bone (rows sum to 1)."""
+        return self._dense_weight
+
+    def skinned(self, vertices: np.ndarray, dense_weight: np.ndarray, pose: dict[str, float]) -> np.ndarray:
+        """Any stand-in's vertices (rest, person frame) with their dense skin weights in ``pose``,
+        by the skinning of :meth:`posed` (the renderer's decimated far copy)."""
+        return _skinned(vertices, dense_weight, self._posed_bones(pose))
+
     def _grounded(self, T: np.ndarray) -> np.ndarray:
         """Bone transforms lifted or lowered so the lowest heel or toe touches the floor."""
         soles = []
