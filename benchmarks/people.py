@@ -255,7 +255,7 @@ def real_photos() -> dict:
     }
 
 
-def measure(quick: bool = False, engines: tuple[str, ...] | None = None) -> dict:
+def measure(quick: bool = False, engines: tuple[str, ...] | None = None, closeups: int | None = None) -> dict:
     from mss_server.blender import BlenderRenderer
 
     hog = _hog()
@@ -281,17 +281,35 @@ def measure(quick: bool = False, engines: tuple[str, ...] | None = None) -> dict
                              "haar_fullbody_hit_rate": float(np.mean(body_hits)) if body_hits else None,
                              "seconds": round(time.perf_counter() - t0, 1)})
                 print(rows[-1], flush=True)
-            close = closeup_frames(renderer, quality, 12 if quick else 40)
-            face_hits = []
-            for rgb, (x0, y0, x1, y1) in close:
-                if y1 - y0 >= FACE_MIN_HEIGHT_PX:
-                    head = (x0, y0, x1, y0 + 0.2 * (y1 - y0))
-                    face_hits.append(haar_hit(face, rgb, (x0, y0, x1, y1), 16, region=head, upscale=FACE_UPSCALE))
-            hog_close = recall_at_precision([(hog_detect(hog, rgb), [b], []) for rgb, b in close])
-            rows.append({"scene": "closeups", "engine": qname, "frames": len(close), "eligible": len(close),
-                         "hog_recall": hog_close["recall"], "hog_precision": hog_close["precision"],
-                         "haar_face_hit_rate": float(np.mean(face_hits)) if face_hits else None})
+            rows.append(closeup_row(renderer, qname, quality, closeups or (12 if quick else 40), hog, face))
             print(rows[-1], flush=True)
+    return {"rows": rows, "real_photos": real_photos()}
+
+
+def closeup_row(renderer, engine: str, quality: RenderQuality, count: int, hog=None, face=None) -> dict:
+    """HOG recall and the frontal-face cascade's hit rate on ``count`` close-ups (:func:`closeup_frames`)."""
+    hog = hog or _hog()
+    face = face or _cascade("haarcascade_frontalface_default.xml")
+    close = closeup_frames(renderer, quality, count)
+    face_hits = []
+    for rgb, (x0, y0, x1, y1) in close:
+        if y1 - y0 >= FACE_MIN_HEIGHT_PX:
+            head = (x0, y0, x1, y0 + 0.2 * (y1 - y0))
+            face_hits.append(haar_hit(face, rgb, (x0, y0, x1, y1), 16, region=head, upscale=FACE_UPSCALE))
+    hog_close = recall_at_precision([(hog_detect(hog, rgb), [b], []) for rgb, b in close])
+    return {"scene": "closeups", "engine": engine, "frames": len(close), "eligible": len(close),
+            "hog_recall": hog_close["recall"], "hog_precision": hog_close["precision"],
+            "faces": len(face_hits), "faces_found": int(sum(face_hits)),
+            "haar_face_hit_rate": float(np.mean(face_hits)) if face_hits else None}
+
+
+def measure_faces(count: int, engines: tuple[str, ...] = ("workbench",)) -> dict:
+    """Only the close-ups (seconds instead of minutes) and the real faces beside them."""
+    from mss_server.blender import BlenderRenderer
+
+    qualities = {"workbench": PRESETS["preview"], "cycles_fast": PRESETS["cycles_fast"]}
+    with BlenderRenderer() as renderer:
+        rows = [closeup_row(renderer, q, qualities[q], count) for q in engines]
     return {"rows": rows, "real_photos": real_photos()}
 
 
@@ -299,9 +317,15 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="Workbench only, fewer instants and close-ups")
     parser.add_argument("--engines", help="comma-separated: workbench,cycles_fast (default: both; --quick: workbench)")
+    parser.add_argument("--closeups", type=int, help="how many close-ups (default 12 with --quick, else 40)")
+    parser.add_argument("--faces-only", action="store_true", help="only the close-ups (faces, HOG) and the real faces")
     parser.add_argument("--json", help="write the figures here")
     args = parser.parse_args()
-    result = measure(args.quick, tuple(args.engines.split(",")) if args.engines else None)
+    engines = tuple(args.engines.split(",")) if args.engines else None
+    if args.faces_only:
+        result = measure_faces(args.closeups or (12 if args.quick else 40), engines or ("workbench",))
+    else:
+        result = measure(args.quick, engines, args.closeups)
     print(json.dumps(result, indent=1))
     if args.json:
         with open(args.json, "w") as f:

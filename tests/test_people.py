@@ -147,6 +147,60 @@ def test_two_identities_look_further_apart_than_one_identity_under_other_light()
     assert d.min() > same > 0
 
 
+def _one_per_build_and_skin() -> list:
+    """Identities covering every build and every skin tone."""
+    seen, out = set(), []
+    for k in range(400):
+        i = people.identity_for(5, f"face.{k}")
+        w = people.identity(i)
+        key = (w.build, w.skin_rgb)
+        if w.build not in {b for b, _ in seen} or w.skin_rgb not in {s for _, s in seen}:
+            out.append(i)
+        seen.add(key)
+    return out
+
+
+def test_lips_and_irises_are_darker_than_the_skin_of_every_tone():
+    """A face detector sees a face at ~20 px as a dark eye band and a dark mouth over lighter
+    skin; a fixed lip colour was lighter than the darkest skins."""
+    from scenes.people.identity import SKIN_RGB
+    from scenes.people.model import RECTS, U_MARGIN
+
+    ids = _one_per_build_and_skin()
+    assert {people.identity(i).skin_rgb for i in ids} == set(SKIN_RGB)
+    luma = np.array([0.299, 0.587, 0.114])
+    for i in ids:
+        m = people.person_model(i)
+        img = texture.atlas(i)
+        x0, y0, w, h = RECTS["head"]
+
+        def texel(name, dv=0.0):
+            u, v = m.layout.face_uv[name]
+            return img[y0 + int(round(v * (h - 1) + dv)), x0 + int((u + U_MARGIN) / (1 + 2 * U_MARGIN) * w)].astype(float)
+
+        skin = np.asarray(m.identity.skin_rgb, float) @ luma
+        assert texel("mouth", -1.0) @ luma < 0.85 * skin  # the upper lip, just above the mouth's line
+        assert texel("left_eye") @ luma < 0.5 * skin  # the pupil and iris
+
+
+@pytest.mark.xfail(strict=True, reason="scenes/people/model.py's _snap looks for a body VERTEX within 2 cm of each "
+                   "face ray; the 1,100-triangle head has none for half the builds, so eyes and mouth sit inside the "
+                   "head (painted at its sides and back), and the eyes are 11 cm apart (head_point y=±0.031 H)")
+def test_face_features_lie_on_the_front_of_the_face_with_human_spacing():
+    for i in _one_per_build_and_skin():
+        m = people.person_model(i)
+        f, H = m.features, m.height_m
+        scale = H / 1.75 * (1.16 if m.identity.build.startswith("child") else 1.0)
+        spacing = np.linalg.norm(f["left_eye"] - f["right_eye"]) / scale
+        assert 0.055 < spacing < 0.072, spacing  # interpupillary distance, 5.5–7.2 cm for an adult
+        head_x = m.pivots["head"][0]
+        for name in ("nose", "left_eye", "right_eye", "mouth"):
+            assert f[name][0] - head_x > 0.04 * scale, name  # on the face's surface, not inside the head
+        u = {n: m.layout.face_uv[n][0] for n in ("nose", "mouth", "left_eye", "right_eye")}
+        assert abs(u["nose"] - 0.5) < 0.02 and abs(u["mouth"] - 0.5) < 0.02
+        assert abs((u["left_eye"] + u["right_eye"]) / 2 - 0.5) < 0.02
+
+
 def test_same_identity_same_look_and_model_across_processes_state():
     a = texture.paint_atlas(people.PersonModel(people.identity(IDS[3])))
     b = texture.atlas(IDS[3])

@@ -18,7 +18,9 @@ import numpy as np
 from scenes.people.identity import Identity
 from scenes.people.model import ATLAS_PX, RECTS, U_MARGIN, PersonModel
 
-_LIP_RGB = (150, 80, 80)
+_LIP_SHADE = (0.78, 0.6, 0.62)  # lips: the skin darker and redder (a fixed lip colour is lighter than dark skin)
+_SCLERA_RGB = (225, 220, 215)
+_SCLERA_SKIN = 0.6  # the sclera seen from metres away is mostly in the lids' shade: part skin
 
 
 def _grid(rect: str) -> tuple[np.ndarray, np.ndarray]:
@@ -215,18 +217,19 @@ def _head(ident: Identity, model: PersonModel, rng) -> np.ndarray:
         return int(round(x)), int(round(y))
 
     brow_px = max(1, int(round(0.1 * face_w)))
+    sclera = (1 - _SCLERA_SKIN) * _rgb(_SCLERA_RGB) + _SCLERA_SKIN * skin
     for cx in (ex, rx):
         cv2.ellipse(out, pt(cx, by), (max(2, int(0.3 * face_w)), max(1, int(0.06 * face_w))), 0, 190, 350, dark.tolist(), brow_px, cv2.LINE_AA)
-        cv2.ellipse(out, pt(cx, ey), (max(2, int(0.17 * face_w)), max(1, int(0.08 * face_w))), 0, 0, 360, (225, 220, 215), -1, cv2.LINE_AA)
-        iris = (55, 40, 28) if rng.random() < 0.7 else (60, 90, 120)
-        cv2.circle(out, pt(cx, ey), max(1, int(0.09 * face_w)), iris, -1, cv2.LINE_AA)
+        cv2.ellipse(out, pt(cx, ey), (max(2, int(0.17 * face_w)), max(1, int(0.08 * face_w))), 0, 0, 360, sclera.tolist(), -1, cv2.LINE_AA)
+        iris = np.minimum(_rgb((55, 40, 28) if rng.random() < 0.7 else (60, 90, 120)), 0.4 * skin)  # darker than any skin
+        cv2.circle(out, pt(cx, ey), max(1, int(0.117 * face_w)), iris.tolist(), -1, cv2.LINE_AA)
         cv2.circle(out, pt(cx, ey), max(1, int(0.035 * face_w)), (10, 10, 10), -1, cv2.LINE_AA)
         cv2.ellipse(out, pt(cx, ey), (max(2, int(0.18 * face_w)), max(1, int(0.09 * face_w))), 0, 180, 360,
                     (skin * 0.3).tolist(), max(1, int(round(0.05 * face_w))), cv2.LINE_AA)  # upper lid and lashes
     for side in (-1, 1):  # the nose's sides and tip
         cv2.line(out, pt(nx + side * 0.12 * face_w, ey + 0.15 * face_w), pt(nx + side * 0.14 * face_w, ny), (skin * 0.8).tolist(), 1, cv2.LINE_AA)
     cv2.ellipse(out, pt(nx, ny + 0.02 * h), (max(2, int(0.16 * face_w)), max(1, int(0.05 * face_w))), 0, 0, 180, (skin * 0.55).tolist(), 1, cv2.LINE_AA)
-    lips = np.asarray(_LIP_RGB, np.float32) * 0.6 + skin * 0.4
+    lips = skin * _rgb(_LIP_SHADE)
     cv2.ellipse(out, pt(mx, my), (max(2, int(0.23 * face_w)), max(1, int(0.07 * face_w))), 0, 0, 360, lips.tolist(), -1, cv2.LINE_AA)
     cv2.line(out, pt(mx - 0.23 * face_w, my), pt(mx + 0.23 * face_w, my), (skin * 0.4).tolist(), max(1, int(round(0.03 * face_w))), cv2.LINE_AA)
     if ident.beard:  # jaw and chin below the nose, the lips left clear
@@ -234,7 +237,7 @@ def _head(ident: Identity, model: PersonModel, rng) -> np.ndarray:
         jaw = ((xx - mx) / (0.62 * face_w)) ** 2 + ((yy - 0.5 * (ny + cy_)) / (0.75 * (cy_ - ny) + 1.0)) ** 2 < 1.0
         lips_clear = ((xx - mx) / (0.32 * face_w)) ** 2 + ((yy - my) / (0.12 * face_w + 1.0)) ** 2 < 1.0
         beard = jaw & (yy > ny + 0.03 * h) & ~lips_clear
-        out[beard] = 0.3 * out[beard] + 0.7 * hair
+        out[beard] = 0.55 * out[beard] + 0.45 * hair  # stubble to a full beard: the cheeks still read
     if "glasses" in ident.accessories:
         frame = (25, 25, 25)
         for cx in (ex, rx):
