@@ -431,7 +431,7 @@ class Reply(Message):
 
 
 class SemanticClassInfo(Message):
-    """One of the 12 semantic classes: its id in semantic maps, its name and palette colour."""
+    """One of the semantic classes (docs/semantics.md): its id in semantic maps, its name and palette colour."""
 
     id: int
     name: str

@@ -1,4 +1,4 @@
-"""The semantic taxonomy: 12 classes with a fixed id and palette colour.
+"""The semantic taxonomy: 19 classes with a fixed id and palette colour.
 
 The ids are part of the protocol: a semantic map is a uint8 image of these ids, and its
 colour image uses exactly these RGB values. Colours follow the Cityscapes palette where a
@@ -25,14 +25,22 @@ CLASSES: tuple[SemanticClass, ...] = (
     SemanticClass(1, "road", (128, 64, 128), "drivable surface, lanes and road markings"),
     SemanticClass(2, "sidewalk", (244, 35, 232), "sidewalks, crossings' kerbs, plazas"),
     SemanticClass(3, "building", (70, 70, 70), "building exteriors"),
-    SemanticClass(4, "structure", (102, 102, 156), "interior walls, floors, ceilings, stairs"),
+    SemanticClass(4, "structure", (102, 102, 156), "interior structure with no finer class: pillars, beams"),
     SemanticClass(5, "vegetation", (107, 142, 35), "trees, hedges, grass"),
     SemanticClass(6, "person", (220, 20, 60), "pedestrians"),
     SemanticClass(7, "car", (0, 0, 142), "cars and vans"),
     SemanticClass(8, "bus_truck", (0, 60, 100), "buses and trucks"),
     SemanticClass(9, "aircraft", (0, 0, 230), "drones and helicopters"),
     SemanticClass(10, "pole_sign", (250, 170, 30), "poles, signs, traffic lights, street lights"),
-    SemanticClass(11, "other", (190, 153, 153), "furniture and everything else"),
+    SemanticClass(11, "other", (190, 153, 153), "everything else (posters, bins)"),
+    # Indoor classes (ids 12–18, added after the first twelve, which keep their ids).
+    SemanticClass(12, "floor", (80, 50, 50), "floors and door thresholds indoors"),
+    SemanticClass(13, "wall", (120, 120, 120), "interior walls, their skirting and panelling"),
+    SemanticClass(14, "ceiling", (120, 120, 80), "ceilings and the lamp panels in them"),
+    SemanticClass(15, "stairs", (255, 224, 0), "steps and landings"),
+    SemanticClass(16, "window", (230, 230, 230), "window panes, their frames and glazing over doors"),
+    SemanticClass(17, "door", (8, 255, 51), "doors and door frames"),
+    SemanticClass(18, "furniture", (204, 5, 255), "desks, benches, counters, vending machines, notice boards; street benches"),
 )
 
 CLASS_BY_NAME: dict[str, SemanticClass] = {c.name: c for c in CLASSES}

@@ -132,7 +132,7 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
         pg.merged_object("lawns", grass, "vegetation", color_rgb=(80, 130, 60), roughness=0.9, texture="grass", texture_scale_m=1.0),
         pg.merged_object("park_trunks", trunks, "vegetation", casts_shadow=True, color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
         pg.merged_object("park_crowns", crowns, "vegetation", casts_shadow=True, color_rgb=(60, 115, 50), roughness=0.8, texture="foliage", texture_scale_m=1.5),
-        pg.merged_object("benches", furniture, "other", casts_shadow=True, color_rgb=(120, 85, 55), texture="wood"),
+        pg.merged_object("benches", furniture, "furniture", casts_shadow=True, color_rgb=(120, 85, 55), texture="wood"),
     ]
     return [o for o in objects if o is not None], roofs
 

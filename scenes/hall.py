@@ -93,14 +93,15 @@ def _outside(floor: Polygon, openings, seed: int) -> list:
         trunks.append(pg.cylinder(0.18, 3.0, (xt, yk + 1.0, 0.0), 8))
         crowns.append(pg.sphere(rng.uniform(1.6, 2.2), (xt, yk + 1.0, 4.6), 1))
     # The corridor behind the east opening: floor, two walls, an end wall and a ceiling at door height.
-    corridor = []
+    corridor: dict[str, list] = {"floor": [], "ceiling": [], "walls": []}
     for p in getattr(openings, "geoms", [openings]):
         bx0, by0, bx1, by1 = p.bounds
         if p.area > 0.01 and bx0 >= x1 - 0.5:
             far = bx1 + 10.0
-            corridor += [pg.flat(rect(bx1 - 0.01, by0, far, by1), 0.0), pg.flat(rect(bx1 - 0.01, by0, far, by1), DOOR_HEIGHT_M),
-                         pg.prism(rect(bx1 - 0.01, by0 - 0.2, far, by0), 0.0, DOOR_HEIGHT_M),
-                         pg.prism(rect(bx1 - 0.01, by1, far, by1 + 0.2), 0.0, DOOR_HEIGHT_M), pg.prism(rect(far, by0, far + 0.2, by1), 0.0, DOOR_HEIGHT_M)]
+            corridor["floor"].append(pg.flat(rect(bx1 - 0.01, by0, far, by1), 0.0))
+            corridor["ceiling"].append(pg.flat(rect(bx1 - 0.01, by0, far, by1), DOOR_HEIGHT_M))
+            corridor["walls"] += [pg.prism(rect(bx1 - 0.01, by0 - 0.2, far, by0), 0.0, DOOR_HEIGHT_M),
+                                  pg.prism(rect(bx1 - 0.01, by1, far, by1 + 0.2), 0.0, DOOR_HEIGHT_M), pg.prism(rect(far, by0, far + 0.2, by1), 0.0, DOOR_HEIGHT_M)]
     objects = [
         pg.merged_object("forecourt", [pg.flat(p, -0.005) for p in getattr(forecourt, "geoms", [forecourt]) if p.area > 0.01] + [fore_top, walk_top],
                          "sidewalk", color_rgb=(178, 172, 162), roughness=0.8, texture="paving"),
@@ -115,7 +116,7 @@ def _outside(floor: Polygon, openings, seed: int) -> list:
     ]
     objects += [pg.merged_object(f"buildings_across_{c}", meshes, "building", casts_shadow=True, color_rgb=looks[c][0], roughness=0.9,
                                  texture=looks[c][1], texture_seed=c) for c, meshes in sorted(facades.items())]
-    # The thresholds are floor and the corridor is wall: the hall's own objects take them (one object less each).
+    # The thresholds and the corridor's floor, ceiling and walls join the hall's own objects (one object less each).
     return objects, thresholds, corridor
 
 
@@ -179,13 +180,13 @@ def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
             inside = np.array(floor.exterior.interpolate(floor.exterior.project(c)).coords[0])
             signs.append(pg.box((0.4, 0.05, 0.15), (float(inside[0]), float(inside[1]), DOOR_HEIGHT_M + 0.3)))
     objects = [
-        pg.merged_object("skirting", skirting, "structure", color_rgb=(70, 66, 62), roughness=0.5),
-        pg.merged_object("wall_panelling", panelling, "structure", color_rgb=(168, 124, 82), roughness=0.5, texture="wood", texture_seed=3),
-        pg.merged_object("windows", panes, "structure", color_rgb=(196, 214, 232), roughness=0.05),
-        pg.merged_object("window_frames", frames, "structure", color_rgb=(60, 64, 70), roughness=0.4, texture="metal"),
-        pg.merged_object("doors", doors, "structure", color_rgb=(120, 84, 56), roughness=0.5, texture="wood", texture_seed=5),
-        pg.merged_object("door_frames", door_frames, "structure", color_rgb=(200, 200, 196), roughness=0.4),
-        pg.merged_object("exit_signs", signs, "structure", color_rgb=(30, 170, 80), roughness=0.3, emissive=True),
+        pg.merged_object("skirting", skirting, "wall", color_rgb=(70, 66, 62), roughness=0.5),
+        pg.merged_object("wall_panelling", panelling, "wall", color_rgb=(168, 124, 82), roughness=0.5, texture="wood", texture_seed=3),
+        pg.merged_object("windows", panes, "window", color_rgb=(196, 214, 232), roughness=0.05),
+        pg.merged_object("window_frames", frames, "window", color_rgb=(60, 64, 70), roughness=0.4, texture="metal"),
+        pg.merged_object("doors", doors, "door", color_rgb=(120, 84, 56), roughness=0.5, texture="wood", texture_seed=5),
+        pg.merged_object("door_frames", door_frames, "door", color_rgb=(200, 200, 196), roughness=0.4),
+        pg.merged_object("exit_signs", signs, "pole_sign", color_rgb=(30, 170, 80), roughness=0.3, emissive=True),
     ]
     # Posters in a few colours, one object each (a material per colour).
     palette = [(200, 60, 50), (40, 90, 170), (235, 190, 40), (250, 250, 245), (60, 140, 90), (120, 60, 140)]
@@ -200,12 +201,12 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
     areas = {a.name: Polygon(a.polygon_m) for a in crowd.obstacles}
     walls, openings = _walls(crowd)
     x0, y0, x1, y1 = floor.bounds
-    structure, furniture, glass = [], [], []
+    pillars, stairs, furniture, glass, vending_glass = [], [], [], [], []
     for name, poly in areas.items():
         if name.startswith("pillar"):
-            structure.append(pg.prism(poly, 0.0, WALL_HEIGHT_M))
+            pillars.append(pg.prism(poly, 0.0, WALL_HEIGHT_M))
         elif name == "main_stairs":
-            structure += _stairs(poly, poly.bounds[2])
+            stairs += _stairs(poly, poly.bounds[2])
         elif name == "reception_desk":
             furniture.append(pg.prism(poly, 0.0, 1.1))
         elif name.startswith("bench_row"):
@@ -218,7 +219,7 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
             furniture.append(pg.prism(rect(bx0, by1 - 0.25, bx1, by1), 0.0, 0.45))  # the bench
         elif name == "vending_machines":
             furniture.append(pg.prism(poly, 0.0, 1.9))
-            glass.append(pg.prism(rect(poly.bounds[0] + 0.2, poly.bounds[3] - 0.02, poly.bounds[2] - 0.2, poly.bounds[3] + 0.01), 0.8, 1.7))
+            vending_glass.append(pg.prism(rect(poly.bounds[0] + 0.2, poly.bounds[3] - 0.02, poly.bounds[2] - 0.2, poly.bounds[3] + 0.01), 0.8, 1.7))
     # The notice board on the west wall, and glass over the door openings above head height.
     furniture.append(pg.box((0.04, 3.0, 1.2), (0.02, (y0 + y1) / 2 - 2.0, 1.6)))
     for p in getattr(openings, "geoms", [openings]):
@@ -233,13 +234,15 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
                 lights.append(PointLight(position_m=(x, y, WALL_HEIGHT_M - 0.4), power_w=900.0, color_rgb=(255, 244, 229), night_only=False))
     outside, thresholds, corridor = _outside(floor, openings, seed)
     objects = [
-        pg.merged_object("floor", [pg.flat(floor, 0.0), *thresholds], "structure", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
-        pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M)], "structure", color_rgb=(212, 212, 208), roughness=0.9, texture="plaster", texture_seed=1),
-        pg.merged_object("walls", walls + corridor, "structure", color_rgb=(225, 220, 205), roughness=0.8, texture="plaster"),
-        pg.merged_object("stairs_and_pillars", structure, "structure", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),
-        pg.merged_object("furniture", furniture, "other", casts_shadow=True, color_rgb=(150, 105, 65), roughness=0.5, texture="wood"),
-        pg.merged_object("glass", glass, "structure", color_rgb=(90, 120, 140), roughness=0.05),
-        pg.merged_object("light_panels", panels, "structure", color_rgb=(255, 250, 240), roughness=0.3, emissive=True),
+        pg.merged_object("floor", [pg.flat(floor, 0.0), *thresholds, *corridor["floor"]], "floor", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
+        pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M), *corridor["ceiling"]], "ceiling", color_rgb=(212, 212, 208), roughness=0.9, texture="plaster", texture_seed=1),
+        pg.merged_object("walls", walls + corridor["walls"], "wall", color_rgb=(225, 220, 205), roughness=0.8, texture="plaster"),
+        pg.merged_object("stairs", stairs, "stairs", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),
+        pg.merged_object("pillars", pillars, "structure", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),
+        pg.merged_object("furniture", furniture, "furniture", casts_shadow=True, color_rgb=(150, 105, 65), roughness=0.5, texture="wood"),
+        pg.merged_object("glass", glass, "window", color_rgb=(90, 120, 140), roughness=0.05),
+        pg.merged_object("vending_glass", vending_glass, "furniture", color_rgb=(90, 120, 140), roughness=0.05),
+        pg.merged_object("light_panels", panels, "ceiling", color_rgb=(255, 250, 240), roughness=0.3, emissive=True),
     ]
     objects += outside + _wall_dressing(floor, openings, seed)
     h = WALL_HEIGHT_M - 0.6

@@ -24,7 +24,8 @@ def test_builtin_scene_is_deterministic_and_complete():
     assert len(a.cameras) >= 3
     labelled = [*a.objects, *a.entities]
     assert len({o.instance_id for o in labelled}) == len(labelled)
-    assert {o.class_name for o in labelled} | {a.background_class} == {c.name for c in CLASSES} - {"structure"}
+    # every outdoor class (the hall has the indoor ones: tests/test_scenes.py)
+    assert {o.class_name for o in labelled} | {a.background_class} == {c.name for c in CLASSES} - {"structure"} - {"floor", "wall", "ceiling", "stairs", "window", "door", "furniture"}
     for cam in a.cameras:
         if cam.parent:
             a.mount(cam.parent, cam.mount)
@@ -113,12 +114,14 @@ def test_meshes_have_the_declared_size_and_are_shared(shape, extents):
 
 
 def test_palette_and_colorize():
-    assert len(CLASSES) == 12 and [c.id for c in CLASSES] == list(range(12))
-    assert len({c.rgb for c in CLASSES}) == 12
+    assert len(CLASSES) == 19 and [c.id for c in CLASSES] == list(range(19))
+    assert len({c.rgb for c in CLASSES}) == 19
+    assert [c.name for c in CLASSES[:12]] == ["sky", "road", "sidewalk", "building", "structure", "vegetation", "person", "car",
+                                              "bus_truck", "aircraft", "pole_sign", "other"]  # the first twelve keep their ids
     ids = np.array([[0, 6], [11, 3]], dtype=np.uint8)
     np.testing.assert_array_equal(colorize(ids)[0, 1], PALETTE_RGB[class_id("person")])
     with pytest.raises(ValueError, match="not a class id"):
-        colorize(np.array([[12]], dtype=np.uint8))
+        colorize(np.array([[19]], dtype=np.uint8))
     with pytest.raises(ValueError, match="valid classes"):
         class_id("unicorn")
 

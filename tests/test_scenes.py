@@ -44,7 +44,7 @@ def test_the_city_has_its_cameras_classes_and_simulations(city):
 def test_the_hall_has_its_cameras_and_no_traffic(hall):
     assert len(hall.cameras) >= 4
     assert hall.traffic is None and hall.crowd is not None
-    assert {o.class_name for o in hall.objects} >= {"structure", "other"}
+    assert {o.class_name for o in hall.objects} >= {"structure", "other", "pole_sign"} | {"floor", "wall", "ceiling", "stairs", "window", "door", "furniture"}
 
 
 def test_the_hall_never_imports_sumo():

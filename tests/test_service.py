@@ -52,7 +52,7 @@ def test_hello_describes_the_scene(h):
     reply = h.one("c1", p.Hello(id=0, client_name="tester"))
     assert isinstance(reply, p.HelloReply)
     assert reply.protocol_version == p.PROTOCOL_VERSION and reply.scene == "test"
-    assert len(reply.classes) == 12 and reply.classes[6].name == "person"
+    assert len(reply.classes) == 19 and reply.classes[6].name == "person"
     assert {"corner", "bus_front", "drone_down"} <= set(reply.scene_cameras)
     assert {e.name for e in reply.entities} == {"bus", "walker", "drone"}
     assert {e.name: e.mounts for e in reply.entities}["bus"] == ["front"]
