@@ -83,15 +83,18 @@ def _default_vehicles() -> list[VehicleClassSpec]:
 # - stalled_vehicle: the vehicle slows to a halt in its lane (setSpeed 0), hazard lights on, and stays;
 # - sudden_stop: it brakes at emergency deceleration to a stop (slowDown, decel limit off) and then drives on;
 # - speeding: it drives at ``speed_factor`` × the limit (setSpeedFactor);
-# - red_light_runner: a vehicle waiting at a red light drives through it (speed mode without right of way).
-TrafficAnomalyType = Literal["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner"]
+# - red_light_runner: a vehicle waiting at a red light drives through it (speed mode without right of way);
+# - jaywalker: a pedestrian waiting at a red crossing walks across on red (a person type with SUMO's
+#   junction-model red-light tolerance, jmDriveAfterRedTime).
+TrafficAnomalyType = Literal["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "jaywalker"]
 
 
 class TrafficAnomaly(StrictModel):
     """One scripted anomaly: from ``start_s`` for ``duration_s`` (simulation clock), done by
-    ``vehicle`` (a SUMO id such as ``car.3``) or, when None, by the first vehicle (in id order)
-    that fits the anomaly at ``start_s``: moving on a road for most, waiting at a red light for
-    a red-light runner."""
+    ``vehicle`` (a SUMO id such as ``car.3``, or ``person.7`` for a jaywalker) or, when None, by
+    the first (in id order) that fits the anomaly from ``start_s`` on: a vehicle moving on a
+    road for most, one waiting at a red light for a red-light runner, a pedestrian waiting at a
+    red crossing for a jaywalker."""
 
     type: TrafficAnomalyType
     start_s: Annotated[float, Field(ge=0, le=86_400)]

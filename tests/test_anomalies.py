@@ -240,3 +240,36 @@ def test_a_fall_goes_down_lies_on_the_floor_and_gets_up_again():
     height = model.identity.height_m
     assert tops[2] < 0.4 * height and nose[2] < 0.35  # lying: a bent leg below knee height, the face near the floor
     assert nose[0] - start[0, 3] > 0.6 * height  # fallen forward, along the way they faced (+x)
+
+
+@pytest.fixture(scope="module")
+def jaywalking():
+    """A jaywalker from 2 s on: the first pedestrian found waiting at a red crossing."""
+    spec = TrafficSpec(warmup_s=20.0, pedestrians=120, anomalies=[TrafficAnomaly(type="jaywalker", start_s=2.0, duration_s=25.0)])
+    from mss_server.world.traffic import Traffic, build_network
+
+    with Traffic(spec, build_network(spec)) as traffic:
+        states = [traffic.state_at(k * STEP_S) for k in range(int(30.0 / STEP_S) + 1)]
+        return states, {entry["type"]: entry for entry in traffic.anomaly_log()}
+
+
+def test_a_jaywalker_walks_onto_its_crossing_while_the_light_shows_it_red(jaywalking):
+    states, log = jaywalking
+    e = log["jaywalker"]
+    pid, (tl, link) = e["vehicle"], (e["signal"], e["link_index"])
+    assert pid.startswith("person.") and e["start_s"] >= 2.0 - 1e-9
+    entered = None
+    for s in states:
+        person = next((p for p in s.persons if p.id == pid), None)
+        if person is None or s.time_s <= e["start_s"]:
+            continue
+        assert person.anomaly == "jaywalker" or s.time_s >= e["end_s"] - STEP_S / 2, s.time_s
+        if "_c" in person.lane_id and person.lane_id.startswith(":"):  # its first instant on a crossing
+            entered = s.time_s
+            # The light of the same simulator step (a state's lanes and lights are both its last step's): red.
+            assert s.signals[tl][link] in "rs", (s.time_s, s.signals[tl])
+            break
+    assert entered is not None, f"{pid} never stepped onto its crossing"
+    # Just before: standing at the kerb, not labelled yet.
+    before = [p for s in states if s.time_s < e["start_s"] - 1e-9 for p in s.persons if p.id == pid][-1]
+    assert before.speed_mps <= 0.2 and before.anomaly == "" and before.lane_id.startswith(":")

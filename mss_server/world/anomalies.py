@@ -1,5 +1,6 @@
-"""Scripted traffic anomalies, done through SUMO's own vehicle controls (never by moving a
-vehicle by hand): speeds, speed factors and speed modes, for a window of the simulation clock.
+"""Scripted traffic anomalies, done through SUMO's own controls (never by moving a vehicle or
+person by hand): speeds, speed factors, speed modes and a pedestrian's type, for a window of
+the simulation clock.
 
 :class:`TrafficAnomalies` is driven by :class:`mss_server.world.traffic.Traffic` after every
 SUMO step once the warm-up is over. Which vehicle does an anomaly is decided at its start
@@ -24,7 +25,12 @@ EMERGENCY_DECEL_MPS2 = 8.0  # a sudden stop brakes at about the emergency decele
 MOVING_MPS = 3.0  # a vehicle that counts as driving when an anomaly picks one
 RED_LIGHT_NEAR_M = 25.0
 SPEEDER_ACCEL_MPS2 = 4.5
-FREE_ROAD_M = 60.0  # a speeder is picked among vehicles with no leader or red light this close  # a red-light runner is picked among vehicles this close to a red light
+FREE_ROAD_M = 60.0  # a speeder is picked among vehicles with no leader or red light this close
+# A jaywalker's type: SUMO's pedestrians cross on red while the red has lasted less than
+# jmDriveAfterRedTime (the junction model's red-light tolerance), so a day's worth is "always".
+JAYWALKER_TYPE = "mss_jaywalker"
+JAYWALKER_RED_TOLERANCE_S = 86_400.0
+WAITING_MPS = 0.2
 
 
 def _order(vid: str) -> tuple:
@@ -40,21 +46,26 @@ class AnomalyRun:
     ended_s: float | None = None
     phase: str = "pending"  # pending → active → done
     saved: tuple[float, float] | None = None  # what the anomaly changed, to restore (speed factor, acceleration)
-    signal: tuple[str, int] | None = None  # a red-light runner's light: (signal id, link index)
+    signal: tuple[str, int] | None = None  # a red-light runner's or jaywalker's light: (signal id, link index)
+    saved_type: str | None = None  # a jaywalker's own person type
 
 
 class TrafficAnomalies:
-    def __init__(self, ls, anomalies: list[TrafficAnomaly], road_edges: set[str]) -> None:
+    def __init__(self, ls, anomalies: list[TrafficAnomaly], road_edges: set[str], pedestrian_type: str = "DEFAULT_PEDTYPE") -> None:
         self._ls = ls
         self._road_edges = road_edges
+        self._pedestrian_type = pedestrian_type
         self.runs = [AnomalyRun(a) for a in sorted(anomalies, key=lambda a: a.start_s)]
-        self.active: dict[str, str] = {}  # vehicle id → anomaly type
+        self.active: dict[str, str] = {}  # vehicle or person id → anomaly type
+        self._crossing_links: dict[str, tuple[str, int]] | None = None  # crossing edge → (signal, link index)
 
     def step(self, t_s: float) -> None:
         ls = self._ls
         ids = set(ls.vehicle.getIDList())
+        persons = set(ls.person.getIDList()) if any(r.spec.type == "jaywalker" and r.phase != "done" for r in self.runs) else set()
         for run in self.runs:
-            if run.phase == "active" and run.vehicle not in ids:  # it left the network
+            present = persons if run.spec.type == "jaywalker" else ids
+            if run.phase == "active" and run.vehicle not in present:  # it left the network
                 self._end(run, t_s, present=False)
             elif run.phase == "active" and t_s >= run.started_s + run.spec.duration_s - 1e-9:
                 self._end(run, t_s, present=True)
@@ -62,7 +73,7 @@ class TrafficAnomalies:
                 self._hold(run, t_s)
         for run in self.runs:
             if run.phase == "pending" and t_s >= run.spec.start_s - 1e-9:
-                vid = self._pick(run.spec, ids)
+                vid = self._pick(run.spec, persons if run.spec.type == "jaywalker" else ids)
                 if vid is not None:
                     self._start(run, vid, t_s)
 
@@ -73,6 +84,8 @@ class TrafficAnomalies:
         busy = set(self.active)
         if a.vehicle is not None:
             return a.vehicle if a.vehicle in ids and a.vehicle not in busy else None
+        if a.type == "jaywalker":
+            return self._pick_jaywalker(ids - busy)
         for vid in sorted(ids - busy, key=_order):
             if vid.startswith("named."):
                 continue  # a scene's own vehicles (a bus a camera rides) keep their role
@@ -99,6 +112,30 @@ class TrafficAnomalies:
                 return vid
         return None
 
+    def _crossing_signal(self, edge: str) -> tuple[str, int] | None:
+        """The signal and link index that control a crossing (an internal edge ``:J_c0``)."""
+        if self._crossing_links is None:
+            self._crossing_links = {}
+            for tl in self._ls.trafficlight.getIDList():
+                for k, links in enumerate(self._ls.trafficlight.getControlledLinks(tl)):
+                    for incoming, outgoing, _ in links:
+                        for lane in (incoming, outgoing):
+                            if lane.startswith(":") and "_c" in lane:
+                                self._crossing_links.setdefault(lane.rsplit("_", 1)[0], (tl, k))
+        return self._crossing_links.get(edge)
+
+    def _pick_jaywalker(self, persons: set[str]) -> str | None:
+        """A pedestrian standing at the kerb (a walking area) whose next step is a crossing
+        that shows it red."""
+        ls = self._ls
+        for pid in sorted(persons, key=_order):
+            if ls.person.getSpeed(pid) > WAITING_MPS or not ls.person.getRoadID(pid).startswith(":"):
+                continue
+            signal = self._crossing_signal(ls.person.getNextEdge(pid))
+            if signal is not None and ls.trafficlight.getRedYellowGreenState(signal[0])[signal[1]] in "rs":
+                return pid
+        return None
+
     # ------------------------------------------------------------------ controls
 
     def _start(self, run: AnomalyRun, vid: str, t_s: float) -> None:
@@ -119,6 +156,13 @@ class TrafficAnomalies:
             tls = ls.vehicle.getNextTLS(vid)
             run.signal = (tls[0][0], int(tls[0][1])) if tls else None
             ls.vehicle.setSpeedMode(vid, SPEED_MODE_IGNORE_SIGNALS)
+        elif kind == "jaywalker":
+            if JAYWALKER_TYPE not in ls.vehicletype.getIDList():
+                ls.vehicletype.copy(self._pedestrian_type, JAYWALKER_TYPE)
+                ls.vehicletype.setParameter(JAYWALKER_TYPE, "junctionModel.jmDriveAfterRedTime", str(JAYWALKER_RED_TOLERANCE_S))
+            run.signal = self._crossing_signal(ls.person.getNextEdge(vid))
+            run.saved_type = ls.person.getTypeID(vid)
+            ls.person.setType(vid, JAYWALKER_TYPE)
 
     def _hold(self, run: AnomalyRun, t_s: float) -> None:
         if run.spec.type == "sudden_stop" and self._ls.vehicle.getSpeed(run.vehicle) < 0.05:
@@ -138,9 +182,12 @@ class TrafficAnomalies:
         if kind == "speeding":
             ls.vehicle.setAccel(vid, run.saved[1])
             ls.vehicle.setSpeedFactor(vid, run.saved[0])
+        if kind == "jaywalker":
+            ls.person.setType(vid, run.saved_type)
 
     def log(self) -> list[dict]:
-        """Every anomaly that started: type, vehicle, start and end on the simulation clock."""
+        """Every anomaly that started: type, vehicle (or a jaywalker's person), start and end on
+        the simulation clock, and the light a red-light runner or jaywalker ran."""
         return [{"type": r.spec.type, "vehicle": r.vehicle, "start_s": r.started_s, "end_s": r.ended_s,
                  **({"signal": r.signal[0], "link_index": r.signal[1]} if r.signal else {})}
                 for r in self.runs if r.started_s is not None]

@@ -270,6 +270,7 @@ class PersonState:
     speed_mps: float
     lane_id: str = ""  # the sidewalk, walking area or crossing lane it is on (":…_c0_0": a crossing)
     walked_m: float = 0.0  # distance walked since it appeared, summed over SUMO steps (drives the gait)
+    anomaly: str = ""  # the scripted anomaly it is in now (a jaywalker), "" none
 
 
 @dataclass(frozen=True)
@@ -448,7 +449,7 @@ class Traffic:
             if spec.anomalies:
                 from mss_server.world.anomalies import TrafficAnomalies
 
-                self._anomalies = TrafficAnomalies(libsumo, spec.anomalies, set(self._road_edges))
+                self._anomalies = TrafficAnomalies(libsumo, spec.anomalies, set(self._road_edges), _PEDESTRIAN_TYPE)
         except BaseException:
             self.close()
             raise
@@ -721,7 +722,8 @@ class Traffic:
             yaw = _yaw_from_sumo_angle(ls.person.getAngle(pid))
             # Like vehicles, a person is placed by its front.
             centre = _readonly(np.array([x - self._person_half_m * math.cos(yaw), y - self._person_half_m * math.sin(yaw), z]))
-            persons[pid] = PersonState(pid, centre, yaw, ls.person.getSpeed(pid), ls.person.getLaneID(pid), self._walked.get(pid, 0.0))
+            persons[pid] = PersonState(pid, centre, yaw, ls.person.getSpeed(pid), ls.person.getLaneID(pid), self._walked.get(pid, 0.0),
+                                       anomaly=self._anomalies.active.get(pid, "") if self._anomalies is not None else "")
         signals = {tl: ls.trafficlight.getRedYellowGreenState(tl) for tl in self._tl_ids}
         return _Snapshot(now_ms, vehicles, persons, signals)
 
