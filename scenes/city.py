@@ -71,9 +71,39 @@ def _streets(net, holes: list) -> tuple[list[SceneObject], list]:
     return [o for o in objects if o is not None], [l for l in net.lanes if l.kind == "sidewalk"]
 
 
-def _building(rng: random.Random, footprint: Polygon, height: float, facades: dict, windows_lit: list, windows_dark: list) -> None:
+SHOP_SIGN_RGB = [(180, 40, 40), (30, 80, 160), (230, 180, 30), (40, 130, 70), (235, 235, 230), (30, 30, 34)]
+
+
+def _shopfronts(footprint: Polygon, shops: dict) -> None:
+    """The ground floor of a street: shop windows 2.4 m wide between piers, a door now and
+    then, and a sign band above each shop. Its own random stream (from the footprint), so the
+    city's layout, drawn from the shared one, stays as it was."""
+    x0, y0, x1, y1 = footprint.bounds
+    rng = random.Random(int(x0 * 1000) * 7919 + int(y0 * 1000))
+    for (ax, ay), (bx, by), (nx, ny) in (((x0, y0), (x1, y0), (0, -1)), ((x1, y0), (x1, y1), (1, 0)), ((x1, y1), (x0, y1), (0, 1)), ((x0, y1), (x0, y0), (-1, 0))):
+        length = math.hypot(bx - ax, by - ay)
+        yaw = math.atan2(by - ay, bx - ax)
+        bays = int(length // 3.0)
+        shop_bays = 0
+        for k in range(bays):
+            if shop_bays == 0:  # a new shop: 2–4 bays under one sign
+                shop_bays, sign = rng.randint(2, 4), rng.randrange(len(SHOP_SIGN_RGB))
+                start = k
+            s = (k + 0.5) * length / bays
+            px, py = ax + (bx - ax) * s / length + nx * 0.03, ay + (by - ay) * s / length + ny * 0.03
+            door = k == start and rng.random() < 0.6
+            shops["door" if door else ("lit" if rng.random() < 0.6 else "dark")].append(
+                pg.facade_quad(1.2 if door else 2.4, 2.2 if door else 2.3, (px, py, 1.1 if door else 1.45), yaw))
+            sx, sy = ax + (bx - ax) * s / length + nx * 0.05, ay + (by - ay) * s / length + ny * 0.05
+            shops.setdefault(f"sign_{sign}", []).append(pg.facade_quad(length / bays + 0.02, 0.55, (sx, sy, 2.95), yaw))
+            shop_bays -= 1
+
+
+def _building(rng: random.Random, footprint: Polygon, height: float, facades: dict, windows_lit: list, windows_dark: list,
+              shops: dict) -> None:
     color = rng.randrange(len(FACADES))
     facades.setdefault(color, []).append(pg.prism(footprint, 0.0, height))
+    _shopfronts(footprint, shops)
     x0, y0, x1, y1 = footprint.bounds
     floors = int((height - 1.0) // 3.2)
     for (ax, ay), (bx, by), (nx, ny) in (((x0, y0), (x1, y0), (0, -1)), ((x1, y0), (x1, y1), (1, 0)), ((x1, y1), (x0, y1), (0, 1)), ((x0, y1), (x0, y0), (-1, 0))):
@@ -92,6 +122,7 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
     facades: dict[int, list] = {}
     lit, dark, plazas, grass, trunks, crowns, furniture = [], [], [], [], [], [], []
     roofs = []
+    shops: dict[str, list] = {"lit": [], "dark": [], "door": []}
     for i in range(spec.grid_x - 1):
         for j in range(spec.grid_y - 1):
             block = rect(i * spec.block_m + inset, j * spec.block_m + inset, (i + 1) * spec.block_m - inset, (j + 1) * spec.block_m - inset)
@@ -114,7 +145,7 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
                     continue  # an open lot
                 height = rng.choice([9.6, 12.8, 16.0, 22.4, 28.8, 38.4])
                 footprint = rect(bx0 + 1, by0 + 1, bx1 - 1, by1 - 1)
-                _building(rng, footprint, height, facades, lit, dark)
+                _building(rng, footprint, height, facades, lit, dark, shops)
                 fx0, fy0, fx1, fy1 = footprint.bounds
                 roofs.append((footprint.centroid.x, footprint.centroid.y, height, fx1 - fx0, fy1 - fy0))
     split = {c: [pg.split_top(m) for m in meshes] for c, meshes in facades.items()}
@@ -128,12 +159,19 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
     objects += [
         pg.merged_object("windows_lit", lit, "building", color_rgb=(255, 225, 160) if night else (70, 90, 110), roughness=0.05, emissive=True),
         pg.merged_object("windows", dark, "building", color_rgb=(55, 70, 85), roughness=0.05),
+        pg.merged_object("shop_windows_lit", shops["lit"], "building", color_rgb=(255, 235, 190) if night else (75, 92, 108), roughness=0.05,
+                         emissive=True),
+        pg.merged_object("shop_windows", shops["dark"], "building", color_rgb=(45, 55, 65), roughness=0.05),
+        pg.merged_object("shop_doors", shops["door"], "building", color_rgb=(60, 64, 70), roughness=0.3, texture="metal"),
         pg.merged_object("plazas", plazas, "sidewalk", color_rgb=(190, 185, 175), roughness=0.8, texture="paving", texture_scale_m=1.25, texture_seed=1),
         pg.merged_object("lawns", grass, "vegetation", color_rgb=(80, 130, 60), roughness=0.9, texture="grass", texture_scale_m=1.0),
         pg.merged_object("park_trunks", trunks, "vegetation", casts_shadow=True, color_rgb=(95, 72, 50), roughness=0.95, texture="bark"),
         pg.merged_object("park_crowns", crowns, "vegetation", casts_shadow=True, color_rgb=(60, 115, 50), roughness=0.8, texture="foliage", texture_scale_m=1.5),
         pg.merged_object("benches", furniture, "furniture", casts_shadow=True, color_rgb=(120, 85, 55), texture="wood"),
     ]
+    # Shop signs, one object per colour; lit at night.
+    objects += [pg.merged_object(f"shop_signs_{k}", shops[f"sign_{k}"], "building", color_rgb=rgb, roughness=0.4, emissive=True)
+                for k, rgb in enumerate(SHOP_SIGN_RGB) if shops.get(f"sign_{k}")]
     return [o for o in objects if o is not None], roofs
 
 
@@ -187,7 +225,7 @@ DAY_EXPOSURE_EV = -1.2
 NIGHT_EXPOSURE_EV = 0.5
 OUTER_RINGS = 2  # blocks of static surroundings beyond the simulated grid, each side
 SKYLINE_M = (650.0, 1150.0)  # distance of the skyline's towers from the centre
-GROUND_M = 1800.0  # the ground reaches this far from the grid (the default far plane is 2 km)
+GROUND_M = 1800.0  # the ground reaches this far from the grid (within the cameras' far plane, the scene's extent)
 OUTER_FACADES = [((92, 98, 110), "glass_facade"), ((150, 140, 122), "glass_facade"), ((110, 120, 118), "glass_facade")]
 
 
