@@ -1,8 +1,8 @@
 """People in Blender: one object per person on screen, its mesh, UVs and texture atlas
 those of the person's identity (:mod:`scenes.people`), posed by rewriting its vertices.
 
-An object is ONE mesh with ONE material (what a CPU render pays for is objects, not
-triangles): the Principled BSDF reads the identity's atlas, and Workbench's texture colour
+An object is ONE mesh with ONE material (a CPU render pays per object and per triangle):
+the Principled BSDF reads the identity's atlas, and Workbench's texture colour
 mode shows the same image. A person who leaves keeps their object hidden, so coming back
 costs nothing; beyond :data:`SPARE_OBJECTS` hidden ones the longest unused are deleted with
 their mesh, material and image, which bounds the memory of a city whose walkers never return.
@@ -104,7 +104,7 @@ class _Person:
     identity: int
     obj: bpy.types.Object
     model: PersonModel
-    shadow_mesh: bpy.types.Mesh | None = None  # the coarse copy that casts Workbench's planar shadow
+    shadow_local: np.ndarray | None = None  # the shadow proxy posed as the person is (person frame)
     pose_key: tuple | None = None
     bounds: np.ndarray | None = None  # 2×3: the posed mesh's lowest and highest corner (person frame)
     world_from_entity: np.ndarray | None = None
@@ -127,6 +127,8 @@ class PeoplePool:
         self.far: list[_Person] = []  # drawn by their decimated mesh in the render call under way
         self._far_rest: dict[int, tuple[np.ndarray, np.ndarray, bpy.types.Mesh]] = {}  # identity → rest vertices, skin weights, mesh
         self._decimating: bpy.types.Scene | None = None
+        self._shadow_object: bpy.types.Object | None = None  # every person's planar shadow (_cast_shadows)
+        self._shadow_layout: tuple = ()
         # Off by default: ground truth (mss_server/ground_truth.py) measures the full mesh, so a
         # far copy's silhouette would miss the labels' exact agreement by edge pixels. On, it
         # saves a fifth of a 200-person hall frame (docs/people.md).
@@ -168,12 +170,7 @@ class PeoplePool:
         self.scene.collection.objects.link(obj)
         obj.material_slots[0].link = "OBJECT"
         obj.material_slots[0].material = self._material(identity)
-        shadow_mesh = None
-        if self.shadows.enabled:
-            v, f, _ = model.shadow_proxy
-            shadow_mesh = scene_build.mesh_from_arrays(f"person_{identity}_shadow", v.astype(np.float32), f, np.zeros(len(f), np.int32), 1)
-            self.shadows.cast(obj, mesh=shadow_mesh)  # on the plane of the person's feet
-        return _Person(identity, obj, model, shadow_mesh, mesh=mesh)
+        return _Person(identity, obj, model, mesh=mesh)
 
     # -- coming and going ----------------------------------------------------------------------
     def _acquire(self, state: EntityState, identity: int) -> _Person:
@@ -203,11 +200,8 @@ class PeoplePool:
             if not spares:
                 del self.spare[identity]
             mesh = old.mesh
-            self.shadows.forget(old.obj)
             bpy.data.objects.remove(old.obj)
             bpy.data.meshes.remove(mesh)
-            if old.shadow_mesh is not None:
-                bpy.data.meshes.remove(old.shadow_mesh)
             if old.far_mesh is not None:
                 bpy.data.meshes.remove(old.far_mesh)
             if not any(p.identity == identity for p in self.active.values()) and identity not in self.spare:
@@ -240,14 +234,57 @@ class PeoplePool:
                 mesh.update()
                 person.bounds = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
                 person.pose = dict(state.joints)
-                if person.shadow_mesh is not None:
-                    scene_build.set_positions(person.shadow_mesh, person.model.shadow_posed(state.joints))
-                    person.shadow_mesh.update()
+                if self.shadows.enabled:
+                    person.shadow_local = person.model.shadow_posed(state.joints)
                 person.pose_key = key
+        self._cast_shadows()
+
+    def _cast_shadows(self) -> None:
+        """Every person's Workbench planar shadow (planar_shadows.py: a coarse copy squashed
+        onto the plane of the feet along the light; for a person the 96-triangle proxy, posed
+        as they are) in ONE object, rebuilt when people come or go: Workbench on the CPU pays
+        for each object it draws, and a shadow needs no label of its own."""
+        if not self.shadows.enabled:
+            return
+        persons = list(self.active.values())
+        obj = self._shadow_object
+        if not persons:
+            if obj is not None:
+                obj.hide_render = True
+            return
+        verts = []
+        for p in persons:
+            M = p.world_from_entity
+            A = ground_from_world(self.shadows.direction, round(float(M[2, 3]), 2)) @ M  # cm steps, as planar_shadows does
+            verts.append(p.shadow_local @ A[:3, :3].T + A[:3, 3])
+        verts = np.concatenate(verts).astype(np.float32)
+        layout = tuple(id(p) for p in persons)
+        if obj is None or layout != self._shadow_layout:
+            faces, offset = [], 0
+            for p in persons:
+                v, f, _ = p.model.shadow_proxy
+                faces.append(f + offset)
+                offset += len(v)
+            faces = np.concatenate(faces)
+            mesh = scene_build.mesh_from_arrays("people_shadows", verts, faces, np.zeros(len(faces), np.int32), 1)
+            if obj is None:
+                obj = self._shadow_object = bpy.data.objects.new("shadow:people", mesh)
+                self.shadows.collection.objects.link(obj)
+            else:
+                old, obj.data = obj.data, mesh
+                bpy.data.meshes.remove(old)
+            obj.material_slots[0].link = "OBJECT"
+            obj.material_slots[0].material = self.shadows.material
+            self._shadow_layout = layout
+        else:
+            scene_build.set_positions(obj.data, verts)
+            obj.data.update()
+        obj.hide_render = False
 
     # -- what a render call draws ------------------------------------------------------------
     def cull(self, views: list[CameraView]) -> None:
-        """Hide the people whom none of ``views`` can see, nor their shadows (EntityPool.cull)."""
+        """Hide the people whom none of ``views`` can see (EntityPool.cull); their shadows stay
+        (one object for all, _cast_shadows)."""
         self.uncull()
         persons = [p for p in self.active.values() if p.bounds is not None]
         if not persons:
@@ -255,13 +292,10 @@ class PeoplePool:
         worlds = np.stack([p.world_from_entity for p in persons])
         corners = box_corners(np.stack([p.bounds for p in persons]), worlds)
         seen = in_any_view(corners, views)
-        if self.shadows.enabled:
-            seen |= in_any_view(shadow_corners(self.shadows, corners, [None] * len(persons), worlds), views)
         small = screen_size_px(corners, views) < FAR_BELOW_PX if self.level_of_detail else np.zeros(len(persons), bool)
         for person, visible, far in zip(persons, seen, small):
             if not visible:
                 person.obj.hide_render = True
-                self.shadows.cast(person.obj, mesh=person.shadow_mesh)  # hides its shadow
                 self.culled.append(person)
             elif far:
                 person.obj.data = self._posed_far_mesh(person)
@@ -270,7 +304,6 @@ class PeoplePool:
     def uncull(self) -> None:
         for person in self.culled:
             person.obj.hide_render = False
-            self.shadows.cast(person.obj, mesh=person.shadow_mesh)
         self.culled = []
         for person in self.far:
             person.obj.data = person.mesh

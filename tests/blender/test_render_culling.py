@@ -79,7 +79,9 @@ def test_culling_changes_no_pixel_and_keeps_a_shadow_that_falls_into_view(render
     renderer.set_world_state(state)
     pool = renderer._pool
     pool.cull([VIEW])
-    assert {p.obj.pass_index for p in pool.people.culled} == {12}  # only the walker behind the camera
+    # The walker behind the camera and the one beside it: its shadow alone is in view, drawn by
+    # the people's shadow object, which is never culled.
+    assert {p.obj.pass_index for p in pool.people.culled} == {12, 13}
     pool.uncull()
     passes = frozenset({RenderPass.RGB, RenderPass.INSTANCE, RenderPass.DEPTH})
     quality = RenderQuality(engine="workbench")
