@@ -133,7 +133,7 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
                 for _ in range(14):
                     x, y = rng.uniform(x0 + 3, x1 - 3), rng.uniform(y0 + 3, y1 - 3)
                     trunks.append(pg.cylinder(0.25, 3.5, (x, y, 0.0), 8))
-                    crowns.append(pg.sphere(rng.uniform(2.0, 3.2), (x, y, 5.0), 1))
+                    crowns.append(pg.crown(rng.uniform(2.0, 3.2), (x, y, 5.0)))
                 for k in range(4):
                     furniture.append(pg.box((1.8, 0.5, 0.45), (x0 + 8 + k * 10, y0 + 4, 0.22)))
                 continue
@@ -191,7 +191,7 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
                 lights.append(PointLight(position_m=(float(lamp[0]), float(lamp[1]), 6.6), power_w=1500.0))
             else:
                 trunks.append(pg.cylinder(0.18, 3.0, (*base, SIDEWALK_HEIGHT_M), 8))
-                crowns.append(pg.sphere(rng.uniform(1.6, 2.2), (*base, 4.6), 1))
+                crowns.append(pg.crown(rng.uniform(1.6, 2.2), (*base, 4.6)))
             if k % 3 == 1:
                 bins.append(pg.cylinder(0.25, 0.9, (*(base - out * 0.3 + np.array([math.cos(heading), math.sin(heading)]) * 2.0), SIDEWALK_HEIGHT_M), 10))
     seen, lamps, housings = set(), [], []

@@ -91,7 +91,7 @@ def _outside(floor: Polygon, openings, seed: int) -> list:
     trunks, crowns = [], []
     for k, xt in enumerate(np.arange(x0 - 70, x1 + 70, 12.0)):
         trunks.append(pg.cylinder(0.18, 3.0, (xt, yk + 1.0, 0.0), 8))
-        crowns.append(pg.sphere(rng.uniform(1.6, 2.2), (xt, yk + 1.0, 4.6), 1))
+        crowns.append(pg.crown(rng.uniform(1.6, 2.2), (xt, yk + 1.0, 4.6)))
     # The corridor behind the east opening: floor, two walls, an end wall and a ceiling at door height.
     corridor: dict[str, list] = {"floor": [], "ceiling": [], "walls": []}
     for p in getattr(openings, "geoms", [openings]):

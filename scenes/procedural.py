@@ -8,6 +8,7 @@ the renderer: object count, not triangle count, is what costs on the CPU (design
 from __future__ import annotations
 
 import math
+import zlib
 
 import numpy as np
 import trimesh
@@ -67,6 +68,23 @@ def cylinder(radius: float, height: float, base_center, sections: int = 12) -> t
 def sphere(radius: float, center, subdivisions: int = 1) -> trimesh.Trimesh:
     m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=radius)
     m.apply_translation(center)
+    return m
+
+
+def crown(radius: float, center, subdivisions: int = 2) -> trimesh.Trimesh:
+    """A tree's crown: an icosphere made lumpy by a few random lobes (seeded by where it
+    stands, so the same tree looks the same in every build) and flattened below, as foliage
+    hangs — instead of a ball."""
+    m = trimesh.creation.icosphere(subdivisions=subdivisions, radius=1.0)
+    u = np.asarray(m.vertices)
+    rng = np.random.default_rng(zlib.crc32(repr([round(float(c), 2) for c in center]).encode()))
+    lobes = rng.normal(size=(7, 3))
+    lobes /= np.linalg.norm(lobes, axis=1, keepdims=True)
+    bumps = np.cos(rng.uniform(2.0, 4.5, 7)[None, :] * (u @ lobes.T) + rng.uniform(0, 2 * np.pi, 7)[None, :]).mean(axis=1)
+    r = 1.0 + 0.35 * bumps
+    v = u * r[:, None]
+    v[:, 2] = np.where(v[:, 2] < -0.55, -0.55 + 0.5 * (v[:, 2] + 0.55), v[:, 2]) * 0.92  # a flatter underside
+    m = trimesh.Trimesh(v * radius + np.asarray(center, float), m.faces, process=False)
     return m
 
 
