@@ -228,7 +228,7 @@ def test_label_colours_are_the_palette():
     semantic = np.random.default_rng(1).integers(0, len(PALETTE_RGB), (37, 53)).astype(np.uint8)
     assert np.array_equal(controller.label_colours(semantic), colorize(semantic))
     with pytest.raises(ValueError, match="not a class id"):
-        controller.label_colours(np.full((2, 2), 12, np.uint8))
+        controller.label_colours(np.full((2, 2), len(PALETTE_RGB), np.uint8))
 
 
 def test_fps_meter_and_missing_passes():
