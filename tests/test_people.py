@@ -183,9 +183,6 @@ def test_lips_and_irises_are_darker_than_the_skin_of_every_tone():
         assert texel("left_eye") @ luma < 0.5 * skin  # the pupil and iris
 
 
-@pytest.mark.xfail(strict=True, reason="scenes/people/model.py's _snap looks for a body VERTEX within 2 cm of each "
-                   "face ray; the 1,100-triangle head has none for half the builds, so eyes and mouth sit inside the "
-                   "head (painted at its sides and back), and the eyes are 11 cm apart (head_point y=±0.031 H)")
 def test_face_features_lie_on_the_front_of_the_face_with_human_spacing():
     for i in _one_per_build_and_skin():
         m = people.person_model(i)

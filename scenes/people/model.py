@@ -31,6 +31,7 @@ RECTS: dict[str, tuple[int, int, int, int]] = {
 }
 FACE_GAIN = 2.5  # the head's map gives the face 2.5× the texels of its back
 U_MARGIN = 0.05  # azimuth painted beyond [0, 1] on each side, for the faces across the seam
+EYE_HALF_SPACING = 0.018  # eye centres ±3.2 cm off the midline at 1.75 m (interpupillary ~6.3 cm), fraction of the height
 SHADOW_PROXY_FACES = 96  # a planar shadow needs the outline, not the folds (benchmarks/workbench_look.py)
 
 # How far each garment stands off the skin (metres).
@@ -185,17 +186,25 @@ def _skirt(z_top, z_bottom, top_half, bottom_half, cx, sections=20) -> tuple[tri
     return m, frac
 
 
-def _snap(vertices: np.ndarray, point: np.ndarray, direction: np.ndarray, radius: float) -> np.ndarray:
-    """The vertex nearest the ray from ``point`` along ``direction``, furthest along it: a
-    point on the surface in front of a feature (an eye on the face, not inside the head)."""
-    r = vertices - point
-    along = r @ direction
-    off = np.linalg.norm(r - along[:, None] * direction, axis=1)
-    near = off < radius
-    if not near.any():
+def _snap(vertices: np.ndarray, faces: np.ndarray, point: np.ndarray, direction: np.ndarray) -> np.ndarray:
+    """Where the ray from ``point`` along ``direction`` leaves the closed surface last: the
+    point on the skin in front of a feature (an eye on the face, not inside the head).
+    Möller–Trumbore against every triangle; ``point`` itself when the ray misses."""
+    a = vertices[faces[:, 0]]
+    e1, e2 = vertices[faces[:, 1]] - a, vertices[faces[:, 2]] - a
+    p = np.cross(direction, e2)
+    det = np.einsum("ij,ij->i", e1, p)
+    ok = np.abs(det) > 1e-15
+    inv = 1.0 / np.where(ok, det, 1.0)
+    s = point - a
+    bu = np.einsum("ij,ij->i", s, p) * inv
+    q = np.cross(s, e1)
+    bv = (q @ direction) * inv
+    t = np.einsum("ij,ij->i", q, e2) * inv
+    hit = ok & (bu >= 0) & (bv >= 0) & (bu + bv <= 1) & (t > 0)
+    if not hit.any():
         return point
-    k = np.nonzero(near)[0][np.argmax(along[near])]
-    return vertices[k].copy()
+    return point + t[hit].max() * direction
 
 
 class PersonModel:
@@ -246,23 +255,24 @@ class PersonModel:
             return np.array([x * hs, y * hs, hz + (z - 0.865) * hs]) * H
 
         fwd, left = np.array([1.0, 0, 0]), np.array([0, 1.0, 0])
-        bv = body_v
+        bv, bf = body_v, base.faces
+        eye_y = EYE_HALF_SPACING
         self.features = {
-            "nose": _snap(bv, head_point(0.0, 0.0, 0.913), fwd, 0.012 * H),
-            "left_eye": _snap(bv, head_point(0.0, 0.031, 0.927), fwd, 0.012 * H),
-            "right_eye": _snap(bv, head_point(0.0, -0.031, 0.927), fwd, 0.012 * H),
-            "mouth": _snap(bv, head_point(0.0, 0.0, 0.887), fwd, 0.012 * H),
-            "left_ear": _snap(bv, head_point(-0.004, 0.0, 0.922), left, 0.012 * H),
-            "right_ear": _snap(bv, head_point(-0.004, 0.0, 0.922), -left, 0.012 * H),
+            "nose": _snap(bv, bf, head_point(0.0, 0.0, 0.913), fwd),
+            "left_eye": _snap(bv, bf, head_point(0.0, eye_y, 0.927), fwd),
+            "right_eye": _snap(bv, bf, head_point(0.0, -eye_y, 0.927), fwd),
+            "mouth": _snap(bv, bf, head_point(0.0, 0.0, 0.887), fwd),
+            "left_ear": _snap(bv, bf, head_point(-0.004, 0.0, 0.922), left),
+            "right_ear": _snap(bv, bf, head_point(-0.004, 0.0, 0.922), -left),
         }
         face_uv = {}
         for name, p in self.features.items():
             u, v = _cylinder_uv(p[None], *axes["head"])
             face_uv[name] = (float(u[0]), float(v[0]))
-        eyebrow = head_point(0.0, 0.031, 0.944)
-        u, v = _cylinder_uv(_snap(bv, eyebrow, fwd, 0.012 * H)[None], *axes["head"])
+        eyebrow = head_point(0.0, eye_y, 0.944)
+        u, v = _cylinder_uv(_snap(bv, bf, eyebrow, fwd)[None], *axes["head"])
         face_uv["brow"] = (float(u[0]), float(v[0]))
-        chin = _snap(bv, head_point(0.0, 0.0, 0.872), fwd, 0.014 * H)
+        chin = _snap(bv, bf, head_point(0.0, 0.0, 0.872), fwd)
         face_uv["chin"] = tuple(float(c[0]) for c in _cylinder_uv(chin[None], *axes["head"]))
         self.layout = Layout(axes, face_uv)
         self.joints = skeleton.DOFS  # truthy: the model is posed by joint angles
