@@ -64,10 +64,12 @@ def _tint(rgb, strength: float) -> tuple[float, float, float]:
     return tuple(float(x) for x in strength * c / c.mean())
 
 
-# Levels chosen by eye and by the mean luma of the scene cameras' renders (docs/scenes.md):
-# the outdoor key is the default light's, the hall's fill is what lifts its ceiling from near
-# black to the grey of a lit white ceiling in a photograph.
-KEY_OUTDOOR = 0.55
+# Levels chosen by eye, by the mean luma of the scene cameras' renders and by OpenCV's HOG
+# people detector on 80 close-ups (benchmarks/people.py --faces-only, docs/scenes.md): a hard,
+# specular sun over a low ambient gives bodies the shading that detectors key on (HOG recall
+# 0.54 with a soft key and more sky, 0.68 so; Blender's camera-following light 0.83); the
+# hall's fill is what lifts its ceiling from near black to the grey of a lit white ceiling.
+KEY_OUTDOOR = 0.62
 KEY_INDOOR = 0.42
 OVERHEAD_ELEVATION_DEG = 62.0
 
@@ -89,8 +91,8 @@ def studio_light_for(lighting: Lighting) -> StudioLight:
     low = min(1.0, max(lighting.sun_elevation_deg, 1.0) / 25.0)
     sun_rgb = np.array([255.0, 244.0, 229.0]) * low + np.array([255.0, 190.0, 140.0]) * (1.0 - low)
     lamps = (
-        StudioLamp(sun, _tint(sun_rgb, KEY_OUTDOOR * (0.6 + 0.4 * low)), (0.3, 0.3, 0.3), 0.3),
-        StudioLamp((0.0, 0.0, 1.0), _tint(lighting.sky_rgb, 0.16), (0.0, 0.0, 0.0), 1.0),
+        StudioLamp(sun, _tint(sun_rgb, KEY_OUTDOOR * (0.6 + 0.4 * low)), (0.6, 0.6, 0.6), 0.0),
+        StudioLamp((0.0, 0.0, 1.0), _tint(lighting.sky_rgb, 0.12), (0.0, 0.0, 0.0), 1.0),
         StudioLamp((0.0, 0.0, -1.0), _tint((120, 125, 110), 0.07), (0.0, 0.0, 0.0), 1.0),
     )
-    return StudioLight(_tint(lighting.sky_rgb, 0.12), lamps)
+    return StudioLight(_tint(lighting.sky_rgb, 0.07), lamps)
