@@ -71,7 +71,7 @@ def sphere(radius: float, center, subdivisions: int = 1) -> trimesh.Trimesh:
     return m
 
 
-def crown(radius: float, center, subdivisions: int = 2) -> trimesh.Trimesh:
+def crown(radius: float, center, subdivisions: int = 1) -> trimesh.Trimesh:
     """A tree's crown: an icosphere made lumpy by a few random lobes (seeded by where it
     stands, so the same tree looks the same in every build) and flattened below, as foliage
     hangs — instead of a ball."""
