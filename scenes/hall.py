@@ -154,7 +154,7 @@ def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
             return float(x), float(y)
 
         mid = on_wall(length / 2, 0.012)
-        skirting.append(pg.box((length, 0.024, 0.12), (*mid, 0.06), yaw))
+        skirting.append(pg.facade_quad(length, 0.12, (*mid, 0.06), yaw))
         panelling.append(pg.facade_quad(length, 1.08, (*on_wall(length / 2, 0.008), 0.66), yaw))
         # Windows between 3.4 and 5.4 m, 1.8 m wide, one per 3 m of wall, with mullions.
         for k in range(int((length - 1.0) // 3.0)):
@@ -162,13 +162,14 @@ def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
             x, y = on_wall(s_m, 0.01)
             panes.append(pg.facade_quad(1.8, 2.0, (x, y, 4.4), yaw))
             fx, fy = on_wall(s_m, 0.03)
-            frames += [pg.box((1.9, 0.05, 0.08), (fx, fy, z), yaw) for z in (3.38, 5.42)]
-            frames += [pg.box((0.06, 0.05, 2.0), (*on_wall(s_m + ds, 0.03), 4.4), yaw) for ds in (-0.93, 0.0, 0.93)]
+            # Flat frames and mullions just in front of the pane: two triangles each (boxes cost 17 ms a frame).
+            frames += [pg.facade_quad(1.9, 0.08, (fx, fy, z), yaw) for z in (3.38, 5.42)]
+            frames += [pg.facade_quad(0.06, 2.0, (*on_wall(s_m + ds, 0.03), 4.4), yaw) for ds in (-0.93, 0.0, 0.93)]
         # Closed doors (offices, toilets) on long runs, away from the corners.
         if length > 8.0:
             for s_m in sorted(rng.sample([float(v) for v in np.arange(2.0, length - 2.0, 2.5)], k=min(2, int(length // 8)))):
                 doors.append(pg.box((1.0, 0.05, 2.1), (*on_wall(s_m, 0.025), 1.05), yaw))
-                door_frames.append(pg.box((1.2, 0.03, 2.2), (*on_wall(s_m, 0.015), 1.1), yaw))
+                door_frames.append(pg.facade_quad(1.2, 2.2, (*on_wall(s_m, 0.015), 1.1), yaw))
         # Posters at eye height.
         for s_m in np.arange(1.5, length - 1.0, 4.0):
             if rng.random() < 0.45:
