@@ -5,8 +5,10 @@ scene load) forgets it, so ``use`` creates it again when it is missing."""
 
 from __future__ import annotations
 
+import atexit
 import json
 import os
+import shutil
 import tempfile
 
 import bpy
@@ -14,7 +16,8 @@ import bpy
 from scenes.studio_light import StudioLamp, StudioLight
 
 PROPERTY = "mss_studio_light"  # a scene's light, as JSON, set by scene_build
-_DIR = tempfile.mkdtemp(prefix="mss_studio_")
+_DIR = tempfile.mkdtemp(prefix="mss_studio_")  # the .sl files Blender reads; gone when the process ends
+atexit.register(shutil.rmtree, _DIR, ignore_errors=True)
 
 
 def store(scene: bpy.types.Scene, light: StudioLight) -> None:

@@ -42,10 +42,11 @@ def _assert_same(batch, single):
             continue
         assert a.dtype == b.dtype and a.shape == b.shape, p
         if p is RenderPass.RGB and not np.array_equal(a, b):
-            # Workbench's view-dependent specular term may round one level apart in a few
-            # pixels of the views after the first (measured; nothing else differs)
+            # Workbench's view-dependent specular term may round apart in a few pixels of the
+            # views after the first: one level with the default light's specular 0.3, two with
+            # the scenes' sun at 0.6 (scenes/studio_light.py; measured; nothing else differs)
             diff = np.abs(a.astype(np.int16) - b)
-            assert diff.max() == 1 and (diff > 0).mean() < 0.01, f"{batch.view.name}: rgb differs by up to {diff.max()}"
+            assert diff.max() <= 2 and (diff > 0).mean() < 0.01, f"{batch.view.name}: rgb differs by up to {diff.max()} in {(diff > 0).mean():.2%}"
             continue
         assert np.array_equal(a, b), f"{batch.view.name}: {p.value} differs in {(a != b).sum()} values"
 
