@@ -137,6 +137,11 @@ _DOF_INDEX = {n: k for k, n in enumerate(_DOF_NAMES)}
 # Each bone's own rotations, in DOFS order (at most two per bone), and the bones by depth in
 # the tree, so a level's transforms are one batched product with their parents'.
 _BONE_DOFS = [[k for k in range(len(_DOF_NAMES)) if _DOF_BONE[k] == b] for b in range(len(BONE_NAMES))]
+# The same padded to a rectangle with an extra index past the last DOF, whose rotation is the
+# identity: a bone's rotation is then one batched product for all bones (an exact identity
+# changes nothing, so the result is the unpadded product's, bit for bit).
+_IDENTITY_DOF = len(_DOF_NAMES)
+_BONE_DOF_TABLE = np.array([dofs + [_IDENTITY_DOF] * (max(map(len, _BONE_DOFS)) - len(dofs)) for dofs in _BONE_DOFS])
 
 
 def _depth(k: int) -> int:
@@ -164,9 +169,10 @@ def bone_transforms(pivots: dict[str, np.ndarray], pose: dict[str, float]) -> np
     mesh exactly."""
     theta = _angles(pose) * _DOF_SIGN
     c, s = np.cos(theta), np.sin(theta)
-    R = np.zeros((len(theta), 3, 3))
+    R = np.zeros((len(theta) + 1, 3, 3))
+    R[_IDENTITY_DOF] = np.eye(3)
     for axis, (i, j) in enumerate(((1, 2), (0, 2), (0, 1))):  # the plane each axis turns
-        sel = _DOF_AXIS == axis
+        sel = np.nonzero(_DOF_AXIS == axis)[0]
         R[sel, axis, axis] = 1.0
         R[sel, i, i] = c[sel]
         R[sel, j, j] = c[sel]
@@ -174,16 +180,14 @@ def bone_transforms(pivots: dict[str, np.ndarray], pose: dict[str, float]) -> np
         sign = -1.0 if axis != 1 else 1.0
         R[sel, i, j] = sign * s[sel]
         R[sel, j, i] = -sign * s[sel]
-    own = np.tile(np.eye(4), (len(BONE_NAMES), 1, 1))
+    Rb = R[_BONE_DOF_TABLE[:, 0]]
+    for column in range(1, _BONE_DOF_TABLE.shape[1]):
+        Rb = Rb @ R[_BONE_DOF_TABLE[:, column]]
     centres = np.array([pivots[b] for b in BONE_NAMES])
-    for b, dofs in enumerate(_BONE_DOFS):
-        turning = [k for k in dofs if theta[k] != 0.0]
-        if turning:
-            Rb = R[turning[0]]
-            for k in turning[1:]:
-                Rb = Rb @ R[k]
-            own[b, :3, :3] = Rb
-            own[b, :3, 3] = centres[b] - Rb @ centres[b]  # rotation about the pivot: x → R (x - c) + c
+    own = np.zeros((len(BONE_NAMES), 4, 4))
+    own[:, :3, :3] = Rb
+    own[:, :3, 3] = centres - np.einsum("bij,bj->bi", Rb, centres)  # rotation about the pivot: x → R (x - c) + c
+    own[:, 3, 3] = 1.0
     out = np.empty_like(own)
     for level in _LEVELS:
         parents = _PARENTS[level]
