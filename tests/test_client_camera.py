@@ -48,6 +48,11 @@ def test_camera_properties_read_and_write_the_server(server_factory):
         cam.rotate(pan_deg=30, tilt_deg=-100)
         assert cam.tilt_deg == -90 and "outside" in cam.notes[0]
         assert cam.K.shape == (3, 3) and cam.world_from_camera.shape == (4, 4)
+        assert cam.far_m is None  # the scene's extent
+        cam.far_m = 15_000.0
+        assert c.get_camera("cam").params.far_m == 15_000.0 and cam.far_m == 15_000.0
+        cam.far_m = False  # back to the default
+        assert cam.far_m is None and c.get_camera("cam").params.far_m is None
 
 
 def test_camera_motions_follow_the_type(server_factory):
