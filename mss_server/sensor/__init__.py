@@ -102,12 +102,7 @@ class SensorStage:
                 sub = shifted_state(state, blur.shutter_s * (i / (n - 1) - 0.5))  # the first and last at the shutter's ends
                 renderer.set_world_state(sub)
                 v = camera.view(sub)
-                if plan is None:
-                    rgb = renderer.render(v, frozenset({RenderPass.RGB}), quality).rgb
-                else:
-                    srcs = [renderer.render(s, frozenset({RenderPass.RGB}), quality) for s in plan.source_views(v)]
-                    rgb = plan.warp(v, srcs).rgb
-                lin = srgb_to_linear(rgb)
+                lin = srgb_to_linear(self._render_view(v, plan, renderer, quality, frozenset({RenderPass.RGB})).rgb)
                 total = lin if total is None else total + lin
         finally:
             renderer.set_world_state(state)

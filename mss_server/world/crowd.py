@@ -636,10 +636,7 @@ class Crowd:
         stages = ([self._sim.add_waypoint_stage(back, GOAL_REACH_M)] if back is not None else []) + [out]
         for s in stages[:-1]:
             self._stage_area[s] = "against_flow"
-        journey = jps.JourneyDescription(stages)
-        for a, b in zip(stages, stages[1:]):
-            journey.set_transition_for_stage(a, jps.Transition.create_fixed_transition(b))
-        self._sim.switch_agent_journey(jid, self._sim.add_journey(journey), stages[0])
+        self._sim.switch_agent_journey(jid, self._journey(stages), stages[0])
         person.stage = stages[0]
         person.route = list(stages)
         # The turn-back waypoint counts as a goal with no lingering, so _reached does not misread it.
