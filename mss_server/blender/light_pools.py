@@ -17,6 +17,7 @@ import math
 import bpy
 import numpy as np
 
+from mss_server.blender import planar_shadows
 from scenes.spec import SceneSpec
 
 COLLECTION = "mss_light_pools"
@@ -63,13 +64,14 @@ def build(scene: bpy.types.Scene, spec: SceneSpec) -> bpy.types.Collection | Non
         offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
         vertices = np.vstack([v for v, _ in parts])
         faces = np.vstack([f + o for (_, f), o in zip(parts, offsets)])
-        mesh = bpy.data.meshes.new(f"light_pool_{k}")
-        mesh.from_pydata(vertices.tolist(), [], faces.tolist())
+        from mss_server.blender.scene_build import mesh_from_arrays  # scene_build builds the pools
+
+        mesh = mesh_from_arrays(f"light_pool_{k}", vertices.astype(np.float32), faces.astype(np.int32), np.zeros(len(faces), np.int32), 1)
         material = bpy.data.materials.new(f"light_pool_{k}")
         material.diffuse_color = (*COLOUR_RGB, opacity)
         material.surface_render_method = "BLENDED"
         material.roughness, material.metallic, material.specular_intensity = 1.0, 0.0, 0.0
-        mesh.materials.append(material)
+        mesh.materials[0] = material
         obj = bpy.data.objects.new(f"light_pool_{k}", mesh)
         collection.objects.link(obj)
         r_in = fraction
@@ -78,6 +80,4 @@ def build(scene: bpy.types.Scene, spec: SceneSpec) -> bpy.types.Collection | Non
 
 def show(scene: bpy.types.Scene, on: bool) -> None:
     """On for the Workbench RGB pass, off for everything else (a no-op without pools)."""
-    collection = scene.collection.children.get(COLLECTION)
-    if collection is not None and collection.hide_render == on:
-        collection.hide_render = not on
+    planar_shadows.show(scene, on, COLLECTION)

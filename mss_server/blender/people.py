@@ -18,7 +18,7 @@ import numpy as np
 from mathutils import Matrix
 
 from mss_server.blender import scene_build
-from mss_server.blender.planar_shadows import PlanarShadows, ground_from_world
+from mss_server.blender.planar_shadows import PlanarShadows, caster_plane_z, ground_from_world
 from mss_server.renderer import CameraView
 from mss_server.world import EntityState
 from scenes import people
@@ -48,7 +48,7 @@ def shadow_corners(shadows: PlanarShadows, corners: np.ndarray, ground_z_m: list
     the plane of the object's own origin where ``ground_z_m`` is None, in cm steps as there)."""
     out = np.empty_like(corners)
     for k, (g, M) in enumerate(zip(ground_z_m, world_from_local)):
-        A = ground_from_world(shadows.direction, round(float(M[2, 3]), 2) if g is None else g)
+        A = ground_from_world(shadows.direction, caster_plane_z(g, M[2, 3]))
         out[k] = corners[k] @ A[:3, :3].T + A[:3, 3]
     return out
 
@@ -255,7 +255,7 @@ class PeoplePool:
         verts = []
         for p in persons:
             M = p.world_from_entity
-            A = ground_from_world(self.shadows.direction, round(float(M[2, 3]), 2)) @ M  # cm steps, as planar_shadows does
+            A = ground_from_world(self.shadows.direction, caster_plane_z(None, M[2, 3])) @ M  # the feet's plane
             verts.append(p.shadow_local @ A[:3, :3].T + A[:3, 3])
         verts = np.concatenate(verts).astype(np.float32)
         layout = tuple(id(p) for p in persons)

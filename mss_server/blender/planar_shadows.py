@@ -44,6 +44,12 @@ def ground_from_world(direction_to_light: np.ndarray, ground_z_m: float) -> np.n
     return A
 
 
+def caster_plane_z(ground_z_m: float | None, origin_z_m: float) -> float:
+    """The plane a caster's shadow falls on: ``ground_z_m``, or (None) its own origin's height
+    in centimetre steps, so a few matrices serve every walker."""
+    return round(float(origin_z_m), 2) if ground_z_m is None else ground_z_m
+
+
 def light_direction(lighting: Lighting) -> np.ndarray | None:
     """Towards the light that casts the shadows; None for a scene without planar shadows."""
     if lighting.planar_shadows == "off":
@@ -113,9 +119,7 @@ class PlanarShadows:
 
     def _place(self, caster, shadow, ground_z_m: float | None, moves: bool = True) -> None:
         basis = caster.matrix_basis  # from its location, rotation, scale: current before Blender re-evaluates
-        if ground_z_m is None:
-            ground_z_m = round(basis.translation.z, 2)  # cm steps: a few matrices serve every walker
-        shadow.matrix_parent_inverse = self._matrix(ground_z_m)
+        shadow.matrix_parent_inverse = self._matrix(caster_plane_z(ground_z_m, basis.translation.z))
         shadow.matrix_basis = basis
         if shadow.hide_render != caster.hide_render:
             shadow.hide_render = caster.hide_render
@@ -137,9 +141,10 @@ class PlanarShadows:
             bpy.data.objects.remove(entry[1])
 
 
-def show(scene: bpy.types.Scene, on: bool) -> None:
-    """On for the Workbench RGB pass, off for labels, depth, Cycles and EEVEE (a no-op in a
-    scene without planar shadows)."""
-    collection = scene.collection.children.get(COLLECTION)
+def show(scene: bpy.types.Scene, on: bool, collection_name: str = COLLECTION) -> None:
+    """On for the Workbench RGB pass, off for labels, depth, Cycles and EEVEE: the scene's
+    Workbench stand-ins in ``collection_name`` (planar shadows, light_pools' pools of lamp
+    light); a no-op in a scene without that collection."""
+    collection = scene.collection.children.get(collection_name)
     if collection is not None and collection.hide_render == on:
         collection.hide_render = not on

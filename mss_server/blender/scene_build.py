@@ -282,9 +282,9 @@ def _coarse(bpy_mesh: bpy.types.Mesh, min_faces: int = 500) -> bpy.types.Mesh | 
     """A decimated copy of a many-triangle static mesh, for its planar shadow (None: use it as it is)."""
     import fast_simplification
 
-    faces = np.empty(sum(len(p.vertices) for p in bpy_mesh.polygons), np.int32)
-    if len(faces) != 3 * len(bpy_mesh.polygons) or len(bpy_mesh.polygons) < min_faces:
+    if len(bpy_mesh.loops) != 3 * len(bpy_mesh.polygons) or len(bpy_mesh.polygons) < min_faces:
         return None  # quads or few faces: cheap already
+    faces = np.empty(len(bpy_mesh.loops), np.int32)
     vertices = np.empty(3 * len(bpy_mesh.vertices), np.float32)
     bpy_mesh.vertices.foreach_get("co", vertices)
     bpy_mesh.polygons.foreach_get("vertices", faces)
