@@ -316,8 +316,6 @@ class PeoplePool:
         the Blender mesh with its texture coordinates."""
         far = self._far_rest.get(person.identity)
         if far is None:
-            from scipy.spatial import cKDTree
-
             if self._decimating is None:  # a scene of its own: evaluating it touches nothing else
                 self._decimating = bpy.data.scenes.new("mss_decimating")
             scratch = bpy.data.objects.new("decimating", person.mesh.copy())
@@ -336,8 +334,7 @@ class PeoplePool:
             v = np.empty(len(mesh.vertices) * 3, np.float32)
             mesh.vertices.foreach_get("co", v)
             v = v.reshape(-1, 3).astype(np.float64)
-            nearest = cKDTree(person.model.vertices).query(v)[1]
-            far = self._far_rest[person.identity] = (v, person.model.dense_weight[nearest], mesh)
+            far = self._far_rest[person.identity] = (v, person.model.weights_for(v), mesh)
         return far
 
     def _posed_far_mesh(self, person: _Person) -> bpy.types.Mesh:

@@ -410,21 +410,21 @@ class PersonModel:
         (rest vertices N×3, faces M×3, dense skin weights N×B), each vertex weighted as the
         full mesh's nearest vertex, so it poses by the same skinning (:meth:`shadow_posed`)."""
         import fast_simplification
-        from scipy.spatial import cKDTree
 
         v, f = fast_simplification.simplify(self.vertices, self.faces.astype(np.int64), target_count=SHADOW_PROXY_FACES, agg=7)
-        nearest = cKDTree(self.vertices).query(v)[1]
-        return v, f.astype(np.int32), self._dense_weight[nearest]
+        return v, f.astype(np.int32), self.weights_for(v)
 
     def shadow_posed(self, pose: dict[str, float]) -> np.ndarray:
         """The shadow proxy's vertices in ``pose`` (person frame), by the skinning of :meth:`posed`."""
         v, _, weight = self.shadow_proxy
         return _skinned(v, weight, self._posed_bones(pose))
 
-    @property
-    def dense_weight(self) -> np.ndarray:
-        """N×B: each vertex's skin weight per bone (rows sum to 1)."""
-        return self._dense_weight
+    def weights_for(self, vertices: np.ndarray) -> np.ndarray:
+        """Dense skin weights (N×B, rows sum to 1) for a stand-in's rest vertices: each as the
+        full mesh's nearest vertex (the shadow proxy, the renderer's decimated far copy)."""
+        from scipy.spatial import cKDTree
+
+        return self._dense_weight[cKDTree(self.vertices).query(vertices)[1]]
 
     def skinned(self, vertices: np.ndarray, dense_weight: np.ndarray, pose: dict[str, float]) -> np.ndarray:
         """Any stand-in's vertices (rest, person frame) with their dense skin weights in ``pose``,
