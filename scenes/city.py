@@ -74,28 +74,34 @@ def _streets(net, holes: list) -> tuple[list[SceneObject], list]:
 SHOP_SIGN_RGB = [(180, 40, 40), (30, 80, 160), (230, 180, 30), (40, 130, 70), (235, 235, 230), (30, 30, 34)]
 
 
+def _facade_bays(footprint: Polygon, out_m: float):
+    """Each side of a rectangular footprint cut into bays of about 3 m: (yaw, bay width, the
+    middle of each bay ``out_m`` in front of the wall)."""
+    x0, y0, x1, y1 = footprint.bounds
+    for (ax, ay), (bx, by), (nx, ny) in (((x0, y0), (x1, y0), (0, -1)), ((x1, y0), (x1, y1), (1, 0)), ((x1, y1), (x0, y1), (0, 1)), ((x0, y1), (x0, y0), (-1, 0))):
+        length = math.hypot(bx - ax, by - ay)
+        bays = int(length // 3.0)
+        middles = [(ax + (bx - ax) * s / length + nx * out_m, ay + (by - ay) * s / length + ny * out_m)
+                   for s in ((k + 0.5) * length / bays for k in range(bays))]
+        yield math.atan2(by - ay, bx - ax), length / bays if bays else 0.0, middles
+
+
 def _shopfronts(footprint: Polygon, shops: dict) -> None:
     """The ground floor of a street: shop windows 2.4 m wide between piers, a door now and
     then, and a sign band above each shop. Its own random stream (from the footprint), so the
     city's layout, drawn from the shared one, stays as it was."""
-    x0, y0, x1, y1 = footprint.bounds
+    x0, y0, _, _ = footprint.bounds
     rng = random.Random(int(x0 * 1000) * 7919 + int(y0 * 1000))
-    for (ax, ay), (bx, by), (nx, ny) in (((x0, y0), (x1, y0), (0, -1)), ((x1, y0), (x1, y1), (1, 0)), ((x1, y1), (x0, y1), (0, 1)), ((x0, y1), (x0, y0), (-1, 0))):
-        length = math.hypot(bx - ax, by - ay)
-        yaw = math.atan2(by - ay, bx - ax)
-        bays = int(length // 3.0)
+    for (yaw, bay_m, glass), (_, _, signs) in zip(_facade_bays(footprint, 0.03), _facade_bays(footprint, 0.05)):
         shop_bays = 0
-        for k in range(bays):
+        for k, ((px, py), (sx, sy)) in enumerate(zip(glass, signs)):
             if shop_bays == 0:  # a new shop: 2–4 bays under one sign
                 shop_bays, sign = rng.randint(2, 4), rng.randrange(len(SHOP_SIGN_RGB))
                 start = k
-            s = (k + 0.5) * length / bays
-            px, py = ax + (bx - ax) * s / length + nx * 0.03, ay + (by - ay) * s / length + ny * 0.03
             door = k == start and rng.random() < 0.6
             shops["door" if door else ("lit" if rng.random() < 0.6 else "dark")].append(
                 pg.facade_quad(1.2 if door else 2.4, 2.2 if door else 2.3, (px, py, 1.1 if door else 1.45), yaw))
-            sx, sy = ax + (bx - ax) * s / length + nx * 0.05, ay + (by - ay) * s / length + ny * 0.05
-            shops.setdefault(f"sign_{sign}", []).append(pg.facade_quad(length / bays + 0.02, 0.55, (sx, sy, 2.95), yaw))
+            shops.setdefault(f"sign_{sign}", []).append(pg.facade_quad(bay_m + 0.02, 0.55, (sx, sy, 2.95), yaw))
             shop_bays -= 1
 
 
@@ -104,14 +110,9 @@ def _building(rng: random.Random, footprint: Polygon, height: float, facades: di
     color = rng.randrange(len(FACADES))
     facades.setdefault(color, []).append(pg.prism(footprint, 0.0, height))
     _shopfronts(footprint, shops)
-    x0, y0, x1, y1 = footprint.bounds
     floors = int((height - 1.0) // 3.2)
-    for (ax, ay), (bx, by), (nx, ny) in (((x0, y0), (x1, y0), (0, -1)), ((x1, y0), (x1, y1), (1, 0)), ((x1, y1), (x0, y1), (0, 1)), ((x0, y1), (x0, y0), (-1, 0))):
-        length = math.hypot(bx - ax, by - ay)
-        yaw = math.atan2(by - ay, bx - ax)
-        for k in range(int(length // 3.0)):
-            s = (k + 0.5) * length / int(length // 3.0)
-            px, py = ax + (bx - ax) * s / length + nx * 0.03, ay + (by - ay) * s / length + ny * 0.03
+    for yaw, _, middles in _facade_bays(footprint, 0.03):
+        for px, py in middles:
             for f in range(1, floors):
                 window = pg.facade_quad(1.4, 1.5, (px, py, f * 3.2 + 1.0), yaw)
                 (windows_lit if rng.random() < 0.35 else windows_dark).append(window)
