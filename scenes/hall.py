@@ -144,7 +144,6 @@ def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
 
     rng = random.Random(seed + 7)
     skirting, panelling, panes, frames, doors, door_frames, posters, signs = [], [], [], [], [], [], [], []
-    poster_colours: list = []
     for start, direction, length in _wall_runs(floor, openings):
         inward = np.array([-direction[1], direction[0]])
         yaw = math.atan2(direction[1], direction[0])
@@ -153,12 +152,12 @@ def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
             x, y = start + direction * s_m + inward * depth_m
             return float(x), float(y)
 
-        mid = on_wall(length / 2, 0.012)
-        skirting.append(pg.facade_quad(length, 0.12, (*mid, 0.06), yaw))
+        skirting.append(pg.facade_quad(length, 0.12, (*on_wall(length / 2, 0.012), 0.06), yaw))
         panelling.append(pg.facade_quad(length, 1.08, (*on_wall(length / 2, 0.008), 0.66), yaw))
         # Windows between 3.4 and 5.4 m, 1.8 m wide, one per 3 m of wall, with mullions.
-        for k in range(int((length - 1.0) // 3.0)):
-            s_m = (length - (int((length - 1.0) // 3.0) - 1) * 3.0) / 2 + 3.0 * k
+        windows = int((length - 1.0) // 3.0)
+        for k in range(windows):
+            s_m = (length - (windows - 1) * 3.0) / 2 + 3.0 * k
             x, y = on_wall(s_m, 0.01)
             panes.append(pg.facade_quad(1.8, 2.0, (x, y, 4.4), yaw))
             fx, fy = on_wall(s_m, 0.03)
