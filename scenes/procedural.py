@@ -84,8 +84,7 @@ def crown(radius: float, center, subdivisions: int = 1) -> trimesh.Trimesh:
     r = 1.0 + 0.35 * bumps
     v = u * r[:, None]
     v[:, 2] = np.where(v[:, 2] < -0.55, -0.55 + 0.5 * (v[:, 2] + 0.55), v[:, 2]) * 0.92  # a flatter underside
-    m = trimesh.Trimesh(v * radius + np.asarray(center, float), m.faces, process=False)
-    return m
+    return trimesh.Trimesh(v * radius + np.asarray(center, float), m.faces, process=False)
 
 
 def strip(line: np.ndarray, width: float, z: float) -> trimesh.Trimesh | None:

@@ -315,8 +315,8 @@ class Lighting(StrictModel):
     night: bool = False  # emissive parts glow, headlights on
     # Cycles/EEVEE exposure (stops) under the AgX view transform, chosen per scene (benchmarks/exposure.py).
     exposure_ev: Annotated[float, Field(ge=-10, le=10)] = 0.0
-    # Workbench's exposure (stops, Standard view transform): it lights every scene with the
-    # same studio light, so a night scene is darkened here instead.
+    # Workbench's exposure (stops, Standard view transform): its studio light (scenes/studio_light.py)
+    # has no notion of night, so a night scene is darkened here.
     workbench_exposure_ev: Annotated[float, Field(ge=-10, le=10)] = 0.0
     # Workbench's ground shadows (mss_server/blender/planar_shadows.py): cast along the sun,
     # straight down (a hall under ceiling lamps), or none. Cycles and EEVEE cast their own.
