@@ -1,7 +1,7 @@
 """Do detectors trained on real photographs believe our people? OpenCV's HOG people detector
 and Haar cascades on MSS renders, beside the same detectors on real photographs.
 
-    .venv/bin/python -m benchmarks.people [--quick] [--json out.json]
+    .venv/bin/python -m benchmarks.people [--quick] [--faces-only | --learned] [--json out.json]
 
 - **HOG** (``cv2.HOGDescriptor_getDefaultPeopleDetector``, trained on INRIA pedestrians) runs on
   whole frames of every scene camera of eps_full and city_day at 640×480, and of four
@@ -15,6 +15,14 @@ and Haar cascades on MSS renders, beside the same detectors on real photographs.
   and **Haar frontal face** (``haarcascade_frontalface_default.xml``) on close-ups: random
   identities facing the camera (±20°) 240–320 px tall on a floor under the sun, their crops
   enlarged ×2 (their faces are ~20 px, below the cascade's 24 px window).
+- **A learned detector** (``--learned``): MediaPipe's BlazePose (a person detector and pose
+  network trained on photographs, shipped inside the ``mediapipe`` 0.10.14 wheel) on a square
+  crop (1.3 × the height) of every well-visible person ≥ 60 px tall (≥ 80 % visible,
+  untruncated), enlarged to 256 px; a person is found when the pose's landmarks centre in
+  their box. Scene cameras and two walker views per instant, the preview and standard presets side by
+  side, and the photographs below through the same call. Install it beside the server's
+  OpenCV without its dependencies (it asks for the windowed ``opencv-contrib-python``):
+  ``pip install --no-deps mediapipe==0.10.14 absl-py attrs flatbuffers "protobuf<5"``.
 - **Real photographs** that a package ships (scikit-image's ``camera``, a standing man, and
   ``astronaut``; and its ``lfw_subset`` faces from Labeled Faces in the Wild), through the
   same detectors and thresholds.
@@ -42,6 +50,7 @@ from mss_server.world import EntityState, World, WorldState
 from scenes.spec import Lighting, Plane, SceneObject, SceneSpec
 
 MIN_HEIGHT_PX = 96
+LEARNED_MIN_HEIGHT_PX = 60  # "well visible": as small as a surveillance view's people get
 MIN_VISIBLE = 0.8
 MIN_PRECISION = 0.8
 FACE_MIN_HEIGHT_PX = 200
@@ -155,9 +164,11 @@ def walker_views(state: WorldState, count: int, width_px: int, height_px: int, s
     return views
 
 
-def scene_frames(renderer, name: str, quality: RenderQuality, instants_s, width_px=640, height_px=480, walker_views_per_instant=4):
+def scene_frames(renderer, name: str, quality: RenderQuality, instants_s, width_px=640, height_px=480, walker_views_per_instant=4,
+                 min_height_px: int = MIN_HEIGHT_PX):
     """(rgb, eligible boxes, ignored boxes) for every scene camera, and a few eye-level views
-    of walkers (:func:`walker_views`), at every instant."""
+    of walkers (:func:`walker_views`), at every instant; eligible people are at least
+    ``min_height_px`` tall."""
     spec = scenes.load(name)
     world = World(spec)
     gt = GroundTruth(spec)
@@ -172,7 +183,7 @@ def scene_frames(renderer, name: str, quality: RenderQuality, instants_s, width_
             for view in views:
                 r = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), quality)
                 truths = [o for o in gt.objects(view, state, r.instance) if o.class_name == "person" and o.box_px]
-                eligible = [o.box_px for o in truths if o.box_px[3] - o.box_px[1] >= MIN_HEIGHT_PX and o.visible_fraction >= MIN_VISIBLE and o.truncation == 0]
+                eligible = [o.box_px for o in truths if o.box_px[3] - o.box_px[1] >= min_height_px and o.visible_fraction >= MIN_VISIBLE and o.truncation == 0]
                 ignored = [o.box_px for o in truths if o.box_px not in eligible]
                 out.append((r.rgb, eligible, ignored))
     finally:
@@ -223,6 +234,75 @@ def closeup_frames(renderer, quality: RenderQuality, count: int, seed: int = 99)
         if len(ys):
             frames.append((r.rgb, (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)))
     return frames
+
+
+MEDIAPIPE_INSTALL = ('benchmarks.people --learned needs MediaPipe 0.10.14 (it ships BlazePose\'s weights): '
+                     'pip install --no-deps mediapipe==0.10.14 absl-py attrs flatbuffers "protobuf<5"')
+
+
+def blazepose():
+    try:
+        import mediapipe as mp
+    except ImportError as exc:
+        raise SystemExit(f"{MEDIAPIPE_INSTALL} ({exc})") from None
+    return mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1, min_detection_confidence=0.5)
+
+
+def person_crop(rgb: np.ndarray, box, out_px: int = 256) -> tuple[np.ndarray, tuple[int, int, float]]:
+    """A square 1.3 × the box's height around its centre (clipped to the image), enlarged to
+    ``out_px`` tall; and (x0, y0, scale) to map the crop's pixels back."""
+    x0, y0, x1, y1 = box
+    H, W = rgb.shape[:2]
+    side = 1.3 * (y1 - y0)
+    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
+    X0, Y0 = int(max(0, cx - side / 2)), int(max(0, cy - side / 2))
+    X1, Y1 = int(min(W, cx + side / 2)), int(min(H, cy + side / 2))
+    scale = out_px / (Y1 - Y0)
+    crop = cv2.resize(np.ascontiguousarray(rgb[Y0:Y1, X0:X1]), None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
+    return crop, (X0, Y0, scale)
+
+
+def blazepose_found(pose, rgb: np.ndarray, box) -> bool:
+    """Does BlazePose find a person in the crop around ``box`` whose landmarks centre in it?"""
+    crop, (X0, Y0, scale) = person_crop(rgb, box)
+    found = pose.process(crop).pose_landmarks
+    if found is None:
+        return False
+    h, w = crop.shape[:2]
+    u = X0 + np.mean([p.x for p in found.landmark]) * w / scale
+    v = Y0 + np.mean([p.y for p in found.landmark]) * h / scale
+    return box[0] <= u <= box[2] and box[1] <= v <= box[3]
+
+
+def learned_rows(renderer, instants_s, scenes_=("eps_full", "city_day"), presets=("preview", "standard")) -> list[dict]:
+    """BlazePose's find rate on the scene cameras' well-visible people per scene and preset."""
+    pose = blazepose()
+    rows = []
+    for scene in scenes_:
+        for preset in presets:
+            t0 = time.perf_counter()
+            frames = scene_frames(renderer, scene, PRESETS[preset], instants_s, walker_views_per_instant=2,
+                                  min_height_px=LEARNED_MIN_HEIGHT_PX)
+            people = [(rgb, b) for rgb, e, _ in frames for b in e]
+            found = [blazepose_found(pose, rgb, b) for rgb, b in people]
+            tall = [f for (_, b), f in zip(people, found) if b[3] - b[1] >= 100]
+            rows.append({"scene": scene, "preset": preset, "frames": len(frames), "people": len(people),
+                         "blazepose_found": float(np.mean(found)) if found else None,
+                         "people_100px_up": len(tall), "blazepose_found_100px_up": float(np.mean(tall)) if tall else None,
+                         "seconds": round(time.perf_counter() - t0, 1)})
+            print(rows[-1], flush=True)
+    return rows
+
+
+def blazepose_on_photos() -> dict:
+    """The same call on the photographs scikit-image ships (the whole image as the crop)."""
+    from skimage import data
+
+    pose = blazepose()
+    found = {}
+    for name, img in (("camera", cv2.cvtColor(data.camera(), cv2.COLOR_GRAY2RGB)), ("astronaut", data.astronaut())):
+        found[f"{name}_blazepose_found"] = pose.process(img).pose_landmarks is not None
+    return found
 
 
 def real_photos() -> dict:
@@ -319,10 +399,17 @@ def main() -> None:
     parser.add_argument("--engines", help="comma-separated: workbench,cycles_fast (default: both; --quick: workbench)")
     parser.add_argument("--closeups", type=int, help="how many close-ups (default 12 with --quick, else 40)")
     parser.add_argument("--faces-only", action="store_true", help="only the close-ups (faces, HOG) and the real faces")
+    parser.add_argument("--learned", action="store_true", help="only the learned detector (BlazePose) on the scene cameras' people, preview beside standard")
     parser.add_argument("--json", help="write the figures here")
     args = parser.parse_args()
     engines = tuple(args.engines.split(",")) if args.engines else None
-    if args.faces_only:
+    if args.learned:
+        from mss_server.blender import BlenderRenderer
+
+        with BlenderRenderer() as renderer:
+            rows = learned_rows(renderer, (20.0, 35.0) if args.quick else (20.0, 35.0, 50.0))
+        result = {"rows": rows, "real_photos": blazepose_on_photos()}
+    elif args.faces_only:
         result = measure_faces(args.closeups or (12 if args.quick else 40), engines or ("workbench",))
     else:
         result = measure(args.quick, engines, args.closeups)

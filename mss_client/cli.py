@@ -368,14 +368,17 @@ def _cmd_bench(args: argparse.Namespace) -> int:
 
 
 def _quality(args: argparse.Namespace):
-    """A named preset (--quality), or --engine/--samples/--denoise."""
+    """A named preset (--quality), or --engine/--samples/--denoise; Workbench without
+    --samples is the ``standard`` preset (FXAA)."""
     from mss_server.renderer import PRESETS, RenderQuality
 
     if args.quality:
         if args.quality not in PRESETS:
             raise ValueError(f"unknown quality preset {args.quality!r}; presets: {', '.join(PRESETS)}")
         return PRESETS[args.quality]
-    return RenderQuality(engine=args.engine, samples=args.samples, denoise=args.denoise)
+    if args.samples is None and args.engine == "workbench" and not args.denoise:
+        return PRESETS["standard"]
+    return RenderQuality(engine=args.engine, samples=args.samples or 1, denoise=args.denoise)
 
 
 def _size(text: str) -> int:
@@ -455,9 +458,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--width", type=_size, help="override the cameras' width in pixels")
     p.add_argument("--height", type=_size, help="override the cameras' height in pixels")
     p.add_argument("--engine", choices=["workbench", "cycles", "eevee"], default="workbench")
-    p.add_argument("--samples", type=_count(1), default=1, help="Cycles/EEVEE samples or Workbench AA samples")
+    p.add_argument("--samples", type=_count(1), help="Cycles/EEVEE samples (default 1) or Workbench AA samples (1 off, 2–4 FXAA: the default, 5–32)")
     p.add_argument("--denoise", action="store_true", help="Cycles: OpenImageDenoise")
-    p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, workbench, cycles_fast, cycles, eevee")
+    p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, standard, workbench, cycles_fast, cycles, eevee")
     p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
     p.add_argument("--cameras", help="comma-separated camera names (default: all)")
     p.add_argument("--depth-format", choices=["png", "exr"], default="png", help="png: uint16 mm; exr: float32 m")
@@ -468,9 +471,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--bind", type=_endpoint, default="tcp://127.0.0.1:5555", help="control endpoint (loopback by default)")
     p.add_argument("--publish", type=_endpoint, help="frame endpoint (default: the control port + 1)")
     p.add_argument("--engine", choices=["workbench", "cycles", "eevee"], default="workbench")
-    p.add_argument("--samples", type=_count(1), default=1)
+    p.add_argument("--samples", type=_count(1), help="Cycles/EEVEE samples (default 1) or Workbench AA samples (1 off, 2–4 FXAA: the default, 5–32)")
     p.add_argument("--denoise", action="store_true")
-    p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, workbench, cycles_fast, cycles, eevee")
+    p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, standard, workbench, cycles_fast, cycles, eevee")
     p.add_argument("--mode", choices=["continuous", "on_demand"], default="continuous")
     p.add_argument("--real-time-factor", type=_positive, default=1.0, help="continuous mode: simulation seconds per wall second")
     p.add_argument("--lease-timeout", type=_positive, default=10.0, help="on demand: seconds of silence before a client leaves the barrier")
@@ -539,7 +542,7 @@ def build_parser() -> argparse.ArgumentParser:
     ray.add_argument("--scene", help="--ray: the scene (name or .blend)")
     ray.add_argument("--replay-world", metavar="FILE", help="--ray: the world recording to render (else one is recorded first)")
     ray.add_argument("--record-world", metavar="FILE", help="--ray: where to record the world (default DIR/world.jsonl.gz)")
-    ray.add_argument("--quality", help="--ray: a render preset (preview, workbench, cycles_fast, cycles, eevee; default preview)")
+    ray.add_argument("--quality", help="--ray: a render preset (preview, standard, workbench, cycles_fast, cycles, eevee; default standard)")
     ray.add_argument("--actors-per-node", type=_count(1), default=1, help="--ray: Blender actors per node (default 1, with every CPU)")
     ray.add_argument("--chunk-frames", type=_count(1), help="--ray: frames per task (default: about 4 tasks per actor, at most 100)")
     p.set_defaults(func=_cmd_record)

@@ -53,7 +53,7 @@ class RenderQuality(BaseModel):
 
     engine: Engine = "workbench"
     # Cycles: path samples per pixel; EEVEE: temporal AA samples; Workbench: AA samples,
-    # 1 meaning no anti-aliasing.
+    # 1 meaning no anti-aliasing, 2–4 FXAA (one sample, a screen-space filter).
     samples: int = Field(default=1, ge=1, le=4096)
     denoise: bool = False  # Cycles only: OpenImageDenoise
     persistent_data: bool = True  # Cycles only: keep the scene in memory between frames
@@ -70,6 +70,10 @@ class RenderQuality(BaseModel):
 # where the curve flattens (64 spp costs 3.4× for +4 dB PSNR).
 PRESETS: dict[str, RenderQuality] = {
     "preview": RenderQuality(engine="workbench", samples=1),
+    # The served default: FXAA smooths the staircase edges no lens makes, which a detector
+    # trained on photographs trips on (benchmarks/people.py: BlazePose finds 0.58 → 0.69 of the
+    # hall's people), for +50 % of a CPU frame where 5 AA samples cost 4.8×.
+    "standard": RenderQuality(engine="workbench", samples=2),
     "workbench": RenderQuality(engine="workbench", samples=8),
     "cycles_fast": RenderQuality(engine="cycles", samples=4, denoise=True),
     "cycles": RenderQuality(engine="cycles", samples=16, denoise=True),

@@ -33,7 +33,7 @@ from mss_server.access import AccessPolicy
 from mss_server.cameras import Camera, CameraError
 from mss_server.ground_truth import GroundTruth
 from mss_server.map_render import render_map
-from mss_server.renderer import Renderer, RenderOutput, RenderPass, RenderQuality
+from mss_server.renderer import PRESETS, Renderer, RenderOutput, RenderPass, RenderQuality
 from mss_server.sensor import SensorStage
 from mss_server.world import WorldState
 from mss_server.world.recording import open_world
@@ -72,7 +72,7 @@ class ServiceSettings:
     mode: p.Mode = "continuous"
     real_time_factor: float = 1.0
     lease_timeout_s: float = 10.0
-    quality: RenderQuality = field(default_factory=RenderQuality)
+    quality: RenderQuality = field(default_factory=lambda: PRESETS["standard"])  # as mss serve: Workbench, FXAA
     server_version: str = "0"
     access: AccessPolicy = field(default_factory=AccessPolicy)  # ownership and per-client quotas
     state_path: str | None = None  # where the camera registry and settings persist (mss_server/persistence.py)

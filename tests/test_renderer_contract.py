@@ -60,3 +60,17 @@ def test_render_jobs_loops_where_a_renderer_has_no_batch_method_and_keeps_each_f
             return ["batched"] * len(jobs)
 
     assert render_jobs(Batching(), [(v, frozenset({RenderPass.RGB}), RenderQuality()) for v in views]) == ["batched"] * 3
+
+
+@pytest.mark.parametrize("argv, expected", [
+    (["serve"], PRESETS["standard"]),  # Workbench with FXAA unless asked otherwise
+    (["serve", "--samples", "1"], RenderQuality(engine="workbench", samples=1)),
+    (["serve", "--quality", "preview"], PRESETS["preview"]),
+    (["render", "--out", "o"], PRESETS["standard"]),
+    (["render", "--out", "o", "--engine", "cycles"], RenderQuality(engine="cycles", samples=1)),
+    (["serve", "--engine", "cycles", "--denoise"], RenderQuality(engine="cycles", samples=1, denoise=True)),
+])
+def test_the_cli_serves_fxaa_unless_told_otherwise(argv, expected):
+    from mss_client.cli import _quality, build_parser
+
+    assert _quality(build_parser().parse_args(argv)) == expected

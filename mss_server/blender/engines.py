@@ -18,7 +18,9 @@ from mss_server.renderer import RenderQuality
 
 _ENGINE_IDS = {"workbench": "BLENDER_WORKBENCH", "cycles": "CYCLES", "eevee": "BLENDER_EEVEE"}
 # Workbench offers these anti-aliasing sample counts; a request takes the nearest not below it.
-_WORKBENCH_AA = ((1, "OFF"), (5, "5"), (8, "8"), (11, "11"), (16, "16"), (32, "32"))
+# 2–4 ask for FXAA, Blender's one-sample screen-space filter: +96 ms on a 200 ms VGA hall
+# frame on the CPU (llvmpipe), where 5 samples cost 4.8× (docs/scenes.md, "Anti-aliasing").
+_WORKBENCH_AA = ((1, "OFF"), (4, "FXAA"), (5, "5"), (8, "8"), (11, "11"), (16, "16"), (32, "32"))
 
 
 EXPOSURE_PROPERTY = "mss_exposure_ev"  # set by scene_build from the scene's Lighting.exposure_ev
@@ -55,8 +57,9 @@ def workbench_look(samples: int) -> WorkbenchLook:
     """The defaults per preset, measured at VGA (benchmarks/workbench_look.py, docs/scenes.md):
     shadows cost 6–7× the plain render in eps_full and city_day and screen-space cavity
     1.2–2×, so the fast preset (no anti-aliasing, held to the scene budget) has neither; with
-    anti-aliasing (quality over speed) the sun's shadows and screen-space cavity."""
-    if samples > 1:
+    multi-sample anti-aliasing (quality over speed) the sun's shadows and screen-space
+    cavity; FXAA (2–4 samples) keeps the fast look."""
+    if samples > 4:
         return WorkbenchLook(shadows=True, cavity="SCREEN", planar_shadows=False)  # its own shadows instead
     return WorkbenchLook()
 

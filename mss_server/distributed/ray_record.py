@@ -48,7 +48,7 @@ from mss_client import protocol as p
 from mss_client.dataset import DEFAULT_DEPTH_SCALE_M, WORLD_EVENTS_FILE, DatasetWriter
 from mss_client.decoding import decode_frame
 from mss_client.errors import InvalidArgument
-from mss_server.renderer import RenderOutput, RenderPass, RenderQuality
+from mss_server.renderer import PRESETS, RenderOutput, RenderPass, RenderQuality
 
 INSTALL_HINT = "mss record --ray needs Ray: pip install 'mss[ray]'"
 WORLD_FILE = "world.jsonl.gz"  # the world recording kept in the dataset when none was given
@@ -78,7 +78,7 @@ class RecordJob(BaseModel):
     rig: list[p.CameraSpec] = Field(default_factory=list)  # cameras to create first
     frames: int = Field(ge=1)
     passes: list[str]
-    quality: RenderQuality = Field(default_factory=RenderQuality)
+    quality: RenderQuality = Field(default_factory=lambda: PRESETS["standard"])
 
     @property
     def names(self) -> list[str]:
@@ -370,7 +370,7 @@ def record_on_ray(out: str | Path, frames: int, scene: str, cameras: list[str] |
     out = Path(out)
     created = not out.exists()
     spec = load_scene_or_blend(scene)
-    quality = quality or RenderQuality()
+    quality = quality or PRESETS["standard"]  # as mss serve's default
     kept_world = out / WORLD_FILE
     world = Path(replay_world) if replay_world else Path(record_world) if record_world else kept_world
     job = RecordJob(scene=scene, world_path=str(world), cameras=list(cameras or []), rig=specs, frames=frames, passes=passes,

@@ -224,3 +224,35 @@ def test_camera_churn_leaves_no_blender_data_behind(renderer):
         renderer.render(_view(f"churn_{k}", [0, -20, 5], [0, 0, 1], w=16, h=16), frozenset({RenderPass.INSTANCE}), FAST)
         renderer.drop_camera(f"churn_{k}")
     assert (len(bpy.data.objects), len(bpy.data.cameras)) == before
+
+
+def test_fxaa_smooths_the_rgb_edges_and_never_the_labels(renderer):
+    """The served default (``standard``: Workbench FXAA) blends the colours along a slanted
+    edge, which no anti-aliasing leaves as a two-colour staircase; the label passes of the
+    same render stay exact, and FXAA keeps the fast look (no Workbench shadows)."""
+    from mss_server.blender import engines
+    from mss_server.renderer import PRESETS
+
+    assert engines.workbench_aa(PRESETS["standard"].samples) == "FXAA"
+    assert engines.workbench_aa(1) == "OFF" and engines.workbench_aa(5) == "5"
+    assert engines.workbench_look(PRESETS["standard"].samples) == engines.workbench_look(1)
+    box = SceneObject(name="box", shape=Box(size_m=(2.0, 2.0, 2.0)), class_name="structure", color_rgb=(240, 240, 240),
+                      rotation_deg=(0.0, 0.0, 20.0))
+    spec = SceneSpec(name="edge", description="a white box on black", objects=[box],
+                     lighting=Lighting(sky_rgb=(0, 0, 0)))
+    renderer.load_scene(spec)
+    view = _view("edge", [0.0, -8.0, 1.0], [0.0, 0.0, 0.0], w=64, h=48)
+    off = renderer.render(view, ALL, PRESETS["preview"])
+    fxaa = renderer.render(view, ALL, PRESETS["standard"])
+
+    import cv2
+
+    inside = fxaa.instance > 0
+    kernel = np.ones((3, 3), np.uint8)
+    edge = cv2.dilate(inside.astype(np.uint8), kernel) > cv2.erode(inside.astype(np.uint8), kernel)
+    far = ~(cv2.dilate(edge.astype(np.uint8), kernel, iterations=2) > 0)
+    change = np.abs(fxaa.rgb.astype(float) - off.rgb.astype(float)).mean(axis=2)
+    assert edge.sum() > 50 and change[edge].mean() > 3  # the staircase along the silhouette blends
+    assert change[far].mean() < 0.5  # flat areas stay as they are (measured 6.2 and 0.01)
+    for name in ("instance", "semantic", "depth"):
+        np.testing.assert_array_equal(getattr(fxaa, name), getattr(off, name))
