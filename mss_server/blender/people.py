@@ -18,7 +18,7 @@ import numpy as np
 from mathutils import Matrix
 
 from mss_server.blender import scene_build
-from mss_server.blender.planar_shadows import PlanarShadows, caster_plane_z, ground_from_world
+from mss_server.blender.planar_shadows import LIFT_M, PlanarShadows, caster_plane_z, contact_blob, ground_from_world
 from mss_server.renderer import CameraView
 from mss_server.world import EntityState
 from scenes import people
@@ -129,6 +129,7 @@ class PeoplePool:
         self._decimating: bpy.types.Scene | None = None
         self._shadow_object: bpy.types.Object | None = None  # every person's planar shadow (_cast_shadows)
         self._shadow_layout: tuple = ()
+        self._contact_blob = contact_blob()  # under overhead lamps (planar_shadows.CONTACT_RINGS)
         # Off by default: ground truth (mss_server/ground_truth.py) measures the full mesh, so a
         # far copy's silhouette would miss the labels' exact agreement by edge pixels. On, it
         # saves a fifth of a 200-person hall frame (docs/people.md).
@@ -234,7 +235,7 @@ class PeoplePool:
                 mesh.update()
                 person.bounds = np.stack([vertices.min(axis=0), vertices.max(axis=0)])
                 person.pose = dict(state.joints)
-                if self.shadows.enabled:
+                if self.shadows.enabled and not self.shadows.contact_materials:
                     person.shadow_local = person.model.shadow_posed(state.joints)
                 person.pose_key = key
         self._cast_shadows()
@@ -252,29 +253,38 @@ class PeoplePool:
             if obj is not None:
                 obj.hide_render = True
             return
+        contact = self.shadows.contact_materials  # overhead lamps: soft pools, not silhouettes
         verts = []
         for p in persons:
             M = p.world_from_entity
+            if contact:  # the blob turns with the heading and lies on the feet's plane
+                blob = self._contact_blob[0] @ M[:3, :3].T + M[:3, 3]
+                blob[:, 2] = caster_plane_z(None, M[2, 3]) + LIFT_M
+                verts.append(blob)
+                continue
             A = ground_from_world(self.shadows.direction, caster_plane_z(None, M[2, 3])) @ M  # the feet's plane
             verts.append(p.shadow_local @ A[:3, :3].T + A[:3, 3])
         verts = np.concatenate(verts).astype(np.float32)
         layout = tuple(id(p) for p in persons)
         if obj is None or layout != self._shadow_layout:
-            faces, offset = [], 0
+            faces, slots, offset = [], [], 0
             for p in persons:
-                v, f, _ = p.model.shadow_proxy
+                v, f, slot = self._contact_blob if contact else (p.model.shadow_proxy[0], p.model.shadow_proxy[1], None)
                 faces.append(f + offset)
+                slots.append(np.zeros(len(f), np.int32) if slot is None else slot)
                 offset += len(v)
             faces = np.concatenate(faces)
-            mesh = scene_build.mesh_from_arrays("people_shadows", verts, faces, np.zeros(len(faces), np.int32), 1)
+            materials = contact or [self.shadows.material]
+            mesh = scene_build.mesh_from_arrays("people_shadows", verts, faces, np.concatenate(slots), len(materials))
             if obj is None:
                 obj = self._shadow_object = bpy.data.objects.new("shadow:people", mesh)
                 self.shadows.collection.objects.link(obj)
             else:
                 old, obj.data = obj.data, mesh
                 bpy.data.meshes.remove(old)
-            obj.material_slots[0].link = "OBJECT"
-            obj.material_slots[0].material = self.shadows.material
+            for slot, material in zip(obj.material_slots, materials):
+                slot.link = "OBJECT"
+                slot.material = material
             self._shadow_layout = layout
         else:
             scene_build.set_positions(obj.data, verts)

@@ -6,8 +6,8 @@ Workbench's own shadows (stencil volumes) cost 6–7× a plain frame on the CPU
 projection onto the plane z = g along a light direction d is affine, so a shadow is an object
 whose parent inverse matrix holds ``ground_from_world(d, g)`` and whose own matrix is its
 caster's: moving it is one matrix per tick. Its mesh is a coarse stand-in for the caster's
-(a person's skinned 96-triangle proxy, posed with the person; a vehicle's convex hull; a
-decimated static mesh): Workbench's translucent pass pays per triangle, and full meshes cost
+(a person's skinned 96-triangle proxy, posed with the person, or under overhead lamps a
+soft pool at the feet, :func:`contact_blob`; a vehicle's convex hull; a decimated static mesh): Workbench's translucent pass pays per triangle, and full meshes cost
 2× a hall frame. Where shadows overlap, Workbench mostly draws only the nearest translucent
 surface (its depth pre-pass), so overlaps seldom darken twice, as one sun's shadows do not.
 
@@ -29,6 +29,32 @@ COLLECTION = "mss_planar_shadows"
 LIFT_M = 0.015  # above the ground plane, clear of its depth at 100 m (24-bit depth, 0.1 m near clip)
 SQUASH = 1e-3  # the shadow's height per metre of its caster: a non-singular matrix keeps Blender's normals finite
 AIRBORNE = frozenset({"aircraft"})  # their shadow falls on the ground far below, not at their own height
+
+
+# Under a hall's many ceiling lamps a person casts no sharp silhouette but a soft dark pool
+# at the feet. The body projected straight down read as a dirty patch between the feet, so
+# there each person's shadow is three nested ellipses instead, darkest inside (Workbench
+# blends a material's alpha but not a texture's, hence rings): semi-axes along and across
+# the heading (m), and each ring's share of the scene's shadow opacity.
+CONTACT_RINGS = ((0.17, 0.12, 1.0), (0.28, 0.20, 0.55), (0.40, 0.29, 0.22))
+CONTACT_SEGMENTS = 24
+
+
+def contact_blob() -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(vertices in the person's frame at z = 0, triangles, ring index per triangle): a disc
+    and two annuli (:data:`CONTACT_RINGS`) around the origin, between the feet."""
+    angle = np.linspace(0.0, 2 * np.pi, CONTACT_SEGMENTS, endpoint=False)
+    rings = [np.stack([a * np.cos(angle), b * np.sin(angle), np.zeros_like(angle)], axis=1) for a, b, _ in CONTACT_RINGS]
+    vertices = np.concatenate([np.zeros((1, 3))] + rings)
+    k = np.arange(CONTACT_SEGMENTS)
+    nxt = (k + 1) % CONTACT_SEGMENTS
+    faces = [np.stack([np.zeros_like(k), 1 + k, 1 + nxt], axis=1)]  # the inner disc, a fan
+    slots = [np.zeros(CONTACT_SEGMENTS, np.int32)]
+    for r in range(1, len(CONTACT_RINGS)):
+        inner, outer = 1 + (r - 1) * CONTACT_SEGMENTS, 1 + r * CONTACT_SEGMENTS
+        faces += [np.stack([inner + k, outer + k, outer + nxt], axis=1), np.stack([inner + k, outer + nxt, inner + nxt], axis=1)]
+        slots += [np.full(2 * CONTACT_SEGMENTS, r, np.int32)]
+    return vertices, np.concatenate(faces).astype(np.int32), np.concatenate(slots)
 
 
 def ground_from_world(direction_to_light: np.ndarray, ground_z_m: float) -> np.ndarray:
@@ -67,6 +93,7 @@ class PlanarShadows:
         # caster name → [caster, shadow, ground z or None (its own), moves]
         self._casters: dict[str, list] = {}
         self._ground: dict[float, Matrix] = {}
+        self.contact_materials: list[bpy.types.Material] = []  # people's pools under overhead lamps, one per ring
         if not self.enabled:  # leave out what the scene does not need
             return
         self.collection = bpy.data.collections.new(COLLECTION)
@@ -81,6 +108,12 @@ class PlanarShadows:
         self.material.diffuse_color = (0.0, 0.0, 0.0, lighting.planar_shadow_opacity)
         self.material.surface_render_method = "BLENDED"  # Workbench blends it over what lies below
         self.material.roughness, self.material.metallic, self.material.specular_intensity = 1.0, 0.0, 0.0
+        if lighting.planar_shadows == "overhead":
+            for k, (_, _, share) in enumerate(CONTACT_RINGS):
+                m = self.material.copy()
+                m.name = f"planar_shadow_contact_{k}"
+                m.diffuse_color = (0.0, 0.0, 0.0, lighting.planar_shadow_opacity * share)
+                self.contact_materials.append(m)
 
     @property
     def enabled(self) -> bool:

@@ -96,3 +96,44 @@ def test_a_walker_s_shadow_follows_the_walker(renderer):
     # At x = −1 the shadow covers x ≈ −2.2, at x = +1 it covers x ≈ −0.2 instead.
     assert darkness[0][0] < 0.85 * darkness[1][0]
     assert darkness[1][1] < 0.85 * darkness[0][1]
+
+
+def test_under_overhead_lamps_a_walker_stands_in_a_soft_pool(renderer):
+    """Overhead lighting (the hall's): a person's shadow is nested ellipses at the feet
+    (planar_shadows.contact_blob), darkest nearest them, fading to the bare floor beyond the
+    outer ring; the pool turns with the heading (longer along it than across)."""
+    from mss_server.blender.planar_shadows import CONTACT_RINGS
+
+    view = CameraView(name="feet", width_px=160, height_px=120, fov_deg=40.0,
+                      world_from_camera=geometry.look_at(eye_m=[0.0, -1.2, 2.6], target_m=[0.0, -0.2, 0.0]))
+    K = geometry.intrinsics_from_fov(view.width_px, view.height_px, view.fov_deg)
+
+    def px(points_m):
+        uv, _ = geometry.project_points(K, view.world_from_camera, np.asarray(points_m, float))
+        return [(int(round(v)), int(round(u))) for u, v in uv]
+
+    identity = people.identity_for(3, "person.1")
+    model = people.person_model(identity)
+    floor = _scene().objects[:1]
+    walker = EntityState("walker", 40, "person", np.eye(4), np.zeros(3), template=people.template_name(identity),
+                         joints=gait.walk(0.3, 1.3, model.legs))  # heading +X
+    renderer.load_scene(_scene("overhead").model_copy(update={"objects": floor}))
+    renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={"walker": walker}))
+    out = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), WORKBENCH)
+    renderer.load_scene(_scene("off").model_copy(update={"objects": floor}))
+    renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}))
+    bare = renderer.render(view, frozenset({RenderPass.RGB}), WORKBENCH)
+
+    (a0, b0, _), (a1, b1, _), (a2, b2, _) = CONTACT_RINGS
+    # Across the heading (−Y, towards the camera), in the middle of each ring, and beyond.
+    points = px([(0.0, -y, 0.0) for y in (0.75 * b0, (b0 + b1) / 2, (b1 + b2) / 2, b2 + 0.08)])
+    points.append(px([((a1 + a2) / 2, 0.0, 0.0)])[0])  # along it, in the outer ring: beyond b2 across
+    assert all(out.instance[rc] != 40 for rc in points)  # the floor, not the person
+
+    def darkening(rc):
+        r, c = rc
+        return 1 - out.rgb[r, c].astype(float).mean() / bare.rgb[r, c].astype(float).mean()
+
+    inner, middle, outer, beyond, along = map(darkening, points)
+    assert inner > middle > outer > 0.02 and abs(beyond) < 0.02
+    assert along > 0.02 and a2 > b2 + 0.08  # the long axis follows the heading
