@@ -86,7 +86,7 @@ def _default_vehicles() -> list[VehicleClassSpec]:
 # - red_light_runner: a vehicle waiting at a red light drives through it (speed mode without right of way);
 # - jaywalker: a pedestrian waiting at a red crossing walks across on red (a person type with SUMO's
 #   junction-model red-light tolerance, jmDriveAfterRedTime).
-TrafficAnomalyType = Literal["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "jaywalker"]
+TrafficAnomalyType = Literal["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "jaywalker", "lane_violation"]
 
 
 class TrafficAnomaly(StrictModel):

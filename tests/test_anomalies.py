@@ -16,7 +16,7 @@ from scenes.traffic_spec import TrafficAnomaly, TrafficSpec
 
 STEP_S = 0.1
 START_S, DURATION_S, RUN_S = 2.0, 6.0, 11.0
-TYPES = ["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner"]
+TYPES = ["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "lane_violation"]
 
 
 def _run_city(spec: TrafficSpec):
@@ -29,7 +29,7 @@ def _run_city(spec: TrafficSpec):
 
 @pytest.fixture(scope="module")
 def city():
-    """All four traffic anomalies at once (simultaneous anomalies), in the default city."""
+    """All five vehicle anomalies at once (simultaneous anomalies), in the default city."""
     spec = TrafficSpec(warmup_s=20.0, anomalies=[
         TrafficAnomaly(type=t, start_s=START_S, duration_s=DURATION_S, speed_factor=1.6) for t in TYPES])
     states, log, _ = _run_city(spec)
@@ -49,7 +49,7 @@ def _track(states, vid):
 def test_every_anomaly_starts_at_its_time_to_a_vehicle_of_its_own(city):
     _, states, log = city
     assert sorted(log) == sorted(TYPES)
-    assert len({e["vehicle"] for e in log.values()}) == len(TYPES)  # four vehicles, at the same time
+    assert len({e["vehicle"] for e in log.values()}) == len(TYPES)  # one vehicle each, at the same time
     for kind, e in log.items():
         assert e["start_s"] >= START_S - 1e-9 and e["start_s"] < START_S + 1.0, e
         assert e["end_s"] == pytest.approx(e["start_s"] + DURATION_S, abs=STEP_S + 1e-9), e
@@ -111,6 +111,33 @@ def test_red_light_runner_enters_the_junction_on_red(city):
         previous = s
     else:
         pytest.fail(f"{vid} never entered the junction")
+
+
+def _lane_changes(states, t0: float, t1: float) -> dict[str, int]:
+    """Per vehicle: how often its lane changed within one road edge between t0 and t1."""
+    last, changes = {}, {}
+    for s in states:
+        if not t0 <= s.time_s <= t1:
+            continue
+        for v in s.vehicles:
+            if v.lane_id.startswith(":"):
+                continue
+            edge, lane = v.lane_id.rsplit("_", 1)
+            if v.id in last and last[v.id][0] == edge and last[v.id][1] != lane:
+                changes[v.id] = changes.get(v.id, 0) + 1
+            last[v.id] = (edge, lane)
+    return changes
+
+
+def test_lane_violator_weaves_from_lane_to_lane_as_no_one_else_does(city):
+    _, states, log = city
+    e = log["lane_violation"]
+    changes = _lane_changes(states, e["start_s"], e["end_s"])
+    mine = changes.pop(e["vehicle"], 0)
+    assert mine >= 2, mine  # cut in, and back, within the window
+    assert mine > max(changes.values(), default=0), (mine, changes)
+    after = _lane_changes(states, e["end_s"] + STEP_S, RUN_S)  # its own lane-changing back after the window
+    assert after.get(e["vehicle"], 0) <= 1
 
 
 def test_same_spec_same_anomalies():

@@ -1,6 +1,6 @@
 """Scripted traffic anomalies, done through SUMO's own controls (never by moving a vehicle or
 person by hand): speeds, speed factors, speed modes and a pedestrian's type, for a window of
-the simulation clock.
+the simulation clock; a lane violator also gets lane changes asked of it.
 
 :class:`TrafficAnomalies` is driven by :class:`mss_server.world.traffic.Traffic` after every
 SUMO step once the warm-up is over. Which vehicle does an anomaly is decided at its start
@@ -31,6 +31,11 @@ FREE_ROAD_M = 60.0  # a speeder is picked among vehicles with no leader or red l
 JAYWALKER_TYPE = "mss_jaywalker"
 JAYWALKER_RED_TOLERANCE_S = 86_400.0
 WAITING_MPS = 0.2
+# A lane violator weaves: every WEAVE_PERIOD_S it cuts into the other lane with SUMO's lane
+# change mode 0 (no strategic, cooperative or speed-gain changes of its own, and no respect
+# for the gaps of the vehicles it cuts in front of), so only our requests move it.
+WEAVE_PERIOD_S = 2.5
+LANE_CHANGE_MODE_NONE = 0
 
 
 def _order(vid: str) -> tuple:
@@ -48,6 +53,8 @@ class AnomalyRun:
     saved: tuple[float, float] | None = None  # what the anomaly changed, to restore (speed factor, acceleration)
     signal: tuple[str, int] | None = None  # a red-light runner's or jaywalker's light: (signal id, link index)
     saved_type: str | None = None  # a jaywalker's own person type
+    saved_mode: int | None = None  # a lane violator's own lane change mode
+    next_weave_s: float = 0.0  # a lane violator's next cut into the other lane
 
 
 class TrafficAnomalies:
@@ -94,6 +101,8 @@ class TrafficAnomalies:
             speed = ls.vehicle.getSpeed(vid)
             if ls.vehicle.getVehicleClass(vid) == "bicycle":
                 continue  # anomalies of motor vehicles (cyclists have their own rules)
+            if a.type == "lane_violation" and len(self._drivable_lanes(vid)) < 2:
+                continue  # a street with one lane each way has no lane to cut into
             if a.type == "red_light_runner":
                 tls = ls.vehicle.getNextTLS(vid)
                 # Waiting at the red light, first in line (no one between it and the stop line).
@@ -102,7 +111,7 @@ class TrafficAnomalies:
                     if leader is None or not leader[0]:
                         return vid
             elif speed > MOVING_MPS:
-                if a.type == "speeding":  # one with free road ahead, so it can speed
+                if a.type in ("speeding", "lane_violation"):  # one with free road ahead, so it can speed or weave
                     leader = ls.vehicle.getLeader(vid, FREE_ROAD_M)
                     if leader is not None and leader[0]:
                         continue
@@ -156,6 +165,10 @@ class TrafficAnomalies:
             tls = ls.vehicle.getNextTLS(vid)
             run.signal = (tls[0][0], int(tls[0][1])) if tls else None
             ls.vehicle.setSpeedMode(vid, SPEED_MODE_IGNORE_SIGNALS)
+        elif kind == "lane_violation":
+            run.saved_mode = ls.vehicle.getLaneChangeMode(vid)
+            ls.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE_NONE)
+            self._weave(run, t_s)
         elif kind == "jaywalker":
             if JAYWALKER_TYPE not in ls.vehicletype.getIDList():
                 ls.vehicletype.copy(self._pedestrian_type, JAYWALKER_TYPE)
@@ -167,6 +180,35 @@ class TrafficAnomalies:
     def _hold(self, run: AnomalyRun, t_s: float) -> None:
         if run.spec.type == "sudden_stop" and self._ls.vehicle.getSpeed(run.vehicle) < 0.05:
             self._ls.vehicle.setSpeed(run.vehicle, 0.0)  # stopped: it stays stopped for the window
+        if run.spec.type == "lane_violation" and t_s >= run.next_weave_s - 1e-9:
+            self._weave(run, t_s)
+
+    def _weave(self, run: AnomalyRun, t_s: float) -> None:
+        """Cut into the neighbouring lane (left from the rightmost, else right), where the
+        road has one; inside a junction it tries again next step."""
+        ls, vid = self._ls, run.vehicle
+        lanes = self._drivable_lanes(vid)
+        lane = ls.vehicle.getLaneIndex(vid)
+        if lane not in lanes or len(lanes) < 2:
+            return
+        ls.vehicle.changeLane(vid, lane + 1 if lane + 1 in lanes else lane - 1, WEAVE_PERIOD_S)
+        run.next_weave_s = t_s + WEAVE_PERIOD_S
+
+    def _drivable_lanes(self, vid: str) -> list[int]:
+        """The indices of the lanes of the vehicle's road that its class may use (a road's
+        lane 0 is its sidewalk); none inside a junction."""
+        ls = self._ls
+        road = ls.vehicle.getRoadID(vid)
+        if road.startswith(":"):
+            return []
+        vclass = ls.vehicle.getVehicleClass(vid)
+        out = []
+        for k in range(ls.edge.getLaneNumber(road)):
+            lane = f"{road}_{k}"
+            allowed, disallowed = ls.lane.getAllowed(lane), ls.lane.getDisallowed(lane)
+            if (not allowed or vclass in allowed) and vclass not in disallowed:
+                out.append(k)
+        return out
 
     def _end(self, run: AnomalyRun, t_s: float, present: bool) -> None:
         ls, vid = self._ls, run.vehicle
@@ -184,6 +226,8 @@ class TrafficAnomalies:
             ls.vehicle.setSpeedFactor(vid, run.saved[0])
         if kind == "jaywalker":
             ls.person.setType(vid, run.saved_type)
+        if kind == "lane_violation":
+            ls.vehicle.setLaneChangeMode(vid, run.saved_mode)
 
     def log(self) -> list[dict]:
         """Every anomaly that started: type, vehicle (or a jaywalker's person), start and end on
