@@ -4,8 +4,10 @@ materials, sky and sun, lamps, weather. Entities are posed by :mod:`entities`.""
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import bpy
+import cv2
 import numpy as np
 from mathutils import Euler, Vector
 
@@ -23,6 +25,7 @@ RAIN_FALL_MPS = 9.0
 # Bump from a texture's height map (0..1 over the image): depth of its relief in metres.
 BUMP_STRENGTH = 0.5
 BUMP_DISTANCE_M = 0.01
+WORKBENCH_TEXTURE_REDUCTION = 2  # Workbench's copy of an albedo has 1/2 the texels a side (Library.workbench_image)
 EXPOSURE_PROPERTY = engines.EXPOSURE_PROPERTY
 # The multiple-scattering sky (without its sun disc) next to a sun lamp of 2–4 W/m²: at 0.3 the
 # sky gives ~12–15 % of a sunlit surface's light, as a clear day's diffuse share; at 1.0 it gave
@@ -128,6 +131,25 @@ class Library:
             self.images[key] = bpy_image
         return self.images[key]
 
+    def workbench_image(self, path) -> bpy.types.Image:
+        """The albedo at half its resolution (area-averaged), for Workbench alone: it samples
+        textures without mipmaps (its sampler sets linear filtering only), so a floor seen from
+        20 m takes one of 8 texels per pixel and sparkles; halving the texels halves that
+        (docs/scenes.md, "Textures in Workbench"). Cycles and EEVEE filter the full image."""
+        key = ("workbench", str(path))
+        if key not in self.images:
+            bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
+            half = cv2.resize(bgr, (bgr.shape[1] // WORKBENCH_TEXTURE_REDUCTION, bgr.shape[0] // WORKBENCH_TEXTURE_REDUCTION),
+                              interpolation=cv2.INTER_AREA)
+            h, w = half.shape[:2]
+            pixels = np.ones((h, w, 4), np.float32)
+            pixels[..., :3] = half[::-1, :, ::-1] / 255.0  # RGB, rows from the bottom (Blender's order)
+            image = bpy.data.images.new(f"workbench_{Path(path).stem}", w, h, alpha=False)
+            image.pixels.foreach_set(pixels.ravel())
+            image.pack()
+            self.images[key] = image
+        return self.images[key]
+
     def material(self, rgb, roughness: float, glowing: bool = False, texture: Texture = "none", texture_seed: int = 0):
         """A Principled BSDF material: a flat colour, or with ``texture`` the procedural image
         tinted by ``rgb`` on Base Color (the active node, which Workbench's texture mode shows),
@@ -168,7 +190,12 @@ class Library:
         bump.inputs["Distance"].default_value = BUMP_DISTANCE_M
         links.new(split.outputs["Green"], bump.inputs["Height"])
         links.new(bump.outputs["Normal"], bsdf.inputs["Normal"])
-        nodes.active = albedo  # Workbench's texture colour mode shows the active image node
+        # Workbench's texture colour mode shows the active image node: an unlinked one with
+        # the albedo at half resolution (workbench_image), which Cycles and EEVEE ignore.
+        workbench = nodes.new("ShaderNodeTexImage")
+        workbench.image = self.workbench_image(albedo_path)
+        workbench.interpolation = "Linear"
+        nodes.active = workbench
 
 
 def new_mesh_object(scene, name, shape, position, rotation_deg, rgb, roughness, instance_id, library: Library,

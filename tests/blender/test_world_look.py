@@ -7,8 +7,8 @@ import pytest
 
 from benchmarks.exposure import luminance_stats
 from mss_client import geometry
-from mss_server.renderer import CameraView, RenderPass, RenderQuality
-from mss_server.world import state_at_once
+from mss_server.renderer import PRESETS, CameraView, RenderPass, RenderQuality
+from mss_server.world import WorldState, state_at_once
 from scenes import textures
 from scenes.city import DAY_EXPOSURE_EV
 from scenes.spec import Box, Lighting, Plane, SceneObject, SceneSpec
@@ -85,3 +85,38 @@ def test_a_sunlit_scene_is_exposed_within_the_documented_band(swatch_renders, en
     lo, hi = LUMA_BAND[engine]
     assert lo <= mean <= hi, f"{engine}: mean luma {mean:.0f} outside [{lo}, {hi}]"
     assert clipped <= 0.02
+
+
+def test_workbench_shows_a_half_resolution_albedo_that_sparkles_less_far_away(renderer):
+    """Workbench samples textures without mipmaps, so a textured floor seen from afar takes
+    one texel in many per pixel and sparkles. Its active image node (what it shows) holds the
+    albedo at half resolution (Library.workbench_image), unlinked, so Cycles and EEVEE keep
+    the full one; far away it has less pixel-to-pixel noise than the full albedo, and the
+    floor is as bright."""
+    import bpy
+    import cv2
+
+    floor = SceneObject(name="floor", shape=Plane(size_m=(400.0, 400.0)), class_name="floor", color_rgb=(200, 195, 185),
+                        texture="floor_tiles")
+    spec = SceneSpec(name="far_floor", description="a tiled floor to the horizon", objects=[floor],
+                     lighting=Lighting(sun_elevation_deg=60.0, sun_azimuth_deg=30.0))
+    renderer.load_scene(spec)
+    renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}))
+    view = CameraView(name="c", width_px=160, height_px=120, fov_deg=60.0,
+                      world_from_camera=geometry.look_at(eye_m=[0.0, 0.0, 1.6], target_m=[0.0, 12.0, 0.0]))
+    material = bpy.data.objects["floor"].material_slots[0].material
+    nodes = material.node_tree.nodes
+    shown = nodes.active
+    full = next(n for n in nodes if n.type == "TEX_IMAGE" and n.outputs["Color"].is_linked and n.image.colorspace_settings.name != "Non-Color")
+    assert not shown.outputs["Color"].is_linked and tuple(shown.image.size) == tuple(s // 2 for s in full.image.size)
+    half = renderer.render(view, frozenset({RenderPass.RGB}), PRESETS["preview"]).rgb
+    nodes.active = full  # as before: Workbench showing the full albedo
+    sharp = renderer.render(view, frozenset({RenderPass.RGB}), PRESETS["preview"]).rgb
+    nodes.active = shown
+
+    def noise(rgb, rows):  # pixel-to-pixel variation (Laplacian) in a band of rows
+        return float(cv2.Laplacian(cv2.cvtColor(rgb, cv2.COLOR_RGB2GRAY).astype(float), cv2.CV_64F)[rows].std())
+
+    far, near = slice(44, 54), slice(105, 120)  # the horizon is row 40: 20–60 m away, and ~3 m
+    assert noise(half, far) < 0.85 * noise(sharp, far)  # measured 23.1 against 29.7
+    assert abs(half.astype(float).mean() - sharp.astype(float).mean()) < 3  # the same floor, as bright
