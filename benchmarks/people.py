@@ -27,8 +27,8 @@ and Haar cascades on MSS renders, beside the same detectors on real photographs.
   ``astronaut``; and its ``lfw_subset`` faces from Labeled Faces in the Wild), through the
   same detectors and thresholds.
 
-Engines: Workbench (the default preview preset) and ``cycles_fast``. Figures depend on the
-render, not on the machine; the run time does.
+Engines: Workbench (the served default, the ``standard`` preset: FXAA) and ``cycles_fast``.
+Figures depend on the render, not on the machine; the run time does.
 """
 
 from __future__ import annotations
@@ -342,7 +342,7 @@ def measure(quick: bool = False, engines: tuple[str, ...] | None = None, closeup
     body = _cascade("haarcascade_fullbody.xml")
     face = _cascade("haarcascade_frontalface_default.xml")
     instants = (20.0, 35.0) if quick else (20.0, 30.0, 40.0, 50.0, 60.0)
-    qualities = {"workbench": PRESETS["preview"], "cycles_fast": PRESETS["cycles_fast"]}
+    qualities = {"workbench": PRESETS["standard"], "cycles_fast": PRESETS["cycles_fast"]}  # what mss serve renders by default
     if engines is None:
         engines = ("workbench",) if quick else tuple(qualities)
     qualities = {k: qualities[k] for k in engines}
@@ -387,7 +387,7 @@ def measure_faces(count: int, engines: tuple[str, ...] = ("workbench",)) -> dict
     """Only the close-ups (seconds instead of minutes) and the real faces beside them."""
     from mss_server.blender import BlenderRenderer
 
-    qualities = {"workbench": PRESETS["preview"], "cycles_fast": PRESETS["cycles_fast"]}
+    qualities = {"workbench": PRESETS["standard"], "cycles_fast": PRESETS["cycles_fast"]}  # what mss serve renders by default
     with BlenderRenderer() as renderer:
         rows = [closeup_row(renderer, q, qualities[q], count) for q in engines]
     return {"rows": rows, "real_photos": real_photos()}

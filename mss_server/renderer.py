@@ -70,9 +70,8 @@ class RenderQuality(BaseModel):
 # where the curve flattens (64 spp costs 3.4× for +4 dB PSNR).
 PRESETS: dict[str, RenderQuality] = {
     "preview": RenderQuality(engine="workbench", samples=1),
-    # The served default: FXAA smooths the staircase edges no lens makes, which a detector
-    # trained on photographs trips on (benchmarks/people.py: BlazePose finds 0.58 → 0.69 of the
-    # hall's people), for +50 % of a CPU frame where 5 AA samples cost 4.8×.
+    # The served default: FXAA smooths the staircase edges no lens makes (docs/scenes.md,
+    # "Anti-aliasing"), for +50 % of a CPU frame where 5 AA samples cost 4.8×.
     "standard": RenderQuality(engine="workbench", samples=2),
     "workbench": RenderQuality(engine="workbench", samples=8),
     "cycles_fast": RenderQuality(engine="cycles", samples=4, denoise=True),
