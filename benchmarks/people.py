@@ -19,8 +19,10 @@ and Haar cascades on MSS renders, beside the same detectors on real photographs.
   network trained on photographs, shipped inside the ``mediapipe`` 0.10.14 wheel) on a square
   crop (1.3 × the height) of every well-visible person ≥ 60 px tall (≥ 80 % visible,
   untruncated), enlarged to 256 px; a person is found when the pose's landmarks centre in
-  their box. Scene cameras and two walker views per instant, the preview and standard presets side by
-  side, and the photographs below through the same call. Install it beside the server's
+  their box. Scene cameras and two walker views per instant, the preview and standard
+  presets side by side, and the photographs below through the same call. And MediaPipe's
+  BlazeFace (short range) on the close-ups' heads by skin tone, beside LFW's faces at the
+  same ~20 px. Install it beside the server's
   OpenCV without its dependencies (it asks for the windowed ``opencv-contrib-python``):
   ``pip install --no-deps mediapipe==0.10.14 absl-py attrs flatbuffers "protobuf<5"``.
 - **Real photographs** that a package ships (scikit-image's ``camera``, a standing man, and
@@ -197,8 +199,9 @@ def sheet_spec() -> SceneSpec:
                      lighting=Lighting(sun_elevation_deg=50.0, sun_azimuth_deg=200.0), background_class="sky")
 
 
-def closeup_frames(renderer, quality: RenderQuality, count: int, seed: int = 99):
-    """Random identities facing the camera, 240–320 px tall, on the sheet floor under the sun."""
+def closeup_frames(renderer, quality: RenderQuality, count: int, seed: int = 99, facing_deg: float = 180.0):
+    """Random identities facing the camera (``facing_deg`` 180; 0: their backs to it), 240–320
+    px tall, on the sheet floor under the sun."""
     try:
         from scenes import people
         from scenes.people import gait
@@ -213,7 +216,7 @@ def closeup_frames(renderer, quality: RenderQuality, count: int, seed: int = 99)
     renderer.load_scene(spec)
     frames = []
     for k in range(count):
-        yaw = math.radians(180.0 + rng.uniform(-20, 20))
+        yaw = math.radians(facing_deg + rng.uniform(-20, 20))
         pose = np.eye(4)
         pose[:3, :3] = [[math.cos(yaw), -math.sin(yaw), 0], [math.sin(yaw), math.cos(yaw), 0], [0, 0, 1]]
         if people is not None:
@@ -232,7 +235,8 @@ def closeup_frames(renderer, quality: RenderQuality, count: int, seed: int = 99)
         r = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), quality)
         ys, xs = np.nonzero(r.instance == 5)
         if len(ys):
-            frames.append((r.rgb, (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1)))
+            frames.append((r.rgb, (int(xs.min()), int(ys.min()), int(xs.max()) + 1, int(ys.max()) + 1),
+                           identity if people is not None else None))
     return frames
 
 
@@ -292,6 +296,67 @@ def learned_rows(renderer, instants_s, scenes_=("eps_full", "city_day"), presets
                          "seconds": round(time.perf_counter() - t0, 1)})
             print(rows[-1], flush=True)
     return rows
+
+
+BLAZEFACE_MIN_SCORE = 0.7
+
+
+def blazeface():
+    try:
+        import mediapipe as mp
+    except ImportError as exc:
+        raise SystemExit(f"{MEDIAPIPE_INSTALL} ({exc})") from None
+    # 0.7: on our close-ups' heads seen from behind (the control) BlazeFace scores 0.64 at the
+    # 90th percentile, facing the camera 0.79 at the 10th.
+    return mp.solutions.face_detection.FaceDetection(model_selection=0, min_detection_confidence=0.1)
+
+
+def blazeface_found(detector, gray_or_rgb: np.ndarray) -> bool:
+    img = gray_or_rgb if gray_or_rgb.ndim == 3 else cv2.cvtColor(gray_or_rgb, cv2.COLOR_GRAY2RGB)
+    found = detector.process(np.ascontiguousarray(img)).detections or []
+    return any(d.score[0] >= BLAZEFACE_MIN_SCORE for d in found)  # the reported score, not mediapipe's own cut
+
+
+def head_crop(rgb: np.ndarray, box, out_px: int = 128) -> np.ndarray:
+    """A square around the head (the top fifth of a standing person's box), enlarged to
+    ``out_px``: BlazeFace's short-range model wants the face to fill a good part of the image."""
+    x0, y0, x1, y1 = box
+    H, W = rgb.shape[:2]
+    side = 0.28 * (y1 - y0)
+    cx, cy = (x0 + x1) / 2, y0 + 0.1 * (y1 - y0)
+    X0, Y0 = int(max(0, cx - side / 2)), int(max(0, cy - side / 2))
+    X1, Y1 = int(min(W, cx + side / 2)), int(min(H, cy + side / 2))
+    return cv2.resize(np.ascontiguousarray(rgb[Y0:Y1, X0:X1]), (out_px, out_px), interpolation=cv2.INTER_CUBIC)
+
+
+def blazeface_row(renderer, count: int) -> dict:
+    """BlazeFace on the close-ups' heads (:func:`closeup_frames`, as served: ``standard``), by
+    skin tone (the three darkest of ``SKIN_RGB`` against the four lighter); the same heads
+    from behind as a control (a "face" there is a false one); and LFW's real faces shrunk to
+    the close-ups' ~20 px and enlarged the same way."""
+    from scenes.people.identity import SKIN_RGB, identity as attributes
+    from skimage import data
+
+    detector = blazeface()
+    found = {"lighter": [], "darker": []}
+    for rgb, box, ident in closeup_frames(renderer, PRESETS["standard"], count):
+        if box[3] - box[1] < FACE_MIN_HEIGHT_PX:
+            continue
+        tone = SKIN_RGB.index(attributes(ident).skin_rgb) if ident is not None else 0
+        found["darker" if tone >= len(SKIN_RGB) - 3 else "lighter"].append(blazeface_found(detector, head_crop(rgb, box)))
+    backs = [blazeface_found(detector, head_crop(rgb, box))
+             for rgb, box, _ in closeup_frames(renderer, PRESETS["standard"], max(10, count // 2), facing_deg=0.0)
+             if box[3] - box[1] >= FACE_MIN_HEIGHT_PX]
+    real = []
+    for face in data.lfw_subset()[:100]:
+        small = cv2.resize((face * 255).astype(np.uint8), (20, 20), interpolation=cv2.INTER_AREA)
+        padded = cv2.copyMakeBorder(small, 8, 8, 8, 8, cv2.BORDER_REPLICATE)
+        real.append(blazeface_found(detector, cv2.resize(padded, (128, 128), interpolation=cv2.INTER_CUBIC)))
+    return {"scene": "closeups", "detector": "blazeface",
+            **{f"{k}_faces": len(v) for k, v in found.items()},
+            **{f"{k}_found": float(np.mean(v)) if v else None for k, v in found.items()},
+            "backs": len(backs), "backs_found_false": float(np.mean(backs)) if backs else None,
+            "lfw_20px_found": float(np.mean(real))}
 
 
 def blazepose_on_photos() -> dict:
@@ -372,11 +437,11 @@ def closeup_row(renderer, engine: str, quality: RenderQuality, count: int, hog=N
     face = face or _cascade("haarcascade_frontalface_default.xml")
     close = closeup_frames(renderer, quality, count)
     face_hits = []
-    for rgb, (x0, y0, x1, y1) in close:
+    for rgb, (x0, y0, x1, y1), _ in close:
         if y1 - y0 >= FACE_MIN_HEIGHT_PX:
             head = (x0, y0, x1, y0 + 0.2 * (y1 - y0))
             face_hits.append(haar_hit(face, rgb, (x0, y0, x1, y1), 16, region=head, upscale=FACE_UPSCALE))
-    hog_close = recall_at_precision([(hog_detect(hog, rgb), [b], []) for rgb, b in close])
+    hog_close = recall_at_precision([(hog_detect(hog, rgb), [b], []) for rgb, b, _ in close])
     return {"scene": "closeups", "engine": engine, "frames": len(close), "eligible": len(close),
             "hog_recall": hog_close["recall"], "hog_precision": hog_close["precision"],
             "faces": len(face_hits), "faces_found": int(sum(face_hits)),
@@ -408,6 +473,8 @@ def main() -> None:
 
         with BlenderRenderer() as renderer:
             rows = learned_rows(renderer, (20.0, 35.0) if args.quick else (20.0, 35.0, 50.0))
+            rows.append(blazeface_row(renderer, args.closeups or (24 if args.quick else 80)))
+            print(rows[-1], flush=True)
         result = {"rows": rows, "real_photos": blazepose_on_photos()}
     elif args.faces_only:
         result = measure_faces(args.closeups or (12 if args.quick else 40), engines or ("workbench",))
