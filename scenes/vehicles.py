@@ -1,5 +1,5 @@
 """3-D models of road vehicles: hatchback, sedan, SUV, van, taxi, bus, truck, motorbike and
-bicycle (these two with a seated rider).
+bicycle (these two carry a rider, a person of their own seated on them: :data:`SADDLES`).
 
 Bodies are a few closed convex meshes (``MeshShape(convex=True)``): each panel is the convex
 hull of rounded cross-sections lofted along the vehicle (trimesh), so a car has a bonnet, a
@@ -40,10 +40,6 @@ INTERIOR = (45, 44, 48)
 HEAD = (250, 248, 235)
 TAIL = (150, 12, 12)
 AMBER = (200, 110, 10)
-JACKETS = ((40, 40, 45), (150, 30, 30), (30, 70, 140), (60, 110, 60), (200, 170, 40), (230, 230, 230))
-LEGS = ((40, 40, 60), (30, 50, 90), (70, 70, 70), (20, 20, 20))
-SKIN = ((224, 172, 140), (198, 134, 66), (141, 85, 36), (241, 194, 125))
-HELMETS = ((240, 240, 240), (20, 20, 20), (200, 30, 30), (30, 60, 160))
 
 PAINT_METALLIC = 0.7
 PAINT_ROUGHNESS = 0.25
@@ -401,31 +397,16 @@ def truck(length_m: float = 8.0, width_m: float = 2.5) -> EntityTemplate:
 # --------------------------------------------------------------------------- two wheels and a rider
 
 
-def _rider(name: str, hip, hand, foot, lean_deg: float, helmet: bool) -> list[EntityPart]:
-    """A seated figure: torso leaning forward from the hips, arms to the handlebar, legs to the
-    pedals or pegs. Clothes and skin vary per instance."""
-    hip = np.asarray(hip, float)
-    lean = math.radians(lean_deg)
-    shoulder = hip + np.array([math.sin(lean), 0.0, math.cos(lean)]) * 0.52
-    knee = np.array([hip[0] + 0.42, 0.0, hip[2] + 0.02]) if foot[0] > hip[0] + 0.2 else np.array([hip[0] + 0.35, 0.0, hip[2] - 0.1])
-    torso = hull(f"{name}_torso", np.concatenate([section(hip[0] + dx, 0.17, 0.2, hip[2] - 0.05 + dz, hip[2] + dz + 0.05, 0.05, 2)
-                                                   for dx, dz in ((0.0, 0.0), (shoulder[0] - hip[0], shoulder[2] - hip[2]))]))
-    head = shoulder + np.array([math.sin(lean) * 0.1 + 0.04, 0.0, 0.2])
-    parts = [EntityPart(shape=torso, color_choices=JACKETS, roughness=0.8)]
-    parts.append(EntityPart(shape=Sphere(radius_m=0.14 if helmet else 0.11, subdivisions=1), offset_m=tuple(head),
-                            color_choices=HELMETS if helmet else SKIN, roughness=0.3 if helmet else 0.6))
-    for y in (0.19, -0.19):
-        s = shoulder + [0.0, y, -0.05]
-        h = np.asarray(hand, float) * [1, 0, 1] + [0.0, y * 1.1, 0.0]
-        elbow = (s + h) / 2 + [0.0, 0.0, -0.06]
-        parts += [EntityPart(shape=rod(f"{name}_upper_arm{y:+.2f}", s, elbow, 0.05), color_choices=JACKETS, roughness=0.8),
-                  EntityPart(shape=rod(f"{name}_forearm{y:+.2f}", elbow, h, 0.04), color_choices=JACKETS, roughness=0.8)]
-        yl = y * 0.55
-        k = knee + [0.0, yl * 1.1, 0.0]
-        f = np.asarray(foot, float) * [1, 0, 1] + [0.0, yl, 0.0]
-        parts += [EntityPart(shape=rod(f"{name}_thigh{y:+.2f}", hip + [0.0, yl, 0.0], k, 0.075), color_choices=LEGS, roughness=0.8),
-                  EntityPart(shape=rod(f"{name}_shin{y:+.2f}", k, f, 0.06), color_choices=LEGS, roughness=0.8)]
-    return parts
+@dataclass(frozen=True)
+class Saddle:
+    """Where a two-wheeler's rider sits, in the vehicle's frame: the hips' centre on the seat,
+    the torso's lean forward, and whether the feet turn pedals (a bicycle) or rest on pegs.
+    The rider is a person of their own (mss_server/world/world.py, ``gait.riding``)."""
+
+    hip_m: tuple[float, float, float]
+    hand_m: tuple[float, float, float]  # the handlebar's grips' centre: the arms reach for it
+    lean_deg: float
+    pedals: bool
 
 
 def motorbike() -> EntityTemplate:
@@ -459,7 +440,6 @@ def motorbike() -> EntityTemplate:
         *[part(Box(size_m=(0.05, 0.04, 0.04)), AMBER, (x, y, z), roughness=0.1, lamp="indicator_left" if y > 0 else "indicator_right")
           for x, z in ((xf - 0.1, 0.85), (-0.84, 0.8)) for y in (0.16, -0.16)],
         part(Box(size_m=(0.012, 0.2, 0.14)), (240, 240, 235), (-0.88, 0.0, 0.66), roughness=0.4, plate=True, rotation_deg=(0.0, 0.0, 180.0)),
-        *_rider("moto_rider", (-0.3, 0.0, 0.98), (xf - 0.18, 0.0, 1.0), (0.05, 0.0, 0.42), 28.0, helmet=True),
     ]
     return EntityTemplate(name="motorbike", class_name="car", joints=joints, parts=parts,
                           mounts=[MountPoint(name="helmet", offset_m=(0.1, 0.0, 1.75), tilt_deg=-5)])
@@ -492,11 +472,14 @@ def bicycle() -> EntityTemplate:
         part(rod("bike_bar", (head_top[0] + 0.02, 0.3, 0.98), (head_top[0] + 0.02, -0.3, 0.98), 0.014), TRIM),
         part(rod("bike_stem", head_top, (head_top[0] + 0.02, 0.0, 0.98), 0.016), TRIM),
         part(Box(size_m=(0.02, 0.06, 0.03)), TAIL, (-0.42, 0.0, 0.8), roughness=0.1, emissive=True),  # rear reflector
-        *_rider("bike_rider", (-0.22, 0.0, 0.94), (head_top[0] + 0.02, 0.0, 0.98), (0.08, 0.0, 0.18), 22.0, helmet=False),
     ]
     return EntityTemplate(name="bicycle", class_name="car", joints=joints, parts=parts,
                           mounts=[MountPoint(name="head", offset_m=(0.1, 0.0, 1.65), tilt_deg=-5)])
 
+
+# The two-wheelers' riders: people seated on them (the hips 6 cm above the seat's top).
+SADDLES = {"motorbike": Saddle(hip_m=(-0.18, 0.0, 0.96), hand_m=(0.53, 0.0, 1.0), lean_deg=26.0, pedals=False),
+           "bicycle": Saddle(hip_m=(-0.2, 0.0, 0.95), hand_m=(0.425, 0.0, 0.98), lean_deg=30.0, pedals=True)}
 
 # `car` (a sedan under that name) stays for scenes and tests that name it; the city drives the others.
 ROAD_VEHICLES = (sedan, hatchback, suv, van, taxi, bus, truck, motorbike, bicycle)

@@ -164,6 +164,8 @@ def test_the_world_shows_what_the_traffic_says_brakes_indicators_and_wheels():
             state = world.state_at(k, t)
             truth = {f"vehicle.{v.id}": v for v in world._traffic.state_at(t).vehicles}
             for name, e in state.entities.items():
+                if name.endswith(".rider"):  # a two-wheeler's rider: a person (test_riders_sit_on_their_two_wheelers)
+                    continue
                 v = truth[name]
                 assert ("brake" in e.lamps) == v.braking
                 blink_on = (t * BLINK_HZ) % 1.0 < 0.5
@@ -195,3 +197,45 @@ def test_ground_truth_drops_only_pieces_inside_another_that_moves_with_them():
     # The seats inside a car's glass are dropped; its wheels, lamps and plates are not.
     t = TEMPLATES["sedan"]
     assert len(_split(_model(t)).piece_vertices) == len(t.parts) - 4
+
+
+def test_riders_sit_on_their_two_wheelers_hands_on_the_bar_and_pedal():
+    """Each bicycle and motorbike carries a rider, a person of their own (class person, an
+    identity, a skinned body): hips on the saddle, facing and moving as the vehicle does,
+    hands at the handlebar, and on a bicycle the legs turn the pedals as it rolls."""
+    from mss_server.world.world import World
+    from scenes import people
+    from scenes.spec import SceneSpec
+    from scenes.traffic_spec import TrafficSpec, VehicleClassSpec
+
+    traffic = TrafficSpec(grid_x=3, grid_y=3, pedestrians=0, warmup_s=20.0, vehicles=[
+        VehicleClassSpec(name="bike", class_name="car", template="bicycle", sumo_vclass="bicycle", count=3, length_m=1.8, width_m=0.65,
+                         max_speed_mps=5.5),
+        VehicleClassSpec(name="moto", class_name="car", template="motorbike", sumo_vclass="motorcycle", count=2, length_m=2.2, width_m=0.8)])
+    spec = SceneSpec(name="t", description="two wheels", objects=[], templates=[TEMPLATES["bicycle"], TEMPLATES["motorbike"]], traffic=traffic)
+    world = World(spec)
+    knees: dict[str, list[float]] = {}
+    try:
+        for k in range(20):
+            state = world.state_at(k, 0.5 * k)
+            two_wheelers = {n: e for n, e in state.entities.items() if e.template in vehicles.SADDLES}
+            riders = {n: e for n, e in state.entities.items() if n.endswith(".rider")}
+            assert set(riders) == {f"{n}.rider" for n in two_wheelers} and two_wheelers
+            for name, bike in two_wheelers.items():
+                rider, saddle = riders[f"{name}.rider"], vehicles.SADDLES[bike.template]
+                assert rider.class_name == "person" and people.identity_from_template(rider.template) is not None
+                assert rider.instance_id != bike.instance_id
+                np.testing.assert_allclose(rider.world_from_entity[:3, :3], bike.world_from_entity[:3, :3], atol=1e-12)
+                np.testing.assert_allclose(rider.velocity_mps, bike.velocity_mps)
+                model = people.person_model(people.identity_from_template(rider.template))
+                posed = model.joint_positions(rider.joints)
+                to_bike = np.linalg.inv(bike.world_from_entity) @ rider.world_from_entity
+                local = {j: to_bike[:3, :3] @ posed[j] + to_bike[:3, 3] for j in ("thigh_l", "thigh_r", "hand_l", "hand_r")}
+                np.testing.assert_allclose((local["thigh_l"] + local["thigh_r"]) / 2, saddle.hip_m, atol=1e-9)
+                for hand in ("hand_l", "hand_r"):  # x, z at the grips (y: shoulder width apart)
+                    assert np.hypot(local[hand][0] - saddle.hand_m[0], local[hand][2] - saddle.hand_m[2]) < 0.08, (name, hand, local[hand])
+                if saddle.pedals:
+                    knees.setdefault(name, []).append(rider.joints["knee_l.flex"])
+    finally:
+        world.close()
+    assert any(max(v) - min(v) > 0.5 for v in knees.values())  # pedalling: the knee swings by over 30°

@@ -13,7 +13,7 @@ from scenes import people
 from scenes.people import gait
 from scenes.spec import PathMotion, SceneEntity, SceneSpec, SplineMotion
 from scenes.traffic_spec import KERB_HEIGHT_M
-from scenes.vehicles import WheelRig, wheel_rig
+from scenes.vehicles import SADDLES, WheelRig, wheel_rig
 
 
 @dataclass(frozen=True)
@@ -107,6 +107,7 @@ class World:
         self._ids = InstanceIds(max(fixed, default=0) + 1)
         self._traffic = self._crowd = None
         self._looks: dict[str, _Look] = {}  # walker name → their identity's model name and legs
+        self._rider_posture: dict[str, tuple[float, float, float]] = {}  # a two-wheeler rider's lean and arms (gait.reach)
         # Identities of walkers are seeded by the scene's simulators' seeds: another seed, other people.
         self._people_seed = (spec.crowd.seed if spec.crowd is not None else 0) * 1_000_003 + (spec.traffic.seed if spec.traffic is not None else 0)
         self._named_vehicles: dict[str, str] = {}  # SUMO vehicle id → scene entity name
@@ -161,6 +162,9 @@ class World:
                 states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template,
                                            joints=vehicle_joints(self._rigs.get(v.template), v.odometer_m, v.yaw_rate_rps, v.speed_mps),
                                            lane_id=v.lane_id, lamps=vehicle_lamps(v.braking, v.blinker, sim_time_s), anomaly=v.anomaly)
+                saddle = SADDLES.get(v.template)
+                if saddle is not None:
+                    states[f"{name}.rider"] = self._rider(f"{name}.rider", states[name], saddle, v.odometer_m)
             walkers = [(f"pedestrian.{person.id}", person, KERB_HEIGHT_M) for person in traffic.persons]
         else:
             walkers = []
@@ -191,6 +195,24 @@ class World:
             out[name] = EntityState(name, self._ids.of(name), "person", pose, heading * person.speed_mps,
                                     template=look.template, joints=joints, lane_id=getattr(person, "lane_id", ""), anomaly=anomaly)
         return out
+
+    def _rider(self, name: str, vehicle: EntityState, saddle, odometer_m: float) -> EntityState:
+        """The person riding ``vehicle``: seated (``gait.riding``), the hips' centre on the
+        saddle, facing as it does, moving with it. A person of their own (class person, an
+        identity from their name, keypoints and attributes), like any walker."""
+        look = self._look(name)
+        posture = self._rider_posture.get(name)
+        if posture is None:  # once per rider: how their body reaches this handlebar
+            hand = np.subtract(saddle.hand_m, saddle.hip_m)
+            posture = self._rider_posture[name] = gait.reach(look.model.joint_positions, saddle.lean_deg, saddle.pedals, hand)
+        lean_deg, shoulder, elbow = posture
+        joints = gait.riding(odometer_m, lean_deg, saddle.pedals, (shoulder, elbow))
+        posed = look.model.joint_positions(joints)
+        hips = (posed["thigh_l"] + posed["thigh_r"]) / 2
+        seat = np.eye(4)
+        seat[:3, 3] = np.asarray(saddle.hip_m, float) - hips
+        return EntityState(name, self._ids.of(name), "person", vehicle.world_from_entity @ seat, vehicle.velocity_mps.copy(),
+                           template=look.template, joints=joints, lane_id=vehicle.lane_id)
 
     def _look(self, name: str) -> "_Look":
         look = self._looks.get(name)

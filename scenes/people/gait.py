@@ -205,6 +205,49 @@ def sit_fraction(elapsed_s: float, left_s: float) -> float:
     return float(_smooth(min(elapsed_s / SIT_S, left_s / STAND_S)))
 
 
+CRANK_TURN_M = 5.0  # a bicycle's ground covered per turn of the pedals (a middle gear)
+
+
+def riding(distance_m: float, lean_deg: float, pedals: bool, arms: tuple[float, float] = (_D(75.0), _D(18.0))) -> dict[str, float]:
+    """A rider's joints: torso leaned forward by ``lean_deg``, arms forward to the handlebar
+    (``arms``: shoulder and elbow flexion, :func:`reach` finds them for a body), head up to
+    look ahead; the legs turn the pedals with the distance ridden (one turn per CRANK_TURN_M,
+    the feet half a turn apart) or rest on a motorbike's pegs."""
+    shoulder, elbow = arms
+    joints = {"spine.flex": _D(lean_deg), "head.pitch": _D(-0.7 * lean_deg),
+              "shoulder_l.flex": shoulder, "shoulder_r.flex": shoulder,
+              "shoulder_l.abd": _D(-4.0), "shoulder_r.abd": _D(-4.0), "elbow_l.flex": elbow, "elbow_r.flex": elbow}
+    for side, offset in (("l", 0.0), ("r", math.pi)):
+        if pedals:
+            crank = 2 * math.pi * distance_m / CRANK_TURN_M + offset
+            joints[f"hip_{side}.flex"] = _D(62.0 + 22.0 * math.sin(crank))
+            joints[f"knee_{side}.flex"] = _D(72.0 + 36.0 * math.sin(crank + 0.5))
+            joints[f"ankle_{side}.flex"] = _D(8.0 * math.cos(crank))
+        else:
+            joints[f"hip_{side}.flex"] = _D(68.0)
+            joints[f"knee_{side}.flex"] = _D(100.0)
+            joints[f"ankle_{side}.flex"] = _D(-10.0)
+    return joints
+
+
+def reach(joint_positions, lean_deg: float, pedals: bool, hand_from_hips_m) -> tuple[float, float, float]:
+    """How a rider's body reaches the handlebar, ``hand_from_hips_m`` ahead of and above the
+    hips (x, z): the torso's lean (``lean_deg`` or up to 20° more, for short arms) and the
+    shoulder and elbow flexion that bring the hands nearest it, by a grid search over the
+    body's own posed joints (``joint_positions``: PersonModel.joint_positions). Returns
+    (lean, shoulder, elbow) in degrees, radians, radians."""
+    target = np.array([hand_from_hips_m[0], hand_from_hips_m[2]])
+    best = (np.inf, (lean_deg, _D(75.0), _D(18.0)))
+    for lean in (lean_deg, lean_deg + 10.0, lean_deg + 20.0):
+        for shoulder in np.radians(np.arange(20.0, 122.0, 6.0)):
+            for elbow in np.radians(np.arange(0.0, 95.0, 10.0)):
+                p = joint_positions(riding(0.0, lean, pedals, (float(shoulder), float(elbow))))
+                hips = (p["thigh_l"] + p["thigh_r"]) / 2
+                miss = float(np.hypot(*(np.array([p["hand_l"][0] - hips[0], p["hand_l"][2] - hips[2]]) - target)))
+                best = min(best, (miss + 0.002 * (lean - lean_deg) / 10.0, (lean, float(shoulder), float(elbow))))
+    return best[1]
+
+
 PULL_SUITCASE = {"shoulder_r.flex": math.radians(-22.0), "shoulder_r.abd": math.radians(-10.0), "elbow_r.flex": math.radians(4.0)}
 PHONE = {"shoulder_r.flex": math.radians(28.0), "shoulder_r.abd": math.radians(-20.0), "elbow_r.flex": math.radians(100.0),
          "head.pitch": math.radians(30.0), "shoulder_l.flex": math.radians(12.0), "elbow_l.flex": math.radians(55.0)}
