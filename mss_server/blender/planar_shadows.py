@@ -7,8 +7,8 @@ projection onto the plane z = g along a light direction d is affine, so a shadow
 whose parent inverse matrix holds ``ground_from_world(d, g)`` and whose own matrix is its
 caster's: moving it is one matrix per tick. Its mesh is a coarse stand-in for the caster's
 (a person's skinned 96-triangle proxy, posed with the person, or under overhead lamps a
-soft pool at the feet, :func:`contact_blob`; a vehicle's convex hull; a decimated static mesh): Workbench's translucent pass pays per triangle, and full meshes cost
-2× a hall frame. Where shadows overlap, Workbench mostly draws only the nearest translucent
+soft pool at the feet, :func:`contact_blob`; a vehicle's convex hull; a decimated static
+mesh): Workbench's translucent pass pays per triangle, and full meshes cost 2× a hall frame. Where shadows overlap, Workbench mostly draws only the nearest translucent
 surface (its depth pre-pass), so overlaps seldom darken twice, as one sun's shadows do not.
 
 Only the Workbench RGB pass shows them: Cycles and EEVEE cast real shadows, and labels and
