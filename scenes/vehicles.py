@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import random
+import zlib
 from dataclasses import dataclass
 
 import numpy as np
@@ -485,8 +486,14 @@ SADDLES = {"motorbike": Saddle(hip_m=(-0.18, 0.0, 0.96), hand_m=(0.53, 0.0, 1.0)
 ROAD_VEHICLES = (sedan, hatchback, suv, van, taxi, bus, truck, motorbike, bicycle)
 
 
-def plate_text(instance_id: int, seed: int = 0) -> str:
-    """A vehicle's registration, random but fixed by its instance id: e.g. ``KX 472 BT``."""
-    rng = random.Random(f"plate/{seed}/{instance_id}")
+def appearance_key(entity_name: str) -> int:
+    """What picks an entity's paint (or clothes) and registration: a CRC-32 of its name, which
+    stays when a scene gains objects and the instance ids after them shift."""
+    return zlib.crc32(entity_name.encode())
+
+
+def plate_text(key: int, seed: int = 0) -> str:
+    """A vehicle's registration, random but fixed by its :func:`appearance_key`: e.g. ``KX 472 BT``."""
+    rng = random.Random(f"plate/{seed}/{key}")
     letters = "ABCDEFGHJKLMNPRSTUVWXYZ"  # no I, O, Q: they read as digits
     return f"{''.join(rng.choices(letters, k=2))} {rng.randrange(1, 1000):03d} {''.join(rng.choices(letters, k=2))}"

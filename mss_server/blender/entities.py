@@ -22,7 +22,7 @@ from mss_server.blender.people import PeoplePool, box_corners, in_any_view, shad
 from mss_server.blender.planar_shadows import PlanarShadows
 from mss_server.renderer import CameraView
 from mss_server.world import EntityState
-from scenes import people
+from scenes import people, vehicles
 from scenes.meshes import EntityModel
 from scenes.spec import EntityPart, Joint
 
@@ -97,12 +97,13 @@ class EntityPool:
         obj = inst.obj
         obj.color = scene_build.label_color(state.instance_id)
         obj.pass_index = state.instance_id
+        key = vehicles.appearance_key(state.name)  # the name's, not the instance id's: ids shift with the scene
         for slot, part in zip(obj.material_slots, model.geometry.parts):
-            if part.color_choices:  # variety: paint and clothes chosen by the instance id
-                rgb = part.color_choices[state.instance_id % len(part.color_choices)]
+            if part.color_choices:  # variety: paint and clothes chosen by the name
+                rgb = part.color_choices[key % len(part.color_choices)]
                 slot.material = self.look.material(part, rgb)
         if inst.plate is not None:
-            self.look.show_plate(inst.plate, state.instance_id)
+            self.look.show_plate(inst.plate, key)
         obj.hide_render = False
         inst.ground_z_m = self.shadows.ground_for(state.class_name)
         self.shadows.cast(obj, inst.ground_z_m, mesh=model.shadow_mesh)

@@ -161,8 +161,8 @@ class VehicleLook:
         tree.nodes.active = tex  # Workbench's texture colour mode shows the active image node
         return Plate(m, image)
 
-    def show_plate(self, plate: Plate, instance_id: int) -> None:
-        text = plate_text(instance_id)
+    def show_plate(self, plate: Plate, key: int) -> None:
+        text = plate_text(key)
         if text == plate.text:
             return
         rgb = plate_image(text)[::-1].astype(np.float32) / 255.0  # Blender's rows go bottom-up

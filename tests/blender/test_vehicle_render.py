@@ -1,6 +1,7 @@
 """Road vehicles in Blender: ground truth's silhouette of a vehicle with turned and steered
 wheels is Blender's mask; brake lights light up per instance; each instance gets its plates."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -76,14 +77,14 @@ def test_each_instance_gets_its_own_plates(renderer):
     renderer.load_scene(spec)
     images = {}
     for iid in (7, 8):
-        state = _state("sedan", iid)
-        renderer.set_world_state(WorldState(tick=iid, sim_time_s=0.0, entities={f"car{iid}": state.entities["it"]}))
+        car = dataclasses.replace(_state("sedan", iid).entities["it"], name=f"car{iid}")  # plates follow the name
+        renderer.set_world_state(WorldState(tick=iid, sim_time_s=0.0, entities={f"car{iid}": car}))
         inst = renderer._pool.active[f"car{iid}"]
         pixels = np.empty(len(inst.plate.image.pixels), np.float32)
         inst.plate.image.pixels.foreach_get(pixels)
         h, w = inst.plate.image.size[1], inst.plate.image.size[0]
         images[iid] = np.round(pixels.reshape(h, w, 4)[::-1, :, :3] * 255).astype(np.uint8)
-        np.testing.assert_array_equal(images[iid], plate_image(vehicles.plate_text(iid)))
+        np.testing.assert_array_equal(images[iid], plate_image(vehicles.plate_text(vehicles.appearance_key(f"car{iid}"))))
         # Both plates (front and rear) show it.
         plated = [slot.material for slot, part in zip(inst.obj.material_slots, inst.model.geometry.parts) if part.plate]
         assert len(plated) == 2 and plated[0] is plated[1] is inst.plate.material
