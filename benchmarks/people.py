@@ -244,23 +244,30 @@ MEDIAPIPE_INSTALL = ('benchmarks.people --learned needs MediaPipe 0.10.14 (it sh
                      'pip install --no-deps mediapipe==0.10.14 absl-py attrs flatbuffers "protobuf<5"')
 
 
-def blazepose():
+def _mediapipe():
     try:
         import mediapipe as mp
     except ImportError as exc:
         raise SystemExit(f"{MEDIAPIPE_INSTALL} ({exc})") from None
-    return mp.solutions.pose.Pose(static_image_mode=True, model_complexity=1, min_detection_confidence=0.5)
+    return mp
+
+
+def blazepose():
+    return _mediapipe().solutions.pose.Pose(static_image_mode=True, model_complexity=1, min_detection_confidence=0.5)
+
+
+def _square(rgb: np.ndarray, cx: float, cy: float, side: float) -> tuple[int, int, int, int]:
+    """(X0, Y0, X1, Y1): a square of ``side`` pixels around (cx, cy), clipped to the image."""
+    H, W = rgb.shape[:2]
+    return (int(max(0, cx - side / 2)), int(max(0, cy - side / 2)),
+            int(min(W, cx + side / 2)), int(min(H, cy + side / 2)))
 
 
 def person_crop(rgb: np.ndarray, box, out_px: int = 256) -> tuple[np.ndarray, tuple[int, int, float]]:
     """A square 1.3 × the box's height around its centre (clipped to the image), enlarged to
     ``out_px`` tall; and (x0, y0, scale) to map the crop's pixels back."""
     x0, y0, x1, y1 = box
-    H, W = rgb.shape[:2]
-    side = 1.3 * (y1 - y0)
-    cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    X0, Y0 = int(max(0, cx - side / 2)), int(max(0, cy - side / 2))
-    X1, Y1 = int(min(W, cx + side / 2)), int(min(H, cy + side / 2))
+    X0, Y0, X1, Y1 = _square(rgb, (x0 + x1) / 2, (y0 + y1) / 2, 1.3 * (y1 - y0))
     scale = out_px / (Y1 - Y0)
     crop = cv2.resize(np.ascontiguousarray(rgb[Y0:Y1, X0:X1]), None, fx=scale, fy=scale, interpolation=cv2.INTER_CUBIC)
     return crop, (X0, Y0, scale)
@@ -298,17 +305,14 @@ def learned_rows(renderer, instants_s, scenes_=("eps_full", "city_day"), presets
     return rows
 
 
+# On our close-ups' heads seen from behind (the control) BlazeFace scores 0.64 at the 90th
+# percentile, facing the camera 0.79 at the 10th.
 BLAZEFACE_MIN_SCORE = 0.7
 
 
 def blazeface():
-    try:
-        import mediapipe as mp
-    except ImportError as exc:
-        raise SystemExit(f"{MEDIAPIPE_INSTALL} ({exc})") from None
-    # 0.7: on our close-ups' heads seen from behind (the control) BlazeFace scores 0.64 at the
-    # 90th percentile, facing the camera 0.79 at the 10th.
-    return mp.solutions.face_detection.FaceDetection(model_selection=0, min_detection_confidence=0.1)
+    # A low cut of its own: blazeface_found applies BLAZEFACE_MIN_SCORE to the reported score.
+    return _mediapipe().solutions.face_detection.FaceDetection(model_selection=0, min_detection_confidence=0.1)
 
 
 def blazeface_found(detector, gray_or_rgb: np.ndarray) -> bool:
@@ -321,11 +325,7 @@ def head_crop(rgb: np.ndarray, box, out_px: int = 128) -> np.ndarray:
     """A square around the head (the top fifth of a standing person's box), enlarged to
     ``out_px``: BlazeFace's short-range model wants the face to fill a good part of the image."""
     x0, y0, x1, y1 = box
-    H, W = rgb.shape[:2]
-    side = 0.28 * (y1 - y0)
-    cx, cy = (x0 + x1) / 2, y0 + 0.1 * (y1 - y0)
-    X0, Y0 = int(max(0, cx - side / 2)), int(max(0, cy - side / 2))
-    X1, Y1 = int(min(W, cx + side / 2)), int(min(H, cy + side / 2))
+    X0, Y0, X1, Y1 = _square(rgb, (x0 + x1) / 2, y0 + 0.1 * (y1 - y0), 0.28 * (y1 - y0))
     return cv2.resize(np.ascontiguousarray(rgb[Y0:Y1, X0:X1]), (out_px, out_px), interpolation=cv2.INTER_CUBIC)
 
 
