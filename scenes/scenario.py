@@ -45,7 +45,8 @@ from scenes.traffic_spec import TrafficAnomaly, TrafficSpec
 
 SCENARIO_DIR = Path(__file__).parent / "scenarios"
 SCENES = ("city", "eps_full", "eps_lite")
-TRAFFIC_ANOMALIES = ("stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "jaywalker", "lane_violation")
+TRAFFIC_ANOMALIES = ("stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "jaywalker", "lane_violation",
+                     "wrong_way", "illegal_u_turn")
 CROWD_ANOMALIES = ("runs", "loiters", "against_flow", "falls")
 ANOMALY_TYPES = TRAFFIC_ANOMALIES + CROWD_ANOMALIES
 MAX_PEOPLE = 400

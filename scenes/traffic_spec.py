@@ -85,8 +85,12 @@ def _default_vehicles() -> list[VehicleClassSpec]:
 # - speeding: it drives at ``speed_factor`` × the limit (setSpeedFactor);
 # - red_light_runner: a vehicle waiting at a red light drives through it (speed mode without right of way);
 # - jaywalker: a pedestrian waiting at a red crossing walks across on red (a person type with SUMO's
-#   junction-model red-light tolerance, jmDriveAfterRedTime).
-TrafficAnomalyType = Literal["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "jaywalker", "lane_violation"]
+#   junction-model red-light tolerance, jmDriveAfterRedTime);
+# - lane_violation: it weaves from lane to lane (lane change mode 0, changeLane every 2.5 s);
+# - wrong_way: it crosses into the oncoming lane and stays there, facing the traffic;
+# - illegal_u_turn: it turns round at the next junction (a route through its turnaround connection).
+TrafficAnomalyType = Literal["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "jaywalker",
+                             "lane_violation", "wrong_way", "illegal_u_turn"]
 
 
 class TrafficAnomaly(StrictModel):

@@ -16,7 +16,7 @@ from scenes.traffic_spec import TrafficAnomaly, TrafficSpec
 
 STEP_S = 0.1
 START_S, DURATION_S, RUN_S = 2.0, 6.0, 11.0
-TYPES = ["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "lane_violation"]
+TYPES = ["stalled_vehicle", "sudden_stop", "speeding", "red_light_runner", "lane_violation", "wrong_way", "illegal_u_turn"]
 
 
 def _run_city(spec: TrafficSpec):
@@ -29,7 +29,7 @@ def _run_city(spec: TrafficSpec):
 
 @pytest.fixture(scope="module")
 def city():
-    """All five vehicle anomalies at once (simultaneous anomalies), in the default city."""
+    """All seven vehicle anomalies at once (simultaneous anomalies), in the default city."""
     spec = TrafficSpec(warmup_s=20.0, anomalies=[
         TrafficAnomaly(type=t, start_s=START_S, duration_s=DURATION_S, speed_factor=1.6) for t in TYPES])
     states, log, _ = _run_city(spec)
@@ -138,6 +138,59 @@ def test_lane_violator_weaves_from_lane_to_lane_as_no_one_else_does(city):
     assert mine > max(changes.values(), default=0), (mine, changes)
     after = _lane_changes(states, e["end_s"] + STEP_S, RUN_S)  # its own lane-changing back after the window
     assert after.get(e["vehicle"], 0) <= 1
+
+
+def _lane_direction(spec, lane_id: str) -> np.ndarray:
+    from mss_server.world.traffic import build_network, read_network
+
+    lane = next(l for l in read_network(build_network(spec)).lanes if l.id == lane_id)
+    d = lane.shape_m[-1] - lane.shape_m[0]
+    return d / np.linalg.norm(d)
+
+
+def _heading(yaw: float) -> np.ndarray:
+    return np.array([math.cos(yaw), math.sin(yaw)])
+
+
+def _states_of(states, vid):
+    return [(s.time_s, v) for s in states for v in s.vehicles if v.id == vid]
+
+
+def test_wrong_way_driver_drives_against_its_lane_in_the_oncoming_lane(city):
+    spec, states, log = city
+    e = log["wrong_way"]
+    opposite = f"{e['opposite_edge']}_{spec.lanes_per_direction}"  # the oncoming side's leftmost lane (0 is the sidewalk)
+    against = _lane_direction(spec, opposite)
+    wrong = [(t, v) for t, v in _states_of(states, e["vehicle"])
+             if e["start_s"] <= t <= e["end_s"] and v.lane_id == opposite and _heading(v.yaw_rad) @ against < -0.9]
+    assert len(wrong) * STEP_S >= 1.5, len(wrong)  # in the oncoming lane, facing the traffic
+    moved = (wrong[-1][1].position_m - wrong[0][1].position_m)[:2]
+    assert moved @ against < -5.0, moved  # and driving against it, not only standing there
+    before = [v for t, v in _states_of(states, e["vehicle"]) if t < e["start_s"]]
+    assert before[-1].lane_id.startswith(e["edge"] + "_")  # it came from its own side of the same street
+
+
+def test_u_turner_turns_round_within_its_window(city):
+    spec, states, log = city
+    e = log["illegal_u_turn"]
+    track = [(t, v) for t, v in _states_of(states, e["vehicle"]) if t <= e["end_s"] + 1e-9]
+    start_yaw = next(v.yaw_rad for t, v in track if t >= e["start_s"] - 1e-9)
+    assert next(v for t, v in track if t >= e["start_s"] - 1e-9).lane_id.startswith(e["edge"] + "_")
+    turned = [(t, v) for t, v in track if t > e["start_s"] and abs(math.remainder(v.yaw_rad - start_yaw, math.tau)) > math.radians(150)]
+    assert turned, "no reversal of heading in the window"
+    assert turned[-1][1].lane_id.startswith(e["opposite_edge"] + "_")  # back along the street it came
+    # Nobody else turns round (the wrong-way driver only crosses the street's middle): the
+    # traffic's own routes use no turnaround.
+    anomalous = {a["vehicle"] for a in log.values()}
+    last_edge = {}
+    for s in states:
+        for v in s.vehicles:
+            if v.id not in anomalous and not v.lane_id.startswith(":"):
+                edge = v.lane_id.rsplit("_", 1)[0]
+                prev = last_edge.get(v.id)
+                # (the default grid's junction ids have two characters: B2A2 runs back along A2B2)
+                assert prev is None or prev == edge or prev[2:] + prev[:2] != edge, (v.id, prev, edge)
+                last_edge[v.id] = edge
 
 
 def test_same_spec_same_anomalies():

@@ -1,7 +1,6 @@
 """City traffic on SUMO: the network, its geometry, and a deterministic, finite simulation."""
 
 import math
-import time
 from collections import Counter
 from pathlib import Path
 
@@ -301,10 +300,11 @@ def test_a_thousand_vehicles_on_a_bigger_grid(open_traffic):
         pedestrians=200,
         warmup_s=30,
     )
-    start = time.perf_counter()
     t = open_traffic(spec)
     for k in range(21):
         state = t.state_at(0.5 * k)
         _assert_sane(state)
-    assert len(state.vehicles) > 900 and len(state.persons) == 200
-    assert time.perf_counter() - start < 120
+    # SUMO inserts a vehicle only where there is room: 892 of 1,000 are on the road at 40 s
+    # (916 before the network had turnaround connections, whose links lengthen the lights'
+    # programmes), 973 at 90 s. (Its speed is benchmarks/world_step.py's, not a test's.)
+    assert len(state.vehicles) > 850 and len(state.persons) == 200

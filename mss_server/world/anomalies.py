@@ -1,6 +1,7 @@
 """Scripted traffic anomalies, done through SUMO's own controls (never by moving a vehicle or
 person by hand): speeds, speed factors, speed modes and a pedestrian's type, for a window of
-the simulation clock; a lane violator also gets lane changes asked of it.
+the simulation clock; a lane violator and a wrong-way driver also get lane changes asked of
+them, and a U-turner a new route.
 
 :class:`TrafficAnomalies` is driven by :class:`mss_server.world.traffic.Traffic` after every
 SUMO step once the warm-up is over. Which vehicle does an anomaly is decided at its start
@@ -36,6 +37,26 @@ WAITING_MPS = 0.2
 # for the gaps of the vehicles it cuts in front of), so only our requests move it.
 WEAVE_PERIOD_S = 2.5
 LANE_CHANGE_MODE_NONE = 0
+# A wrong-way driver crosses into the oncoming lane (the network's <neigh> opposite lane) and
+# stays there for the window. SUMO's lane changer looks at the opposite side of a road with
+# more than one lane each way only for emergency vehicles (MSLaneChanger::change), so the
+# driver is of class "emergency" for the window (its type, speeds and look stay its own). The
+# request into the opposite lane is short: SUMO grants it only if the request's duration ×
+# the speed limit fits in the lane ahead. Its own safety model (safe speeds kept) stops it
+# for the oncoming traffic, which stops for it too. SUMO would let it on into the junction on
+# the wrong side, head-on into cross traffic, so before the opposite lane ends it brakes to a
+# halt (up to the emergency deceleration) and waits there. After the window it drives on and
+# its own lane changer takes it back to its side.
+WRONG_WAY_REQUEST_S = 1.0
+LANE_CHANGE_MODE_TRACI_SAFE = 512  # none of its own, and our requests only into safe gaps
+WRONG_WAY_CLASS = "emergency"
+ONCOMING_FREE_M = 60.0  # a wrong-way driver is picked with no oncoming vehicle this close
+LANE_AHEAD_M = 40.0  # … and this much of its lane still ahead (the change takes --lanechange.duration)
+JUNCTION_MARGIN_M = 3.0  # where a wrong-way driver halts before the junction
+# A U-turner is one on the leftmost lane (where the turnaround connection starts) with a green
+# light this close and no one before it. Its route goes round through the junction's
+# turnaround (built, but never used by the traffic's own routes).
+U_TURN_NEAR_M = 50.0
 
 
 def _order(vid: str) -> tuple:
@@ -53,14 +74,22 @@ class AnomalyRun:
     saved: tuple[float, float] | None = None  # what the anomaly changed, to restore (speed factor, acceleration)
     signal: tuple[str, int] | None = None  # a red-light runner's or jaywalker's light: (signal id, link index)
     saved_type: str | None = None  # a jaywalker's own person type
-    saved_mode: int | None = None  # a lane violator's own lane change mode
+    saved_mode: int | None = None  # a lane violator's or wrong-way driver's own lane change mode
+    saved_class: str | None = None  # a wrong-way driver's own vehicle class
+    edges: tuple[str, str] | None = None  # a wrong-way driver's or U-turner's (own road, the opposite one)
+    halted: bool = False  # a wrong-way driver told to stop before the junction
     next_weave_s: float = 0.0  # a lane violator's next cut into the other lane
 
 
 class TrafficAnomalies:
-    def __init__(self, ls, anomalies: list[TrafficAnomaly], road_edges: set[str], pedestrian_type: str = "DEFAULT_PEDTYPE") -> None:
+    def __init__(self, ls, anomalies: list[TrafficAnomaly], road_edges: set[str], reverse_edge: dict[str, str],
+                 set_route, pedestrian_type: str = "DEFAULT_PEDTYPE") -> None:
+        """``reverse_edge`` maps a road edge to the one back along it; ``set_route(vid, edges)``
+        gives a vehicle a new route (the traffic's, which extends it from its end)."""
         self._ls = ls
         self._road_edges = road_edges
+        self._reverse = reverse_edge
+        self._set_route = set_route
         self._pedestrian_type = pedestrian_type
         self.runs = [AnomalyRun(a) for a in sorted(anomalies, key=lambda a: a.start_s)]
         self.active: dict[str, str] = {}  # vehicle or person id → anomaly type
@@ -103,6 +132,10 @@ class TrafficAnomalies:
                 continue  # anomalies of motor vehicles (cyclists have their own rules)
             if a.type == "lane_violation" and len(self._drivable_lanes(vid)) < 2:
                 continue  # a street with one lane each way has no lane to cut into
+            if a.type == "wrong_way" and not self._fits_wrong_way(vid):
+                continue
+            if a.type == "illegal_u_turn" and not self._fits_u_turn(vid):
+                continue
             if a.type == "red_light_runner":
                 tls = ls.vehicle.getNextTLS(vid)
                 # Waiting at the red light, first in line (no one between it and the stop line).
@@ -120,6 +153,38 @@ class TrafficAnomalies:
                         continue
                 return vid
         return None
+
+    def _leftmost(self, vid: str) -> bool:
+        """On the leftmost lane its class may use, of a road with a road back the other way."""
+        lanes = self._drivable_lanes(vid)
+        return self._ls.vehicle.getRoadID(vid) in self._reverse and bool(lanes) and self._ls.vehicle.getLaneIndex(vid) == lanes[-1]
+
+    def _fits_wrong_way(self, vid: str) -> bool:
+        """Leftmost, with LANE_AHEAD_M of its lane ahead and no oncoming vehicle within
+        ONCOMING_FREE_M on the opposite lane."""
+        ls = self._ls
+        if not self._leftmost(vid):
+            return False
+        ahead_m = ls.lane.getLength(ls.vehicle.getLaneID(vid)) - ls.vehicle.getLanePosition(vid)
+        if ahead_m < LANE_AHEAD_M:
+            return False
+        back = self._reverse[ls.vehicle.getRoadID(vid)]
+        opposite = f"{back}_{ls.edge.getLaneNumber(back) - 1}"
+        # Positions on the opposite lane run against ours: the vehicle is at length − ahead there.
+        me = ls.lane.getLength(opposite) - ahead_m
+        return all(not 0.0 <= me - ls.vehicle.getLanePosition(o) < ONCOMING_FREE_M for o in ls.lane.getLastStepVehicleIDs(opposite))
+
+    def _fits_u_turn(self, vid: str) -> bool:
+        """Leftmost, with a green light within U_TURN_NEAR_M and no one before it, so it
+        reaches the junction in the window."""
+        ls = self._ls
+        if not self._leftmost(vid):
+            return False
+        tls = ls.vehicle.getNextTLS(vid)
+        if not tls or tls[0][3] not in "gG" or tls[0][2] > U_TURN_NEAR_M:
+            return False
+        leader = ls.vehicle.getLeader(vid, tls[0][2] + 5.0)
+        return leader is None or not leader[0]
 
     def _crossing_signal(self, edge: str) -> tuple[str, int] | None:
         """The signal and link index that control a crossing (an internal edge ``:J_c0``)."""
@@ -169,6 +234,17 @@ class TrafficAnomalies:
             run.saved_mode = ls.vehicle.getLaneChangeMode(vid)
             ls.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE_NONE)
             self._weave(run, t_s)
+        elif kind == "wrong_way":
+            run.edges = (ls.vehicle.getRoadID(vid), self._reverse[ls.vehicle.getRoadID(vid)])
+            run.saved_mode, run.saved_class = ls.vehicle.getLaneChangeMode(vid), ls.vehicle.getVehicleClass(vid)
+            ls.vehicle.setVehicleClass(vid, WRONG_WAY_CLASS)
+            ls.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE_TRACI_SAFE)  # no change back of its own
+            ls.vehicle.changeLaneRelative(vid, 1, WRONG_WAY_REQUEST_S)  # left of the leftmost lane: the opposite one
+        elif kind == "illegal_u_turn":
+            # Round at the junction ahead through its turnaround connection, then on as usual.
+            road = ls.vehicle.getRoadID(vid)
+            run.edges = (road, self._reverse[road])
+            self._set_route(vid, list(run.edges))
         elif kind == "jaywalker":
             if JAYWALKER_TYPE not in ls.vehicletype.getIDList():
                 ls.vehicletype.copy(self._pedestrian_type, JAYWALKER_TYPE)
@@ -182,6 +258,27 @@ class TrafficAnomalies:
             self._ls.vehicle.setSpeed(run.vehicle, 0.0)  # stopped: it stays stopped for the window
         if run.spec.type == "lane_violation" and t_s >= run.next_weave_s - 1e-9:
             self._weave(run, t_s)
+        if run.spec.type == "wrong_way":
+            self._hold_wrong_way(run)
+
+    def _hold_wrong_way(self, run: AnomalyRun) -> None:
+        ls, vid = self._ls, run.vehicle
+        # Asked every step: into the opposite lane until it is there, then (the same request,
+        # from there) to stay.
+        ls.vehicle.changeLaneRelative(vid, 1, WRONG_WAY_REQUEST_S)
+        if run.halted:
+            if ls.vehicle.getSpeed(vid) < 1.0:
+                ls.vehicle.setSpeed(vid, 0.0)  # nearly stopped: it stays stopped for the window
+            return
+        if not ls.vehicle.getLaneID(vid).startswith(run.edges[1] + "_"):
+            return
+        # On the opposite lane its position counts down to the junction ahead of it.
+        speed, left_m = ls.vehicle.getSpeed(vid), ls.vehicle.getLanePosition(vid) - JUNCTION_MARGIN_M
+        step_s = ls.simulation.getDeltaT()
+        if left_m <= speed * step_s + speed * speed / (2 * EMERGENCY_DECEL_MPS2) + 0.5:
+            ls.vehicle.setSpeedMode(vid, SPEED_MODE_NO_DECEL_LIMIT)
+            ls.vehicle.slowDown(vid, 0.0, max(step_s, 2 * max(left_m, 0.1) / max(speed, 0.1)))
+            run.halted = True
 
     def _weave(self, run: AnomalyRun, t_s: float) -> None:
         """Cut into the neighbouring lane (left from the rightmost, else right), where the
@@ -228,12 +325,19 @@ class TrafficAnomalies:
             ls.person.setType(vid, run.saved_type)
         if kind == "lane_violation":
             ls.vehicle.setLaneChangeMode(vid, run.saved_mode)
+        if kind == "wrong_way":
+            ls.vehicle.setVehicleClass(vid, run.saved_class)
+            ls.vehicle.setLaneChangeMode(vid, run.saved_mode)
+            if run.halted:
+                ls.vehicle.setSpeed(vid, -1.0)
+                ls.vehicle.setSpeedMode(vid, SPEED_MODE_DEFAULT)
 
     def log(self) -> list[dict]:
         """Every anomaly that started: type, vehicle (or a jaywalker's person), start and end on
         the simulation clock, and the light a red-light runner or jaywalker ran."""
         return [{"type": r.spec.type, "vehicle": r.vehicle, "start_s": r.started_s, "end_s": r.ended_s,
-                 **({"signal": r.signal[0], "link_index": r.signal[1]} if r.signal else {})}
+                 **({"signal": r.signal[0], "link_index": r.signal[1]} if r.signal else {}),
+                 **({"edge": r.edges[0], "opposite_edge": r.edges[1]} if r.edges else {})}
                 for r in self.runs if r.started_s is not None]
 
 

@@ -38,7 +38,7 @@ from scenes.traffic_spec import TrafficSpec, VehicleClassSpec
 
 NET_FILE = "city.net.xml"
 # Bump when the netgenerate command changes, so cached networks are rebuilt.
-_NET_FORMAT = 1
+_NET_FORMAT = 2
 _NETWORK_FIELDS = {
     "grid_x", "grid_y", "block_m", "lanes_per_direction", "lane_width_m",
     "speed_limit_mps", "traffic_lights", "sidewalk_width_m", "crossings",
@@ -87,8 +87,10 @@ def _netgenerate_command(spec: TrafficSpec, out_path: Path) -> list[str]:
         "--default.lanewidth", repr(spec.lane_width_m),
         "--default.speed", repr(spec.speed_limit_mps),
         "--default.junctions.type", "traffic_light" if spec.traffic_lights else "priority",
-        # A grid needs no U-turns, and they only make vehicles block junctions.
-        "--no-turnarounds",
+        # U-turn connections exist for the U-turn anomaly only: routes never use them
+        # (Traffic._random_route), as U-turning traffic blocks the junctions.
+        # Opposite lanes (<neigh>) let SUMO's lane changer drive a wrong-way vehicle there.
+        "--opposites.guess",
         "--seed", "0",
         "--output-file", str(out_path),
     ]
@@ -403,6 +405,7 @@ class Traffic:
         self.network = read_network(Path(net_path))
         self._ls = libsumo
         self._road_edges = sorted({lane.edge_id for lane in self.network.lanes if lane.kind == "road"})
+        self._reverse_edge: dict[str, str] = {}  # a road edge → the one from its end junction back to its start
         self._walk_edges = sorted({lane.edge_id for lane in self.network.lanes if lane.kind == "sidewalk"})
         # The shortest lane of an edge, so a position along it exists on all its lanes.
         self._edge_length_m: dict[str, float] = {}
@@ -439,6 +442,8 @@ class Traffic:
             self._dt_ms = int(round(libsumo.simulation.getDeltaT() * 1000))
             self._tl_ids = sorted(libsumo.trafficlight.getIDList())
             self._person_half_m = libsumo.vehicletype.getLength(_PEDESTRIAN_TYPE) / 2
+            ends = {(libsumo.edge.getFromJunction(e), libsumo.edge.getToJunction(e)): e for e in self._road_edges}
+            self._reverse_edge = {e: ends[(b, a)] for (a, b), e in ends.items() if (b, a) in ends}
             self._manage_demand()
             for name, vclass in (named_vehicles or {}).items():
                 self.add_named_vehicle(name, vclass)
@@ -449,7 +454,8 @@ class Traffic:
             if spec.anomalies:
                 from mss_server.world.anomalies import TrafficAnomalies
 
-                self._anomalies = TrafficAnomalies(libsumo, spec.anomalies, set(self._road_edges), _PEDESTRIAN_TYPE)
+                self._anomalies = TrafficAnomalies(libsumo, spec.anomalies, set(self._road_edges), self._reverse_edge,
+                                                   self._set_route, _PEDESTRIAN_TYPE)
         except BaseException:
             self.close()
             raise
@@ -576,13 +582,20 @@ class Traffic:
         return random.Random(f"{self.spec.seed}/{key}")
 
     def _random_route(self, rng: random.Random, vtype: str, start: str) -> list[str]:
+        """The shortest route to a random road edge that makes no U-turn (only the U-turn
+        anomaly uses those connections)."""
         for _ in range(20):
             target = rng.choice(self._road_edges)
             if target != start:
                 edges = self._ls.simulation.findRoute(start, target, vType=vtype).edges
-                if edges:
+                if edges and not any(self._reverse_edge.get(a) == b for a, b in zip(edges, edges[1:])):
                     return list(edges)
         return []
+
+    def _set_route(self, vid: str, edges: list[str]) -> None:
+        """A new route from the vehicle's current edge on, extended from its end as usual."""
+        self._ls.vehicle.setRoute(vid, edges)
+        self._routes[vid] = list(edges)
 
     def add_named_vehicle(self, name: str, vclass: str) -> str:
         """One more vehicle of class ``vclass`` (a VehicleClassSpec name) for a scene to
