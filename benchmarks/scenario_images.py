@@ -3,6 +3,10 @@ first anomaly, from a camera 14 m behind and 8 m above the entity that does it (
 the scene's south-west corner), Workbench, 320×240.
 
     .venv/bin/python -m benchmarks.scenario_images [--out docs/images/scenarios]
+    .venv/bin/python -m benchmarks.scenario_images --event night_rain:wrong_way:5 --event empty_sunday:illegal_u_turn:5
+
+``--event SCENARIO:TYPE:SECONDS`` shoots the entity doing that anomaly SECONDS after it starts
+(its start as it happened: an anomaly waits for an entity that fits) as SCENARIO_TYPE.png.
 """
 
 from __future__ import annotations
@@ -20,24 +24,30 @@ from mss_server.world.events import EventDetector
 from scenes import scenario as sc
 
 WIDTH_PX, HEIGHT_PX = 320, 240
+WAIT_S = 120.0
 
 
-def shot(name: str, path: Path) -> tuple[np.ndarray, str]:
+def shot(name: str, path: Path, event: str | None = None, after_s: float = 4.0) -> tuple[np.ndarray, str]:
     from mss_server.blender import BlenderRenderer  # bpy only when rendering (tests import every module)
 
     s = sc.load_scenario(path)
     spec = sc.build(s)
-    first = min((e.start_s for e in s.events), default=0.0)
-    at_s = first + 4.0
+    first = min((e.start_s for e in s.events if event in (None, e.type)), default=0.0)
+    at_s = first + after_s
     world, detector = World(spec), EventDetector()
     try:
-        state = None
-        for k in range(0, int(at_s * 10) + 1):  # 10 Hz, so the detector sees the anomaly start
+        state, k, started_s = None, 0, None
+        waiting = event is not None  # for an entity that fits, up to WAIT_S
+        while k <= (first + WAIT_S if waiting else at_s) * 10 + 1e-9:  # 10 Hz, so the detector sees the anomaly start
             state = world.state_at(k, k / 10)
             detector.update(state)
+            if event is not None and started_s is None and any(e.anomaly == event for e in state.entities.values()):
+                started_s = k / 10
+                at_s, waiting = started_s + after_s, False  # it started when an entity fitted
+            k += 1
     finally:
         world.close()
-    odd = sorted(n for n, e in state.entities.items() if e.anomaly)
+    odd = sorted(n for n, e in state.entities.items() if e.anomaly and event in (None, e.anomaly))
     if odd and spec.traffic is not None:
         e = state.entities[odd[0]]
         pose = e.world_from_entity
@@ -61,9 +71,17 @@ def shot(name: str, path: Path) -> tuple[np.ndarray, str]:
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--out", default="docs/images/scenarios")
+    parser.add_argument("--event", action="append", default=[], metavar="SCENARIO:TYPE:SECONDS")
     args = parser.parse_args()
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    for spec in args.event:
+        name, kind, after = spec.split(":")
+        rgb, caption = shot(name, sc.shipped()[name], kind, float(after))
+        cv2.imwrite(str(out / f"{name}_{kind}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
+        print(f"{out / name}_{kind}.png: {caption}", flush=True)
+    if args.event:
+        return
     for name, path in sc.shipped().items():
         rgb, caption = shot(name, path)
         cv2.imwrite(str(out / f"{name}.png"), cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR))
