@@ -78,6 +78,8 @@ class Population(StrictModel):
     vehicles: Annotated[int, Field(ge=0, le=MAX_VEHICLES)] | None = None  # in the city, motor vehicles
     cyclists: Annotated[int, Field(ge=0, le=MAX_CYCLISTS)] | None = None
     pedestrians: Annotated[int, Field(ge=0, le=MAX_PEDESTRIANS)] | None = None
+    # City: the share of pedestrians who cross on red whenever a crossing shows red to them.
+    jaywalk_probability: Annotated[float, Field(ge=0.0, le=1.0)] | None = None
     # Hall: people come in groups of [min, max] that walk together (CrowdSpec.group_size).
     group_size: tuple[Annotated[int, Field(ge=1, le=5)], Annotated[int, Field(ge=1, le=5)]] | None = None
 
@@ -121,7 +123,7 @@ class Scenario(StrictModel):
         p = self.population
         if not hall and p.group_size is not None:
             raise ValueError("group_size is the hall's: city pedestrians walk alone")
-        if hall and (p.vehicles or p.cyclists or p.pedestrians):
+        if hall and (p.vehicles or p.cyclists or p.pedestrians or p.jaywalk_probability):
             raise ValueError("the hall has people, not vehicles, cyclists or pedestrians: set population.people")
         if hall and self.city_grid is not None:
             raise ValueError("city_grid is the city's; the hall has a fixed floor plan")
@@ -268,7 +270,7 @@ def _city(s: Scenario) -> SceneSpec:
                  for e in s.events]
     grid = {} if s.city_grid is None else {"grid_x": s.city_grid, "grid_y": s.city_grid}
     traffic = TrafficSpec(vehicles=vehicles, pedestrians=base.pedestrians if p.pedestrians is None else p.pedestrians,
-                          seed=s.seed, anomalies=anomalies, **grid)
+                          jaywalk_probability=p.jaywalk_probability or 0.0, seed=s.seed, anomalies=anomalies, **grid)
     spec = city.build(hour=13.0 if s.hour is None else s.hour, weather=_weather(s), seed=CITY_LAYOUT_SEED, traffic=traffic)
     update: dict = {"description": f"{spec.description} — scenario {s.name} (seed {s.seed})"}
     if s.weather.kind == "overcast":

@@ -129,6 +129,10 @@ class TrafficSpec(StrictModel):
     crossings: bool = True
     vehicles: list[VehicleClassSpec] = Field(default_factory=_default_vehicles)
     pedestrians: Annotated[int, Field(ge=0, le=20_000)] = 40
+    # Each pedestrian is, with this probability (seeded per person), one who crosses on red
+    # whenever a crossing shows red (a person type with SUMO's red-light tolerance, as the
+    # scripted jaywalker); labelled "jaywalker" while on a crossing it stepped onto on red.
+    jaywalk_probability: Annotated[float, Field(ge=0.0, le=1.0)] = 0.0
     step_s: Annotated[float, Field(ge=MIN_STEP_S, le=MAX_STEP_S)] = 0.1
     seed: Annotated[int, Field(ge=0, le=2**31 - 1)] = 42
     lane_change_model: Literal["LC2013"] = "LC2013"

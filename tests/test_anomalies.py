@@ -353,3 +353,37 @@ def test_a_jaywalker_walks_onto_its_crossing_while_the_light_shows_it_red(jaywal
     # Just before: standing at the kerb, not labelled yet.
     before = [p for s in states if s.time_s < e["start_s"] - 1e-9 for p in s.persons if p.id == pid][-1]
     assert before.speed_mps <= 0.2 and before.anomaly == "" and before.lane_id.startswith(":")
+
+
+def _crossing_entries(probability: float):
+    """Every (person, on red?, labelled?) at the first state a pedestrian is on a crossing, in
+    40 s of a city with ``probability`` of habitual jaywalkers."""
+    from mss_server.world.anomalies import crossing_signals
+    from mss_server.world.traffic import Traffic, build_network
+
+    spec = TrafficSpec(warmup_s=20.0, pedestrians=120, jaywalk_probability=probability)
+    with Traffic(spec, build_network(spec)) as traffic:
+        crossings = crossing_signals(traffic._ls)
+        entries, last = [], {}
+        for k in range(int(40.0 / STEP_S) + 1):
+            s = traffic.state_at(k * STEP_S)
+            for p in s.persons:
+                edge = p.lane_id.rsplit("_", 1)[0]
+                if edge in crossings and last.get(p.id) != edge:
+                    tl, link = crossings[edge]
+                    entries.append((p.id, s.signals[tl][link] in "rs", p.anomaly == "jaywalker"))
+                last[p.id] = edge
+        return entries
+
+
+def test_a_share_of_pedestrians_jaywalk_and_are_labelled_exactly_when_they_step_on_at_red():
+    lawful = _crossing_entries(0.0)
+    assert lawful and not any(red for _, red, _ in lawful)  # without jaywalkers everyone waits for green
+    assert not any(label for *_, label in lawful)
+    everyone = _crossing_entries(1.0)
+    on_red = [e for e in everyone if e[1]]
+    assert len(on_red) >= 10, len(on_red)  # they do not wait
+    assert all(label == red for _, red, label in everyone)  # the label is the red entry, no more, no less
+    some = _crossing_entries(0.3)
+    some_red = {pid for pid, red, _ in some if red}
+    assert 0 < len(some_red) < len(on_red) and {pid for pid, *_ in some} - some_red  # a share jaywalks, the rest do not

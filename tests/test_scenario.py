@@ -76,7 +76,8 @@ def test_rig_path_is_relative_to_the_scenario(tmp_path):
 def test_overrides_are_validated_and_vary_draws_distinct_reproducible_seeds():
     s = sc.parse_scenario(GOOD)
     assert sc.with_overrides(s, seed=9, weather="fog", people=40).model_dump(include={"seed", "population"}) == {
-        "seed": 9, "population": {"people": 40, "vehicles": None, "cyclists": None, "pedestrians": None, "group_size": None}}
+        "seed": 9, "population": {"people": 40, "vehicles": None, "cyclists": None, "pedestrians": None, "jaywalk_probability": None,
+                                   "group_size": None}}
     with pytest.raises(sc.ScenarioError, match="population"):
         sc.with_overrides(s, vehicles=10)  # the hall has no vehicles
     runs = sc.vary(s, 5, master_seed=1)

@@ -59,6 +59,26 @@ JUNCTION_MARGIN_M = 3.0  # where a wrong-way driver halts before the junction
 U_TURN_NEAR_M = 50.0
 
 
+def crossing_signals(ls) -> dict[str, tuple[str, int]]:
+    """Crossing edge (an internal edge ``:J_c0``) → the signal and link index that control it."""
+    out: dict[str, tuple[str, int]] = {}
+    for tl in ls.trafficlight.getIDList():
+        for k, links in enumerate(ls.trafficlight.getControlledLinks(tl)):
+            for incoming, outgoing, _ in links:
+                for lane in (incoming, outgoing):
+                    if lane.startswith(":") and "_c" in lane:
+                        out.setdefault(lane.rsplit("_", 1)[0], (tl, k))
+    return out
+
+
+def jaywalker_type(ls, pedestrian_type: str) -> str:
+    """The person type of a jaywalker (made once per simulation from ``pedestrian_type``)."""
+    if JAYWALKER_TYPE not in ls.vehicletype.getIDList():
+        ls.vehicletype.copy(pedestrian_type, JAYWALKER_TYPE)
+        ls.vehicletype.setParameter(JAYWALKER_TYPE, "junctionModel.jmDriveAfterRedTime", str(JAYWALKER_RED_TOLERANCE_S))
+    return JAYWALKER_TYPE
+
+
 def _order(vid: str) -> tuple:
     """Ids in natural order: car.2 before car.10."""
     return tuple(int(p) if p.isdigit() else p for p in re.split(r"(\d+)", vid))
@@ -189,13 +209,7 @@ class TrafficAnomalies:
     def _crossing_signal(self, edge: str) -> tuple[str, int] | None:
         """The signal and link index that control a crossing (an internal edge ``:J_c0``)."""
         if self._crossing_links is None:
-            self._crossing_links = {}
-            for tl in self._ls.trafficlight.getIDList():
-                for k, links in enumerate(self._ls.trafficlight.getControlledLinks(tl)):
-                    for incoming, outgoing, _ in links:
-                        for lane in (incoming, outgoing):
-                            if lane.startswith(":") and "_c" in lane:
-                                self._crossing_links.setdefault(lane.rsplit("_", 1)[0], (tl, k))
+            self._crossing_links = crossing_signals(self._ls)
         return self._crossing_links.get(edge)
 
     def _pick_jaywalker(self, persons: set[str]) -> str | None:
@@ -246,12 +260,9 @@ class TrafficAnomalies:
             run.edges = (road, self._reverse[road])
             self._set_route(vid, list(run.edges))
         elif kind == "jaywalker":
-            if JAYWALKER_TYPE not in ls.vehicletype.getIDList():
-                ls.vehicletype.copy(self._pedestrian_type, JAYWALKER_TYPE)
-                ls.vehicletype.setParameter(JAYWALKER_TYPE, "junctionModel.jmDriveAfterRedTime", str(JAYWALKER_RED_TOLERANCE_S))
             run.signal = self._crossing_signal(ls.person.getNextEdge(vid))
             run.saved_type = ls.person.getTypeID(vid)
-            ls.person.setType(vid, JAYWALKER_TYPE)
+            ls.person.setType(vid, jaywalker_type(ls, self._pedestrian_type))
 
     def _hold(self, run: AnomalyRun, t_s: float) -> None:
         if run.spec.type == "sudden_stop" and self._ls.vehicle.getSpeed(run.vehicle) < 0.05:
@@ -341,4 +352,4 @@ class TrafficAnomalies:
                 for r in self.runs if r.started_s is not None]
 
 
-__all__ = ["AnomalyRun", "TrafficAnomalies"]
+__all__ = ["AnomalyRun", "TrafficAnomalies", "crossing_signals", "jaywalker_type"]

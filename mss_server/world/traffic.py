@@ -434,6 +434,9 @@ class Traffic:
         self._walked: dict[str, float] = {}  # person → metres walked
         self._turning: dict[str, tuple[float, float]] = {}  # vehicle → (yaw, smoothed yaw rate) at the last step
         self._next_person = 0
+        self._jaywalkers: set[str] = set()  # pedestrians who cross on red (spec.jaywalk_probability)
+        self._crossing_entry: dict[str, tuple[str, bool]] = {}  # a jaywalker on a crossing → (that crossing, stepped on at red)
+        self._crossings: dict[str, tuple[str, int]] = {}  # crossing edge → (signal, link index)
         self._cur: _Snapshot | None = None
         self._prev: _Snapshot | None = None
         self._time_s = 0.0
@@ -444,6 +447,10 @@ class Traffic:
             self._person_half_m = libsumo.vehicletype.getLength(_PEDESTRIAN_TYPE) / 2
             ends = {(libsumo.edge.getFromJunction(e), libsumo.edge.getToJunction(e)): e for e in self._road_edges}
             self._reverse_edge = {e: ends[(b, a)] for (a, b), e in ends.items() if (b, a) in ends}
+            if spec.jaywalk_probability > 0:
+                from mss_server.world.anomalies import crossing_signals
+
+                self._crossings = crossing_signals(libsumo)
             self._manage_demand()
             for name, vclass in (named_vehicles or {}).items():
                 self.add_named_vehicle(name, vclass)
@@ -563,8 +570,11 @@ class Traffic:
                 self._turning[vid] = (yaw, 0.0)
         for vid in ls.simulation.getArrivedIDList():
             self._turning.pop(vid, None)
+        self._track_jaywalkers()
         for pid in ls.simulation.getArrivedPersonIDList():
             self._walked.pop(pid, None)
+            self._jaywalkers.discard(pid)
+            self._crossing_entry.pop(pid, None)
             if self._walk_end.pop(pid, None) is not None:
                 self._walk_legs.pop(pid, None)
                 self._persons_live -= 1
@@ -659,7 +669,14 @@ class Traffic:
         self._next_person += 1
         rng = self._rng(f"{pid}/0")
         edge = rng.choice(self._walk_edges)
-        self._ls.person.add(pid, edge, rng.uniform(0, self._edge_length_m[edge]), typeID=_PEDESTRIAN_TYPE)
+        ptype = _PEDESTRIAN_TYPE
+        # Its own stream, so the probability leaves everyone's walks as they were.
+        if self.spec.jaywalk_probability > 0 and self._rng(f"{pid}/jaywalks").random() < self.spec.jaywalk_probability:
+            from mss_server.world.anomalies import jaywalker_type
+
+            ptype = jaywalker_type(self._ls, _PEDESTRIAN_TYPE)
+            self._jaywalkers.add(pid)
+        self._ls.person.add(pid, edge, rng.uniform(0, self._edge_length_m[edge]), typeID=ptype)
         # Walkers differ by ±10 % around SUMO's 1.39 m/s, like drivers around the speed limit.
         self._ls.person.setSpeedFactor(pid, _speed_factor(rng, 1.0, 0.1))
         self._walk_end[pid] = edge
@@ -698,6 +715,18 @@ class Traffic:
         while self._persons_live < self.spec.pedestrians:
             self._add_person()
 
+    def _track_jaywalkers(self) -> None:
+        """Per SUMO step: the crossing each jaywalker is on and whether it showed them red
+        when they stepped onto it (a light turning red behind them does not count)."""
+        ls = self._ls
+        for pid in self._jaywalkers:
+            road = ls.person.getRoadID(pid)
+            if road not in self._crossings:
+                self._crossing_entry.pop(pid, None)
+            elif self._crossing_entry.get(pid, ("",))[0] != road:
+                tl, link = self._crossings[road]
+                self._crossing_entry[pid] = (road, ls.trafficlight.getRedYellowGreenState(tl)[link] in "rs")
+
     def _snapshot(self) -> _Snapshot:
         now = self._now_ms()
         if self._cur is None or self._cur.time_ms != now:
@@ -735,8 +764,9 @@ class Traffic:
             yaw = _yaw_from_sumo_angle(ls.person.getAngle(pid))
             # Like vehicles, a person is placed by its front.
             centre = _readonly(np.array([x - self._person_half_m * math.cos(yaw), y - self._person_half_m * math.sin(yaw), z]))
+            anomaly = self._anomalies.active.get(pid, "") if self._anomalies is not None else ""
             persons[pid] = PersonState(pid, centre, yaw, ls.person.getSpeed(pid), ls.person.getLaneID(pid), self._walked.get(pid, 0.0),
-                                       anomaly=self._anomalies.active.get(pid, "") if self._anomalies is not None else "")
+                                       anomaly=anomaly or ("jaywalker" if self._crossing_entry.get(pid, ("", False))[1] else ""))
         signals = {tl: ls.trafficlight.getRedYellowGreenState(tl) for tl in self._tl_ids}
         return _Snapshot(now_ms, vehicles, persons, signals)
 
