@@ -235,7 +235,7 @@ def build(full: bool, seed: int = 0) -> SceneSpec:
     outside, thresholds, corridor = _outside(floor, openings, seed)
     objects = [
         pg.merged_object("floor", [pg.flat(floor, 0.0), *thresholds, *corridor["floor"]], "floor", color_rgb=(200, 195, 185), roughness=0.35, texture="floor_tiles"),
-        pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M), *corridor["ceiling"]], "ceiling", color_rgb=(212, 212, 208), roughness=0.9, texture="plaster", texture_seed=1),
+        pg.merged_object("ceiling", [pg.flat(floor, WALL_HEIGHT_M), *corridor["ceiling"]], "ceiling", color_rgb=(214, 213, 206), roughness=0.9, texture="ceiling_tiles"),
         pg.merged_object("walls", walls + corridor["walls"], "wall", color_rgb=(225, 220, 205), roughness=0.8, texture="plaster"),
         pg.merged_object("stairs", stairs, "stairs", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),
         pg.merged_object("pillars", pillars, "structure", color_rgb=(170, 165, 160), roughness=0.6, texture="concrete"),

@@ -262,6 +262,27 @@ def _plaster(rng, tint):
     return _tint(tint, lum), 0.85 + 0.03 * grain, 0.5 + 0.15 * grain + 0.05 * cloud
 
 
+CEILING_SIZE_PX = 512  # 2.4 m: 4 × 4 tiles, so a tile's tone or stain repeats only every 2.4 m
+
+
+def _ceiling_tiles(rng, tint):
+    """A suspended ceiling: 0.6 m mineral-fibre tiles laid in a white T-bar grid, the tiles
+    fissured (short dark pits) and a touch different in tone, now and then one stained."""
+    n = CEILING_SIZE_PX
+    cell, ey, ex = grid_cells(4, 4, size=n)  # 213 px/m
+    edge = np.minimum(ey, ex)
+    bar = 1 - _smooth_step(edge, 2.0, 3.2)  # the T-bar's 24 mm face, 12 mm on each tile's side
+    shade = _smooth_step(edge, 2.5, 3.5) * (1 - _smooth_step(edge, 3.5, 6.0))  # the tile's bevel in the bar's shadow
+    pits = _smooth_step(-fbm(rng, n, beta=0.4), 1.9, 2.6) * (0.6 + 0.4 * _smooth_step(fbm(rng, n, beta=1.5, stretch=(3.0, 1.0)), -0.3, 0.8))
+    tone = _per_cell(rng, cell, 0.02)
+    stained = (rng.random(cell.max() + 1) < 0.1)[cell]  # a leak's brownish cloud on about one tile in ten
+    stain = stained * _smooth_step(fbm(rng, n, beta=3.2), 0.3, 1.5)
+    lum = tone * (1 - 0.22 * pits) * (1 - 0.08 * shade) * (1 - 0.06 * stain)
+    tile = _tint(tint, lum) * (1 - stain[..., None] * np.array([0.0, 0.05, 0.12]))
+    bar_rgb = _tint(np.minimum(tint * 1.06, 1.0), np.ones_like(lum))
+    return _mix(tile, bar_rgb, bar), 0.9 - 0.5 * bar, 0.55 - 0.3 * pits + 0.4 * bar - 0.2 * shade
+
+
 def _wood(rng, tint):
     cell, ey, _ = grid_cells(8, 1)  # planks 0.125 m wide, along x, on a 1 m tile
     gap = 1 - _smooth_step(ey, 0.4, 1.3)
@@ -287,10 +308,12 @@ class TextureKind:
     default_rgb: tuple[int, int, int]
     description: str
     version: int = 1  # part of the cache's file names: a changed generator is not read from an old cache
+    size_px: int = SIZE_PX  # the images' side
 
 
 KINDS: dict[str, TextureKind] = {
-    "asphalt": TextureKind(_asphalt, (12.0, 12.0), (62, 62, 66), "asphalt: aggregate, patches of newer asphalt, wear, cracks", version=2),
+    "asphalt": TextureKind(_asphalt, (12.0, 12.0), (62, 62, 66), "asphalt: aggregate, patches of newer asphalt, wear, cracks", version=2,
+                           size_px=ASPHALT_SIZE_PX),
     "paving": TextureKind(_paving, (2.0, 2.0), (178, 172, 162), "paving slabs 0.5 m, staggered, stains"),
     "kerb": TextureKind(_kerb, (1.0, 1.0), (160, 158, 152), "kerb stones 1 m long"),
     "brick": TextureKind(_brick, (1.8, 2.4), (168, 90, 70), "running-bond brick 0.225 × 0.075 m with mortar"),
@@ -301,6 +324,8 @@ KINDS: dict[str, TextureKind] = {
     "foliage": TextureKind(_foliage, (1.0, 1.0), (65, 115, 50), "leaf clumps"),
     "floor_tiles": TextureKind(_floor_tiles, (1.2, 1.2), (200, 195, 185), "polished 0.6 m floor tiles with grout and veins"),
     "plaster": TextureKind(_plaster, (2.0, 2.0), (225, 220, 205), "painted plaster"),
+    "ceiling_tiles": TextureKind(_ceiling_tiles, (2.4, 2.4), (214, 213, 206), "suspended ceiling: 0.6 m fissured tiles in a T-bar grid, some stained",
+                                 size_px=CEILING_SIZE_PX),
     "wood": TextureKind(_wood, (1.0, 1.0), (150, 105, 65), "wooden planks 0.125 m with grain"),
     "metal": TextureKind(_metal, (1.0, 1.0), (160, 162, 165), "brushed metal"),
 }

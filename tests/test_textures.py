@@ -28,7 +28,7 @@ def test_a_texture_is_the_same_for_the_same_seed_and_differs_for_another(kind):
     for name in ("albedo_rgb", "roughness", "height"):
         np.testing.assert_array_equal(getattr(a, name), getattr(b, name))
     assert np.abs(a.albedo_rgb.astype(int) - other.albedo_rgb.astype(int)).mean() > 0.5
-    size = textures.ASPHALT_SIZE_PX if kind == "asphalt" else textures.SIZE_PX
+    size = textures.KINDS[kind].size_px
     assert a.albedo_rgb.shape == (size, size, 3) and a.albedo_rgb.dtype == np.uint8
     assert a.roughness.shape == a.height.shape == (size, size)
 

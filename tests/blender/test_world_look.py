@@ -16,16 +16,18 @@ from scenes.spec import Box, Lighting, Plane, SceneObject, SceneSpec
 KINDS = sorted(textures.KINDS)
 QUALITIES = {"workbench": RenderQuality(engine="workbench", samples=1), "cycles": RenderQuality(engine="cycles", samples=4),
              "eevee": RenderQuality(engine="eevee", samples=4)}
-# Mean Rec. 709 luma (0–255) of the sunlit swatches below at 128×64 (docs/scenes.md, "Light and exposure"):
+# Mean Rec. 709 luma (0–255) of the sunlit swatches below (their first two rows) at 128×96 (docs/scenes.md, "Light and exposure"):
 # measured 113 / 113 / 117 (Workbench studio light; Cycles and EEVEE under AgX at the city's day exposure).
 LUMA_BAND = {"workbench": (90, 140), "cycles": (90, 140), "eevee": (90, 140)}
+RED_AT_M = (2.2 * 6, 2.2 * 2, 0.0)  # the third row's last slot
+assert len(KINDS) < 20, "three rows of swatches and the red box fill the top view"
 
 
 def _swatches() -> SceneSpec:
-    """One 2 m square per texture in a row of columns, a plain red box, seen from above."""
+    """One 2 m square per texture, seven to a row, and a plain red box in the last slot, seen from above."""
     objects = [SceneObject(name=f"swatch_{k}", shape=Plane(size_m=(2.0, 2.0)), class_name="other", position_m=(2.2 * (i % 7), 2.2 * (i // 7), 0.0),
                            color_rgb=textures.KINDS[k].default_rgb, texture=k) for i, k in enumerate(KINDS)]
-    objects.append(SceneObject(name="plain_red", shape=Box(size_m=(2.0, 2.0, 0.1)), class_name="other", position_m=(2.2 * 6, 2.2, 0.0),
+    objects.append(SceneObject(name="plain_red", shape=Box(size_m=(2.0, 2.0, 0.1)), class_name="other", position_m=RED_AT_M,
                                color_rgb=(220, 30, 30)))
     return SceneSpec(name="swatches", description="texture swatches", objects=objects,
                      lighting=Lighting(sun_elevation_deg=60.0, sun_strength=3.0, physical_sky=True, exposure_ev=DAY_EXPOSURE_EV))
@@ -33,7 +35,7 @@ def _swatches() -> SceneSpec:
 
 def _top_view(width_px: int, height_px: int) -> CameraView:
     return CameraView(name="top", width_px=width_px, height_px=height_px, fov_deg=60.0,
-                      world_from_camera=geometry.look_at(eye_m=[6.6, 1.1, 13.0], target_m=[6.6, 1.1, 0.0], up=(0.0, 1.0, 0.0)))
+                      world_from_camera=geometry.look_at(eye_m=[6.6, 2.2, 13.0], target_m=[6.6, 2.2, 0.0], up=(0.0, 1.0, 0.0)))
 
 
 def _pixel_of(view: CameraView, point_m) -> tuple[int, int]:
@@ -46,7 +48,7 @@ def swatch_renders(renderer):
     spec = _swatches()
     renderer.load_scene(spec)
     renderer.set_world_state(state_at_once(spec))
-    view = _top_view(128, 64)
+    view = _top_view(128, 96)
     return spec, view, {engine: renderer.render(view, frozenset({RenderPass.RGB}), q).rgb for engine, q in QUALITIES.items()}
 
 
@@ -68,7 +70,7 @@ def test_every_texture_renders_without_the_missing_texture_magenta(swatch_render
 
 def test_workbench_shows_the_image_and_keeps_the_colour_of_a_material_without_one(swatch_renders):
     spec, view, rgb = swatch_renders[0], swatch_renders[1], swatch_renders[2]["workbench"]
-    r, c = _pixel_of(view, (2.2 * 6, 2.2, 0.05))
+    r, c = _pixel_of(view, (RED_AT_M[0], RED_AT_M[1], 0.05))
     red = rgb[r - 2:r + 3, c - 2:c + 3].reshape(-1, 3).mean(axis=0)
     assert red[0] > 120 and red[1] < 60 and red[2] < 60, red
     # Bricks with mortar: the image itself, not the material's flat colour.
