@@ -12,7 +12,7 @@ from shapely.geometry import LineString, Polygon, box as rect
 from shapely.ops import unary_union
 
 from scenes import procedural as pg
-from scenes import templates
+from scenes import templates, textures
 from scenes.spec import (
     Lighting, PointLight, SceneCamera, SceneEntity, SceneObject, SceneSpec, SignalLamp, SplineMotion, TrafficMotion, Weather,
 )
@@ -86,22 +86,43 @@ def _facade_bays(footprint: Polygon, out_m: float):
         yield math.atan2(by - ay, bx - ax), length / bays if bays else 0.0, middles
 
 
+SIGN_HEIGHT_M = 0.55
+
+
+def _sign_uv(row: int, bay: int, bays: int, bay_m: float, reads_along_yaw: bool) -> np.ndarray:
+    """The texture coordinates of a sign's quad (pg.facade_quad's corner order) for its
+    ``bay``-th of ``bays`` bays: the middle of band ``row``, as long as the whole sign keeps
+    the letters' proportions (all of it for the longest); ``u`` runs against yaw when a
+    passer-by facing the facade has yaw pointing to their left."""
+    span = min(1.0, bays * bay_m / SIGN_HEIGHT_M / textures.SIGN_ROWS)
+    u0, u1 = 0.5 - span / 2 + span * bay / bays, 0.5 - span / 2 + span * (bay + 1) / bays
+    if not reads_along_yaw:
+        u0, u1 = 1.0 - u0, 1.0 - u1
+    v0, v1 = textures.sign_row_uv(row)
+    return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
+
+
 def _shopfronts(footprint: Polygon, shops: dict) -> None:
     """The ground floor of a street: shop windows 2.4 m wide between piers, a door now and
-    then, and a sign band above each shop. Its own random stream (from the footprint), so the
-    city's layout, drawn from the shared one, stays as it was."""
+    then, and a sign band above each shop with its name. Its own random streams (from the
+    footprint), so the city's layout, drawn from the shared one, stays as it was."""
     x0, y0, _, _ = footprint.bounds
     rng = random.Random(int(x0 * 1000) * 7919 + int(y0 * 1000))
+    names = random.Random(int(x0 * 1000) * 7919 + int(y0 * 1000) + 1)
+    cx, cy = footprint.centroid.x, footprint.centroid.y
     for (yaw, bay_m, glass), (_, _, signs) in zip(_facade_bays(footprint, 0.03), _facade_bays(footprint, 0.05)):
         shop_bays = 0
         for k, ((px, py), (sx, sy)) in enumerate(zip(glass, signs)):
             if shop_bays == 0:  # a new shop: 2–4 bays under one sign
                 shop_bays, sign = rng.randint(2, 4), rng.randrange(len(SHOP_SIGN_RGB))
-                start = k
+                start, bays, row = k, min(shop_bays, len(signs) - k), names.randrange(textures.SIGN_ROWS)
             door = k == start and rng.random() < 0.6
             shops["door" if door else ("lit" if rng.random() < 0.6 else "dark")].append(
                 pg.facade_quad(1.2 if door else 2.4, 2.2 if door else 2.3, (px, py, 1.1 if door else 1.45), yaw))
-            shops.setdefault(f"sign_{sign}", []).append(pg.facade_quad(bay_m + 0.02, 0.55, (sx, sy, 2.95), yaw))
+            shops.setdefault(f"sign_{sign}", []).append(pg.facade_quad(bay_m + 0.02, SIGN_HEIGHT_M, (sx, sy, 2.95), yaw))
+            # Outward is the quad's normal (sin, −cos) when the sign stands on that side of the centre.
+            outward = math.sin(yaw) * (sx - cx) - math.cos(yaw) * (sy - cy) > 0
+            shops.setdefault(f"sign_uv_{sign}", []).append(_sign_uv(row, k - start, bays, bay_m, outward))
             shop_bays -= 1
 
 
@@ -171,7 +192,8 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
         pg.merged_object("benches", furniture, "furniture", casts_shadow=True, color_rgb=(120, 85, 55), texture="wood"),
     ]
     # Shop signs, one object per colour; lit at night.
-    objects += [pg.merged_object(f"shop_signs_{k}", shops[f"sign_{k}"], "building", color_rgb=rgb, roughness=0.4, emissive=True)
+    objects += [pg.merged_object(f"shop_signs_{k}", shops[f"sign_{k}"], "building", uv=shops[f"sign_uv_{k}"], color_rgb=rgb,
+                                 roughness=0.4, emissive=True, texture="shop_signs")
                 for k, rgb in enumerate(SHOP_SIGN_RGB) if shops.get(f"sign_{k}")]
     return [o for o in objects if o is not None], roofs
 

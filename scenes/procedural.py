@@ -17,17 +17,22 @@ from shapely.geometry import LineString, Polygon
 from scenes.spec import MeshShape, SceneObject
 
 
-def shape_of(name: str, mesh: trimesh.Trimesh) -> MeshShape:
+def shape_of(name: str, mesh: trimesh.Trimesh, uv: np.ndarray | None = None) -> MeshShape:
     v = np.round(np.asarray(mesh.vertices, dtype=float), 4)
-    return MeshShape(name=name, vertices_m=tuple(map(tuple, v.tolist())), faces=tuple(map(tuple, np.asarray(mesh.faces).tolist())))
+    return MeshShape(name=name, vertices_m=tuple(map(tuple, v.tolist())), faces=tuple(map(tuple, np.asarray(mesh.faces).tolist())),
+                     uv=None if uv is None else tuple(map(tuple, np.round(np.asarray(uv, dtype=float), 5).tolist())))
 
 
-def merged_object(name: str, meshes: list[trimesh.Trimesh], class_name: str, **material) -> SceneObject | None:
-    """One scene object from many meshes (None when there are none)."""
-    meshes = [m for m in meshes if len(m.faces)]
-    if not meshes:
+def merged_object(name: str, meshes: list[trimesh.Trimesh], class_name: str, uv: list[np.ndarray] | None = None,
+                  **material) -> SceneObject | None:
+    """One scene object from many meshes (None when there are none); ``uv``: each mesh's
+    texture coordinates per vertex, in the same order (see MeshShape.uv)."""
+    keep = [k for k, m in enumerate(meshes) if len(m.faces)]
+    if not keep:
         return None
-    return SceneObject(name=name, shape=shape_of(name, trimesh.util.concatenate(meshes)), class_name=class_name, **material)
+    merged = trimesh.util.concatenate([meshes[k] for k in keep])  # keeps each mesh's vertices, in order
+    uv_all = None if uv is None else np.concatenate([np.asarray(uv[k], dtype=float) for k in keep])
+    return SceneObject(name=name, shape=shape_of(name, merged, uv_all), class_name=class_name, **material)
 
 
 def flat(polygon: Polygon, z: float) -> trimesh.Trimesh:

@@ -70,9 +70,14 @@ class MeshShape(StrictModel):
     # A closed convex mesh (a vehicle's body panel): ground truth rasterises it as one convex
     # piece instead of triangle by triangle.
     convex: bool = False
+    # Texture coordinates per vertex (0–1 over the image: a sign's lettering) instead of the
+    # box projection in metres that textured surfaces get.
+    uv: tuple[tuple[float, float], ...] | None = None
 
     @model_validator(mode="after")
     def _indices(self) -> "MeshShape":
+        if self.uv is not None and len(self.uv) != len(self.vertices_m):
+            raise ValueError(f"mesh {self.name!r}: {len(self.uv)} uv for {len(self.vertices_m)} vertices")
         if self.faces:
             top = max(max(f) for f in self.faces)
             if top >= len(self.vertices_m) or min(min(f) for f in self.faces) < 0:
@@ -88,7 +93,7 @@ Shape = Annotated[Union[Box, Sphere, Cylinder, Plane, MeshShape], Field(discrimi
 # Procedural image textures (scenes/textures.py: tileable, seeded, tinted by the object's colour),
 # shown by all three engines; "none": the flat colour.
 Texture = Literal["none", "asphalt", "paving", "kerb", "brick", "concrete", "glass_facade", "grass", "bark", "foliage",
-                  "floor_tiles", "plaster", "ceiling_tiles", "wood", "metal"]
+                  "floor_tiles", "plaster", "ceiling_tiles", "shop_signs", "wood", "metal"]
 
 
 class SceneObject(StrictModel):

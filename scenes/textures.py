@@ -283,6 +283,47 @@ def _ceiling_tiles(rng, tint):
     return _mix(tile, bar_rgb, bar), 0.9 - 0.5 * bar, 0.55 - 0.3 * pits + 0.4 * bar - 0.2 * shade
 
 
+# Shop signs: one square image holds SIGN_ROWS names, one per band (each SIGN_ROWS : 1); a
+# sign's quads map their share of one band (scenes/city.py), so its lettering runs across the
+# shop's bays at the letters' own proportions.
+SIGN_NAMES = ("CAFE", "BAKERY", "PHARMACY", "BOOKS", "PIZZA", "BANK", "FLOWERS", "MARKET",
+              "OPTICIAN", "SHOES", "BARBER", "SUSHI", "DELI", "HOTEL", "TOYS", "FITNESS")
+SIGN_ROWS = len(SIGN_NAMES)
+SIGN_SIZE_PX = 1024
+_SIGN_FONTS = (cv2.FONT_HERSHEY_DUPLEX, cv2.FONT_HERSHEY_TRIPLEX, cv2.FONT_HERSHEY_COMPLEX, cv2.FONT_HERSHEY_SIMPLEX)
+
+
+def sign_row_uv(row: int) -> tuple[float, float]:
+    """(v at the band's bottom, v at its top) of sign ``row``, inset a little so the
+    neighbouring band never bleeds in."""
+    band = 1.0 / SIGN_ROWS
+    top = 1.0 - row * band
+    return top - band + 0.08 * band, top - 0.08 * band
+
+
+def _shop_signs(rng, tint):
+    """Bands of shop names in capitals on the sign's colour, white on dark colours and near
+    black on light ones, each in a seeded Hershey font with a thin rule above and below."""
+    n, band = SIGN_SIZE_PX, SIGN_SIZE_PX // SIGN_ROWS
+    luma = float(tint @ np.array([0.2126, 0.7152, 0.0722]))
+    ink = np.array([0.08, 0.08, 0.09]) if luma > 0.55 else np.array([0.97, 0.96, 0.93])
+    base = _tint(tint, 1 + 0.03 * fbm(rng, n, beta=2.5))
+    mask = np.zeros((n, n), np.uint8)
+    for row, name in enumerate(SIGN_NAMES):
+        font = _SIGN_FONTS[int(rng.integers(len(_SIGN_FONTS)))]
+        thick = 3 + int(rng.integers(3))
+        (w, h), _ = cv2.getTextSize(name, font, 1.0, thick)
+        scale = min(0.5 * band / h, 0.7 * n / w)  # letters half the band tall, at most 70 % of its length
+        thick = max(2, int(round(thick * scale)))
+        (w, h), _ = cv2.getTextSize(name, font, scale, thick)
+        y0 = row * band
+        cv2.putText(mask, name, ((n - w) // 2, y0 + (band + h) // 2), font, scale, 255, thick, cv2.LINE_AA)
+        for y in (y0 + int(0.12 * band), y0 + int(0.88 * band)):
+            cv2.line(mask, (int(0.05 * n), y), (int(0.95 * n), y), 160, 2, cv2.LINE_AA)
+    m = mask.astype(np.float64) / 255.0
+    return _mix(base, np.broadcast_to(ink, base.shape), m), 0.45 - 0.2 * m, 0.5 + 0.3 * m
+
+
 def _wood(rng, tint):
     cell, ey, _ = grid_cells(8, 1)  # planks 0.125 m wide, along x, on a 1 m tile
     gap = 1 - _smooth_step(ey, 0.4, 1.3)
@@ -326,6 +367,8 @@ KINDS: dict[str, TextureKind] = {
     "plaster": TextureKind(_plaster, (2.0, 2.0), (225, 220, 205), "painted plaster"),
     "ceiling_tiles": TextureKind(_ceiling_tiles, (2.4, 2.4), (214, 213, 206), "suspended ceiling: 0.6 m fissured tiles in a T-bar grid, some stained",
                                  size_px=CEILING_SIZE_PX),
+    "shop_signs": TextureKind(_shop_signs, (1.0, 1.0), (180, 40, 40), "shop names, one band each (MeshShape.uv picks one)",
+                              size_px=SIGN_SIZE_PX),
     "wood": TextureKind(_wood, (1.0, 1.0), (150, 105, 65), "wooden planks 0.125 m with grain"),
     "metal": TextureKind(_metal, (1.0, 1.0), (160, 162, 165), "brushed metal"),
 }

@@ -132,3 +132,46 @@ def test_docs_table_matches_the_taxonomy():
     doc = (Path(__file__).parent.parent / "docs" / "semantics.md").read_text()
     for c in CLASSES:
         assert f"| {c.id} | {c.name} | {c.rgb[0]}, {c.rgb[1]}, {c.rgb[2]} | {c.description} |" in doc
+
+
+def test_a_mesh_with_its_own_texture_coordinates_has_one_per_vertex():
+    from scenes.spec import MeshShape
+
+    quad = dict(name="q", vertices_m=((0, 0, 0), (1, 0, 0), (1, 0, 1), (0, 0, 1)), faces=((0, 1, 2), (0, 2, 3)))
+    assert MeshShape(**quad, uv=((0, 0), (1, 0), (1, 1), (0, 1))).uv[2] == (1.0, 1.0)
+    with pytest.raises(ValidationError, match="3 uv for 4 vertices"):
+        MeshShape(**quad, uv=((0, 0), (1, 0), (1, 1)))
+
+
+def test_every_shop_sign_shows_one_name_across_its_bays_the_right_way_round():
+    """Each sign quad maps part of one band of the sign image (textures.SIGN_NAMES), and u
+    grows to the right of someone on the sidewalk in front of it (so the name is not mirrored):
+    checked on the shops along the simulated streets, whose sidewalk is a few metres in front."""
+    from shapely.geometry import LineString, Point
+    from shapely.ops import unary_union
+
+    from mss_server.world.traffic import build_network, read_network
+    from scenes import textures
+
+    spec = scenes.load("city_day")
+    walks = unary_union([LineString(l.shape_m[:, :2]) for l in read_network(build_network(spec.traffic)).lanes if l.kind == "sidewalk"])
+    signs = [o for o in spec.objects if o.name.startswith("shop_signs_")]
+    assert signs and all(o.texture == "shop_signs" and o.shape.uv is not None for o in signs)
+    quads = 0
+    for o in signs:
+        V, uv = np.asarray(o.shape.vertices_m), np.asarray(o.shape.uv)
+        for q in range(0, len(V), 4):  # pg.facade_quad: bottom-left, bottom-right, top-right, top-left along its yaw
+            u, v, p = uv[q:q + 4, 0], uv[q:q + 4, 1], V[q:q + 4, :2]
+            row = int((1.0 - v.max()) * textures.SIGN_ROWS)
+            assert textures.sign_row_uv(row) == pytest.approx((v.min(), v.max())), (o.name, q)  # one band, inset
+            assert u[0] == u[3] and u[1] == u[2] and abs(u[1] - u[0]) > 0.01
+            along = (p[1] - p[0]) / np.linalg.norm(p[1] - p[0])
+            normal, centre = np.array([along[1], -along[0]]), p.mean(axis=0)
+            ahead, behind = walks.distance(Point(centre + 3 * normal)), walks.distance(Point(centre - 3 * normal))
+            if min(ahead, behind) > 4.0:
+                continue  # a shop of the blocks beyond the grid: no simulated sidewalk in front
+            out = normal if ahead < behind else -normal
+            right = np.array([-out[1], out[0]])  # a passer-by's right, facing the sign
+            assert np.sign(u[1] - u[0]) == np.sign(along @ right), (o.name, q)
+            quads += 1
+    assert quads > 100, quads

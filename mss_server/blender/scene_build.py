@@ -116,7 +116,9 @@ class Library:
         key = (shape, uv_tile_m)
         if key not in self.meshes:
             bpy_mesh = _bpy_mesh(f"mesh_{len(self.meshes)}_{shape.shape}", shape)
-            if uv_tile_m is not None:
+            if uv_tile_m is not None and getattr(shape, "uv", None) is not None:  # its own texture coordinates
+                add_uv_layer(bpy_mesh, np.asarray(shape.uv, dtype=np.float32)[np.asarray(shape.faces)].reshape(-1, 2))
+            elif uv_tile_m is not None:
                 tri = mesh_for(shape)
                 add_uv_layer(bpy_mesh, box_uv(np.asarray(tri.vertices), np.asarray(tri.faces), uv_tile_m))
             self.meshes[key] = bpy_mesh

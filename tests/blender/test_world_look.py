@@ -122,3 +122,27 @@ def test_workbench_shows_a_half_resolution_albedo_that_sparkles_less_far_away(re
     far, near = slice(44, 54), slice(105, 120)  # the horizon is row 40: 20–60 m away, and ~3 m
     assert noise(half, far) < 0.85 * noise(sharp, far)  # measured 23.1 against 29.7
     assert abs(half.astype(float).mean() - sharp.astype(float).mean()) < 3  # the same floor, as bright
+
+
+@pytest.mark.parametrize("engine", ["workbench", "cycles"])
+def test_a_mesh_with_its_own_texture_coordinates_shows_the_part_of_the_image_they_name(renderer, engine):
+    """A 16 m × 1 m quad mapped onto the first band of the shop-sign image (the name CAFE,
+    textures.SIGN_NAMES[0]) shows its light letters in the middle and none at its ends."""
+    from scenes.spec import MeshShape
+
+    v0, v1 = textures.sign_row_uv(0)
+    quad = MeshShape(name="sign", vertices_m=((-8, -0.5, 0), (8, -0.5, 0), (8, 0.5, 0), (-8, 0.5, 0)), faces=((0, 1, 2), (0, 2, 3)),
+                     uv=((0, v0), (1, v0), (1, v1), (0, v1)))
+    sign = SceneObject(name="sign", shape=quad, class_name="other", color_rgb=(180, 40, 40), texture="shop_signs", roughness=0.4)
+    spec = SceneSpec(name="sign", description="a sign", objects=[sign], lighting=Lighting(sun_elevation_deg=90.0, physical_sky=True,
+                                                                                       exposure_ev=DAY_EXPOSURE_EV))
+    renderer.load_scene(spec)
+    renderer.set_world_state(state_at_once(spec))
+    view = CameraView(name="top", width_px=256, height_px=32, fov_deg=70.0,
+                      world_from_camera=geometry.look_at(eye_m=[0.0, 0.0, 11.5], target_m=[0.0, 0.0, 0.0], up=(0.0, 1.0, 0.0)))
+    rgb = renderer.render(view, frozenset({RenderPass.RGB}), QUALITIES[engine]).rgb.astype(int)
+    middle = rgb[12:20, 4:-4]  # the quad is rows 8–24, columns 1–254 (6.3 cm a pixel): its middle, between the rules
+    letters = (middle.min(axis=2) > 150) & (middle[..., 1] > 0.8 * middle[..., 0])  # near white on red
+    cols = np.nonzero(letters.sum(axis=0) >= 2)[0]
+    assert cols.size > 10, f"{engine}: no lettering"
+    assert 0.3 * 248 < cols.min() and cols.max() < 0.7 * 248, (engine, cols.min(), cols.max())  # centred, the ends plain red
