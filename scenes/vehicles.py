@@ -408,6 +408,7 @@ class Saddle:
     hand_m: tuple[float, float, float]  # the handlebar's grips' centre: the arms reach for it
     lean_deg: float
     pedals: bool
+    helmet: bool = False  # the rider wears a full-face helmet (people.identity.HELMET_BIT)
 
 
 def motorbike() -> EntityTemplate:
@@ -479,7 +480,7 @@ def bicycle() -> EntityTemplate:
 
 
 # The two-wheelers' riders: people seated on them (the hips 6 cm above the seat's top).
-SADDLES = {"motorbike": Saddle(hip_m=(-0.18, 0.0, 0.96), hand_m=(0.53, 0.0, 1.0), lean_deg=26.0, pedals=False),
+SADDLES = {"motorbike": Saddle(hip_m=(-0.18, 0.0, 0.96), hand_m=(0.53, 0.0, 1.0), lean_deg=26.0, pedals=False, helmet=True),
            "bicycle": Saddle(hip_m=(-0.2, 0.0, 0.95), hand_m=(0.425, 0.0, 0.98), lean_deg=30.0, pedals=True)}
 
 # `car` (a sedan under that name) stays for scenes and tests that name it; the city drives the others.

@@ -354,3 +354,45 @@ def test_many_walkers_at_once_walk_as_each_alone():
     for k, m in enumerate(models):
         alone = gait.walk(phases[k], speeds[k], m.legs, bool(pulls[k]), bool(phones[k]))
         assert alone == dict(zip(names, angles[k].tolist()))
+
+
+def test_a_rider_is_the_same_person_as_the_walker_of_that_name_with_a_helmet_and_no_suitcase():
+    from scenes.people.identity import HELMET_BIT, RIDER_BIT, identity, rider_identity
+
+    for k in range(300):
+        name = f"vehicle.motorbike.{k}.rider"
+        walker = identity(people.identity_for(7, name))
+        rider = identity(rider_identity(7, name, helmet=True))
+        assert rider.identity & (RIDER_BIT | HELMET_BIT) == RIDER_BIT | HELMET_BIT
+        assert (rider.height_m, rider.skin_rgb, rider.top, rider.top_rgb, rider.bottom) == (walker.height_m, walker.skin_rgb, walker.top,
+                                                                                             walker.top_rgb, walker.bottom)
+        assert "helmet" in rider.accessories and not {"hat", "suitcase"} & set(rider.accessories)
+        cyclist = identity(rider_identity(7, name, helmet=False))
+        assert "helmet" not in cyclist.accessories and "suitcase" not in cyclist.accessories
+    with pytest.raises(ValueError, match="2\\*\\*33"):
+        identity(1 << 33)
+
+
+def test_a_helmet_covers_the_head_and_hair_and_its_visor_is_dark_at_the_front():
+    """Nothing of the head pokes through the shell (bind pose: every vertex near the head and
+    above the shell's lower third lies inside it, the face and every hair style too; long hair
+    hangs out below), and its map paints the visor near black at the front only."""
+    from scenes.people import texture
+    from scenes.people.identity import rider_identity
+    from scenes.people.model import RECTS
+
+    styles = set()
+    for k in range(60):
+        model = people.person_model(rider_identity(3, f"vehicle.motorbike.{k}.rider", helmet=True))
+        styles.add(model.identity.hair_style)
+        centre, radii = model.helmet_shell()
+        v = np.asarray(model.vertices)
+        near = (np.abs(v[:, 0] - centre[0]) < 1.5 * radii[0]) & (np.abs(v[:, 1]) < 1.5 * radii[1]) & (v[:, 2] > centre[2] - 0.3 * radii[2])
+        inside = (((v[near] - centre) / radii) ** 2).sum(axis=1)
+        assert near.sum() > 200 and inside.max() <= 1.0 + 1e-6, (k, model.identity.hair_style, inside.max())
+        x0, y0, w, h = RECTS["hat"]
+        hat = texture.atlas(model.identity.identity)[y0:y0 + h, x0:x0 + w].astype(int)
+        row = int(0.41 * (h - 1))
+        assert hat[row, w // 2].max() < 40  # the visor, at the front
+        assert (np.abs(hat[row, 1] - np.asarray(model.identity.accessory_rgb)) < 40).all()  # the shell's colour at the back
+    assert len(styles) >= 4, styles

@@ -200,7 +200,7 @@ class World:
         """The person riding ``vehicle``: seated (``gait.riding``), the hips' centre on the
         saddle, facing as it does, moving with it. A person of their own (class person, an
         identity from their name, keypoints and attributes), like any walker."""
-        look = self._look(name)
+        look = self._look(name, rider_helmet=saddle.helmet)
         posture = self._rider_posture.get(name)
         if posture is None:  # once per rider: how their body reaches this handlebar
             hand = np.subtract(saddle.hand_m, saddle.hip_m)
@@ -214,10 +214,12 @@ class World:
         return EntityState(name, self._ids.of(name), "person", vehicle.world_from_entity @ seat, vehicle.velocity_mps.copy(),
                            template=look.template, joints=joints, lane_id=vehicle.lane_id)
 
-    def _look(self, name: str) -> "_Look":
+    def _look(self, name: str, rider_helmet: bool | None = None) -> "_Look":
+        """A person's look; ``rider_helmet`` not None: a two-wheeler's rider (with a helmet or not)."""
         look = self._looks.get(name)
         if look is None:
-            identity = people.identity_for(self._people_seed, name)
+            identity = (people.identity_for(self._people_seed, name) if rider_helmet is None
+                        else people.rider_identity(self._people_seed, name, rider_helmet))
             model = people.person_model(identity)
             look = self._looks[name] = _Look(people.template_name(identity), model.legs, gait.stride_m(model.legs),
                                              "suitcase" in model.identity.accessories, model.identity.phone_when_idle)

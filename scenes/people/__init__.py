@@ -7,7 +7,7 @@ truth and world recordings need nothing beyond the template they already carry.
 
 from __future__ import annotations
 
-from scenes.people.identity import Identity, identity, identity_for
+from scenes.people.identity import Identity, identity, identity_for, rider_identity
 from scenes.people.model import COCO_KEYPOINTS, COCO_SKELETON, JOINTS_3D, PersonModel, person_model
 
 TEMPLATE_PREFIX = "human."
@@ -29,4 +29,4 @@ def identity_from_template(template: str) -> int | None:
 
 
 __all__ = ["COCO_KEYPOINTS", "COCO_SKELETON", "JOINTS_3D", "Identity", "PersonModel", "identity", "identity_for",
-           "identity_from_template", "person_model", "template_name", "TEMPLATE_PREFIX", "PERSON_TEMPLATE"]
+           "identity_from_template", "person_model", "rider_identity", "template_name", "TEMPLATE_PREFIX", "PERSON_TEMPLATE"]

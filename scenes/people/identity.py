@@ -18,6 +18,11 @@ BOTTOMS = ("trousers", "jeans", "shorts", "skirt")
 HAIR_STYLES = ("bald", "short", "medium", "long", "ponytail", "bun")
 PATTERNS = ("plain", "stripes", "checks", "print", "logo")
 ACCESSORIES = ("backpack", "shoulder_bag", "hat", "glasses", "suitcase")
+ACCESSORY_P = (0.3, 0.15, 0.12, 0.22, 0.06)
+# Bits above identity_for's 31: a person riding a two-wheeler (no suitcase to pull) and, on a
+# motorbike, one in a full-face helmet (instead of a hat). The rest of them is the person of
+# the low 31 bits (rider_identity).
+RIDER_BIT, HELMET_BIT = 1 << 31, 1 << 32
 
 # Skin tones (sRGB), light to dark (after the Fitzpatrick scale's usual renderings).
 SKIN_RGB = ((246, 214, 190), (234, 192, 160), (224, 172, 135), (198, 140, 100), (160, 105, 70), (118, 76, 50), (86, 56, 38))
@@ -72,15 +77,20 @@ def identity_for(seed: int, name: str) -> int:
     return zlib.crc32(f"{seed}:{name}".encode()) & 0x7FFFFFFF
 
 
+def rider_identity(seed: int, name: str, helmet: bool) -> int:
+    """The identity of the rider called ``name``: identity_for's with the rider's bits."""
+    return identity_for(seed, name) | RIDER_BIT | (HELMET_BIT if helmet else 0)
+
+
 def _pick(rng: np.random.Generator, options, p=None):
     return options[int(rng.choice(len(options), p=p))]
 
 
 def identity(identity: int) -> Identity:
     """The attributes of ``identity`` (any int ≥ 0), deterministic."""
-    if identity < 0:
-        raise ValueError(f"an identity is a non-negative int, got {identity}")
-    rng = np.random.default_rng([identity, 0x5EED])
+    if not 0 <= identity < 1 << 33:
+        raise ValueError(f"an identity is an int in [0, 2**33), got {identity}")
+    rng = np.random.default_rng([identity & 0x7FFFFFFF, 0x5EED])
     child = rng.random() < 0.06
     female = rng.random() < 0.5
     if child:
@@ -101,9 +111,13 @@ def identity(identity: int) -> Identity:
     top = _pick(rng, TOPS, p=(0.26, 0.16, 0.17, 0.1, 0.12, 0.09, 0.10) if female else (0.3, 0.2, 0.2, 0.1, 0.12, 0.08, 0.0))
     sleeves = "short" if top == "tshirt" and rng.random() < 0.75 or top == "dress" and rng.random() < 0.5 else "long"
     bottom = _pick(rng, BOTTOMS, p=(0.35, 0.35, 0.12, 0.18) if female else (0.45, 0.42, 0.13, 0.0))
-    accessories = tuple(a for a, p in zip(ACCESSORIES, (0.3, 0.15, 0.12, 0.22, 0.06)) if rng.random() < p)
+    accessories = tuple(a for a, p in zip(ACCESSORIES, ACCESSORY_P, strict=True) if rng.random() < p)
     if "suitcase" in accessories and "backpack" in accessories:
         accessories = tuple(a for a in accessories if a != "suitcase")
+    if identity & RIDER_BIT:
+        accessories = tuple(a for a in accessories if a != "suitcase")
+    if identity & HELMET_BIT:
+        accessories = tuple(a for a in accessories if a != "hat") + ("helmet",)
     return Identity(
         identity=identity, build=build, height_m=height, skin_rgb=skin, hair_style=hair_style, hair_rgb=hair, beard=beard,
         top=top, top_rgb=CLOTH_RGB[int(rng.integers(len(CLOTH_RGB)))],

@@ -32,6 +32,9 @@ RECTS: dict[str, tuple[int, int, int, int]] = {
 FACE_GAIN = 2.5  # the head's map gives the face 2.5× the texels of its back
 U_MARGIN = 0.05  # azimuth painted beyond [0, 1] on each side, for the faces across the seam
 EYE_HALF_SPACING = 0.018  # eye centres ±3.2 cm off the midline at 1.75 m (interpupillary ~6.3 cm), fraction of the height
+# A full-face helmet: an ellipsoid (x, z of its centre; radii) in the head's own proportions
+# (see PersonModel._components), a little larger than head and hair all round.
+HELMET_CENTRE, HELMET_RADII = (-0.004, 0.935), (0.088, 0.072, 0.084)
 SHADOW_PROXY_FACES = 96  # a planar shadow needs the outline, not the folds (benchmarks/workbench_look.py)
 
 # How far each garment stands off the skin (metres).
@@ -338,8 +341,10 @@ class PersonModel:
             pieces.append(_rigid_piece(_ellipsoid(hp(-0.052, 0, 0.875), hr(0.026, 0.048, 0.085)), "head", "hair", head_origin))
         if style == "ponytail":
             pieces.append(_rigid_piece(_capsule(hp(-0.066, 0, 0.935), hp(-0.085, 0, 0.862), 0.017 * hs * H), "head", "hair", head_origin))
-        if style == "bun":
+        if style == "bun" and "helmet" not in ident.accessories:  # (under a helmet the bun is let down)
             pieces.append(_rigid_piece(_ellipsoid(hp(-0.064, 0, 0.968), hr(0.026, 0.026, 0.024)), "head", "hair", head_origin))
+        if "helmet" in ident.accessories:  # a full-face shell over head and hair, its visor painted on (texture.py)
+            pieces.append(_rigid_piece(_ellipsoid(*self.helmet_shell(), subdivisions=3), "head", "hat", head_origin))
         if "hat" in ident.accessories:
             pieces.append(_rigid_piece(_ellipsoid(hp(-0.004, 0, 0.962), hr(0.063, 0.052, 0.042)), "head", "hat", head_origin))
             pieces.append(_rigid_piece(_box(hp(0.066, 0, 0.958), hr(0.05, 0.085, 0.006), pitch_deg=-8), "head", "hat", head_origin))
@@ -388,6 +393,14 @@ class PersonModel:
         pose = {**gait.ARMS_DOWN, **gait.PULL_SUITCASE}
         T = skeleton.bone_transforms(self.pivots, pose)[BONE_INDEX["hand_r"]]
         return skeleton.apply(T, (0.6 * self.pivots["hand_r"] + 0.4 * self.pivots["hand_tip_r"])[None])[0]
+
+    def helmet_shell(self) -> tuple[np.ndarray, np.ndarray]:
+        """(centre, radii) of a full-face helmet's ellipsoid on this body, bind pose (metres)."""
+        H = self.identity.height_m
+        hs = 1.16 if self.identity.build.startswith("child") else 1.0
+        hz = self.pivots["head"][2] / H
+        x, z = HELMET_CENTRE
+        return np.array([x * hs, 0.0, hz + (z - 0.865) * hs]) * H, np.asarray(HELMET_RADII) * hs * H
 
     # -- posing --------------------------------------------------------------------------------
     def bone_transforms(self, pose: dict[str, float]) -> np.ndarray:

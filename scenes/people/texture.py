@@ -23,6 +23,10 @@ _SCLERA_RGB = (225, 220, 215)
 _SCLERA_SKIN = 0.6  # the sclera seen from metres away is mostly in the lids' shade: part skin
 
 
+# The helmet's visor in its shell's cylindrical map (0.5 = the front; v from the top down).
+HELMET_VISOR_HALF_AZIMUTH, HELMET_VISOR_V = 0.17, (0.30, 0.52)
+
+
 def _grid(rect: str) -> tuple[np.ndarray, np.ndarray]:
     """The (azimuth u, height v) of every texel of a rectangle (v = 0 at its top row)."""
     x0, y0, w, h = RECTS[rect]
@@ -269,7 +273,12 @@ def paint_atlas(model: PersonModel) -> np.ndarray:
         _paint_rect(img, f"arm_{s}", _limb(ident, f"arm_{s}", rng, leg=False))
         _paint_rect(img, f"leg_{s}", _limb(ident, f"leg_{s}", rng, leg=True))
     _paint_rect(img, "hair", _patch("hair", ident.hair_rgb, rng, 0.12))
-    _paint_rect(img, "hat", _patch("hat", ident.accessory_rgb, rng))
+    hat = _patch("hat", ident.accessory_rgb, rng)
+    if "helmet" in ident.accessories:  # the visor: dark glass across the front at the eyes
+        u, v = _grid("hat")
+        visor = (np.abs(u - 0.5) < HELMET_VISOR_HALF_AZIMUTH) & (v > HELMET_VISOR_V[0]) & (v < HELMET_VISOR_V[1])
+        hat = np.where(visor[..., None], _rgb((18, 20, 24)), hat)
+    _paint_rect(img, "hat", hat)
     _paint_rect(img, "bag", _patch("bag", ident.accessory_rgb, rng))
     _paint_rect(img, "case", _patch("case", (50, 55, 65) if rng.random() < 0.6 else ident.accessory_rgb, rng, 0.03))
     skirt_rgb = ident.top_rgb if ident.top in ("dress", "coat") else ident.bottom_rgb
