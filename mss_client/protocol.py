@@ -654,7 +654,7 @@ class ObjectTruth(Message):
     camera, frame and replay), ``keypoints_px``: COCO's 17 keypoints (nose, eyes, ears,
     shoulders, elbows, wrists, hips, knees, ankles; ``protocol.COCO_KEYPOINTS``) as
     ``(u, v, visibility)`` in this camera's image (its lens included) with COCO's flags —
-    2 the keypoint's pixel shows this person (face points also facing the camera), 1 in front
+    2 the keypoint's pixel shows this person (face points also facing the camera, and not inside a full-face helmet), 1 in front
     of the camera but occluded or outside the image, 0 behind the camera (u = v = 0);
     ``joints_m``: the 3-D joints (``protocol.PERSON_JOINTS``) in world metres; and
     ``attributes``: what they look like (build, height_m, skin, hair style and colour, top,

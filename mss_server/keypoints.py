@@ -5,7 +5,7 @@ own projection (a pinhole, or its lens: pass ``project``), each with COCO's visi
 decided by the same instance pass that gives the masks:
 
 - 2: the keypoint's pixel shows this person (and, for the eyes, ears and nose, the point
-  faces the camera: the back of a head hides the face);
+  faces the camera: the back of a head hides the face; and no full-face helmet covers it);
 - 1: in front of the camera but outside the image, or its pixel shows something else;
 - 0: behind the camera (then u = v = 0, as COCO writes unlabelled points).
 
@@ -46,6 +46,7 @@ def keypoints_px(model: PersonModel, entity: EntityState, instance: np.ndarray, 
     keypoints, joints, head = person_points(model, entity)
     uv, in_front = project(keypoints)
     H, W = instance.shape
+    helmet = "helmet" in model.identity.accessories  # its shell hides the face's points (they lie inside it)
     out = []
     for k in range(len(keypoints)):
         if not in_front[k] or not np.isfinite(uv[k]).all():
@@ -54,7 +55,7 @@ def keypoints_px(model: PersonModel, entity: EntityState, instance: np.ndarray, 
         u, v = float(uv[k, 0]), float(uv[k, 1])
         col, row = int(round(u)), int(round(v))
         seen = 0 <= col < W and 0 <= row < H and int(instance[row, col]) == entity.instance_id
-        if seen and k in _FACE:  # on the camera's side of the head?
-            seen = float(np.dot(keypoints[k] - head, camera_centre_m - head)) > 0.0
+        if seen and k in _FACE:  # on the camera's side of the head, and no helmet over it?
+            seen = not helmet and float(np.dot(keypoints[k] - head, camera_centre_m - head)) > 0.0
         out.append((u, v, 2 if seen else 1))
     return out, [tuple(j) for j in joints.tolist()]

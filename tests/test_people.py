@@ -272,6 +272,13 @@ def test_keypoints_in_the_silhouette_and_occluded_ones_marked_1():
     kp3, joints = keypoints_px(model, turned, np.where(sil_back, 7, 0).astype(np.uint32), project, T[:3, 3])
     assert all(kp3[COCO_KEYPOINTS.index(n)][2] != 2 for n in ("nose", "left_eye", "right_eye"))
     assert len(joints) == len(JOINTS_3D)
+    # Facing the camera in a full-face helmet: the face's points are inside its shell, 1; the rest as before.
+    from scenes.people.identity import RIDER_BIT, HELMET_BIT
+
+    rider = people.person_model(identity | RIDER_BIT | HELMET_BIT)
+    kp4, _ = keypoints_px(rider, back, instance, project, T[:3, 3])
+    face = [COCO_KEYPOINTS.index(n) for n in ("nose", "left_eye", "right_eye", "left_ear", "right_ear")]
+    assert all(kp4[k][2] == 1 for k in face) and sum(kp4[k][2] == 2 for k in range(17) if k not in face) >= 8
 
 
 def test_a_keypoint_behind_the_camera_is_0():
