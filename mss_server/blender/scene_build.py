@@ -26,6 +26,8 @@ RAIN_FALL_MPS = 9.0
 BUMP_STRENGTH = 0.5
 BUMP_DISTANCE_M = 0.01
 WORKBENCH_TEXTURE_REDUCTION = 2  # Workbench's copy of an albedo has 1/2 the texels a side (Library.workbench_image)
+# What Workbench shows of a non-glowing building surface at night, in linear light (build_scene).
+NIGHT_FACADE_DIM = 0.12
 EXPOSURE_PROPERTY = engines.EXPOSURE_PROPERTY
 # The multiple-scattering sky (without its sun disc) next to a sun lamp of 2–4 W/m²: at 0.3 the
 # sky gives ~12–15 % of a sunlit surface's light, as a clear day's diffuse share; at 1.0 it gave
@@ -133,12 +135,13 @@ class Library:
             self.images[key] = bpy_image
         return self.images[key]
 
-    def workbench_image(self, path) -> bpy.types.Image:
+    def workbench_image(self, path, dim: float = 1.0) -> bpy.types.Image:
         """The albedo at half its resolution (area-averaged), for Workbench alone: it samples
         textures without mipmaps (its sampler sets linear filtering only), so a floor seen from
         20 m takes one of 8 texels per pixel and sparkles; halving the texels halves that
-        (docs/scenes.md, "Textures in Workbench"). Cycles and EEVEE filter the full image."""
-        key = ("workbench", str(path))
+        (docs/scenes.md, "Textures in Workbench"). Cycles and EEVEE filter the full image.
+        ``dim`` < 1 darkens it (in linear light): a facade at night (NIGHT_FACADE_DIM)."""
+        key = ("workbench", str(path), dim)
         if key not in self.images:
             bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
             half = cv2.resize(bgr, (bgr.shape[1] // WORKBENCH_TEXTURE_REDUCTION, bgr.shape[0] // WORKBENCH_TEXTURE_REDUCTION),
@@ -146,36 +149,41 @@ class Library:
             h, w = half.shape[:2]
             pixels = np.ones((h, w, 4), np.float32)
             pixels[..., :3] = half[::-1, :, ::-1] / 255.0  # RGB, rows from the bottom (Blender's order)
-            image = bpy.data.images.new(f"workbench_{Path(path).stem}", w, h, alpha=False)
+            if dim != 1.0:
+                lin = np.where(pixels[..., :3] <= 0.04045, pixels[..., :3] / 12.92, ((pixels[..., :3] + 0.055) / 1.055) ** 2.4) * dim
+                pixels[..., :3] = np.where(lin <= 0.0031308, 12.92 * lin, 1.055 * lin ** (1 / 2.4) - 0.055)
+            image = bpy.data.images.new(f"workbench_{Path(path).stem}{'_dim' if dim != 1.0 else ''}", w, h, alpha=False)
             image.pixels.foreach_set(pixels.ravel())
             image.pack()
             self.images[key] = image
         return self.images[key]
 
-    def material(self, rgb, roughness: float, glowing: bool = False, texture: Texture = "none", texture_seed: int = 0):
+    def material(self, rgb, roughness: float, glowing: bool = False, texture: Texture = "none", texture_seed: int = 0,
+                 workbench_dim: float = 1.0):
         """A Principled BSDF material: a flat colour, or with ``texture`` the procedural image
         tinted by ``rgb`` on Base Color (the active node, which Workbench's texture mode shows),
         its roughness map on Roughness and its height map through a Bump node on Normal.
-        Textured meshes need a UV map (``Library.mesh(shape, uv_tile_m)``)."""
-        key = (tuple(rgb), round(roughness, 3), glowing, texture, texture_seed)
+        Textured meshes need a UV map (``Library.mesh(shape, uv_tile_m)``). ``workbench_dim``
+        darkens what Workbench shows (colour or image) and nothing else."""
+        key = (tuple(rgb), round(roughness, 3), glowing, texture, texture_seed, workbench_dim)
         if key not in self.materials:
             linear = srgb_to_linear(rgb)
             bpy_mat = bpy.data.materials.new(f"mat_{len(self.materials)}")
-            bpy_mat.diffuse_color = (*linear, 1.0)  # what Workbench shows without a texture
+            bpy_mat.diffuse_color = (*(c * workbench_dim for c in linear), 1.0)  # what Workbench shows without a texture
             bpy_mat.roughness = roughness
             tree = bpy_mat.node_tree
             bsdf = tree.nodes.get("Principled BSDF")
             bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
             bsdf.inputs["Roughness"].default_value = roughness
             if texture != "none":
-                self._textured(tree, bsdf, texture, tuple(rgb), texture_seed)
+                self._textured(tree, bsdf, texture, tuple(rgb), texture_seed, workbench_dim)
             if glowing:
                 bsdf.inputs["Emission Color"].default_value = (*linear, 1.0)
                 bsdf.inputs["Emission Strength"].default_value = EMISSION_STRENGTH
             self.materials[key] = bpy_mat
         return self.materials[key]
 
-    def _textured(self, tree, bsdf, texture: str, rgb, seed: int) -> None:
+    def _textured(self, tree, bsdf, texture: str, rgb, seed: int, workbench_dim: float = 1.0) -> None:
         albedo_path, surface_path = textures.texture_files(texture, rgb, seed)
         nodes, links = tree.nodes, tree.links
         albedo = nodes.new("ShaderNodeTexImage")
@@ -195,14 +203,14 @@ class Library:
         # Workbench's texture colour mode shows the active image node: an unlinked one with
         # the albedo at half resolution (workbench_image), which Cycles and EEVEE ignore.
         workbench = nodes.new("ShaderNodeTexImage")
-        workbench.image = self.workbench_image(albedo_path)
+        workbench.image = self.workbench_image(albedo_path, workbench_dim)
         workbench.interpolation = "Linear"
         nodes.active = workbench
 
 
 def new_mesh_object(scene, name, shape, position, rotation_deg, rgb, roughness, instance_id, library: Library,
                     parent=None, emissive=False, texture: Texture = "none", texture_scale_m: float = 1.0,
-                    texture_seed: int = 0) -> bpy.types.Object:
+                    texture_seed: int = 0, workbench_dim: float = 1.0) -> bpy.types.Object:
     uv_tile_m = textures.uv_tile_m(texture, texture_scale_m) if texture != "none" else None
     bpy_obj = bpy.data.objects.new(name, library.mesh(shape, uv_tile_m))
     scene.collection.objects.link(bpy_obj)
@@ -211,7 +219,7 @@ def new_mesh_object(scene, name, shape, position, rotation_deg, rgb, roughness, 
     bpy_obj.location = position
     bpy_obj.rotation_euler = Euler([math.radians(a) for a in rotation_deg], "XYZ")
     bpy_obj.material_slots[0].link = "OBJECT"
-    bpy_obj.material_slots[0].material = library.material(rgb, roughness, emissive, texture, texture_seed)
+    bpy_obj.material_slots[0].material = library.material(rgb, roughness, emissive, texture, texture_seed, workbench_dim)
     bpy_obj.color = label_color(instance_id)
     bpy_obj.pass_index = instance_id
     return bpy_obj
@@ -341,9 +349,12 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
     night = spec.lighting.night
     shadows = PlanarShadows(scene, spec.lighting)
     for obj in spec.objects:
+        # At night Workbench's fixed studio light would light every facade as evenly as the
+        # street; dimmed, they stay dark between their lit windows, signs and lamps' pools.
+        dim = NIGHT_FACADE_DIM if night and obj.class_name == "building" and not obj.emissive else 1.0
         bpy_obj = new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
                                   obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
-                                  texture_scale_m=obj.texture_scale_m, texture_seed=obj.texture_seed)
+                                  texture_scale_m=obj.texture_scale_m, texture_seed=obj.texture_seed, workbench_dim=dim)
         if obj.casts_shadow:
             shadows.cast(bpy_obj, spec.lighting.planar_shadow_ground_z_m, moves=False, mesh=_coarse(bpy_obj.data))
     _build_lamps(scene, spec)

@@ -10,7 +10,7 @@ import pytest
 from mss_client import geometry
 from mss_server.renderer import CameraView, RenderPass, RenderQuality
 from mss_server.world import WorldState
-from scenes.spec import Lighting, Plane, PointLight, SceneObject, SceneSpec
+from scenes.spec import Box, Lighting, Plane, PointLight, SceneObject, SceneSpec
 
 pytestmark = pytest.mark.blender
 
@@ -62,3 +62,44 @@ def test_by_day_there_are_no_pools(renderer):
 
     _render(renderer, night=False)
     assert light_pools.COLLECTION not in bpy.context.scene.collection.children
+
+
+def _facades(night: bool) -> SceneSpec:
+    """Two walls side by side in the same plaster, one of class building, one not."""
+    walls = [SceneObject(name=name, shape=Box(size_m=(6.0, 0.2, 6.0)), class_name=cls, position_m=(x, 0.0, 3.0), color_rgb=(200, 190, 170),
+                         texture="plaster") for name, cls, x in (("facade", "building", -3.5), ("other", "wall", 3.5))]
+    return SceneSpec(name="facades", description="a facade beside another wall", objects=walls,
+                     lighting=Lighting.at_time_of_day(23.0 if night else 12.0))
+
+
+def test_at_night_workbench_shows_building_surfaces_dimmed_and_nothing_else_changes(renderer):
+    """Workbench's studio light is fixed, so by night a facade would be lit as evenly as by
+    day: what Workbench shows of a (non-glowing) building surface is dimmed at night
+    (scene_build.NIGHT_FACADE_DIM), its Cycles/EEVEE material keeps its own colour, and the
+    labels are those of the undimmed wall beside it."""
+    import bpy
+
+    from mss_server.blender.scene_build import NIGHT_FACADE_DIM, srgb_to_linear
+
+    view = CameraView(name="front", width_px=64, height_px=32, fov_deg=70.0,
+                      world_from_camera=geometry.look_at(eye_m=[0.0, -12.0, 3.0], target_m=[0.0, 0.0, 3.0]))
+    lumas, instances = {}, {}
+    for night in (False, True):
+        renderer.load_scene(_facades(night))
+        renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}))
+        out = renderer.render(view, ALL, RenderQuality(engine="workbench"))
+        lumas[night] = (_luma_in(out.rgb, view, (-3.5, -0.1, 3.0)), _luma_in(out.rgb, view, (3.5, -0.1, 3.0)))
+        instances[night] = out.instance
+        bsdf = bpy.data.objects["facade"].material_slots[0].material.node_tree.nodes["Principled BSDF"]
+        assert bsdf.inputs["Base Color"].default_value[:3] == pytest.approx(srgb_to_linear((200, 190, 170)))
+    (day_f, day_o), (night_f, night_o) = lumas[False], lumas[True]
+    assert day_f == pytest.approx(day_o, rel=0.05)  # by day the two look alike
+    assert night_f < 0.6 * night_o, (night_f, night_o)  # by night the facade is darker than the wall beside it
+    np.testing.assert_array_equal(instances[False], instances[True])
+    assert NIGHT_FACADE_DIM < 1.0
+
+
+def _luma_in(rgb: np.ndarray, view: CameraView, point_m) -> float:
+    uv, _ = geometry.project_points(view.K, view.world_from_camera, np.asarray([point_m], float))
+    u, v = (int(x) for x in uv[0])
+    return float(rgb[v - 2:v + 3, u - 2:u + 3].astype(float).mean())
