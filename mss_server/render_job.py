@@ -34,6 +34,7 @@ class RenderJob:
     height_px: int | None = None
     depth_format: str = "png"  # "png" (uint16 mm) or "exr" (float32 m)
     cameras: list[str] | None = None
+    device: str = "cpu"  # "gpu": mss_server.blender.devices
 
 
 def write_passes(out: RenderOutput, out_dir: Path, depth_format: str) -> list[Path]:
@@ -62,7 +63,7 @@ def run(job: RenderJob) -> list[RenderOutput]:
     (job.out_dir / "classes.json").write_text(json.dumps(classes_json(), indent=2) + "\n")
     outputs = []
     state = state_at_once(spec)  # one instant is all this command renders
-    with BlenderRenderer() as renderer:
+    with BlenderRenderer(device=job.device) as renderer:
         renderer.load_scene(spec)
         renderer.set_world_state(state)
         for cam in cameras:

@@ -25,6 +25,7 @@ _WORKBENCH_AA = ((1, "OFF"), (4, "FXAA"), (5, "5"), (8, "8"), (11, "11"), (16, "
 
 EXPOSURE_PROPERTY = "mss_exposure_ev"  # set by scene_build from the scene's Lighting.exposure_ev
 WORKBENCH_EXPOSURE_PROPERTY = "mss_workbench_exposure_ev"  # and from its workbench_exposure_ev
+CYCLES_DEVICE_PROPERTY = "mss_cycles_device"  # "GPU" when the renderer was made with device="gpu" and Cycles has one
 
 
 def _color_management(scene: bpy.types.Scene, view_transform: str, exposure_ev: float = 0.0) -> None:
@@ -89,7 +90,7 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: Workbenc
         _color_management(scene, "Standard", float(scene.get(WORKBENCH_EXPOSURE_PROPERTY, 0.0)))
     elif quality.engine == "cycles":
         cycles = scene.cycles
-        cycles.device = "CPU"
+        cycles.device = scene.get(CYCLES_DEVICE_PROPERTY, "CPU")  # "GPU" with --device gpu (devices.py)
         cycles.samples = quality.samples
         cycles.use_adaptive_sampling = False  # exactly the samples asked for
         cycles.seed = 0

@@ -20,7 +20,7 @@ import numpy as np
 
 from mss_client import geometry
 from mss_client.semantics import CLASS_BY_NAME
-from mss_server.blender import camera_mapping, engines, readback, scene_build
+from mss_server.blender import camera_mapping, devices, engines, readback, scene_build
 from mss_server.blender.entities import EntityPool
 from mss_server.blender.planar_shadows import PlanarShadows
 from mss_server.renderer import LABEL_PASSES, CameraView, Job, RenderError, RenderOutput, RenderPass, RenderQuality
@@ -51,12 +51,14 @@ class BlenderRenderer:
 
     ``threads``: Blender's render threads (Cycles' tiles, the compositor). None is Blender's
     own choice, every hardware thread of the machine — too many where the process was given
-    fewer CPUs (a Ray actor's share of a node, a pinned process)."""
+    fewer CPUs (a Ray actor's share of a node, a pinned process). ``device``: "cpu", or "gpu"
+    (:mod:`mss_server.blender.devices`: a NoGpuError where there is none)."""
 
-    def __init__(self, threads: int | None = None) -> None:
+    def __init__(self, threads: int | None = None, device: str = "cpu") -> None:
         if threads is not None and threads < 1:
             raise ValueError(f"threads must be at least 1, not {threads}")
         self._threads = threads
+        self._cycles_device = devices.use(device)  # "GPU"/"CPU" for --device gpu, None: the CPU default
         self._scratch = readback.ScratchDir()
         self._spec: SceneSpec | None = None
         self._bpy_cameras: dict[str, bpy.types.Object] = {}
@@ -105,6 +107,8 @@ class BlenderRenderer:
             lut[instance_id] = CLASS_BY_NAME[class_name].id
         self._semantic_lut = lut
         self._setup_outputs(bpy.context.scene)
+        if self._cycles_device is not None:
+            bpy.context.scene[engines.CYCLES_DEVICE_PROPERTY] = self._cycles_device
         if self._threads is not None:
             bpy.context.scene.render.threads_mode = "FIXED"
             bpy.context.scene.render.threads = self._threads

@@ -24,11 +24,11 @@ _BACKOFF_MAX_S = 30.0
 
 class LocalWorkers:
     def __init__(self, endpoint: str, n: int, on_exit: Callable[[int], None], heartbeat_s: float = 1.0, liveness: int = 5,
-                 restart: bool = True, verbose: bool = False, command: list[str] | None = None) -> None:
+                 restart: bool = True, verbose: bool = False, command: list[str] | None = None, device: str = "cpu") -> None:
         """``command``: the worker command line (tests); by default ``mss worker`` for ``endpoint``."""
         self.command = command or [sys.executable, "-m", "mss_client.cli", *(["-v"] if verbose else []), "worker", "--connect", endpoint,
                                    "--exit-on-goodbye", "--parent-pid", str(os.getpid()), "--heartbeat", str(heartbeat_s),
-                                   "--liveness", str(liveness)]
+                                   "--liveness", str(liveness), "--device", device]
         self.on_exit = on_exit
         self.restart = restart
         self.restarts = 0

@@ -24,22 +24,24 @@ def default_worker_endpoint(bind: str) -> str:
 
 
 def serve_renderer(spec: SceneSpec, control_bind: str, workers: int = 0, worker_bind: str | None = None,
-                   heartbeat_s: float = 1.0, liveness: int = 5, start_timeout_s: float = 300.0, verbose: bool = False) -> Renderer:
+                   heartbeat_s: float = 1.0, liveness: int = 5, start_timeout_s: float = 300.0, verbose: bool = False,
+                   device: str = "cpu") -> Renderer:
     """A loaded renderer. With a pool: the local workers are started and waited for (up to
-    ``start_timeout_s``; a RuntimeError if none came); remote workers may join at any time."""
+    ``start_timeout_s``; a RuntimeError if none came); remote workers may join at any time.
+    ``device``: where Blender renders ("gpu": a RuntimeError where there is none)."""
     if workers < 0:
         raise ValueError(f"--workers {workers}: give 0 (render in this process) or more")
     if workers == 0 and worker_bind is None:
         from mss_server.blender import BlenderRenderer  # bpy is loaded here only
 
-        renderer = BlenderRenderer()
+        renderer = BlenderRenderer(device=device)
         renderer.load_scene(spec)
         return renderer
     pool = WorkerPool(worker_bind or default_worker_endpoint(control_bind), heartbeat_s=heartbeat_s, liveness=liveness)
     try:
         pool.load_scene(spec)
         if workers:
-            pool.spawn(workers, heartbeat_s=heartbeat_s, liveness=liveness, verbose=verbose)
+            pool.spawn(workers, heartbeat_s=heartbeat_s, liveness=liveness, verbose=verbose, device=device)
             deadline = time.monotonic() + start_timeout_s
             while not pool.wait_for_workers(workers, 0.5) and time.monotonic() < deadline:
                 if pool.local.quick_deaths >= 2 * workers and not any(w.ready for w in pool.workers()):

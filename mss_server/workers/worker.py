@@ -15,6 +15,7 @@ results back the same way.
 from __future__ import annotations
 
 import ctypes
+import functools
 import logging
 import os
 import signal
@@ -274,13 +275,21 @@ def die_with_parent(parent_pid: int) -> None:
         os.kill(os.getpid(), signal.SIGKILL)
 
 
-def main(endpoint: str, heartbeat_s: float = 1.0, liveness: int = 5, exit_on_goodbye: bool = False, parent_pid: int | None = None) -> int:
+def main(endpoint: str, heartbeat_s: float = 1.0, liveness: int = 5, exit_on_goodbye: bool = False, parent_pid: int | None = None,
+         device: str = "cpu") -> int:
     """``mss worker``: a Blender renderer behind the worker loop (bpy is loaded here only)."""
     if parent_pid is not None:
         die_with_parent(parent_pid)
     from mss_server.blender import BlenderRenderer
+    from mss_server.blender.devices import NoGpuError
 
-    worker = Worker(endpoint, BlenderRenderer, heartbeat_s=heartbeat_s, liveness=liveness, exit_on_goodbye=exit_on_goodbye, parent_pid=parent_pid)
+    try:  # where there is no GPU for --device gpu, say so once instead of failing at every scene
+        BlenderRenderer(device=device).close()
+    except NoGpuError as exc:
+        print(f"mss worker: {exc}", file=sys.stderr)
+        return 2
+    worker = Worker(endpoint, functools.partial(BlenderRenderer, device=device), heartbeat_s=heartbeat_s, liveness=liveness,
+                    exit_on_goodbye=exit_on_goodbye, parent_pid=parent_pid)
     signal.signal(signal.SIGTERM, worker.stop)
     signal.signal(signal.SIGINT, worker.stop)
     try:
