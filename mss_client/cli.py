@@ -45,10 +45,7 @@ def _cmd_render(args: argparse.Namespace) -> int:
     except KeyError as exc:
         print(f"mss render: {exc.args[0]}", file=sys.stderr)
         return 2
-    except RuntimeError as exc:  # --device gpu without one (devices.NoGpuError)
-        print(f"mss render: {exc}", file=sys.stderr)
-        return 2
-    except ValueError as exc:  # e.g. a .blend file whose objects lack a class
+    except ValueError as exc:  # e.g. a .blend file whose objects lack a class, --device gpu without one
         print(f"mss render: {exc}", file=sys.stderr)
         return 2
     return 0
@@ -150,6 +147,11 @@ def _cmd_worker(args: argparse.Namespace) -> int:
         print("mss worker: --heartbeat must be > 0 and --liveness >= 1", file=sys.stderr)
         return 2
     return main(args.connect, args.heartbeat, args.liveness, args.exit_on_goodbye, args.parent_pid, device=args.device)
+
+
+def _add_device_flag(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--device", choices=["cpu", "gpu"], default="cpu",
+                   help="where Blender renders: gpu needs one (Cycles: OptiX/CUDA/HIP/oneAPI; EEVEE, Workbench: a GPU render node), else a clear error")
 
 
 def _add_reliability_flags(p: argparse.ArgumentParser) -> None:
@@ -469,7 +471,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--passes", default="rgb,semantic,instance,depth", help="comma-separated: rgb,semantic,instance,depth")
     p.add_argument("--cameras", help="comma-separated camera names (default: all)")
     p.add_argument("--depth-format", choices=["png", "exr"], default="png", help="png: uint16 mm; exr: float32 m")
-    p.add_argument("--device", choices=["cpu", "gpu"], default="cpu", help="where Blender renders: gpu needs one (Cycles: OptiX/CUDA/HIP/oneAPI; EEVEE, Workbench: a GPU render node), else a clear error")
+    _add_device_flag(p)
     p.set_defaults(func=_cmd_render)
 
     p = sub.add_parser("serve", help="run a scene server (ZeroMQ control + frame broadcast)")
@@ -480,7 +482,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--samples", type=_count(1), help="Cycles/EEVEE samples (default 1) or Workbench AA samples (1 off, 2–4 FXAA: the default, 5–32)")
     p.add_argument("--denoise", action="store_true")
     p.add_argument("--quality", help="a preset instead of --engine/--samples/--denoise: preview, standard, workbench, cycles_fast, cycles, eevee")
-    p.add_argument("--device", choices=["cpu", "gpu"], default="cpu", help="where Blender renders: gpu needs one (Cycles: OptiX/CUDA/HIP/oneAPI; EEVEE, Workbench: a GPU render node), else a clear error")
+    _add_device_flag(p)
     p.add_argument("--mode", choices=["continuous", "on_demand"], default="continuous")
     p.add_argument("--real-time-factor", type=_positive, default=1.0, help="continuous mode: simulation seconds per wall second")
     p.add_argument("--lease-timeout", type=_positive, default=10.0, help="on demand: seconds of silence before a client leaves the barrier")
@@ -503,7 +505,7 @@ def build_parser() -> argparse.ArgumentParser:
                                                           "the server's value once it told it")
     p.add_argument("--exit-on-goodbye", action="store_true", help="stop when the server stops, instead of waiting for it to return")
     p.add_argument("--parent-pid", type=int, help=argparse.SUPPRESS)  # set by mss serve --workers: end with that process
-    p.add_argument("--device", choices=["cpu", "gpu"], default="cpu", help="where Blender renders: gpu needs one (Cycles: OptiX/CUDA/HIP/oneAPI; EEVEE, Workbench: a GPU render node), else a clear error")
+    _add_device_flag(p)
     p.set_defaults(func=_cmd_worker)
 
     p = sub.add_parser("keys", help="generate CURVE key pairs (for --curve-server-key / --curve-clients)")

@@ -52,11 +52,15 @@ def test_every_anomaly_starts_at_its_time_to_a_vehicle_of_its_own(city):
     assert len({e["vehicle"] for e in log.values()}) == len(TYPES)  # one vehicle each, at the same time
     for kind, e in log.items():
         assert e["start_s"] >= START_S - 1e-9 and e["start_s"] < START_S + 1.0, e
-        assert e["end_s"] == pytest.approx(e["start_s"] + DURATION_S, abs=STEP_S + 1e-9), e
+        if kind == "wrong_way":  # it ends once back on its side: at the window's end or later (None: not yet)
+            assert e["end_s"] is None or e["end_s"] >= e["start_s"] + DURATION_S - 1e-9, e
+        else:
+            assert e["end_s"] == pytest.approx(e["start_s"] + DURATION_S, abs=STEP_S + 1e-9), e
+        end_s = RUN_S + 1.0 if e["end_s"] is None else e["end_s"]
         # The label is on the vehicle's state exactly inside the window.
         for t, _, _, anomaly, _ in _track(states, e["vehicle"]):
-            inside = e["start_s"] + STEP_S / 2 < t < e["end_s"] - STEP_S / 2
-            outside = t < e["start_s"] - 1e-9 or t > e["end_s"] + STEP_S
+            inside = e["start_s"] + STEP_S / 2 < t < end_s - STEP_S / 2
+            outside = t < e["start_s"] - 1e-9 or t > end_s + STEP_S
             if inside:
                 assert anomaly == kind, (kind, t)
             elif outside:
@@ -161,13 +165,23 @@ def test_wrong_way_driver_drives_against_its_lane_in_the_oncoming_lane(city):
     e = log["wrong_way"]
     opposite = f"{e['opposite_edge']}_{spec.lanes_per_direction}"  # the oncoming side's leftmost lane (0 is the sidewalk)
     against = _lane_direction(spec, opposite)
+    window_end = e["start_s"] + DURATION_S
     wrong = [(t, v) for t, v in _states_of(states, e["vehicle"])
-             if e["start_s"] <= t <= e["end_s"] and v.lane_id == opposite and _heading(v.yaw_rad) @ against < -0.9]
+             if e["start_s"] <= t <= window_end and v.lane_id == opposite and _heading(v.yaw_rad) @ against < -0.9]
     assert len(wrong) * STEP_S >= 1.5, len(wrong)  # in the oncoming lane, facing the traffic
     moved = (wrong[-1][1].position_m - wrong[0][1].position_m)[:2]
     assert moved @ against < -5.0, moved  # and driving against it, not only standing there
     before = [v for t, v in _states_of(states, e["vehicle"]) if t < e["start_s"]]
     assert before[-1].lane_id.startswith(e["edge"] + "_")  # it came from its own side of the same street
+    # It never drives on into the junction on the wrong side: from the oncoming lane it only
+    # ever goes back to its own side, and after the window, while still there, it stands.
+    track = [(t, v) for t, v in _states_of(states, e["vehicle"]) if t >= wrong[0][0]]
+    leaves = next((v.lane_id for t, v in track if v.lane_id != opposite), None)
+    assert leaves is None or leaves.startswith(e["edge"] + "_"), leaves
+    waiting = [v.speed_mps for t, v in track if t > window_end + 2.0 and v.lane_id == opposite]
+    assert all(speed < 0.1 for speed in waiting), waiting
+    if e["end_s"] is None:
+        assert waiting and track[-1][1].anomaly == "wrong_way"  # still in the oncoming lane: still labelled
 
 
 def test_u_turner_turns_round_within_its_window(city):
@@ -387,3 +401,22 @@ def test_a_share_of_pedestrians_jaywalk_and_are_labelled_exactly_when_they_step_
     some = _crossing_entries(0.3)
     some_red = {pid for pid, red, _ in some if red}
     assert 0 < len(some_red) < len(on_red) and {pid for pid, *_ in some} - some_red  # a share jaywalks, the rest do not
+
+
+def test_a_named_wrong_way_driver_waits_until_it_fits_and_keeps_its_own_speed_factor():
+    """Named, it starts only once it is on its leftmost lane with room ahead (a named vehicle
+    inside a junction used to crash the step); class, lane change mode and speed factor are its
+    own again once the window is over."""
+    from mss_server.world.traffic import Traffic, build_network
+
+    spec = TrafficSpec(warmup_s=20.0, anomalies=[TrafficAnomaly(type="wrong_way", start_s=0.0, duration_s=3.0, vehicle="car.3")])
+    with Traffic(spec, build_network(spec)) as traffic:
+        ls = traffic._ls
+        own = (ls.vehicle.getSpeedFactor("car.3"), ls.vehicle.getVehicleClass("car.3"), ls.vehicle.getLaneChangeMode("car.3"))
+        for k in range(int(60.0 / STEP_S) + 1):
+            traffic.state_at(k * STEP_S)
+            (e,) = traffic.anomaly_log() or [None]
+            if e is not None and e["end_s"] is not None:
+                break
+        assert e is not None and e["vehicle"] == "car.3" and e["end_s"] is not None, e
+        assert (ls.vehicle.getSpeedFactor("car.3"), ls.vehicle.getVehicleClass("car.3"), ls.vehicle.getLaneChangeMode("car.3")) == own

@@ -376,6 +376,13 @@ def test_a_rider_is_the_same_person_as_the_walker_of_that_name_with_a_helmet_and
         assert "helmet" in rider.accessories and not {"hat", "suitcase"} & set(rider.accessories)
         cyclist = identity(rider_identity(7, name, helmet=False))
         assert "helmet" not in cyclist.accessories and "suitcase" not in cyclist.accessories
+    # And they look the same: the clothes' and face's texels are the walker's (only the hat's square may differ).
+    from scenes.people.model import RECTS
+
+    walker_id, rider_id = people.identity_for(7, "vehicle.motorbike.0.rider"), rider_identity(7, "vehicle.motorbike.0.rider", helmet=True)
+    for rect in ("torso", "head", "leg_l", "arm_r"):
+        x0, y0, w, h = RECTS[rect]
+        np.testing.assert_array_equal(texture.atlas(walker_id)[y0:y0 + h, x0:x0 + w], texture.atlas(rider_id)[y0:y0 + h, x0:x0 + w])
     with pytest.raises(ValueError, match="2\\*\\*33"):
         identity(1 << 33)
 

@@ -5,7 +5,9 @@ at run time from the drivers this machine has. EEVEE and Workbench draw with Ope
 EGL on whatever device the EGL library picks: a GPU when its driver offers a render node
 (``/dev/dri/renderD*``, ``/dev/nvidia*``), else Mesa's llvmpipe on the CPU. ``--device gpu``
 asks for at least one of the two and says which engines then run where; with neither it is a
-clear error instead of a silent CPU run.
+clear error instead of a silent CPU run. The render node test is a file's existence: a driver
+that has one yet draws in software is not caught (then EEVEE and Workbench run on the CPU).
+``--device`` is this process's (and its local workers'): a remote ``mss worker`` takes its own.
 """
 
 from __future__ import annotations
@@ -21,8 +23,8 @@ CYCLES_GPU_BACKENDS = ("OPTIX", "CUDA", "HIP", "ONEAPI")  # in order of preferen
 DEVICES = ("cpu", "gpu")
 
 
-class NoGpuError(RuntimeError):
-    pass
+class NoGpuError(ValueError):
+    """--device gpu on a machine without one: a bad argument for this machine (exit 2)."""
 
 
 def opengl_render_nodes() -> list[str]:

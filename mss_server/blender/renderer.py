@@ -58,6 +58,7 @@ class BlenderRenderer:
         if threads is not None and threads < 1:
             raise ValueError(f"threads must be at least 1, not {threads}")
         self._threads = threads
+        self._device = device
         self._cycles_device = devices.use(device)  # "GPU"/"CPU" for --device gpu, None: the CPU default
         self._scratch = readback.ScratchDir()
         self._spec: SceneSpec | None = None
@@ -108,6 +109,9 @@ class BlenderRenderer:
         self._semantic_lut = lut
         self._setup_outputs(bpy.context.scene)
         if self._cycles_device is not None:
+            # Building a scene reads Blender's factory settings, preferences included: the
+            # GPU chosen at start-up is chosen again.
+            self._cycles_device = devices.use(self._device)
             bpy.context.scene[engines.CYCLES_DEVICE_PROPERTY] = self._cycles_device
         if self._threads is not None:
             bpy.context.scene.render.threads_mode = "FIXED"

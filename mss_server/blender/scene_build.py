@@ -175,15 +175,17 @@ class Library:
             bsdf = tree.nodes.get("Principled BSDF")
             bsdf.inputs["Base Color"].default_value = (*linear, 1.0)
             bsdf.inputs["Roughness"].default_value = roughness
-            if texture != "none":
-                self._textured(tree, bsdf, texture, tuple(rgb), texture_seed, workbench_dim)
+            albedo = self._textured(tree, bsdf, texture, tuple(rgb), texture_seed, workbench_dim) if texture != "none" else None
             if glowing:
                 bsdf.inputs["Emission Color"].default_value = (*linear, 1.0)
+                if albedo is not None:  # a lit sign glows in its image's colours: its lettering stays readable
+                    tree.links.new(albedo.outputs["Color"], bsdf.inputs["Emission Color"])
                 bsdf.inputs["Emission Strength"].default_value = EMISSION_STRENGTH
             self.materials[key] = bpy_mat
         return self.materials[key]
 
-    def _textured(self, tree, bsdf, texture: str, rgb, seed: int, workbench_dim: float = 1.0) -> None:
+    def _textured(self, tree, bsdf, texture: str, rgb, seed: int, workbench_dim: float = 1.0):
+        """Wire the texture's images into ``bsdf``; returns the albedo's image node."""
         albedo_path, surface_path = textures.texture_files(texture, rgb, seed)
         nodes, links = tree.nodes, tree.links
         albedo = nodes.new("ShaderNodeTexImage")
@@ -206,6 +208,7 @@ class Library:
         workbench.image = self.workbench_image(albedo_path, workbench_dim)
         workbench.interpolation = "Linear"
         nodes.active = workbench
+        return albedo
 
 
 def new_mesh_object(scene, name, shape, position, rotation_deg, rgb, roughness, instance_id, library: Library,

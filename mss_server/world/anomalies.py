@@ -44,9 +44,11 @@ LANE_CHANGE_MODE_NONE = 0
 # request into the opposite lane is short: SUMO grants it only if the request's duration ×
 # the speed limit fits in the lane ahead. Its own safety model (safe speeds kept) stops it
 # for the oncoming traffic, which stops for it too. SUMO would let it on into the junction on
-# the wrong side, head-on into cross traffic, so before the opposite lane ends it brakes to a
-# halt (up to the emergency deceleration) and waits there. After the window it drives on and
-# its own lane changer takes it back to its side.
+# the wrong side (seen in night_rain: head-on into a car there), so before the opposite lane
+# ends it brakes to a halt (up to the emergency deceleration) and waits. After the window it
+# gets its own class, mode and speed factor back and still stands until its own lane changer
+# has taken it back to its side; only then does the anomaly end (so it lasts at least
+# ``duration_s``).
 WRONG_WAY_REQUEST_S = 1.0
 LANE_CHANGE_MODE_TRACI_SAFE = 512  # none of its own, and our requests only into safe gaps
 WRONG_WAY_CLASS = "emergency"
@@ -98,14 +100,16 @@ class AnomalyRun:
     saved_class: str | None = None  # a wrong-way driver's own vehicle class
     edges: tuple[str, str] | None = None  # a wrong-way driver's or U-turner's (own road, the opposite one)
     halted: bool = False  # a wrong-way driver told to stop before the junction
+    returning: bool = False  # a wrong-way driver past its window, waiting in the oncoming lane to change back
     next_weave_s: float = 0.0  # a lane violator's next cut into the other lane
 
 
 class TrafficAnomalies:
     def __init__(self, ls, anomalies: list[TrafficAnomaly], road_edges: set[str], reverse_edge: dict[str, str],
-                 set_route, pedestrian_type: str = "DEFAULT_PEDTYPE") -> None:
+                 set_route, crossings: dict[str, tuple[str, int]], pedestrian_type: str = "DEFAULT_PEDTYPE") -> None:
         """``reverse_edge`` maps a road edge to the one back along it; ``set_route(vid, edges)``
-        gives a vehicle a new route (the traffic's, which extends it from its end)."""
+        gives a vehicle a new route (the traffic's, which extends it from its end);
+        ``crossings``: :func:`crossing_signals` of this simulation."""
         self._ls = ls
         self._road_edges = road_edges
         self._reverse = reverse_edge
@@ -113,7 +117,7 @@ class TrafficAnomalies:
         self._pedestrian_type = pedestrian_type
         self.runs = [AnomalyRun(a) for a in sorted(anomalies, key=lambda a: a.start_s)]
         self.active: dict[str, str] = {}  # vehicle or person id → anomaly type
-        self._crossing_links: dict[str, tuple[str, int]] | None = None  # crossing edge → (signal, link index)
+        self._crossing_links = crossings  # crossing edge → (signal, link index)
 
     def step(self, t_s: float) -> None:
         ls = self._ls
@@ -124,7 +128,10 @@ class TrafficAnomalies:
             if run.phase == "active" and run.vehicle not in present:  # it left the network
                 self._end(run, t_s, present=False)
             elif run.phase == "active" and t_s >= run.started_s + run.spec.duration_s - 1e-9:
-                self._end(run, t_s, present=True)
+                if run.spec.type == "wrong_way" and self._on_wrong_side(run.vehicle):
+                    self._wrong_way_returns(run)  # its window is over once it is back on its side
+                else:
+                    self._end(run, t_s, present=True)
             elif run.phase == "active":
                 self._hold(run, t_s)
         for run in self.runs:
@@ -138,8 +145,12 @@ class TrafficAnomalies:
     def _pick(self, a: TrafficAnomaly, ids: set[str]) -> str | None:
         ls = self._ls
         busy = set(self.active)
-        if a.vehicle is not None:
-            return a.vehicle if a.vehicle in ids and a.vehicle not in busy else None
+        if a.vehicle is not None:  # the one named, once it can (a wrong-way driver or U-turner on its leftmost lane …)
+            if a.vehicle not in ids or a.vehicle in busy:
+                return None
+            if a.type == "wrong_way" and not self._fits_wrong_way(a.vehicle) or a.type == "illegal_u_turn" and not self._fits_u_turn(a.vehicle):
+                return None
+            return a.vehicle
         if a.type == "jaywalker":
             return self._pick_jaywalker(ids - busy)
         for vid in sorted(ids - busy, key=_order):
@@ -190,9 +201,9 @@ class TrafficAnomalies:
             return False
         back = self._reverse[ls.vehicle.getRoadID(vid)]
         opposite = f"{back}_{ls.edge.getLaneNumber(back) - 1}"
-        # Positions on the opposite lane run against ours: the vehicle is at length − ahead there.
-        me = ls.lane.getLength(opposite) - ahead_m
-        return all(not 0.0 <= me - ls.vehicle.getLanePosition(o) < ONCOMING_FREE_M for o in ls.lane.getLastStepVehicleIDs(opposite))
+        # Positions on the opposite lane run from our lane's end: the vehicle is at ``ahead_m``
+        # there, and an oncoming vehicle before it is at a smaller position.
+        return all(not 0.0 <= ahead_m - ls.vehicle.getLanePosition(o) < ONCOMING_FREE_M for o in ls.lane.getLastStepVehicleIDs(opposite))
 
     def _fits_u_turn(self, vid: str) -> bool:
         """Leftmost, with a green light within U_TURN_NEAR_M and no one before it, so it
@@ -208,8 +219,6 @@ class TrafficAnomalies:
 
     def _crossing_signal(self, edge: str) -> tuple[str, int] | None:
         """The signal and link index that control a crossing (an internal edge ``:J_c0``)."""
-        if self._crossing_links is None:
-            self._crossing_links = crossing_signals(self._ls)
         return self._crossing_links.get(edge)
 
     def _pick_jaywalker(self, persons: set[str]) -> str | None:
@@ -251,14 +260,20 @@ class TrafficAnomalies:
         elif kind == "wrong_way":
             run.edges = (ls.vehicle.getRoadID(vid), self._reverse[ls.vehicle.getRoadID(vid)])
             run.saved_mode, run.saved_class = ls.vehicle.getLaneChangeMode(vid), ls.vehicle.getVehicleClass(vid)
+            run.saved = (ls.vehicle.getSpeedFactor(vid), ls.vehicle.getAccel(vid))
             ls.vehicle.setVehicleClass(vid, WRONG_WAY_CLASS)
+            ls.vehicle.setSpeedFactor(vid, run.saved[0])  # a new class resets it: the driver keeps its own
             ls.vehicle.setLaneChangeMode(vid, LANE_CHANGE_MODE_TRACI_SAFE)  # no change back of its own
             ls.vehicle.changeLaneRelative(vid, 1, WRONG_WAY_REQUEST_S)  # left of the leftmost lane: the opposite one
         elif kind == "illegal_u_turn":
             # Round at the junction ahead through its turnaround connection, then on as usual.
             road = ls.vehicle.getRoadID(vid)
             run.edges = (road, self._reverse[road])
-            self._set_route(vid, list(run.edges))
+            try:
+                self._set_route(vid, list(run.edges))
+            except ls.TraCIException:  # SUMO refused the route (no turnaround from where it is): try again later
+                run.vehicle, run.started_s, run.phase, run.edges = None, None, "pending", None
+                self.active.pop(vid, None)
         elif kind == "jaywalker":
             run.signal = self._crossing_signal(ls.person.getNextEdge(vid))
             run.saved_type = ls.person.getTypeID(vid)
@@ -272,24 +287,50 @@ class TrafficAnomalies:
         if run.spec.type == "wrong_way":
             self._hold_wrong_way(run)
 
+    def _on_wrong_side(self, vid: str) -> bool:
+        """On the lane of the street back along its route's current edge: the oncoming side."""
+        ls = self._ls
+        route, k = ls.vehicle.getRoute(vid), ls.vehicle.getRouteIndex(vid)
+        lane_edge = ls.vehicle.getLaneID(vid).rsplit("_", 1)[0]
+        return 0 <= k < len(route) and lane_edge == self._reverse.get(route[k])
+
     def _hold_wrong_way(self, run: AnomalyRun) -> None:
         ls, vid = self._ls, run.vehicle
-        # Asked every step: into the opposite lane until it is there, then (the same request,
-        # from there) to stay.
-        ls.vehicle.changeLaneRelative(vid, 1, WRONG_WAY_REQUEST_S)
+        if not run.returning:
+            # Asked every step: into the opposite lane until it is there, then (the same
+            # request, from there) to stay.
+            ls.vehicle.changeLaneRelative(vid, 1, WRONG_WAY_REQUEST_S)
         if run.halted:
             if ls.vehicle.getSpeed(vid) < 1.0:
-                ls.vehicle.setSpeed(vid, 0.0)  # nearly stopped: it stays stopped for the window
+                ls.vehicle.setSpeed(vid, 0.0)  # nearly stopped: it stays stopped
             return
-        if not ls.vehicle.getLaneID(vid).startswith(run.edges[1] + "_"):
+        if not self._on_wrong_side(vid):
             return
         # On the opposite lane its position counts down to the junction ahead of it.
         speed, left_m = ls.vehicle.getSpeed(vid), ls.vehicle.getLanePosition(vid) - JUNCTION_MARGIN_M
         step_s = ls.simulation.getDeltaT()
-        if left_m <= speed * step_s + speed * speed / (2 * EMERGENCY_DECEL_MPS2) + 0.5:
+        if run.returning or left_m <= speed * step_s + speed * speed / (2 * EMERGENCY_DECEL_MPS2) + 0.5:
             ls.vehicle.setSpeedMode(vid, SPEED_MODE_NO_DECEL_LIMIT)
             ls.vehicle.slowDown(vid, 0.0, max(step_s, 2 * max(left_m, 0.1) / max(speed, 0.1)))
             run.halted = True
+
+    def _wrong_way_returns(self, run: AnomalyRun) -> None:
+        """The window is over but the driver is still in the oncoming lane: its own class, lane
+        change mode and speed factor back, so its lane changer takes it back to its side when
+        there is a gap; until then it stands (a driver going on would meet cross traffic
+        head-on in the junction). The label stays until it is back."""
+        if run.returning:
+            return
+        ls, vid = self._ls, run.vehicle
+        run.returning = True
+        self._restore_wrong_way(run)
+        self._hold_wrong_way(run)
+
+    def _restore_wrong_way(self, run: AnomalyRun) -> None:
+        ls, vid = self._ls, run.vehicle
+        ls.vehicle.setVehicleClass(vid, run.saved_class)
+        ls.vehicle.setSpeedFactor(vid, run.saved[0])
+        ls.vehicle.setLaneChangeMode(vid, run.saved_mode)
 
     def _weave(self, run: AnomalyRun, t_s: float) -> None:
         """Cut into the neighbouring lane (left from the rightmost, else right), where the
@@ -337,8 +378,8 @@ class TrafficAnomalies:
         if kind == "lane_violation":
             ls.vehicle.setLaneChangeMode(vid, run.saved_mode)
         if kind == "wrong_way":
-            ls.vehicle.setVehicleClass(vid, run.saved_class)
-            ls.vehicle.setLaneChangeMode(vid, run.saved_mode)
+            if not run.returning:
+                self._restore_wrong_way(run)
             if run.halted:
                 ls.vehicle.setSpeed(vid, -1.0)
                 ls.vehicle.setSpeedMode(vid, SPEED_MODE_DEFAULT)

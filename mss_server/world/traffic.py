@@ -447,10 +447,9 @@ class Traffic:
             self._person_half_m = libsumo.vehicletype.getLength(_PEDESTRIAN_TYPE) / 2
             ends = {(libsumo.edge.getFromJunction(e), libsumo.edge.getToJunction(e)): e for e in self._road_edges}
             self._reverse_edge = {e: ends[(b, a)] for (a, b), e in ends.items() if (b, a) in ends}
-            if spec.jaywalk_probability > 0:
-                from mss_server.world.anomalies import crossing_signals
+            from mss_server.world.anomalies import crossing_signals
 
-                self._crossings = crossing_signals(libsumo)
+            self._crossings = crossing_signals(libsumo)
             self._manage_demand()
             for name, vclass in (named_vehicles or {}).items():
                 self.add_named_vehicle(name, vclass)
@@ -462,7 +461,7 @@ class Traffic:
                 from mss_server.world.anomalies import TrafficAnomalies
 
                 self._anomalies = TrafficAnomalies(libsumo, spec.anomalies, set(self._road_edges), self._reverse_edge,
-                                                   self._set_route, _PEDESTRIAN_TYPE)
+                                                   self._set_route, self._crossings, _PEDESTRIAN_TYPE)
         except BaseException:
             self.close()
             raise
@@ -570,7 +569,6 @@ class Traffic:
                 self._turning[vid] = (yaw, 0.0)
         for vid in ls.simulation.getArrivedIDList():
             self._turning.pop(vid, None)
-        self._track_jaywalkers()
         for pid in ls.simulation.getArrivedPersonIDList():
             self._walked.pop(pid, None)
             self._jaywalkers.discard(pid)
@@ -578,6 +576,7 @@ class Traffic:
             if self._walk_end.pop(pid, None) is not None:
                 self._walk_legs.pop(pid, None)
                 self._persons_live -= 1
+        self._track_jaywalkers()  # after the arrivals: an arrived person is no longer known to SUMO
         # A pair that keeps touching is one collision, not one per step.
         pairs = {(c.collider, c.victim) for c in ls.simulation.getCollisions()}
         self.collisions += len(pairs - self._colliding)

@@ -87,7 +87,8 @@ def _pick(rng: np.random.Generator, options, p=None):
 
 
 def identity(identity: int) -> Identity:
-    """The attributes of ``identity`` (any int ≥ 0), deterministic."""
+    """The attributes of ``identity`` (an int in [0, 2**33): the low 31 bits are the person,
+    RIDER_BIT and HELMET_BIT a rider's), deterministic."""
     if not 0 <= identity < 1 << 33:
         raise ValueError(f"an identity is an int in [0, 2**33), got {identity}")
     rng = np.random.default_rng([identity & 0x7FFFFFFF, 0x5EED])

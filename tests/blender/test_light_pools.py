@@ -96,7 +96,7 @@ def test_at_night_workbench_shows_building_surfaces_dimmed_and_nothing_else_chan
     assert day_f == pytest.approx(day_o, rel=0.05)  # by day the two look alike
     assert night_f < 0.6 * night_o, (night_f, night_o)  # by night the facade is darker than the wall beside it
     np.testing.assert_array_equal(instances[False], instances[True])
-    assert NIGHT_FACADE_DIM < 1.0
+    assert night_f / night_o == pytest.approx(NIGHT_FACADE_DIM ** (1 / 2.2), abs=0.12)  # about the dim, in display values
 
 
 def _luma_in(rgb: np.ndarray, view: CameraView, point_m) -> float:

@@ -124,18 +124,20 @@ def test_workbench_shows_a_half_resolution_albedo_that_sparkles_less_far_away(re
     assert abs(half.astype(float).mean() - sharp.astype(float).mean()) < 3  # the same floor, as bright
 
 
-@pytest.mark.parametrize("engine", ["workbench", "cycles"])
-def test_a_mesh_with_its_own_texture_coordinates_shows_the_part_of_the_image_they_name(renderer, engine):
+@pytest.mark.parametrize("engine, night", [("workbench", False), ("cycles", False), ("cycles", True)])
+def test_a_mesh_with_its_own_texture_coordinates_shows_the_part_of_the_image_they_name(renderer, engine, night):
     """A 16 m × 1 m quad mapped onto the first band of the shop-sign image (the name CAFE,
-    textures.SIGN_NAMES[0]) shows its light letters in the middle and none at its ends."""
+    textures.SIGN_NAMES[0]) shows its light letters in the middle and none at its ends — also
+    lit at night in Cycles, where it glows in its image's colours."""
     from scenes.spec import MeshShape
 
     v0, v1 = textures.sign_row_uv(0)
     quad = MeshShape(name="sign", vertices_m=((-8, -0.5, 0), (8, -0.5, 0), (8, 0.5, 0), (-8, 0.5, 0)), faces=((0, 1, 2), (0, 2, 3)),
                      uv=((0, v0), (1, v0), (1, v1), (0, v1)))
-    sign = SceneObject(name="sign", shape=quad, class_name="other", color_rgb=(180, 40, 40), texture="shop_signs", roughness=0.4)
-    spec = SceneSpec(name="sign", description="a sign", objects=[sign], lighting=Lighting(sun_elevation_deg=90.0, physical_sky=True,
-                                                                                       exposure_ev=DAY_EXPOSURE_EV))
+    sign = SceneObject(name="sign", shape=quad, class_name="other", color_rgb=(180, 40, 40), texture="shop_signs", roughness=0.4,
+                       emissive=True)
+    lighting = Lighting.at_time_of_day(23.0) if night else Lighting(sun_elevation_deg=90.0, physical_sky=True, exposure_ev=DAY_EXPOSURE_EV)
+    spec = SceneSpec(name="sign", description="a sign", objects=[sign], lighting=lighting)
     renderer.load_scene(spec)
     renderer.set_world_state(state_at_once(spec))
     view = CameraView(name="top", width_px=256, height_px=32, fov_deg=70.0,
