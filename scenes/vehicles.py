@@ -408,7 +408,7 @@ class Saddle:
     hand_m: tuple[float, float, float]  # the handlebar's grips' centre: the arms reach for it
     lean_deg: float
     pedals: bool
-    helmet: bool = False  # the rider wears a full-face helmet (people.identity.HELMET_BIT)
+    helmet: str = "none"  # "full_face", or "cycling" for a share of riders (people.identity.rider_identity)
 
 
 def motorbike() -> EntityTemplate:
@@ -480,8 +480,8 @@ def bicycle() -> EntityTemplate:
 
 
 # The two-wheelers' riders: people seated on them (the hips 6 cm above the seat's top).
-SADDLES = {"motorbike": Saddle(hip_m=(-0.18, 0.0, 0.96), hand_m=(0.53, 0.0, 1.0), lean_deg=26.0, pedals=False, helmet=True),
-           "bicycle": Saddle(hip_m=(-0.2, 0.0, 0.95), hand_m=(0.425, 0.0, 0.98), lean_deg=30.0, pedals=True)}
+SADDLES = {"motorbike": Saddle(hip_m=(-0.18, 0.0, 0.96), hand_m=(0.53, 0.0, 1.0), lean_deg=26.0, pedals=False, helmet="full_face"),
+           "bicycle": Saddle(hip_m=(-0.2, 0.0, 0.95), hand_m=(0.425, 0.0, 0.98), lean_deg=30.0, pedals=True, helmet="cycling")}
 
 # `car` (a sedan under that name) stays for scenes and tests that name it; the city drives the others.
 ROAD_VEHICLES = (sedan, hatchback, suv, van, taxi, bus, truck, motorbike, bicycle)

@@ -369,22 +369,31 @@ def test_a_rider_is_the_same_person_as_the_walker_of_that_name_with_a_helmet_and
     for k in range(300):
         name = f"vehicle.motorbike.{k}.rider"
         walker = identity(people.identity_for(7, name))
-        rider = identity(rider_identity(7, name, helmet=True))
+        rider = identity(rider_identity(7, name, helmet="full_face"))
         assert rider.identity & (RIDER_BIT | HELMET_BIT) == RIDER_BIT | HELMET_BIT
         assert (rider.height_m, rider.skin_rgb, rider.top, rider.top_rgb, rider.bottom) == (walker.height_m, walker.skin_rgb, walker.top,
                                                                                              walker.top_rgb, walker.bottom)
         assert "helmet" in rider.accessories and not {"hat", "suitcase"} & set(rider.accessories)
-        cyclist = identity(rider_identity(7, name, helmet=False))
+        cyclist = identity(rider_identity(7, name, helmet="none"))
         assert "helmet" not in cyclist.accessories and "suitcase" not in cyclist.accessories
     # And they look the same: the clothes' and face's texels are the walker's (only the hat's square may differ).
     from scenes.people.model import RECTS
 
-    walker_id, rider_id = people.identity_for(7, "vehicle.motorbike.0.rider"), rider_identity(7, "vehicle.motorbike.0.rider", helmet=True)
+    walker_id, rider_id = people.identity_for(7, "vehicle.motorbike.0.rider"), rider_identity(7, "vehicle.motorbike.0.rider", helmet="full_face")
     for rect in ("torso", "head", "leg_l", "arm_r"):
         x0, y0, w, h = RECTS[rect]
         np.testing.assert_array_equal(texture.atlas(walker_id)[y0:y0 + h, x0:x0 + w], texture.atlas(rider_id)[y0:y0 + h, x0:x0 + w])
-    with pytest.raises(ValueError, match="2\\*\\*33"):
-        identity(1 << 33)
+    with pytest.raises(ValueError, match="2\\*\\*34"):
+        identity(1 << 34)
+    # Cyclists: a share of them in cycling helmets (decided by who they are), none in a full-face one.
+    from scenes.people.identity import CYCLING_HELMET_SHARE
+
+    cyclists = [identity(rider_identity(7, f"vehicle.bicycle.{k}.rider", helmet="cycling")) for k in range(400)]
+    share = np.mean(["cycling_helmet" in c.accessories for c in cyclists])
+    assert abs(share - CYCLING_HELMET_SHARE) < 0.08, share
+    assert not any("helmet" in c.accessories or "hat" in c.accessories and "cycling_helmet" in c.accessories for c in cyclists)
+    with pytest.raises(ValueError, match="helmet 'yes'"):
+        rider_identity(7, "x", helmet="yes")
 
 
 def test_a_helmet_covers_the_head_and_hair_and_its_visor_is_dark_at_the_front():
@@ -397,7 +406,7 @@ def test_a_helmet_covers_the_head_and_hair_and_its_visor_is_dark_at_the_front():
 
     styles = set()
     for k in range(60):
-        model = people.person_model(rider_identity(3, f"vehicle.motorbike.{k}.rider", helmet=True))
+        model = people.person_model(rider_identity(3, f"vehicle.motorbike.{k}.rider", helmet="full_face"))
         styles.add(model.identity.hair_style)
         centre, radii = model.helmet_shell()
         v = np.asarray(model.vertices)

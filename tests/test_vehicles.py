@@ -230,7 +230,8 @@ def test_riders_sit_on_their_two_wheelers_hands_on_the_bar_and_pedal():
                 model = people.person_model(people.identity_from_template(rider.template))
                 # A motorbike's rider wears a full-face helmet, a cyclist none; no rider pulls a suitcase.
                 assert ("helmet" in model.identity.accessories) == (bike.template == "motorbike"), (name, model.identity.accessories)
-                assert "suitcase" not in model.identity.accessories and not ("hat" in model.identity.accessories and saddle.helmet)
+                worn = set(model.identity.accessories)
+                assert "suitcase" not in worn and not ("hat" in worn and worn & {"helmet", "cycling_helmet"})
                 posed = model.joint_positions(rider.joints)
                 to_bike = np.linalg.inv(bike.world_from_entity) @ rider.world_from_entity
                 local = {j: to_bike[:3, :3] @ posed[j] + to_bike[:3, 3] for j in ("thigh_l", "thigh_r", "hand_l", "hand_r")}

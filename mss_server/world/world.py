@@ -214,8 +214,8 @@ class World:
         return EntityState(name, self._ids.of(name), "person", vehicle.world_from_entity @ seat, vehicle.velocity_mps.copy(),
                            template=look.template, joints=joints, lane_id=vehicle.lane_id)
 
-    def _look(self, name: str, rider_helmet: bool | None = None) -> "_Look":
-        """A person's look; ``rider_helmet`` not None: a two-wheeler's rider (with a helmet or not)."""
+    def _look(self, name: str, rider_helmet: str | None = None) -> "_Look":
+        """A person's look; ``rider_helmet`` not None: a two-wheeler's rider (Saddle.helmet)."""
         look = self._looks.get(name)
         if look is None:
             identity = (people.identity_for(self._people_seed, name) if rider_helmet is None

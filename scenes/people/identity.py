@@ -23,6 +23,9 @@ ACCESSORY_P = (0.3, 0.15, 0.12, 0.22, 0.06)
 # motorbike, one in a full-face helmet (instead of a hat). The rest of them is the person of
 # the low 31 bits (rider_identity).
 RIDER_BIT, HELMET_BIT = 1 << 31, 1 << 32
+CYCLING_HELMET_BIT = 1 << 33  # a cyclist in a cycling helmet (CYCLING_HELMET_SHARE of them)
+CYCLING_HELMET_SHARE = 0.6
+HELMETS = ("none", "full_face", "cycling")
 
 # Skin tones (sRGB), light to dark (after the Fitzpatrick scale's usual renderings).
 SKIN_RGB = ((246, 214, 190), (234, 192, 160), (224, 172, 135), (198, 140, 100), (160, 105, 70), (118, 76, 50), (86, 56, 38))
@@ -77,9 +80,15 @@ def identity_for(seed: int, name: str) -> int:
     return zlib.crc32(f"{seed}:{name}".encode()) & 0x7FFFFFFF
 
 
-def rider_identity(seed: int, name: str, helmet: bool) -> int:
-    """The identity of the rider called ``name``: identity_for's with the rider's bits."""
-    return identity_for(seed, name) | RIDER_BIT | (HELMET_BIT if helmet else 0)
+def rider_identity(seed: int, name: str, helmet: str) -> int:
+    """The identity of the rider called ``name``: identity_for's with the rider's bits.
+    ``helmet``: "full_face" (a motorbike's rider), "cycling" (worn by CYCLING_HELMET_SHARE of
+    cyclists, picked by the identity) or "none"."""
+    if helmet not in HELMETS:
+        raise ValueError(f"helmet {helmet!r}: one of {', '.join(HELMETS)}")
+    base = identity_for(seed, name)
+    cycling = helmet == "cycling" and (base % 1000) < CYCLING_HELMET_SHARE * 1000
+    return base | RIDER_BIT | (HELMET_BIT if helmet == "full_face" else 0) | (CYCLING_HELMET_BIT if cycling else 0)
 
 
 def _pick(rng: np.random.Generator, options, p=None):
@@ -87,10 +96,10 @@ def _pick(rng: np.random.Generator, options, p=None):
 
 
 def identity(identity: int) -> Identity:
-    """The attributes of ``identity`` (an int in [0, 2**33): the low 31 bits are the person,
-    RIDER_BIT and HELMET_BIT a rider's), deterministic."""
-    if not 0 <= identity < 1 << 33:
-        raise ValueError(f"an identity is an int in [0, 2**33), got {identity}")
+    """The attributes of ``identity`` (an int in [0, 2**34): the low 31 bits are the person,
+    RIDER_BIT, HELMET_BIT and CYCLING_HELMET_BIT a rider's), deterministic."""
+    if not 0 <= identity < 1 << 34:
+        raise ValueError(f"an identity is an int in [0, 2**34), got {identity}")
     rng = np.random.default_rng([identity & 0x7FFFFFFF, 0x5EED])
     child = rng.random() < 0.06
     female = rng.random() < 0.5
@@ -119,6 +128,8 @@ def identity(identity: int) -> Identity:
         accessories = tuple(a for a in accessories if a != "suitcase")
     if identity & HELMET_BIT:
         accessories = tuple(a for a in accessories if a != "hat") + ("helmet",)
+    elif identity & CYCLING_HELMET_BIT:
+        accessories = tuple(a for a in accessories if a != "hat") + ("cycling_helmet",)
     return Identity(
         identity=identity, build=build, height_m=height, skin_rgb=skin, hair_style=hair_style, hair_rgb=hair, beard=beard,
         top=top, top_rgb=CLOTH_RGB[int(rng.integers(len(CLOTH_RGB)))],

@@ -345,6 +345,8 @@ class PersonModel:
             pieces.append(_rigid_piece(_ellipsoid(hp(-0.064, 0, 0.968), hr(0.026, 0.026, 0.024)), "head", "hair", head_origin))
         if "helmet" in ident.accessories:  # a full-face shell over head and hair, its visor painted on (texture.py)
             pieces.append(_rigid_piece(_ellipsoid(*self.helmet_shell(), subdivisions=3), "head", "hat", head_origin))
+        if "cycling_helmet" in ident.accessories:  # a shell over the top of the head, its vents painted on (texture.py)
+            pieces.append(_rigid_piece(_ellipsoid(hp(-0.01, 0, 0.968), hr(0.078, 0.064, 0.052), subdivisions=3), "head", "hat", head_origin))
         if "hat" in ident.accessories:
             pieces.append(_rigid_piece(_ellipsoid(hp(-0.004, 0, 0.962), hr(0.063, 0.052, 0.042)), "head", "hat", head_origin))
             pieces.append(_rigid_piece(_box(hp(0.066, 0, 0.958), hr(0.05, 0.085, 0.006), pitch_deg=-8), "head", "hat", head_origin))

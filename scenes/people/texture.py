@@ -278,6 +278,10 @@ def paint_atlas(model: PersonModel) -> np.ndarray:
         u, v = _grid("hat")
         visor = (np.abs(u - 0.5) < HELMET_VISOR_HALF_AZIMUTH) & (v > HELMET_VISOR_V[0]) & (v < HELMET_VISOR_V[1])
         hat = np.where(visor[..., None], _rgb((18, 20, 24)), hat)
+    if "cycling_helmet" in ident.accessories:  # vents: dark slots running front to back over the top
+        u, v = _grid("hat")
+        vents = (np.abs(np.sin(u * 2 * np.pi * 5)) > 0.8) & (v > 0.08) & (v < 0.55)
+        hat = np.where(vents[..., None], _rgb((25, 25, 28)), hat)
     _paint_rect(img, "hat", hat)
     _paint_rect(img, "bag", _patch("bag", ident.accessory_rgb, rng))
     _paint_rect(img, "case", _patch("case", (50, 55, 65) if rng.random() < 0.6 else ident.accessory_rgb, rng, 0.03))
