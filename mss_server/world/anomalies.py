@@ -318,12 +318,10 @@ class TrafficAnomalies:
         """The window is over but the driver is still in the oncoming lane: its own class, lane
         change mode and speed factor back, so its lane changer takes it back to its side when
         there is a gap; until then it stands (a driver going on would meet cross traffic
-        head-on in the junction). The label stays until it is back."""
-        if run.returning:
-            return
-        ls, vid = self._ls, run.vehicle
-        run.returning = True
-        self._restore_wrong_way(run)
+        head-on in the junction). The label stays until it is back. Called every step until then."""
+        if not run.returning:
+            run.returning = True
+            self._restore_wrong_way(run)
         self._hold_wrong_way(run)
 
     def _restore_wrong_way(self, run: AnomalyRun) -> None:
