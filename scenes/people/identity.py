@@ -27,8 +27,11 @@ CYCLING_HELMET_BIT = 1 << 33  # a cyclist in a cycling helmet (CYCLING_HELMET_SH
 CYCLING_HELMET_SHARE = 0.6
 HELMETS = ("none", "full_face", "cycling")
 
-# Skin tones (sRGB), light to dark (after the Fitzpatrick scale's usual renderings).
-SKIN_RGB = ((246, 214, 190), (234, 192, 160), (224, 172, 135), (198, 140, 100), (160, 105, 70), (118, 76, 50), (86, 56, 38))
+# Skin tones (sRGB albedo), light to dark: reflectances a surface has, not how a photograph
+# shows them. Luminance 0.45 down to 0.05 (linear), through the ColorChecker's measured "light
+# skin" (0.35) and "dark skin" (0.10) patches, with their red-to-green-to-blue ratios; brighter
+# albedos (the earlier palette reached 0.71) render as a mannequin's white under the sun.
+SKIN_RGB = ((209, 171, 150), (195, 153, 132), (180, 134, 112), (160, 113, 90), (134, 91, 70), (111, 74, 57), (86, 56, 44))
 HAIR_RGB = ((20, 17, 15), (45, 32, 24), (85, 58, 38), (140, 100, 60), (200, 160, 100), (225, 200, 150), (150, 150, 150), (120, 40, 25))
 # Clothing colours: a realistic street mix (many dark and neutral, some bright).
 CLOTH_RGB = (

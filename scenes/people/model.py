@@ -30,6 +30,7 @@ RECTS: dict[str, tuple[int, int, int, int]] = {
     "skirt": (128, 96, 96, 32),
 }
 FACE_GAIN = 2.5  # the head's map gives the face 2.5× the texels of its back
+NECK_RADIUS_FRAC, COLLAR_FRAC = 0.05, 0.795  # the neck's radius and the height under every collar, fractions of the height
 U_MARGIN = 0.05  # azimuth painted beyond [0, 1] on each side, for the faces across the seam
 EYE_HALF_SPACING = 0.018  # eye centres ±3.2 cm off the midline at 1.75 m (interpupillary ~6.3 cm), fraction of the height
 # A full-face helmet: an ellipsoid (x, z of its centre; radii) in the head's own proportions
@@ -94,21 +95,40 @@ def _cylinder_uv(points: np.ndarray, origin, axis, front, v0, v1, front_gain: fl
 
 
 def rect_uv(rect: str, u: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """(azimuth, height) in a rectangle → Blender UVs (origin at the atlas' bottom left)."""
+    """(azimuth, height) in a rectangle → Blender UVs (origin at the atlas' bottom left).
+    Azimuths are held to the painted margin and texel centres are kept half a texel inside
+    the rectangle, so no face samples a neighbouring rectangle (bilinear filtering included)."""
     x0, y0, w, h = RECTS[rect]
-    px = x0 + (u + U_MARGIN) / (1 + 2 * U_MARGIN) * w
+    px = x0 + (np.clip(u, -U_MARGIN, 1 + U_MARGIN) + U_MARGIN) / (1 + 2 * U_MARGIN) * w
+    px = np.clip(px, x0 + 0.5, x0 + w - 0.5)
     py = y0 + 0.5 + v * (h - 1.0)
     return np.stack([px / ATLAS_PX, 1.0 - py / ATLAS_PX], axis=-1)
 
 
 def _corner_uv(faces: np.ndarray, u: np.ndarray, v: np.ndarray, rect: str) -> np.ndarray:
-    """Per face corner UVs (F×3×2) of a cylindrical map: a face across the back seam takes
-    its azimuths from one side, which the margin of the rectangle paints."""
-    fu, fv = u[faces].copy(), v[faces]
-    wraps = fu.max(axis=1) - fu.min(axis=1) > 0.5
-    low = wraps[:, None] & (fu < 0.5)
-    fu[low] += 1.0
+    """Per face corner UVs (F×3×2) of a cylindrical map. A face across the back seam takes
+    all its azimuths on one branch (each corner within half a turn of the face's first, the
+    face's mean in [0, 1)), which the margin of the rectangle paints; the few faces round
+    the axis (shoulder tops, crotch), where azimuth is undefined, stay in their rectangle."""
+    fu, fv = u[faces].astype(np.float64), v[faces]
+    fu = fu[:, :1] + (fu - fu[:, :1] + 0.5) % 1.0 - 0.5
+    fu -= np.floor(fu.mean(axis=1, keepdims=True))
     return rect_uv(rect, fu, fv)
+
+
+def _collar_map(vertices: np.ndarray, axes: dict, H: float) -> np.ndarray:
+    """The torso's vertices as its map sees them: the shoulder tops stand as high as the
+    neck's base, where the neckline is painted, so a height-only map would bare them; off
+    the neck (radius > NECK_RADIUS_FRAC) and away from the front's V they take the height of
+    the cloth just under the collar."""
+    origin, axis, front = axes["torso"][:3]
+    r = vertices - origin
+    radius = np.linalg.norm(r - np.outer(r @ axis, axis), axis=1)
+    u, _ = _cylinder_uv(vertices, origin, axis, front, 0.0, 1.0)
+    shoulder = (radius > NECK_RADIUS_FRAC * H) & (np.abs(u - 0.5) > 0.1) & (vertices[:, 2] > COLLAR_FRAC * H)
+    out = vertices.copy()
+    out[shoulder, 2] = COLLAR_FRAC * H
+    return out
 
 
 @dataclass(frozen=True)
@@ -229,7 +249,7 @@ class PersonModel:
         for r, region in enumerate(body_mod.REGIONS):
             sel = base.face_region == r
             if sel.any():
-                u, v = _cylinder_uv(body_v, *axes[region])
+                u, v = _cylinder_uv(_collar_map(body_v, axes, H) if region == "torso" else body_v, *axes[region])
                 uv[sel] = _corner_uv(base.faces[sel], u, v, region)
         pieces = [_Piece(body_v, base.faces, base.weight_bone, base.weight, uv)]
         pieces += self._components(ident, body_v)
