@@ -137,6 +137,17 @@ def _wall_runs(floor: Polygon, openings) -> list[tuple[np.ndarray, np.ndarray, f
     return runs
 
 
+PANE_VIEW_V = (0.08, 0.95)  # the part of the window view's height (textures.WINDOW_VIEW_HORIZON) a pane shows
+
+
+def _pane_uv(offset: float, width_m: float, height_m: float) -> np.ndarray:
+    """A pane's texture coordinates (pg.facade_quad's corner order) in the window view: its
+    height's share of the panorama, as wide as the pane's proportions, from ``offset``."""
+    v0, v1 = PANE_VIEW_V
+    u1 = offset + (v1 - v0) * width_m / height_m
+    return np.array([[offset, v0], [u1, v0], [u1, v1], [offset, v1]])
+
+
 def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
     """What makes a wall a hall's wall: a skirting board, wood panelling to 1.2 m, tall windows
     high up, closed doors, posters and exit signs over the door openings."""
@@ -144,6 +155,7 @@ def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
 
     rng = random.Random(seed + 7)
     skirting, panelling, panes, frames, doors, door_frames, posters, signs = [], [], [], [], [], [], [], []
+    pane_uv, view_rng = [], random.Random(seed + 11)  # its own stream: doors and posters stay where they were
     for start, direction, length in _wall_runs(floor, openings):
         inward = np.array([-direction[1], direction[0]])
         yaw = math.atan2(direction[1], direction[0])
@@ -160,6 +172,7 @@ def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
             s_m = (length - (windows - 1) * 3.0) / 2 + 3.0 * k
             x, y = on_wall(s_m, 0.01)
             panes.append(pg.facade_quad(1.8, 2.0, (x, y, 4.4), yaw))
+            pane_uv.append(_pane_uv(view_rng.random(), 1.8, 2.0))
             fx, fy = on_wall(s_m, 0.03)
             # Flat frames and mullions just in front of the pane: two triangles each (boxes cost 17 ms a frame).
             frames += [pg.facade_quad(1.9, 0.08, (fx, fy, z), yaw) for z in (3.38, 5.42)]
@@ -182,7 +195,7 @@ def _wall_dressing(floor: Polygon, openings, seed: int) -> list:
     objects = [
         pg.merged_object("skirting", skirting, "wall", color_rgb=(70, 66, 62), roughness=0.5),
         pg.merged_object("wall_panelling", panelling, "wall", color_rgb=(168, 124, 82), roughness=0.5, texture="wood", texture_seed=3),
-        pg.merged_object("windows", panes, "window", color_rgb=(196, 214, 232), roughness=0.05),
+        pg.merged_object("windows", panes, "window", uv=pane_uv, color_rgb=(196, 214, 232), roughness=0.05, texture="window_view"),
         pg.merged_object("window_frames", frames, "window", color_rgb=(60, 64, 70), roughness=0.4, texture="metal"),
         pg.merged_object("doors", doors, "door", color_rgb=(120, 84, 56), roughness=0.5, texture="wood", texture_seed=5),
         pg.merged_object("door_frames", door_frames, "door", color_rgb=(200, 200, 196), roughness=0.4),

@@ -283,6 +283,63 @@ def _ceiling_tiles(rng, tint):
     return _mix(tile, bar_rgb, bar), 0.9 - 0.5 * bar, 0.55 - 0.3 * pits + 0.4 * bar - 0.2 * shade
 
 
+# The view through a high window of the hall: one panorama, periodic across, each pane a
+# part of it from a seeded offset (scenes/hall.py), so neighbouring panes do not repeat.
+WINDOW_VIEW_SIZE_PX = 512
+WINDOW_VIEW_HORIZON = 0.78  # image height (from the top) of the far ground, seen from 3.4–5.4 m up
+
+
+def _window_view(rng, tint):
+    """Sky with clouds over the roofs and tree tops across the street, as a camera inside a
+    lit hall sees them through glass: bright, a little hazy, with the glass' faint dust."""
+    n = WINDOW_VIEW_SIZE_PX
+    y, x = np.mgrid[0:n, 0:n].astype(np.float64) / n  # y down from the top, x along the panorama
+    zenith, horizon = np.array([0.42, 0.58, 0.84]), np.array([0.80, 0.86, 0.92])
+    sky = _mix(np.broadcast_to(zenith, (n, n, 3)), np.broadcast_to(horizon, (n, n, 3)), np.clip(y / WINDOW_VIEW_HORIZON, 0, 1) ** 1.5)
+    cloud = _smooth_step(fbm(rng, n, beta=4.0, stretch=(0.5, 1.0)) + 0.25 * fbm(rng, n, beta=3.0), 0.2, 1.6)
+    cloud *= 1 - _smooth_step(y, 0.45, 0.7)  # thinner towards the horizon
+    sky = _mix(sky, np.broadcast_to(np.array([0.96, 0.96, 0.97]), sky.shape), 0.8 * cloud)
+    # Roofs across the street: blocks of seeded width and height, a few lit-less windows each.
+    columns = int(n * 1.0)
+    block = np.zeros(columns, np.int64)
+    edges = np.cumsum(rng.integers(40, 110, size=40))
+    edges = edges[edges < columns]
+    for k, e in enumerate(edges):
+        block[e:] = k + 1
+    block[block == block.max()] = 0  # the last block runs on into the first: periodic across
+    top = (WINDOW_VIEW_HORIZON - rng.uniform(0.08, 0.3, size=block.max() + 1))[block]  # roof line, per block
+    tone = rng.uniform(0.45, 0.75, size=block.max() + 1)[block]
+    hue = np.array([[0.95, 0.9, 0.85], [0.85, 0.85, 0.88], [0.9, 0.75, 0.65]])[rng.integers(0, 3, size=block.max() + 1)][block]
+    xs = np.arange(n)
+    roof = y >= top[xs][None, :]
+    wall = tone[xs][None, :, None] * hue[xs][None, :, :]
+    win = ((y * n * 0.09) % 1.0 < 0.45) & ((x * 36) % 1.0 < 0.5) & (y > top[xs][None, :] + 0.03)
+    wall = np.where(win[..., None], wall * 0.55 + 0.12 * sky, wall)
+    view = np.where(roof[..., None], wall, sky)
+    # The far pavement under the roofs, then street trees: round crowns of seeded size, with gaps.
+    view = np.where((y > WINDOW_VIEW_HORIZON)[..., None], np.array([0.42, 0.42, 0.41]), view)
+    px, py = np.meshgrid(xs, np.arange(n))
+    lump = fbm(rng, n, beta=2.6)
+    leaves, trunks = np.zeros((n, n), bool), np.zeros((n, n), bool)
+    c = float(rng.uniform(0, 60))
+    while c < n:
+        r = rng.uniform(26, 50)
+        cy = (WINDOW_VIEW_HORIZON + rng.uniform(-0.02, 0.04)) * n - 0.5 * r
+        for shift in (-n, 0, n):  # periodic across the panorama
+            dx = px - c - shift
+            leaves |= np.hypot(dx, 1.15 * (py - cy)) < r * (1 + 0.12 * lump)
+            trunks |= (np.abs(dx) < 0.09 * r) & (py > cy)
+        c += rng.uniform(1.6, 3.0) * r
+    shade = (0.75 + 0.25 * np.clip(fbm(rng, n, beta=2.2), -2, 2)) * (1.0 - 0.35 * _smooth_step(lump, -1.0, 1.5))
+    view = np.where(trunks[..., None], np.array([0.2, 0.16, 0.12]), view)
+    view = np.where(leaves[..., None], np.array([0.22, 0.35, 0.15]) * shade[..., None], view)
+    # Through the glass: the view a touch hazy and greyed, dust in a faint blotch.
+    view = 0.9 * view + 0.1 * np.array([0.75, 0.77, 0.8])
+    view = view * (1 - 0.04 * _smooth_step(fbm(rng, n, beta=2.4), 0.5, 2.0))[..., None]
+    albedo = np.clip(view * (tint / max(float(tint.max()), 1e-6)) ** 0.15, 0, 1)  # a tinted glass only a little tinted
+    return albedo, np.full((n, n), 0.05), np.full((n, n), 0.5)
+
+
 # Shop signs: one square image holds SIGN_ROWS names, one per band (each SIGN_ROWS : 1); a
 # sign's quads map their share of one band (scenes/city.py), so its lettering runs across the
 # shop's bays at the letters' own proportions.
@@ -350,6 +407,7 @@ class TextureKind:
     description: str
     version: int = 1  # part of the cache's file names: a changed generator is not read from an old cache
     size_px: int = SIZE_PX  # the images' side
+    tiles_vertically: bool = True  # False: a picture with a top and a bottom (periodic across only)
 
 
 KINDS: dict[str, TextureKind] = {
@@ -369,6 +427,8 @@ KINDS: dict[str, TextureKind] = {
                                  size_px=CEILING_SIZE_PX),
     "shop_signs": TextureKind(_shop_signs, (1.0, 1.0), (180, 40, 40), "shop names, one band each (MeshShape.uv picks one)",
                               size_px=SIGN_SIZE_PX),
+    "window_view": TextureKind(_window_view, (1.0, 1.0), (196, 214, 232), "the sky, roofs and trees through a high window (MeshShape.uv: a pane's part)",
+                               size_px=WINDOW_VIEW_SIZE_PX, tiles_vertically=False),
     "wood": TextureKind(_wood, (1.0, 1.0), (150, 105, 65), "wooden planks 0.125 m with grain"),
     "metal": TextureKind(_metal, (1.0, 1.0), (160, 162, 165), "brushed metal"),
 }

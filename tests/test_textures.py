@@ -37,7 +37,7 @@ def test_a_texture_is_the_same_for_the_same_seed_and_differs_for_another(kind):
 def test_a_texture_tiles_without_a_seam(kind):
     maps = textures.generate(kind, seed=1)
     for name in ("albedo_rgb", "roughness", "height"):
-        for axis in (0, 1):
+        for axis in (0, 1) if textures.KINDS[kind].tiles_vertically else (1,):
             seam, interior = _seam_and_interior(getattr(maps, name), axis)
             assert seam <= interior + 1e-9, f"{kind} {name}: seam {seam:.1f} along axis {axis}, interior p99 {interior:.1f}"
 

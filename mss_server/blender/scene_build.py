@@ -28,6 +28,7 @@ BUMP_DISTANCE_M = 0.01
 WORKBENCH_TEXTURE_REDUCTION = 2  # Workbench's copy of an albedo has 1/2 the texels a side (Library.workbench_image)
 # What Workbench shows of a non-glowing building surface at night, in linear light (build_scene).
 NIGHT_FACADE_DIM = 0.12
+NIGHT_GLASS_RGB = (18, 22, 28)  # a window at night from inside: the dark outside
 EXPOSURE_PROPERTY = engines.EXPOSURE_PROPERTY
 # The multiple-scattering sky (without its sun disc) next to a sun lamp of 2–4 W/m²: at 0.3 the
 # sky gives ~12–15 % of a sunlit surface's light, as a clear day's diffuse share; at 1.0 it gave
@@ -355,8 +356,11 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
         # At night Workbench's fixed studio light would light every facade as evenly as the
         # street; dimmed, they stay dark between their lit windows, signs and lamps' pools.
         dim = NIGHT_FACADE_DIM if night and obj.class_name == "building" and not obj.emissive else 1.0
-        bpy_obj = new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, obj.color_rgb, obj.roughness,
-                                  obj.instance_id, library, emissive=obj.emissive and night, texture=obj.texture,
+        texture, rgb = obj.texture, obj.color_rgb
+        if night and texture == "window_view":  # the daylight view is black glass after dark
+            texture, rgb = "none", NIGHT_GLASS_RGB
+        bpy_obj = new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, rgb, obj.roughness,
+                                  obj.instance_id, library, emissive=obj.emissive and night, texture=texture,
                                   texture_scale_m=obj.texture_scale_m, texture_seed=obj.texture_seed, workbench_dim=dim)
         if obj.casts_shadow:
             shadows.cast(bpy_obj, spec.lighting.planar_shadow_ground_z_m, moves=False, mesh=_coarse(bpy_obj.data))

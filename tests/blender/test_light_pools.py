@@ -103,3 +103,28 @@ def _luma_in(rgb: np.ndarray, view: CameraView, point_m) -> float:
     uv, _ = geometry.project_points(view.K, view.world_from_camera, np.asarray([point_m], float))
     u, v = (int(x) for x in uv[0])
     return float(rgb[v - 2:v + 3, u - 2:u + 3].astype(float).mean())
+
+
+def test_a_window_shows_the_view_by_day_and_dark_glass_by_night(renderer):
+    """The hall's panes carry the window view (sky over roofs and trees: blue at the top,
+    darker below); after dark the view would be a lit picture, so they are dark glass."""
+    import scenes.procedural as pg
+    from scenes.hall import _pane_uv
+
+    pane = pg.facade_quad(1.8, 2.0, (0.0, 0.0, 1.0), 0.0)
+    shape = pg.shape_of("pane", pane, _pane_uv(0.3, 1.8, 2.0))
+    view = CameraView(name="front", width_px=48, height_px=48, fov_deg=30.0,
+                      world_from_camera=geometry.look_at(eye_m=[0.0, -3.0, 1.0], target_m=[0.0, 0.0, 1.0]))
+    out = {}
+    for night in (False, True):
+        spec = SceneSpec(name="pane", description="one window", lighting=Lighting.at_time_of_day(23.0 if night else 12.0),
+                         objects=[SceneObject(name="windows", shape=shape, class_name="window", color_rgb=(196, 214, 232), texture="window_view")])
+        renderer.load_scene(spec)
+        renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}))
+        out[night] = renderer.render(view, ALL, RenderQuality(engine="workbench"))
+    day = out[False].rgb.astype(float)
+    top, bottom = day[4:12, 16:32].mean(axis=(0, 1)), day[43:47, 16:32].mean(axis=(0, 1))
+    assert top[2] > top[0] + 20  # sky blue at the top
+    assert bottom.mean() < top.mean() - 20  # trees and the pavement below
+    assert out[True].rgb[4:47, 16:32].astype(float).mean() < 0.5 * day[4:47, 16:32].mean()
+    np.testing.assert_array_equal(out[False].instance, out[True].instance)
