@@ -102,6 +102,15 @@ def _sign_uv(row: int, bay: int, bays: int, bay_m: float, reads_along_yaw: bool)
     return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
 
 
+def _shop_window_uv(variant: int, reads_along_yaw: bool) -> np.ndarray:
+    """A shop window's texture coordinates (pg.facade_quad's corner order): one interior of
+    the shop-interior image, the right way round from the street (see _sign_uv)."""
+    u0, v0, u1, v1 = textures.shop_window_uv(variant)
+    if not reads_along_yaw:
+        u0, u1 = u1, u0
+    return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
+
+
 def _shopfronts(footprint: Polygon, shops: dict) -> None:
     """The ground floor of a street: shop windows 2.4 m wide between piers, a door now and
     then, and a sign band above each shop with its name. Its own random streams (from the
@@ -117,11 +126,13 @@ def _shopfronts(footprint: Polygon, shops: dict) -> None:
                 shop_bays, sign = rng.randint(2, 4), rng.randrange(len(SHOP_SIGN_RGB))
                 start, bays, row = k, min(shop_bays, len(signs) - k), names.randrange(textures.SIGN_ROWS)
             door = k == start and rng.random() < 0.6
-            shops["door" if door else ("lit" if rng.random() < 0.6 else "dark")].append(
-                pg.facade_quad(1.2 if door else 2.4, 2.2 if door else 2.3, (px, py, 1.1 if door else 1.45), yaw))
+            kind = "door" if door else ("lit" if rng.random() < 0.6 else "dark")
+            shops[kind].append(pg.facade_quad(1.2 if door else 2.4, 2.2 if door else 2.3, (px, py, 1.1 if door else 1.45), yaw))
             shops.setdefault(f"sign_{sign}", []).append(pg.facade_quad(bay_m + 0.02, SIGN_HEIGHT_M, (sx, sy, 2.95), yaw))
             # Outward is the quad's normal (sin, −cos) when the sign stands on that side of the centre.
             outward = math.sin(yaw) * (sx - cx) - math.cos(yaw) * (sy - cy) > 0
+            if kind != "door":  # what the shop sells shows through its windows
+                shops[f"{kind}_uv"].append(_shop_window_uv(textures.SIGN_INTERIOR[textures.SIGN_NAMES[row]], outward))
             shops.setdefault(f"sign_uv_{sign}", []).append(_sign_uv(row, k - start, bays, bay_m, outward))
             shop_bays -= 1
 
@@ -144,7 +155,7 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
     facades: dict[int, list] = {}
     lit, dark, plazas, grass, trunks, crowns, furniture = [], [], [], [], [], [], []
     roofs = []
-    shops: dict[str, list] = {"lit": [], "dark": [], "door": []}
+    shops: dict[str, list] = {"lit": [], "dark": [], "door": [], "lit_uv": [], "dark_uv": []}
     for i in range(spec.grid_x - 1):
         for j in range(spec.grid_y - 1):
             block = rect(i * spec.block_m + inset, j * spec.block_m + inset, (i + 1) * spec.block_m - inset, (j + 1) * spec.block_m - inset)
@@ -181,9 +192,10 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
     objects += [
         pg.merged_object("windows_lit", lit, "building", color_rgb=(255, 225, 160) if night else (70, 90, 110), roughness=0.05, emissive=True),
         pg.merged_object("windows", dark, "building", color_rgb=(55, 70, 85), roughness=0.05),
-        pg.merged_object("shop_windows_lit", shops["lit"], "building", color_rgb=(255, 235, 190) if night else (75, 92, 108), roughness=0.05,
-                         emissive=True),
-        pg.merged_object("shop_windows", shops["dark"], "building", color_rgb=(45, 55, 65), roughness=0.05),
+        pg.merged_object("shop_windows_lit", shops["lit"], "building", uv=shops["lit_uv"], color_rgb=(255, 235, 190) if night else (75, 92, 108),
+                         roughness=0.05, emissive=True, texture="shop_interior"),
+        pg.merged_object("shop_windows", shops["dark"], "building", uv=shops["dark_uv"], color_rgb=(45, 55, 65), roughness=0.05,
+                         texture="shop_interior"),
         pg.merged_object("shop_doors", shops["door"], "building", color_rgb=(60, 64, 70), roughness=0.3, texture="metal"),
         pg.merged_object("plazas", plazas, "sidewalk", color_rgb=(190, 185, 175), roughness=0.8, texture="paving", texture_scale_m=1.25, texture_seed=1),
         pg.merged_object("lawns", grass, "vegetation", color_rgb=(80, 130, 60), roughness=0.9, texture="grass", texture_scale_m=1.0),

@@ -340,12 +340,99 @@ def _window_view(rng, tint):
     return albedo, np.full((n, n), 0.05), np.full((n, n), 0.5)
 
 
+# What a shop window shows: SHOP_VARIANTS interiors side by side in one image, each a
+# 1/SHOP_VARIANTS wide column, square per 2.4 m bay; a window's quad maps one (scenes/city.py).
+SHOP_INTERIOR_SIZE_PX = 1024
+SHOP_VARIANTS = 4  # shelves, clothes, a café, an office
+
+
+def _shop_interior(rng, tint):
+    """Four shop interiors seen through glass, tinted by the window's colour (the glass' grey
+    blue by day, a lit interior's warm white at night, when the window glows in these colours):
+    a back wall, the floor, ceiling lights, and shelves of goods, a rail of clothes with a
+    mannequin, café tables under pendant lamps, or desks and a poster."""
+    n, w = SHOP_INTERIOR_SIZE_PX, SHOP_INTERIOR_SIZE_PX // SHOP_VARIANTS
+    h = w  # the glass is square in the image, 2.4 × 2.3 m on the street
+    img = np.zeros((n, n, 3), np.float64)
+    tops = (n - h) // 2
+    wall_rgb = [(0.85, 0.82, 0.75), (0.9, 0.88, 0.86), (0.75, 0.62, 0.48), (0.82, 0.84, 0.86)]
+    for k in range(SHOP_VARIANTS):
+        x0 = k * w
+        cell = np.ones((h, w, 3)) * np.array(wall_rgb[k])
+        floor_y = int(0.86 * h)
+        cell[floor_y:] = (0.45, 0.42, 0.4) if k != 2 else (0.4, 0.3, 0.22)
+        cell[: int(0.06 * h)] = (0.7, 0.7, 0.7)  # the ceiling's edge
+        for cx in np.linspace(0.15, 0.85, 4) * w:  # ceiling lights
+            cv2.rectangle(cell, (int(cx - 0.06 * w), int(0.02 * h)), (int(cx + 0.06 * w), int(0.045 * h)), (1.0, 1.0, 0.97), -1)
+        if k == 0:  # shelves of goods
+            for row in range(5):
+                y = int((0.2 + 0.13 * row) * h)
+                cv2.rectangle(cell, (int(0.04 * w), y), (int(0.96 * w), y + 4), (0.35, 0.33, 0.3), -1)
+                x = int(0.05 * w)
+                while x < 0.94 * w:
+                    bw, bh = int(rng.integers(6, 16)), int(rng.integers(12, 28))
+                    colour = tuple(float(c) for c in rng.uniform(0.15, 0.95, 3))
+                    cv2.rectangle(cell, (x, y - bh), (x + bw, y - 1), colour, -1)
+                    x += bw + int(rng.integers(1, 4))
+            cv2.rectangle(cell, (int(0.55 * w), int(0.66 * h)), (int(0.95 * w), floor_y), (0.3, 0.3, 0.33), -1)  # a counter
+        elif k == 1:  # a rail of clothes and a mannequin
+            cv2.line(cell, (int(0.05 * w), int(0.3 * h)), (int(0.7 * w), int(0.3 * h)), (0.3, 0.3, 0.3), 3)
+            x = int(0.06 * w)
+            while x < 0.68 * w:
+                gw = int(rng.integers(8, 14))
+                colour = tuple(float(c) for c in rng.uniform(0.1, 0.9, 3))
+                cv2.rectangle(cell, (x, int(0.31 * h)), (x + gw, int((0.55 + 0.15 * rng.random()) * h)), colour, -1)
+                x += gw + 2
+            mx = int(0.82 * w)
+            cv2.circle(cell, (mx, int(0.3 * h)), int(0.035 * w), (0.92, 0.9, 0.88), -1)
+            cv2.rectangle(cell, (mx - int(0.06 * w), int(0.34 * h)), (mx + int(0.06 * w), int(0.6 * h)), tuple(float(c) for c in rng.uniform(0.1, 0.8, 3)), -1)
+            cv2.rectangle(cell, (mx - int(0.045 * w), int(0.6 * h)), (mx + int(0.045 * w), int(0.84 * h)), (0.15, 0.17, 0.25), -1)
+        elif k == 2:  # a café: a counter at the back, tables and chairs, pendant lamps
+            cv2.rectangle(cell, (int(0.05 * w), int(0.5 * h)), (int(0.6 * w), int(0.72 * h)), (0.3, 0.2, 0.14), -1)
+            cv2.rectangle(cell, (int(0.62 * w), int(0.15 * h)), (int(0.92 * w), int(0.38 * h)), (0.12, 0.12, 0.12), -1)  # a menu board
+            for r_ in range(5):
+                cv2.line(cell, (int(0.65 * w), int((0.19 + 0.035 * r_) * h)), (int((0.75 + 0.12 * rng.random()) * w), int((0.19 + 0.035 * r_) * h)), (0.9, 0.9, 0.85), 1)
+            for tx in (0.2, 0.5, 0.8):
+                cx = int(tx * w)
+                cv2.line(cell, (cx, int(0.06 * h)), (cx, int(0.3 * h)), (0.2, 0.2, 0.2), 1)
+                cv2.circle(cell, (cx, int(0.31 * h)), int(0.035 * w), (1.0, 0.93, 0.75), -1)
+                cv2.rectangle(cell, (cx - int(0.09 * w), int(0.74 * h)), (cx + int(0.09 * w), int(0.76 * h)), (0.5, 0.36, 0.24), -1)
+                cv2.rectangle(cell, (cx - 2, int(0.76 * h)), (cx + 2, floor_y), (0.2, 0.2, 0.2), -1)
+        else:  # an office or a bank: desks, screens, a poster
+            cv2.rectangle(cell, (int(0.6 * w), int(0.2 * h)), (int(0.85 * w), int(0.5 * h)), tuple(float(c) for c in rng.uniform(0.2, 0.9, 3)), -1)
+            for dx in (0.08, 0.52):
+                x = int(dx * w)
+                cv2.rectangle(cell, (x, int(0.68 * h)), (x + int(0.4 * w), int(0.71 * h)), (0.55, 0.55, 0.58), -1)
+                cv2.rectangle(cell, (x + int(0.02 * w), int(0.71 * h)), (x + int(0.38 * w), floor_y), (0.4, 0.4, 0.42), -1)
+                cv2.rectangle(cell, (x + int(0.12 * w), int(0.56 * h)), (x + int(0.26 * w), int(0.67 * h)), (0.1, 0.1, 0.12), -1)
+        # Through the glass: a soft light fall-off from the ceiling and a faint diagonal reflection.
+        yy, xx = np.mgrid[0:h, 0:w] / h
+        cell *= (1.0 - 0.25 * yy)[..., None]
+        cell += 0.08 * _smooth_step(1 - np.abs(xx - yy * 0.6 - 0.3) / 0.08, 0, 1)[..., None]
+        img[tops:tops + h, x0:x0 + w] = cell
+    img[:tops], img[tops + h:] = img[tops], img[tops + h - 1]  # rows no window maps: the edges'
+    out = img * (tint / float(img[tops:tops + h].mean()))  # on average the window's colour
+    out /= np.maximum(out.max(axis=2, keepdims=True), 1.0)  # clipped by keeping the hue: a lit wall stays warm, not white
+    return out, np.full((n, n), 0.05), np.full((n, n), 0.5)
+
+
+def shop_window_uv(variant: int) -> tuple[float, float, float, float]:
+    """(u0, v0, u1, v1) of interior ``variant`` in the shop-interior image, a texel inset."""
+    w = 1.0 / SHOP_VARIANTS
+    inset = 1.0 / SHOP_INTERIOR_SIZE_PX
+    v0 = 0.5 - w / 2
+    return variant * w + inset, v0 + inset, (variant + 1) * w - inset, v0 + w - inset
+
+
 # Shop signs: one square image holds SIGN_ROWS names, one per band (each SIGN_ROWS : 1); a
 # sign's quads map their share of one band (scenes/city.py), so its lettering runs across the
 # shop's bays at the letters' own proportions.
 SIGN_NAMES = ("CAFE", "BAKERY", "PHARMACY", "BOOKS", "PIZZA", "BANK", "FLOWERS", "MARKET",
               "OPTICIAN", "SHOES", "BARBER", "SUSHI", "DELI", "HOTEL", "TOYS", "FITNESS")
 SIGN_ROWS = len(SIGN_NAMES)
+# Which interior (the shop-interior image's columns: shelves, clothes, café, office) each sells in.
+SIGN_INTERIOR = {"CAFE": 2, "BAKERY": 2, "PHARMACY": 0, "BOOKS": 0, "PIZZA": 2, "BANK": 3, "FLOWERS": 0, "MARKET": 0,
+                 "OPTICIAN": 1, "SHOES": 1, "BARBER": 3, "SUSHI": 2, "DELI": 2, "HOTEL": 3, "TOYS": 0, "FITNESS": 1}
 SIGN_SIZE_PX = 1024
 _SIGN_FONTS = (cv2.FONT_HERSHEY_DUPLEX, cv2.FONT_HERSHEY_TRIPLEX, cv2.FONT_HERSHEY_COMPLEX, cv2.FONT_HERSHEY_SIMPLEX)
 
@@ -427,6 +514,8 @@ KINDS: dict[str, TextureKind] = {
                                  size_px=CEILING_SIZE_PX),
     "shop_signs": TextureKind(_shop_signs, (1.0, 1.0), (180, 40, 40), "shop names, one band each (MeshShape.uv picks one)",
                               size_px=SIGN_SIZE_PX),
+    "shop_interior": TextureKind(_shop_interior, (1.0, 1.0), (255, 235, 190), "shop interiors through the glass (MeshShape.uv: one per window)",
+                                 size_px=SHOP_INTERIOR_SIZE_PX, tiles_vertically=False),
     "window_view": TextureKind(_window_view, (1.0, 1.0), (196, 214, 232), "the sky, roofs and trees through a high window (MeshShape.uv: a pane's part)",
                                size_px=WINDOW_VIEW_SIZE_PX, tiles_vertically=False),
     "wood": TextureKind(_wood, (1.0, 1.0), (150, 105, 65), "wooden planks 0.125 m with grain"),

@@ -175,3 +175,39 @@ def test_every_shop_sign_shows_one_name_across_its_bays_the_right_way_round():
             assert np.sign(u[1] - u[0]) == np.sign(along @ right), (o.name, q)
             quads += 1
     assert quads > 100, quads
+
+
+def test_shop_windows_show_the_interior_of_what_the_shop_sells_the_right_way_round():
+    """Each shop window maps one interior of the shop-interior image (the one its sign's name
+    sells in, textures.SIGN_INTERIOR) and, like the signs, reads left to right from the sidewalk."""
+    from scenes import textures
+
+    spec = scenes.load("city_day")
+    by_name = {o.name: o for o in spec.objects}
+    for name in ("shop_windows_lit", "shop_windows"):
+        o = by_name[name]
+        assert o.texture == "shop_interior" and o.shape.uv is not None
+        V, uv = np.asarray(o.shape.vertices_m), np.asarray(o.shape.uv)
+        cells = {textures.shop_window_uv(k) for k in range(textures.SHOP_VARIANTS)}
+        for q in range(0, len(V), 4):
+            u, v = uv[q:q + 4, 0], uv[q:q + 4, 1]
+            assert (min(u), v.min(), max(u), v.max()) in {tuple(round(c, 5) for c in cell) for cell in cells}, (name, q)
+    # The interior follows the sign: the window nearest each sign quad shows that name's interior.
+    windows = by_name["shop_windows_lit"]
+    wv, wuv = np.asarray(windows.shape.vertices_m), np.asarray(windows.shape.uv)
+    centres = wv.reshape(-1, 4, 3).mean(axis=1)
+    checked = 0
+    for o in spec.objects:
+        if not o.name.startswith("shop_signs_"):
+            continue
+        V, uv = np.asarray(o.shape.vertices_m), np.asarray(o.shape.uv)
+        for q in range(0, len(V), 4):
+            c = V[q:q + 4].mean(axis=0)
+            k = int(np.argmin(np.linalg.norm(centres[:, :2] - c[:2], axis=1)))
+            if np.linalg.norm(centres[k, :2] - c[:2]) > 0.2:
+                continue  # a door or an unlit window under this bay
+            name = textures.SIGN_NAMES[int((1.0 - uv[q:q + 4, 1].max()) * textures.SIGN_ROWS)]
+            u = wuv[4 * k:4 * k + 4, 0]
+            assert int(min(u) * textures.SHOP_VARIANTS) == textures.SIGN_INTERIOR[name]
+            checked += 1
+    assert checked > 100, checked

@@ -21,6 +21,9 @@ from scenes.spec import Lighting, SceneSpec, Shape, Sphere, Texture
 from scenes.studio_light import studio_light_for
 
 EMISSION_STRENGTH = 6.0  # lit windows, lamp heads and headlights at night
+# A picture that glows keeps what it shows at the night exposure: a lit shop's interior at the
+# full strength was a white panel in Cycles (0.25 of it still was); at 0.05 its shelves read.
+EMISSION_SCALE = {"shop_interior": 0.05}
 RAIN_FALL_MPS = 9.0
 # Bump from a texture's height map (0..1 over the image): depth of its relief in metres.
 BUMP_STRENGTH = 0.5
@@ -181,7 +184,7 @@ class Library:
                 bsdf.inputs["Emission Color"].default_value = (*linear, 1.0)
                 if albedo is not None:  # a lit sign glows in its image's colours: its lettering stays readable
                     tree.links.new(albedo.outputs["Color"], bsdf.inputs["Emission Color"])
-                bsdf.inputs["Emission Strength"].default_value = EMISSION_STRENGTH
+                bsdf.inputs["Emission Strength"].default_value = EMISSION_STRENGTH * EMISSION_SCALE.get(texture, 1.0)
             self.materials[key] = bpy_mat
         return self.materials[key]
 

@@ -62,10 +62,13 @@ def test_every_texture_renders_without_the_missing_texture_magenta(swatch_render
         r, c = _pixel_of(view, (2.2 * (i % 7), 2.2 * (i // 7), 0.0))
         patch = px[r - 3:r + 4, c - 3:c + 4].reshape(-1, 3)
         assert patch.std(axis=0).max() > 0.5, f"{engine}: {kind} renders as one flat colour"
-        # The swatch looks like its texture's colour (hue order of the channels), not a default grey.
+        # The swatch looks like its texture's colour (hue order of the channels), not a default
+        # grey: over most of the swatch (a picture such as a shop's interior is not its tint
+        # at every spot, only on average).
+        swatch = px[r - 6:r + 7, c - 6:c + 7].reshape(-1, 3).mean(axis=0)
         tint = np.asarray(textures.KINDS[kind].default_rgb)
         if np.ptp(tint) > 30:
-            assert np.argmax(patch.mean(axis=0)) == np.argmax(tint), f"{engine}: {kind} {patch.mean(axis=0)} vs its tint {tint}"
+            assert np.argmax(swatch) == np.argmax(tint), f"{engine}: {kind} {swatch} vs its tint {tint}"
 
 
 def test_workbench_shows_the_image_and_keeps_the_colour_of_a_material_without_one(swatch_renders):
