@@ -30,7 +30,7 @@ from scenes.people.skeleton import BONE_INDEX, BONE_NAMES, Proportions
 
 log = logging.getLogger(__name__)
 
-BODY_VERSION = 3
+BODY_VERSION = 4
 ASSET_DIR = Path(__file__).resolve().parents[2] / "assets" / "people"
 TARGET_FACES = 1100
 VOXEL_M = 0.011
@@ -187,8 +187,17 @@ def primitives(build: Build) -> tuple[list[_Primitive], dict[str, np.ndarray]]:
     for s in "lr":
         cone(f"upper_arm_{s}", j[f"upper_arm_{s}"], j[f"forearm_{s}"], 0.035 * g, 0.026 * g)
         cone(f"forearm_{s}", j[f"forearm_{s}"], j[f"hand_{s}"], 0.026 * g, 0.018 * (g ** 0.5))
-        cone(f"hand_{s}", j[f"hand_{s}"], j[f"hand_tip_{s}"] * 0.35 + j[f"hand_{s}"] * 0.65, 0.018, 0.02)
-        cone(f"hand_{s}", j[f"hand_tip_{s}"] * 0.4 + j[f"hand_{s}"] * 0.6, j[f"hand_tip_{s}"], 0.019, 0.011)
+        # A hand is flat: palm and fingers as pairs of cones side by side along the body's
+        # forward axis (the palm faces the thigh), joined by the smooth union into a mitten
+        # ~8 cm wide and 3 cm thick, and a thumb in front (a single round cone was a 7 cm
+        # thick spike).
+        wrist, tip = j[f"hand_{s}"], j[f"hand_tip_{s}"]
+        knuckles = wrist + 0.55 * (tip - wrist)
+        fwd = np.array([1.0, 0.0, 0.0]) * H
+        for side in (1, -1):
+            cone(f"hand_{s}", wrist + 0.08 * (tip - wrist) + side * 0.009 * fwd, knuckles + side * 0.011 * fwd, 0.0085, 0.008)
+            cone(f"hand_{s}", knuckles + side * 0.007 * fwd, tip - 0.05 * (tip - wrist) + side * 0.005 * fwd, 0.0068, 0.0052)
+        cone(f"hand_{s}", wrist + 0.2 * (tip - wrist) + 0.016 * fwd, wrist + 0.5 * (tip - wrist) + 0.026 * fwd, 0.0065, 0.0055)
     # Legs and shoes.
     for s, side in (("l", 1), ("r", -1)):
         # Thighs a little apart at the top, so walking never stretches skin between them.
