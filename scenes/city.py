@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import math
 import random
+import zlib
 
 import numpy as np
 from shapely.geometry import LineString, Polygon, box as rect
@@ -137,6 +138,15 @@ def _shopfronts(footprint: Polygon, shops: dict) -> None:
             shop_bays -= 1
 
 
+def _room_uv(px: float, py: float, floor: int) -> np.ndarray:
+    """A window's texture coordinates (pg.facade_quad's corner order): one room of the
+    room-interior image, chosen by where the window is (not from the layout's random stream,
+    so the city stays as it was)."""
+    variant = zlib.crc32(f"{px:.2f},{py:.2f},{floor}".encode()) % textures.ROOM_VARIANTS
+    u0, v0, u1, v1 = textures.room_uv(variant)
+    return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
+
+
 def _building(rng: random.Random, footprint: Polygon, height: float, facades: dict, windows_lit: list, windows_dark: list,
               shops: dict) -> None:
     color = rng.randrange(len(FACADES))
@@ -147,7 +157,9 @@ def _building(rng: random.Random, footprint: Polygon, height: float, facades: di
         for px, py in middles:
             for f in range(1, floors):
                 window = pg.facade_quad(1.4, 1.5, (px, py, f * 3.2 + 1.0), yaw)
-                (windows_lit if rng.random() < 0.35 else windows_dark).append(window)
+                lit = rng.random() < 0.35
+                (windows_lit if lit else windows_dark).append(window)
+                shops["lit_room_uv" if lit else "dark_room_uv"].append(_room_uv(px, py, f))
 
 
 def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
@@ -155,7 +167,7 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
     facades: dict[int, list] = {}
     lit, dark, plazas, grass, trunks, crowns, furniture = [], [], [], [], [], [], []
     roofs = []
-    shops: dict[str, list] = {"lit": [], "dark": [], "door": [], "lit_uv": [], "dark_uv": []}
+    shops: dict[str, list] = {"lit": [], "dark": [], "door": [], "lit_uv": [], "dark_uv": [], "lit_room_uv": [], "dark_room_uv": []}
     for i in range(spec.grid_x - 1):
         for j in range(spec.grid_y - 1):
             block = rect(i * spec.block_m + inset, j * spec.block_m + inset, (i + 1) * spec.block_m - inset, (j + 1) * spec.block_m - inset)
@@ -190,8 +202,9 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
     objects.append(pg.merged_object("roofs", [top for parts in split.values() for top, _ in parts], "building", casts_shadow=True, color_rgb=(120, 118, 112),
                                     roughness=0.9, texture="concrete", texture_seed=5))
     objects += [
-        pg.merged_object("windows_lit", lit, "building", color_rgb=(255, 225, 160) if night else (70, 90, 110), roughness=0.05, emissive=True),
-        pg.merged_object("windows", dark, "building", color_rgb=(55, 70, 85), roughness=0.05),
+        pg.merged_object("windows_lit", lit, "building", uv=shops["lit_room_uv"], color_rgb=(255, 225, 160) if night else (70, 90, 110),
+                         roughness=0.05, emissive=True, texture="room_interior"),
+        pg.merged_object("windows", dark, "building", uv=shops["dark_room_uv"], color_rgb=(55, 70, 85), roughness=0.05, texture="room_interior"),
         pg.merged_object("shop_windows_lit", shops["lit"], "building", uv=shops["lit_uv"], color_rgb=(255, 235, 190) if night else (75, 92, 108),
                          roughness=0.05, emissive=True, texture="shop_interior"),
         pg.merged_object("shop_windows", shops["dark"], "building", uv=shops["dark_uv"], color_rgb=(45, 55, 65), roughness=0.05,

@@ -424,6 +424,72 @@ def shop_window_uv(variant: int) -> tuple[float, float, float, float]:
     return variant * w + inset, v0 + inset, (variant + 1) * w - inset, v0 + w - inset
 
 
+# What an upper-floor window shows: ROOM_VARIANTS rooms in a ROOM_GRID × ROOM_GRID image, one
+# per window (scenes/city.py: seeded per window).
+ROOM_SIZE_PX = 1024
+ROOM_GRID = 4
+ROOM_VARIANTS = ROOM_GRID * ROOM_GRID
+
+
+def _room_interior(rng, tint):
+    """Rooms behind windows, tinted by the window's colour (dim glass by day, a lit room's
+    warm light at night, when the window glows in these colours): a wall of its own colour,
+    a ceiling lamp's pool or a floor lamp, curtains open, half or drawn, or blinds part way
+    down, furniture's dark tops along the sill, now and then a television's blue; a frame
+    round the glass and sometimes a mullion."""
+    n = ROOM_SIZE_PX
+    c = n // ROOM_GRID
+    img = np.zeros((n, n, 3), np.float64)
+    frames = np.zeros((n, n), bool)
+    yy, xx = np.mgrid[0:c, 0:c] / c
+    walls = np.array([[0.92, 0.85, 0.72], [0.85, 0.8, 0.7], [0.75, 0.8, 0.85], [0.78, 0.84, 0.74], [0.9, 0.9, 0.88], [0.8, 0.7, 0.62]])
+    for k in range(ROOM_VARIANTS):
+        r0, c0 = (k // ROOM_GRID) * c, (k % ROOM_GRID) * c
+        cell = np.broadcast_to(walls[rng.integers(len(walls))], (c, c, 3)).copy()
+        lx = rng.uniform(0.25, 0.75)
+        if rng.random() < 0.6:  # a ceiling lamp's pool of light on the back wall
+            cell *= (0.4 + 0.8 * np.exp(-(((xx - lx) / 0.3) ** 2 + (yy / 0.4) ** 2)))[..., None]
+        else:  # a floor lamp to one side
+            cell *= (0.4 + 0.8 * np.exp(-(((xx - lx) / 0.2) ** 2 + ((yy - 0.55) / 0.3) ** 2)))[..., None]
+            cv2.circle(cell, (int(lx * c), int(0.5 * c)), int(0.05 * c), (1.0, 0.95, 0.85), -1, cv2.LINE_AA)
+        for _ in range(int(rng.integers(0, 3))):  # furniture along the bottom: a sofa's back, a shelf, a plant
+            x0, x1 = sorted(rng.uniform(0.0, 1.0, 2))
+            top = rng.uniform(0.6, 0.85)
+            shade = tuple(float(v) for v in rng.uniform(0.1, 0.45) * np.array([1.0, 0.9, 0.8]))
+            cv2.rectangle(cell, (int(x0 * c), int(top * c)), (int(x1 * c), c), shade, -1)
+        if rng.random() < 0.15:  # a television's glow
+            tx = rng.uniform(0.2, 0.6)
+            cv2.rectangle(cell, (int(tx * c), int(0.55 * c)), (int((tx + 0.22) * c), int(0.72 * c)), (0.45, 0.6, 0.95), -1)
+        curtain = np.array(rng.uniform(0.15, 0.9, 3))
+        kind = rng.choice(["open", "sides", "half", "drawn", "blinds"], p=[0.2, 0.3, 0.15, 0.15, 0.2])
+        folds = 0.8 + 0.2 * np.sin(xx * c * 0.35) ** 2
+        if kind in ("sides", "half", "drawn"):
+            reach = {"sides": 0.18, "half": 0.35, "drawn": 0.5}[kind]
+            cover = (xx < reach) | (xx > 1 - reach)
+            lit_through = 0.7 if kind == "drawn" else 0.55  # the room's light through the cloth
+            cell = np.where(cover[..., None], curtain[None, None, :] * folds[..., None] * lit_through, cell)
+        elif kind == "blinds":
+            down = rng.uniform(0.3, 0.9)
+            slats = (yy < down) & ((yy * c) % 10 < 8)
+            cell = np.where(slats[..., None], np.array([0.85, 0.83, 0.78]) * (0.85 + 0.15 * ((yy * c) % 10 / 8))[..., None], cell)
+        # The glass' faint reflection; the frame round it (and a mullion in some) comes after the tint.
+        cell += 0.05 * _smooth_step(1 - np.abs(xx - yy * 0.7 - 0.2) / 0.1, 0, 1)[..., None]
+        img[r0:r0 + c, c0:c0 + c] = cell
+        frames[r0:r0 + c, c0:c0 + c] = (xx < 0.04) | (xx > 0.96) | (yy < 0.04) | (yy > 0.96) | ((np.abs(xx - 0.5) < 0.02) & (rng.random() < 0.5))
+    out = img * (0.85 * tint / float(img.mean()))  # on average about the window's colour
+    out /= np.maximum(out.max(axis=2, keepdims=True), 1.0)  # clipped by keeping the hue
+    out[frames] = 0.25 * tint
+    return out, np.full((n, n), 0.05), np.full((n, n), 0.5)
+
+
+def room_uv(variant: int) -> tuple[float, float, float, float]:
+    """(u0, v0, u1, v1) of room ``variant`` in the room-interior image, a texel inset."""
+    w, inset = 1.0 / ROOM_GRID, 1.0 / ROOM_SIZE_PX
+    row, col = divmod(variant, ROOM_GRID)
+    v1 = 1.0 - row * w  # image rows from the top; UV v from the bottom
+    return col * w + inset, v1 - w + inset, (col + 1) * w - inset, v1 - inset
+
+
 # Shop signs: one square image holds SIGN_ROWS names, one per band (each SIGN_ROWS : 1); a
 # sign's quads map their share of one band (scenes/city.py), so its lettering runs across the
 # shop's bays at the letters' own proportions.
@@ -514,6 +580,8 @@ KINDS: dict[str, TextureKind] = {
                                  size_px=CEILING_SIZE_PX),
     "shop_signs": TextureKind(_shop_signs, (1.0, 1.0), (180, 40, 40), "shop names, one band each (MeshShape.uv picks one)",
                               size_px=SIGN_SIZE_PX),
+    "room_interior": TextureKind(_room_interior, (1.0, 1.0), (255, 205, 130), "rooms behind upper-floor windows (MeshShape.uv: one per window)",
+                                 size_px=ROOM_SIZE_PX),
     "shop_interior": TextureKind(_shop_interior, (1.0, 1.0), (255, 235, 190), "shop interiors through the glass (MeshShape.uv: one per window)",
                                  size_px=SHOP_INTERIOR_SIZE_PX, tiles_vertically=False),
     "window_view": TextureKind(_window_view, (1.0, 1.0), (196, 214, 232), "the sky, roofs and trees through a high window (MeshShape.uv: a pane's part)",

@@ -211,3 +211,24 @@ def test_shop_windows_show_the_interior_of_what_the_shop_sells_the_right_way_rou
             assert int(min(u) * textures.SHOP_VARIANTS) == textures.SIGN_INTERIOR[name]
             checked += 1
     assert checked > 100, checked
+
+
+def test_upper_floor_windows_each_show_one_room_of_many_chosen_by_where_they_are():
+    """Each window above the shops maps one room of the room-interior image (textures.room_uv),
+    rooms vary from window to window, and a window's room follows from its place (the same in
+    the day and the night city, whose layouts are the same)."""
+    from scenes import textures
+
+    day, night = ({o.name: o for o in scenes.load(n).objects} for n in ("city_day", "city_night"))
+    cells = {tuple(round(c, 5) for c in textures.room_uv(k)) for k in range(textures.ROOM_VARIANTS)}
+    used = set()
+    for name in ("windows_lit", "windows"):
+        o = day[name]
+        assert o.texture == "room_interior" and o.shape.uv is not None
+        uv = np.asarray(o.shape.uv)
+        for q in range(0, len(uv), 4):
+            cell = (uv[q:q + 4, 0].min(), uv[q:q + 4, 1].min(), uv[q:q + 4, 0].max(), uv[q:q + 4, 1].max())
+            assert tuple(round(c, 5) for c in cell) in cells, (name, q)
+            used.add(cell)
+        assert night[name].shape == o.shape  # the same windows, the same rooms
+    assert len(used) == textures.ROOM_VARIANTS

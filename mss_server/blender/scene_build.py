@@ -23,7 +23,7 @@ from scenes.studio_light import studio_light_for
 EMISSION_STRENGTH = 6.0  # lit windows, lamp heads and headlights at night
 # A picture that glows keeps what it shows at the night exposure: a lit shop's interior at the
 # full strength was a white panel in Cycles (0.25 of it still was); at 0.05 its shelves read.
-EMISSION_SCALE = {"shop_interior": 0.05}
+EMISSION_SCALE = {"shop_interior": 0.05, "room_interior": 0.15}
 RAIN_FALL_MPS = 9.0
 # Bump from a texture's height map (0..1 over the image): depth of its relief in metres.
 BUMP_STRENGTH = 0.5
