@@ -100,7 +100,7 @@ def _sign_uv(row: int, bay: int, bays: int, bay_m: float, reads_along_yaw: bool)
     if not reads_along_yaw:
         u0, u1 = 1.0 - u0, 1.0 - u1
     v0, v1 = textures.sign_row_uv(row)
-    return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
+    return pg.quad_uv(u0, v0, u1, v1)
 
 
 def _shop_window_uv(variant: int, reads_along_yaw: bool) -> np.ndarray:
@@ -109,7 +109,7 @@ def _shop_window_uv(variant: int, reads_along_yaw: bool) -> np.ndarray:
     u0, v0, u1, v1 = textures.shop_window_uv(variant)
     if not reads_along_yaw:
         u0, u1 = u1, u0
-    return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
+    return pg.quad_uv(u0, v0, u1, v1)
 
 
 def _shopfronts(footprint: Polygon, shops: dict) -> None:
@@ -144,7 +144,7 @@ def _room_uv(px: float, py: float, floor: int) -> np.ndarray:
     so the city stays as it was)."""
     variant = zlib.crc32(f"{px:.2f},{py:.2f},{floor}".encode()) % textures.ROOM_VARIANTS
     u0, v0, u1, v1 = textures.room_uv(variant)
-    return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
+    return pg.quad_uv(u0, v0, u1, v1)
 
 
 def _building(rng: random.Random, footprint: Polygon, height: float, facades: dict, windows_lit: list, windows_dark: list,

@@ -145,7 +145,7 @@ def _pane_uv(offset: float, width_m: float, height_m: float) -> np.ndarray:
     height's share of the panorama, as wide as the pane's proportions, from ``offset``."""
     v0, v1 = PANE_VIEW_V
     u1 = offset + (v1 - v0) * width_m / height_m
-    return np.array([[offset, v0], [u1, v0], [u1, v1], [offset, v1]])
+    return pg.quad_uv(offset, v0, u1, v1)
 
 
 def _wall_dressing(floor: Polygon, openings, seed: int) -> list:

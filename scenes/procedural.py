@@ -64,6 +64,12 @@ def facade_quad(width: float, height: float, center, yaw_rad: float) -> trimesh.
     return trimesh.Trimesh(vertices, [[0, 1, 2], [0, 2, 3]], process=False)
 
 
+def quad_uv(u0: float, v0: float, u1: float, v1: float) -> np.ndarray:
+    """Texture coordinates of a :func:`facade_quad` (its corner order: bottom-left,
+    bottom-right, top-right, top-left along its yaw) spanning (u0, v0) … (u1, v1)."""
+    return np.array([[u0, v0], [u1, v0], [u1, v1], [u0, v1]])
+
+
 def cylinder(radius: float, height: float, base_center, sections: int = 12) -> trimesh.Trimesh:
     m = trimesh.creation.cylinder(radius=radius, height=height, sections=sections)
     m.apply_translation([base_center[0], base_center[1], base_center[2] + height / 2])

@@ -300,10 +300,9 @@ def _window_view(rng, tint):
     cloud *= 1 - _smooth_step(y, 0.45, 0.7)  # thinner towards the horizon
     sky = _mix(sky, np.broadcast_to(np.array([0.96, 0.96, 0.97]), sky.shape), 0.8 * cloud)
     # Roofs across the street: blocks of seeded width and height, a few lit-less windows each.
-    columns = int(n * 1.0)
-    block = np.zeros(columns, np.int64)
+    block = np.zeros(n, np.int64)
     edges = np.cumsum(rng.integers(40, 110, size=40))
-    edges = edges[edges < columns]
+    edges = edges[edges < n]
     for k, e in enumerate(edges):
         block[e:] = k + 1
     block[block == block.max()] = 0  # the last block runs on into the first: periodic across
@@ -411,17 +410,26 @@ def _shop_interior(rng, tint):
         cell += 0.08 * _smooth_step(1 - np.abs(xx - yy * 0.6 - 0.3) / 0.08, 0, 1)[..., None]
         img[tops:tops + h, x0:x0 + w] = cell
     img[:tops], img[tops + h:] = img[tops], img[tops + h - 1]  # rows no window maps: the edges'
-    out = img * (tint / float(img[tops:tops + h].mean()))  # on average the window's colour
-    out /= np.maximum(out.max(axis=2, keepdims=True), 1.0)  # clipped by keeping the hue: a lit wall stays warm, not white
-    return out, np.full((n, n), 0.05), np.full((n, n), 0.5)
+    return _tinted_picture(img, tint, float(img[tops:tops + h].mean())), np.full((n, n), 0.05), np.full((n, n), 0.5)
+
+
+def _tinted_picture(img: np.ndarray, tint: np.ndarray, mean: float) -> np.ndarray:
+    """A picture (``mean`` its average over what is mapped) scaled to average ``tint``, and
+    clipped by keeping the hue: a lit wall stays warm, not white."""
+    out = img * (tint / mean)
+    return out / np.maximum(out.max(axis=2, keepdims=True), 1.0)
+
+
+def _cell_uv(u0: float, v0: float, side: float, size_px: int) -> tuple[float, float, float, float]:
+    """(u0, v0, u1, v1) of a square cell of an image, a texel inset so no neighbour bleeds in."""
+    inset = 1.0 / size_px
+    return u0 + inset, v0 + inset, u0 + side - inset, v0 + side - inset
 
 
 def shop_window_uv(variant: int) -> tuple[float, float, float, float]:
-    """(u0, v0, u1, v1) of interior ``variant`` in the shop-interior image, a texel inset."""
+    """(u0, v0, u1, v1) of interior ``variant`` in the shop-interior image (its middle band)."""
     w = 1.0 / SHOP_VARIANTS
-    inset = 1.0 / SHOP_INTERIOR_SIZE_PX
-    v0 = 0.5 - w / 2
-    return variant * w + inset, v0 + inset, (variant + 1) * w - inset, v0 + w - inset
+    return _cell_uv(variant * w, 0.5 - w / 2, w, SHOP_INTERIOR_SIZE_PX)
 
 
 # What an upper-floor window shows: ROOM_VARIANTS rooms in a ROOM_GRID × ROOM_GRID image, one
@@ -476,18 +484,16 @@ def _room_interior(rng, tint):
         cell += 0.05 * _smooth_step(1 - np.abs(xx - yy * 0.7 - 0.2) / 0.1, 0, 1)[..., None]
         img[r0:r0 + c, c0:c0 + c] = cell
         frames[r0:r0 + c, c0:c0 + c] = (xx < 0.04) | (xx > 0.96) | (yy < 0.04) | (yy > 0.96) | ((np.abs(xx - 0.5) < 0.02) & (rng.random() < 0.5))
-    out = img * (0.85 * tint / float(img.mean()))  # on average about the window's colour
-    out /= np.maximum(out.max(axis=2, keepdims=True), 1.0)  # clipped by keeping the hue
+    out = _tinted_picture(img, 0.85 * tint, float(img.mean()))
     out[frames] = 0.25 * tint
     return out, np.full((n, n), 0.05), np.full((n, n), 0.5)
 
 
 def room_uv(variant: int) -> tuple[float, float, float, float]:
-    """(u0, v0, u1, v1) of room ``variant`` in the room-interior image, a texel inset."""
-    w, inset = 1.0 / ROOM_GRID, 1.0 / ROOM_SIZE_PX
+    """(u0, v0, u1, v1) of room ``variant`` in the room-interior image."""
+    w = 1.0 / ROOM_GRID
     row, col = divmod(variant, ROOM_GRID)
-    v1 = 1.0 - row * w  # image rows from the top; UV v from the bottom
-    return col * w + inset, v1 - w + inset, (col + 1) * w - inset, v1 - inset
+    return _cell_uv(col * w, 1.0 - (row + 1) * w, w, ROOM_SIZE_PX)  # image rows from the top; UV v from the bottom
 
 
 # Shop signs: one square image holds SIGN_ROWS names, one per band (each SIGN_ROWS : 1); a
