@@ -567,6 +567,12 @@ class TextureKind:
     version: int = 1  # part of the cache's file names: a changed generator is not read from an old cache
     size_px: int = SIZE_PX  # the images' side
     tiles_vertically: bool = True  # False: a picture with a top and a bottom (periodic across only)
+    # A glowing surface with this image shines at this share of the renderer's emission
+    # strength: a lit shop's interior at the full strength was a white panel in Cycles (0.25
+    # of it still was); at 0.05 its shelves read.
+    glow: float = 1.0
+    # After dark, this flat colour instead of the image (a daylight view is black glass); None: the image.
+    night_rgb: tuple[int, int, int] | None = None
 
 
 KINDS: dict[str, TextureKind] = {
@@ -587,11 +593,11 @@ KINDS: dict[str, TextureKind] = {
     "shop_signs": TextureKind(_shop_signs, (1.0, 1.0), (180, 40, 40), "shop names, one band each (MeshShape.uv picks one)",
                               size_px=SIGN_SIZE_PX),
     "room_interior": TextureKind(_room_interior, (1.0, 1.0), (255, 205, 130), "rooms behind upper-floor windows (MeshShape.uv: one per window)",
-                                 size_px=ROOM_SIZE_PX),
+                                 size_px=ROOM_SIZE_PX, glow=0.15),
     "shop_interior": TextureKind(_shop_interior, (1.0, 1.0), (255, 235, 190), "shop interiors through the glass (MeshShape.uv: one per window)",
-                                 size_px=SHOP_INTERIOR_SIZE_PX, tiles_vertically=False),
+                                 size_px=SHOP_INTERIOR_SIZE_PX, tiles_vertically=False, glow=0.05),
     "window_view": TextureKind(_window_view, (1.0, 1.0), (196, 214, 232), "the sky, roofs and trees through a high window (MeshShape.uv: a pane's part)",
-                               size_px=WINDOW_VIEW_SIZE_PX, tiles_vertically=False),
+                               size_px=WINDOW_VIEW_SIZE_PX, tiles_vertically=False, night_rgb=(18, 22, 28)),
     "wood": TextureKind(_wood, (1.0, 1.0), (150, 105, 65), "wooden planks 0.125 m with grain"),
     "metal": TextureKind(_metal, (1.0, 1.0), (160, 162, 165), "brushed metal"),
 }

@@ -21,9 +21,6 @@ from scenes.spec import Lighting, SceneSpec, Shape, Sphere, Texture
 from scenes.studio_light import studio_light_for
 
 EMISSION_STRENGTH = 6.0  # lit windows, lamp heads and headlights at night
-# A picture that glows keeps what it shows at the night exposure: a lit shop's interior at the
-# full strength was a white panel in Cycles (0.25 of it still was); at 0.05 its shelves read.
-EMISSION_SCALE = {"shop_interior": 0.05, "room_interior": 0.15}
 RAIN_FALL_MPS = 9.0
 # Bump from a texture's height map (0..1 over the image): depth of its relief in metres.
 BUMP_STRENGTH = 0.5
@@ -31,7 +28,6 @@ BUMP_DISTANCE_M = 0.01
 WORKBENCH_TEXTURE_REDUCTION = 2  # Workbench's copy of an albedo has 1/2 the texels a side (Library.workbench_image)
 # What Workbench shows of a non-glowing building surface at night, in linear light (build_scene).
 NIGHT_FACADE_DIM = 0.12
-NIGHT_GLASS_RGB = (18, 22, 28)  # a window at night from inside: the dark outside
 EXPOSURE_PROPERTY = engines.EXPOSURE_PROPERTY
 # The multiple-scattering sky (without its sun disc) next to a sun lamp of 2–4 W/m²: at 0.3 the
 # sky gives ~12–15 % of a sunlit surface's light, as a clear day's diffuse share; at 1.0 it gave
@@ -184,7 +180,8 @@ class Library:
                 bsdf.inputs["Emission Color"].default_value = (*linear, 1.0)
                 if albedo is not None:  # a lit sign glows in its image's colours: its lettering stays readable
                     tree.links.new(albedo.outputs["Color"], bsdf.inputs["Emission Color"])
-                bsdf.inputs["Emission Strength"].default_value = EMISSION_STRENGTH * EMISSION_SCALE.get(texture, 1.0)
+                glow = textures.KINDS[texture].glow if texture != "none" else 1.0  # a picture shines less (TextureKind.glow)
+                bsdf.inputs["Emission Strength"].default_value = EMISSION_STRENGTH * glow
             self.materials[key] = bpy_mat
         return self.materials[key]
 
@@ -360,8 +357,8 @@ def build_scene(spec: SceneSpec) -> BuiltScene:
         # street; dimmed, they stay dark between their lit windows, signs and lamps' pools.
         dim = NIGHT_FACADE_DIM if night and obj.class_name == "building" and not obj.emissive else 1.0
         texture, rgb = obj.texture, obj.color_rgb
-        if night and texture == "window_view":  # the daylight view is black glass after dark
-            texture, rgb = "none", NIGHT_GLASS_RGB
+        if night and texture != "none" and textures.KINDS[texture].night_rgb is not None:  # a daylight picture: a flat colour after dark
+            texture, rgb = "none", textures.KINDS[texture].night_rgb
         bpy_obj = new_mesh_object(scene, obj.name, obj.shape, obj.position_m, obj.rotation_deg, rgb, obj.roughness,
                                   obj.instance_id, library, emissive=obj.emissive and night, texture=texture,
                                   texture_scale_m=obj.texture_scale_m, texture_seed=obj.texture_seed, workbench_dim=dim)
