@@ -23,6 +23,7 @@ ACCESSORY_P = (0.3, 0.15, 0.12, 0.22, 0.06)
 # motorbike, one in a full-face helmet (instead of a hat). The rest of them is the person of
 # the low 31 bits (rider_identity).
 RIDER_BIT, HELMET_BIT = 1 << 31, 1 << 32
+PERSON_BITS = RIDER_BIT - 1  # the low 31 bits: who the person is
 CYCLING_HELMET_BIT = 1 << 33  # a cyclist in a cycling helmet (CYCLING_HELMET_SHARE of them)
 CYCLING_HELMET_SHARE = 0.6
 HELMETS = ("none", "full_face", "cycling")
@@ -80,7 +81,7 @@ class Identity:
 
 def identity_for(seed: int, name: str) -> int:
     """The identity of the walker called ``name`` in a world of ``seed`` (31 bits)."""
-    return zlib.crc32(f"{seed}:{name}".encode()) & 0x7FFFFFFF
+    return zlib.crc32(f"{seed}:{name}".encode()) & PERSON_BITS
 
 
 def rider_identity(seed: int, name: str, helmet: str) -> int:
@@ -103,7 +104,7 @@ def identity(identity: int) -> Identity:
     RIDER_BIT, HELMET_BIT and CYCLING_HELMET_BIT a rider's), deterministic."""
     if not 0 <= identity < 1 << 34:
         raise ValueError(f"an identity is an int in [0, 2**34), got {identity}")
-    rng = np.random.default_rng([identity & 0x7FFFFFFF, 0x5EED])
+    rng = np.random.default_rng([identity & PERSON_BITS, 0x5EED])
     child = rng.random() < 0.06
     female = rng.random() < 0.5
     if child:

@@ -15,7 +15,7 @@ from functools import lru_cache
 import cv2
 import numpy as np
 
-from scenes.people.identity import Identity
+from scenes.people.identity import PERSON_BITS, Identity
 from scenes.people.model import ATLAS_PX, RECTS, U_MARGIN, PersonModel
 
 _LIP_SHADE = (0.78, 0.6, 0.62)  # lips: the skin darker and redder (a fixed lip colour is lighter than dark skin)
@@ -259,7 +259,7 @@ def _patch(rect: str, rgb, rng, amount: float = 0.08) -> np.ndarray:
 def paint_atlas(model: PersonModel) -> np.ndarray:
     """The ATLAS_PX × ATLAS_PX × 3 uint8 sRGB atlas of ``model``'s identity (rows from the top)."""
     ident = model.identity
-    rng = np.random.default_rng([ident.identity & 0x7FFFFFFF, 0xA71A5])  # a rider's bits (identity.RIDER_BIT) leave the clothes as they are
+    rng = np.random.default_rng([ident.identity & PERSON_BITS, 0xA71A5])  # a rider's bits (identity.RIDER_BIT) leave the clothes as they are
     img = np.zeros((ATLAS_PX, ATLAS_PX, 3), np.uint8)
     _paint_rect(img, "torso", _torso(ident, model, rng))
     if ident.top_pattern == "logo" and ident.top not in ("coat",):
