@@ -195,10 +195,13 @@ def _head(ident: Identity, model: PersonModel, rng) -> np.ndarray:
     yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
     face_w = abs(ex - rx)
     # Relief under flat light, the cue a face detector keys on: dark sockets and brows across
-    # a lighter nose bridge and cheeks, a darker mouth.
-    for cx in (ex, rx):  # eye sockets
+    # a lighter nose bridge and cheeks, a darker mouth. The sockets' shade is applied once the
+    # eyes are drawn: the eyeball sits in the socket, so its white is shaded too (unshaded, it
+    # shone from a dark face as two bright spots).
+    socket = np.ones_like(xx)
+    for cx in (ex, rx):
         d = ((xx - cx) / (0.42 * face_w)) ** 2 + ((yy - ey + 0.05 * face_w) / (0.3 * face_w)) ** 2
-        out *= (1.0 - 0.45 * np.exp(-d))[..., None]
+        socket *= 1.0 - 0.45 * np.exp(-d)
     bridge = ((xx - 0.5 * (ex + rx)) / (0.16 * face_w)) ** 2 + ((yy - 0.5 * (ey + ny)) / (0.45 * face_w)) ** 2
     out *= (1.0 + 0.1 * np.exp(-bridge))[..., None]
     for cx in (ex, rx):  # cheeks
@@ -230,6 +233,7 @@ def _head(ident: Identity, model: PersonModel, rng) -> np.ndarray:
         cv2.circle(out, pt(cx, ey), max(1, int(0.035 * face_w)), (10, 10, 10), -1, cv2.LINE_AA)
         cv2.ellipse(out, pt(cx, ey), (max(2, int(0.18 * face_w)), max(1, int(0.09 * face_w))), 0, 180, 360,
                     (skin * 0.3).tolist(), max(1, int(round(0.05 * face_w))), cv2.LINE_AA)  # upper lid and lashes
+    out *= socket[..., None]
     for side in (-1, 1):  # the nose's sides and tip
         cv2.line(out, pt(nx + side * 0.12 * face_w, ey + 0.15 * face_w), pt(nx + side * 0.14 * face_w, ny), (skin * 0.8).tolist(), 1, cv2.LINE_AA)
     cv2.ellipse(out, pt(nx, ny + 0.02 * h), (max(2, int(0.16 * face_w)), max(1, int(0.05 * face_w))), 0, 0, 180, (skin * 0.55).tolist(), 1, cv2.LINE_AA)
