@@ -269,7 +269,7 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
 
 
 # AgX exposure for Cycles/EEVEE, measured with benchmarks/exposure.py (mean luma, clipped pixels per camera).
-DAY_EXPOSURE_EV = -1.2
+DAY_EXPOSURE_EV = 0.5
 NIGHT_EXPOSURE_EV = 0.5
 OUTER_RINGS = 2  # blocks of static surroundings beyond the simulated grid, each side
 SKYLINE_M = (650.0, 1150.0)  # distance of the skyline's towers from the centre

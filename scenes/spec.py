@@ -314,7 +314,7 @@ class Lighting(StrictModel):
     sun_azimuth_deg: FiniteFloat = 135.0  # counter-clockwise from world +X
     sun_strength: Annotated[float, Field(ge=0, le=100)] = 3.0  # W/m² (Blender's sun units)
     sky_rgb: RGB = (150, 185, 225)
-    sky_strength: Annotated[float, Field(ge=0, le=100)] = 1.0
+    sky_strength: Annotated[float, Field(ge=0, le=100)] = 1.0  # physical sky: times a clear sky next to the sun (scenes/daylight.py)
     # Blender's physical sky (Cycles/EEVEE) instead of the flat sky colour.
     physical_sky: bool = False
     night: bool = False  # emissive parts glow, headlights on

@@ -25,16 +25,26 @@ _WORKBENCH_AA = ((1, "OFF"), (4, "FXAA"), (5, "5"), (8, "8"), (11, "11"), (16, "
 
 EXPOSURE_PROPERTY = "mss_exposure_ev"  # set by scene_build from the scene's Lighting.exposure_ev
 WORKBENCH_EXPOSURE_PROPERTY = "mss_workbench_exposure_ev"  # and from its workbench_exposure_ev
+WHITE_POINT_PROPERTY = "mss_white_point"  # set by scene_build: daylight's colour (scenes/daylight.py), [] at night
 CYCLES_DEVICE_PROPERTY = "mss_cycles_device"  # "GPU" when the renderer was made with device="gpu" and Cycles has one
 
 
-def _color_management(scene: bpy.types.Scene, view_transform: str, exposure_ev: float = 0.0) -> None:
+def _color_management(scene: bpy.types.Scene, view_transform: str, exposure_ev: float = 0.0,
+                      white_point: tuple[float, float, float] | None = None) -> None:
     view = scene.view_settings
     view.view_transform = view_transform
     view.look = "None"
     view.exposure = exposure_ev
     view.gamma = 1.0
+    view.use_white_balance = white_point is not None
+    if white_point is not None:
+        view.white_balance_whitepoint = white_point
     scene.render.dither_intensity = 0.0
+
+
+def _daylight_white_point(scene: bpy.types.Scene) -> tuple[float, float, float] | None:
+    white = list(scene.get(WHITE_POINT_PROPERTY, []))
+    return tuple(float(c) for c in white) if len(white) == 3 else None
 
 
 def workbench_aa(samples: int) -> str:
@@ -102,10 +112,10 @@ def configure_rgb(scene: bpy.types.Scene, quality: RenderQuality, look: Workbenc
             cycles.denoising_prefilter = "NONE"
             cycles.denoising_quality = "FAST"
         scene.render.use_persistent_data = quality.persistent_data
-        _color_management(scene, "AgX", float(scene.get(EXPOSURE_PROPERTY, 0.0)))
+        _color_management(scene, "AgX", float(scene.get(EXPOSURE_PROPERTY, 0.0)), _daylight_white_point(scene))
     else:
         scene.eevee.taa_render_samples = quality.samples
-        _color_management(scene, "AgX", float(scene.get(EXPOSURE_PROPERTY, 0.0)))
+        _color_management(scene, "AgX", float(scene.get(EXPOSURE_PROPERTY, 0.0)), _daylight_white_point(scene))
 
 
 def configure_labels(scene: bpy.types.Scene) -> None:

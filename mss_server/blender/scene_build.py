@@ -15,7 +15,7 @@ from mss_server.blender import engines
 from mss_server.blender import light_pools
 from mss_server.blender import studio_light as blender_studio_light
 from mss_server.blender.planar_shadows import PlanarShadows
-from scenes import textures
+from scenes import daylight, textures
 from scenes.meshes import mesh_for
 from scenes.spec import Lighting, SceneSpec, Shape, Sphere, Texture
 from scenes.studio_light import studio_light_for
@@ -32,8 +32,6 @@ EXPOSURE_PROPERTY = engines.EXPOSURE_PROPERTY
 # The multiple-scattering sky (without its sun disc) next to a sun lamp of 2–4 W/m²: at 0.3 the
 # sky gives ~12–15 % of a sunlit surface's light, as a clear day's diffuse share; at 1.0 it gave
 # about half and sunlit surfaces looked blue-grey (measured on the texture swatches).
-PHYSICAL_SKY_STRENGTH = 0.3
-SUN_COLOR = (1.0, 0.95, 0.88)  # the sun through the atmosphere, a little warm
 
 
 def srgb_to_linear(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
@@ -246,7 +244,7 @@ def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
         # The sun is the sun lamp (its shadows, its strength): the sky's own sun disc would light the scene twice.
         sky_tex.sun_disc = False
         tree.links.new(sky_tex.outputs["Color"], background.inputs["Color"])
-        background.inputs["Strength"].default_value = PHYSICAL_SKY_STRENGTH * light.sky_strength
+        background.inputs["Strength"].default_value = daylight.physical_sky_strength(light)  # a clear sky's share next to the sun
     else:
         background.inputs["Color"].default_value = (*sky, 1.0)
     if spec.weather.kind == "fog":
@@ -255,13 +253,15 @@ def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
         scatter.inputs["Density"].default_value = 3.0 / spec.weather.visibility_m
         tree.links.new(scatter.outputs["Volume"], tree.nodes["World Output"].inputs["Volume"])
     scene.world = bpy_world
+    white = daylight.white_point(light)  # Cycles/EEVEE balance for daylight (engines.configure_rgb)
+    scene[engines.WHITE_POINT_PROPERTY] = list(white) if white else []
 
     sun_dir = Vector(light.sun_direction().tolist())
     if light.sun_strength > 0 and light.sun_elevation_deg > 0:
         bpy_sun = bpy.data.lights.new("sun", "SUN")
         bpy_sun.energy = light.sun_strength
         bpy_sun.angle = math.radians(0.53)
-        bpy_sun.color = (0.6, 0.7, 1.0) if light.night else SUN_COLOR  # moonlight or sunlight
+        bpy_sun.color = daylight.MOON_RGB if light.night else daylight.SUN_RGB
         bpy_sun_obj = bpy.data.objects.new("sun", bpy_sun)
         # A sun shines along its local -Z, so its +Z points at the sun.
         bpy_sun_obj.rotation_euler = sun_dir.to_track_quat("Z", "Y").to_euler()

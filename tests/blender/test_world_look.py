@@ -17,7 +17,7 @@ KINDS = sorted(textures.KINDS)
 QUALITIES = {"workbench": RenderQuality(engine="workbench", samples=1), "cycles": RenderQuality(engine="cycles", samples=4),
              "eevee": RenderQuality(engine="eevee", samples=4)}
 # Mean Rec. 709 luma (0–255) of the sunlit swatches below (their first two rows) at 128×96 (docs/scenes.md, "Light and exposure"):
-# measured 113 / 113 / 117 (Workbench studio light; Cycles and EEVEE under AgX at the city's day exposure).
+# measured 138 / 134 / 137 on 2026-12-22 (Workbench studio light; Cycles and EEVEE under AgX at the city's day exposure, daylight white balance).
 LUMA_BAND = {"workbench": (90, 140), "cycles": (90, 140), "eevee": (90, 140)}
 RED_AT_M = (2.2 * 6, 2.2 * 2, 0.0)  # the third row's last slot
 assert len(KINDS) < 20, "three rows of swatches and the red box fill the top view"
