@@ -26,9 +26,13 @@ import numpy as np
 
 from scenes.spec import Lighting
 
-SUN_RGB = (1.0, 0.95, 0.88)  # the sun through the atmosphere, a little warm (linear, the sun lamp's colour)
 MOON_RGB = (0.6, 0.7, 1.0)
 REC709_LUMA = np.array([0.2126, 0.7152, 0.0722])
+# The sun through the air (sun_rgb): Rayleigh optical depth 0.0088·λ^-4.05 and a clear rural
+# aerosol 0.07·λ^-1.3 (Ångström; λ in µm) at the wavelengths that stand for R, G and B.
+_WAVELENGTH_UM = np.array([0.61, 0.55, 0.465])
+_OPTICAL_DEPTH = 0.0088 * _WAVELENGTH_UM ** -4.05 + 0.07 * _WAVELENGTH_UM ** -1.3
+SUN_LUMA = 0.9555  # the luminance of (1, 0.95, 0.88), the sun lamp's one colour before sun_lamp
 UNCALIBRATED_SKY_STRENGTH = 0.3  # a physical sky without a sun to scale it by (sun strength 0)
 
 # The sky texture's irradiance on a level surface (linear RGB, strength 1, Blender 5.0's
@@ -69,10 +73,33 @@ def clear_sky_diffuse_fraction(sun_elevation_deg: float) -> float:
     return 0.10 + 0.45 * math.exp(-el / 12.0) + 0.45 * math.exp(-el / 3.0)
 
 
+def air_mass(sun_elevation_deg: float) -> float:
+    """Relative optical air mass towards the sun (Kasten & Young 1989): 1 overhead, ~38 at
+    the horizon; finite below it (held at 0°)."""
+    el = max(float(sun_elevation_deg), 0.0)
+    return 1.0 / (math.sin(math.radians(el)) + 0.50572 * (el + 6.07995) ** -1.6364)
+
+
+def sun_lamp(lighting: Lighting) -> tuple[tuple[float, float, float], float]:
+    """The sun lamp's linear RGB colour (largest channel 1) and its strength (W/m²).
+
+    By day the colour is sunlight after the air's extinction along :func:`air_mass` (white
+    above the air): about (1, 0.94, 0.81) at 60°, (1, 0.86, 0.58) at 20°, (1, 0.58, 0.15) at
+    5° — warmer as the sun sinks, as a real low sun is orange. The strength is
+    ``lighting.sun_strength`` scaled so that the lamp's luminance stays that of the colour
+    (1, 0.95, 0.88) it had at every elevation before: how bright the sun is stays the
+    lighting's to say (``Lighting.at_time_of_day`` dims a low sun). At night, the moon."""
+    if lighting.night:
+        return MOON_RGB, lighting.sun_strength
+    t = np.exp(-air_mass(lighting.sun_elevation_deg) * _OPTICAL_DEPTH)
+    rgb = t / t.max()
+    return tuple(float(c) for c in rgb), lighting.sun_strength * SUN_LUMA / float(REC709_LUMA @ rgb)
+
+
 def sun_irradiance(lighting: Lighting) -> np.ndarray:
     """The sun lamp's linear RGB irradiance on a level surface (0 with the sun down)."""
-    rgb = MOON_RGB if lighting.night else SUN_RGB
-    return np.asarray(rgb) * lighting.sun_strength * max(0.0, math.sin(math.radians(lighting.sun_elevation_deg)))
+    rgb, strength = sun_lamp(lighting)
+    return np.asarray(rgb) * strength * max(0.0, math.sin(math.radians(lighting.sun_elevation_deg)))
 
 
 def physical_sky_strength(lighting: Lighting) -> float:

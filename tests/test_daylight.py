@@ -62,11 +62,13 @@ def test_strength_and_white_point_are_finite_at_the_extremes(elevation, sun_stre
 def test_the_white_point_is_the_suns_colour_without_sky_and_bluer_with_it():
     sun_only = Lighting(sun_elevation_deg=40.0, sun_strength=3.0, sky_strength=0.0, physical_sky=True)
     white = np.asarray(daylight.white_point(sun_only))
-    assert white / white[0] == pytest.approx(np.asarray(daylight.SUN_RGB) / daylight.SUN_RGB[0])
+    sun = np.asarray(daylight.sun_lamp(sun_only)[0])
+    assert white / white[0] == pytest.approx(sun / sun[0])
     with_sky = np.asarray(daylight.white_point(sun_only.model_copy(update={"sky_strength": 1.0})))
     assert with_sky[2] / with_sky[0] > white[2] / white[0]
     low_sun = np.asarray(daylight.white_point(sun_only.model_copy(update={"sky_strength": 1.0, "sun_elevation_deg": 5.0})))
-    assert low_sun[2] / low_sun[0] > with_sky[2] / with_sky[0]  # the sky's share grows as the sun sinks
+    # The sky's share grows as the sun sinks, but the sun reddens faster: a low sun's daylight is warmer.
+    assert low_sun[2] / low_sun[0] < with_sky[2] / with_sky[0]
 
 
 def test_no_white_balance_at_night_and_a_flat_sky_counts_as_radiance_from_every_direction():
@@ -81,3 +83,17 @@ def test_the_table_is_held_at_its_ends_and_interpolated_between():
     assert daylight.sky_irradiance_per_strength(95.0) == pytest.approx(daylight.SKY_IRRADIANCE[90.0])
     mid = daylight.sky_irradiance_per_strength(45.0)
     assert mid == pytest.approx((np.asarray(daylight.SKY_IRRADIANCE[40.0]) + daylight.SKY_IRRADIANCE[50.0]) / 2)
+
+
+def test_the_sun_warms_as_it_sinks_and_keeps_its_luminance():
+    elevations = np.linspace(-90.0, 90.0, 361)
+    lamps = [daylight.sun_lamp(Lighting(sun_elevation_deg=e, sun_strength=3.0)) for e in elevations]
+    for (rgb, strength), e in zip(lamps, elevations):
+        assert max(rgb) == pytest.approx(1.0) and min(rgb) >= 0.0 and math.isfinite(strength)
+        assert float(daylight.REC709_LUMA @ np.asarray(rgb)) * strength == pytest.approx(3.0 * daylight.SUN_LUMA)
+    blue_over_red = [rgb[2] / rgb[0] for rgb, _ in lamps]
+    assert all(a <= b + 1e-12 for a, b in zip(blue_over_red, blue_over_red[1:]))  # bluer (whiter) as it rises
+    assert daylight.sun_lamp(Lighting(sun_elevation_deg=60.0))[0] == pytest.approx((1.0, 0.94, 0.81), abs=0.01)
+    assert daylight.sun_lamp(Lighting(sun_elevation_deg=5.0))[0] == pytest.approx((1.0, 0.58, 0.15), abs=0.01)
+    assert daylight.air_mass(90.0) == pytest.approx(1.0, abs=1e-3) and 37 < daylight.air_mass(0.0) < 39
+    assert daylight.sun_lamp(Lighting(sun_elevation_deg=30.0, sun_strength=0.05, night=True)) == (daylight.MOON_RGB, 0.05)

@@ -259,9 +259,8 @@ def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
     sun_dir = Vector(light.sun_direction().tolist())
     if light.sun_strength > 0 and light.sun_elevation_deg > 0:
         bpy_sun = bpy.data.lights.new("sun", "SUN")
-        bpy_sun.energy = light.sun_strength
+        bpy_sun.color, bpy_sun.energy = daylight.sun_lamp(light)  # sunlight through the air at its elevation, or the moon
         bpy_sun.angle = math.radians(0.53)
-        bpy_sun.color = daylight.MOON_RGB if light.night else daylight.SUN_RGB
         bpy_sun_obj = bpy.data.objects.new("sun", bpy_sun)
         # A sun shines along its local -Z, so its +Z points at the sun.
         bpy_sun_obj.rotation_euler = sun_dir.to_track_quat("Z", "Y").to_euler()
