@@ -28,7 +28,7 @@ import shutil
 import subprocess
 import tempfile
 import xml.etree.ElementTree as ET
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
@@ -322,26 +322,34 @@ def _interpolate(a: _Snapshot, b: _Snapshot, w: float, time_s: float) -> Traffic
     return TrafficState(time_s, _blend(a.vehicles, b.vehicles, w), _blend(a.persons, b.persons, w), dict(a.signals))
 
 
+def _with(state, **changes):
+    """A frozen state's copy with some fields changed. dataclasses.replace re-runs __init__
+    through the field list: 10 µs a copy against 2 µs, and the city copies ~1,000 a frame."""
+    copy = object.__new__(type(state))
+    copy.__dict__.update(state.__dict__, **changes)
+    return copy
+
+
 def _blend(a: dict, b: dict, w: float) -> list:
     """Vehicles or persons (both carry position, yaw and speed) between two steps."""
+    keys = sorted(a.keys() | b.keys())
+    both = [key for key in keys if key in a and key in b]
+    # Everyone's position in one array operation; each state gets a (read-only) row of it.
+    positions = iter(_lerp(np.array([a[key].position_m for key in both]).reshape(-1, 3),
+                           np.array([b[key].position_m for key in both]).reshape(-1, 3), w))
     out = []
-    for key in sorted(a.keys() | b.keys()):
+    for key in keys:
         sa, sb = a.get(key), b.get(key)
         if sa is None or sb is None:
             out.append(sa or sb)
+            continue
+        if isinstance(sa, PersonState):
+            walked = {"walked_m": (1.0 - w) * sa.walked_m + w * sb.walked_m}
         else:
-            if isinstance(sa, PersonState):
-                walked = {"walked_m": (1.0 - w) * sa.walked_m + w * sb.walked_m}
-            else:
-                walked = {"odometer_m": (1.0 - w) * sa.odometer_m + w * sb.odometer_m,
-                          "yaw_rate_rps": (1.0 - w) * sa.yaw_rate_rps + w * sb.yaw_rate_rps}
-            out.append(replace(
-                sa,
-                position_m=_lerp(sa.position_m, sb.position_m, w),
-                yaw_rad=_lerp_yaw(sa.yaw_rad, sb.yaw_rad, w),
-                speed_mps=(1.0 - w) * sa.speed_mps + w * sb.speed_mps,
-                **walked,
-            ))
+            walked = {"odometer_m": (1.0 - w) * sa.odometer_m + w * sb.odometer_m,
+                      "yaw_rate_rps": (1.0 - w) * sa.yaw_rate_rps + w * sb.yaw_rate_rps}
+        out.append(_with(sa, position_m=next(positions), yaw_rad=_lerp_yaw(sa.yaw_rad, sb.yaw_rad, w),
+                         speed_mps=(1.0 - w) * sa.speed_mps + w * sb.speed_mps, **walked))
     return out
 
 

@@ -7,7 +7,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from mss_client import geometry
 from mss_server.world.kinematics import PathFollower, SplineFollower
 from scenes import people
 from scenes.people import gait
@@ -59,10 +58,10 @@ def vehicle_joints(rig: WheelRig | None, odometer_m: float, yaw_rate_rps: float,
     bicycle-model angle atan(wheelbase · yaw rate / speed) of the vehicle's turn."""
     if rig is None:
         return {}
-    spin = odometer_m / rig.radius_m
     steer = math.atan(rig.wheelbase_m * yaw_rate_rps / max(speed_mps, 1.0))
-    steer = max(-MAX_STEER_RAD, min(MAX_STEER_RAD, steer))
-    return {**{j: spin for j in rig.spin}, **{j: steer for j in rig.steer}}
+    joints = dict.fromkeys(rig.spin, odometer_m / rig.radius_m)
+    joints.update(dict.fromkeys(rig.steer, max(-MAX_STEER_RAD, min(MAX_STEER_RAD, steer))))
+    return joints
 
 
 def vehicle_lamps(braking: bool, blinker: int, sim_time_s: float) -> frozenset[str]:
@@ -75,7 +74,22 @@ def vehicle_lamps(braking: bool, blinker: int, sim_time_s: float) -> frozenset[s
 
 def _yaw_pose(position: np.ndarray, yaw_rad: float) -> np.ndarray:
     c, s = math.cos(yaw_rad), math.sin(yaw_rad)
-    return geometry.pose(np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]]), position)
+    x, y, z = position
+    return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
+
+
+def _yaw_poses(positions_m: np.ndarray, yaws_rad: np.ndarray, speeds_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Many entities' poses (N×4×4) and velocities (N×3) from positions, headings and speeds in a
+    few array operations: one 4×4 per entity cost more than the rest of the world's bookkeeping."""
+    n = len(yaws_rad)
+    c, s = np.cos(yaws_rad), np.sin(yaws_rad)
+    poses = np.zeros((n, 4, 4))
+    poses[:, 0, 0], poses[:, 0, 1], poses[:, 1, 0], poses[:, 1, 1] = c, -s, s, c
+    poses[:, 2, 2] = poses[:, 3, 3] = 1.0
+    poses[:, :3, 3] = positions_m
+    velocities = np.zeros((n, 3))
+    velocities[:, 0], velocities[:, 1] = c * speeds_mps, s * speeds_mps
+    return poses, velocities
 
 
 class InstanceIds:
@@ -154,12 +168,16 @@ class World:
             traffic = self._traffic.state_at(sim_time_s)
             signals = dict(traffic.signals)
             by_name = {e.name: e for e in self.spec.entities}
-            for v in traffic.vehicles:
+            vehicles = traffic.vehicles
+            n = len(vehicles)
+            poses, velocities = _yaw_poses(np.array([v.position_m for v in vehicles], dtype=float).reshape(n, 3),
+                                           np.fromiter((v.yaw_rad for v in vehicles), float, n),
+                                           np.fromiter((v.speed_mps for v in vehicles), float, n))
+            for v, pose, velocity in zip(vehicles, poses, velocities):
                 named = self._named_vehicles.get(v.id)
                 name = named or f"vehicle.{v.id}"
                 iid = by_name[named].instance_id if named else self._ids.of(name)
-                heading = np.array([math.cos(v.yaw_rad), math.sin(v.yaw_rad), 0.0])
-                states[name] = EntityState(name, iid, v.class_name, _yaw_pose(v.position_m, v.yaw_rad), heading * v.speed_mps, template=v.template,
+                states[name] = EntityState(name, iid, v.class_name, pose, velocity, template=v.template,
                                            joints=vehicle_joints(self._rigs.get(v.template), v.odometer_m, v.yaw_rate_rps, v.speed_mps),
                                            lane_id=v.lane_id, lamps=vehicle_lamps(v.braking, v.blinker, sim_time_s), anomaly=v.anomaly)
                 saddle = SADDLES.get(v.template)
@@ -177,23 +195,28 @@ class World:
         """Walkers of the crowd and the traffic as people. Who they are follows from their
         name; their gait from the distance they walked (summed per simulator step, so the
         same whichever instants are asked for), all walkers' in one vectorised call."""
+        if not walkers:
+            return {}
         looks = [self._look(name) for name, _, _ in walkers]
         names, angles = gait.walk_many([2 * math.pi * p.walked_m / look.stride_m for (_, p, _), look in zip(walkers, looks)],
                                        [p.speed_mps for _, p, _ in walkers], [look.legs for look in looks],
                                        [look.pull_suitcase for look in looks], [look.phone for look in looks])
+        n = len(walkers)
+        positions = np.array([p.position_m for _, p, _ in walkers], dtype=float).reshape(n, 3)
+        positions[:, 2] += np.fromiter((lift for _, _, lift in walkers), float, n)
+        poses, velocity = _yaw_poses(positions, np.fromiter((p.yaw_rad for _, p, _ in walkers), float, n),
+                                     np.fromiter((p.speed_mps for _, p, _ in walkers), float, n))
         out = {}
-        for (name, person, lift_m), look, row in zip(walkers, looks, angles.tolist()):
-            heading = np.array([math.cos(person.yaw_rad), math.sin(person.yaw_rad), 0.0])
-            position = np.asarray(person.position_m, dtype=float) + [0.0, 0.0, lift_m]
-            pose, joints = _yaw_pose(position, person.yaw_rad), dict(zip(names, row))
+        for (name, person, _), look, row, pose, v in zip(walkers, looks, angles.tolist(), poses, velocity):
+            joints = dict(zip(names, row))
             anomaly = getattr(person, "anomaly", "")
             if anomaly == "falls":
                 pose, joints = _fallen(pose, joints, look, gait.fall_fraction(person.anomaly_elapsed_s, person.anomaly_duration_s))
             elif getattr(person, "linger_goal", "") in self._seats:
                 seat = self._seats[person.linger_goal]
                 pose, joints = _seated(pose, joints, look, seat, gait.sit_fraction(person.linger_elapsed_s, person.linger_left_s))
-            out[name] = EntityState(name, self._ids.of(name), "person", pose, heading * person.speed_mps,
-                                    template=look.template, joints=joints, lane_id=getattr(person, "lane_id", ""), anomaly=anomaly)
+            out[name] = EntityState(name, self._ids.of(name), "person", pose, v, template=look.template, joints=joints,
+                                    lane_id=getattr(person, "lane_id", ""), anomaly=anomaly)
         return out
 
     def _rider(self, name: str, vehicle: EntityState, saddle, odometer_m: float) -> EntityState:
