@@ -246,9 +246,9 @@ def rasterise_outline(uv: np.ndarray, faces: np.ndarray, face_across: np.ndarray
     t = (row - p[seg, 1]) / (q[seg, 1] - p[seg, 1])
     x = p[seg, 0] + t * (q[seg, 0] - p[seg, 0])
     col = np.clip(np.ceil(x - x0), 0, w).astype(np.intp)  # the first pixel centre at or right of the crossing
-    direction = np.where(q[seg, 1] > p[seg, 1], 1, -1)
-    events = np.zeros(h * (w + 1), dtype=np.int64)
-    np.add.at(events, (row - y0) * (w + 1) + col, direction)
+    direction = np.where(q[seg, 1] > p[seg, 1], 1.0, -1.0)
+    # Sums of ±1 (exact in float64); bincount is several times faster than np.add.at.
+    events = np.bincount((row - y0) * (w + 1) + col, weights=direction, minlength=h * (w + 1))
     winding = np.cumsum(events.reshape(h, w + 1), axis=1)[:, :w]
     return winding != 0
 

@@ -22,7 +22,7 @@ import numpy as np
 from mss_server.world import EntityState
 from scenes.people import COCO_KEYPOINTS, JOINTS_3D, PersonModel
 
-_FACE = {k for k, name in enumerate(COCO_KEYPOINTS) if name in ("nose", "left_eye", "right_eye", "left_ear", "right_ear")}
+_FACE_MASK = np.array([name in ("nose", "left_eye", "right_eye", "left_ear", "right_ear") for name in COCO_KEYPOINTS])
 
 Projector = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]  # world N×3 → (pixels N×2, in front N)
 
@@ -47,15 +47,18 @@ def keypoints_px(model: PersonModel, entity: EntityState, instance: np.ndarray, 
     uv, in_front = project(keypoints)
     H, W = instance.shape
     helmet = "helmet" in model.identity.accessories  # its shell hides the face's points (they lie inside it)
-    out = []
-    for k in range(len(keypoints)):
-        if not in_front[k] or not np.isfinite(uv[k]).all():
-            out.append((0.0, 0.0, 0))
-            continue
-        u, v = float(uv[k, 0]), float(uv[k, 1])
-        col, row = int(round(u)), int(round(v))
-        seen = 0 <= col < W and 0 <= row < H and int(instance[row, col]) == entity.instance_id
-        if seen and k in _FACE:  # on the camera's side of the head, and no helmet over it?
-            seen = not helmet and float(np.dot(keypoints[k] - head, camera_centre_m - head)) > 0.0
-        out.append((u, v, 2 if seen else 1))
+    # All 17 at once (a loop over them was a quarter of the ground truth's time in the hall).
+    placed = np.asarray(in_front, dtype=bool) & np.isfinite(uv).all(axis=1)
+    uv = np.where(placed[:, None], uv, 0.0)
+    # The nearest pixel (half to even, as round()); clipped first so that far-off points stay off the image as integers.
+    col = np.rint(np.clip(uv[:, 0], -1.0, W)).astype(np.intp)
+    row = np.rint(np.clip(uv[:, 1], -1.0, H)).astype(np.intp)
+    inside = placed & (col >= 0) & (col < W) & (row >= 0) & (row < H)
+    seen = np.zeros(len(uv), dtype=bool)
+    seen[inside] = instance[row[inside], col[inside]] == entity.instance_id
+    # A face's point is seen on the camera's side of the head, and with no helmet over it.
+    facing = (not helmet) & (((keypoints - head) * (camera_centre_m - head)).sum(axis=1) > 0.0)
+    seen &= ~_FACE_MASK | facing
+    flag = np.where(placed, np.where(seen, 2, 1), 0)
+    out = [(u, v, f) for (u, v), f in zip(uv.tolist(), flag.tolist())]
     return out, [tuple(j) for j in joints.tolist()]
