@@ -53,6 +53,7 @@ MAX_PEOPLE = 400
 MAX_VEHICLES = 600
 MAX_PEDESTRIANS = 300
 MAX_CYCLISTS = 100
+MAX_CROWD_STEP_S = 0.05
 CITY_LAYOUT_SEED = 3  # the city's buildings stay where they are; the seed varies who is in it
 WET_ROAD_ROUGHNESS = 0.08  # a film of water: near-mirror asphalt in Cycles and EEVEE
 # An overcast sky: no direct sun, a brighter grey sky (measured nothing; a look, like the rest).
@@ -108,6 +109,10 @@ class Scenario(StrictModel):
     # The city's junctions per side (4: the shipped 255 m grid). 600 vehicles jam 4 × 4 (about
     # 430 fit on its roads); a larger grid spreads them (docs/scenarios.md).
     city_grid: Annotated[int, Field(ge=2, le=12)] | None = None
+    # The hall's crowd step (JuPedSim's dt, default 0.01 s). 0.02 s runs 400 people 1.6× faster
+    # and pushes discs 3.2 cm into walls against 1.5 cm (docs/scenarios.md, Density); beyond
+    # 0.05 s the integration error grows 5–10× (docs/world_steps.md).
+    crowd_step_s: Annotated[float, Field(gt=0, le=MAX_CROWD_STEP_S)] | None = None
     events: list[ScenarioEvent] = Field(default_factory=list, alias="event")
 
     model_config = {**StrictModel.model_config, "populate_by_name": True}
@@ -127,6 +132,15 @@ class Scenario(StrictModel):
             raise ValueError("the hall has people, not vehicles, cyclists or pedestrians: set population.people")
         if hall and self.city_grid is not None:
             raise ValueError("city_grid is the city's; the hall has a fixed floor plan")
+        if self.crowd_step_s is not None:
+            if not hall:
+                raise ValueError("crowd_step_s is the hall's crowd step; the city's traffic steps at SUMO's 0.1 s")
+            radius = CrowdSpec.model_fields["radius_m"].default
+            for i, e in enumerate(self.events):  # a runner moves farther per step than any walker
+                if e.type == "runs" and e.speed_mps * self.crowd_step_s > radius:
+                    raise ValueError(f"event {i + 1}: a runner at {e.speed_mps} m/s moves {e.speed_mps * self.crowd_step_s:.3f} m "
+                                     f"per crowd step of {self.crowd_step_s} s, more than their radius {radius} m: "
+                                     f"give a smaller crowd_step_s or speed_mps")
         if not hall and p.people:
             raise ValueError("the city has pedestrians, vehicles and cyclists, not people: set population.pedestrians")
         return self
@@ -141,6 +155,8 @@ class Scenario(StrictModel):
             lines.append(f"rig = {_toml(self.rig)}")
         if self.city_grid is not None:
             lines.append(f"city_grid = {self.city_grid}")
+        if self.crowd_step_s is not None:
+            lines.append(f"crowd_step_s = {self.crowd_step_s!r}")
         lines += ["", "[weather]"] + [f"{k} = {_toml(v)}" for k, v in self.weather.model_dump().items()]
         pop = {k: v for k, v in self.population.model_dump().items() if v is not None}
         lines += ["", "[population]"] + [f"{k} = {list(v) if isinstance(v, tuple) else v}" for k, v in pop.items()]
@@ -290,6 +306,8 @@ def _hall(s: Scenario) -> SceneSpec:
         data["agents"] = s.population.people
     if s.population.group_size is not None:
         data["group_size"] = s.population.group_size
+    if s.crowd_step_s is not None:
+        data["step_s"] = s.crowd_step_s
     data["anomalies"] = [CrowdAnomaly(type=e.type, start_s=e.start_s, duration_s=e.duration_s, person=e.entity, speed_mps=e.speed_mps).model_dump()
                          for e in s.events]
     crowd = CrowdSpec(**data)

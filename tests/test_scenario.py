@@ -68,6 +68,27 @@ def test_anomalies_and_population_must_fit_the_scene():
                           .replace('type = "loiters"', 'type = "speeding"'))
 
 
+def test_the_crowd_step_reaches_the_hall_and_round_trips():
+    text = GOOD.replace("seed = 5", "seed = 5\ncrowd_step_s = 0.02")
+    s = sc.parse_scenario(text)
+    assert sc.parse_scenario(s.to_toml()) == s
+    assert sc.build(s).crowd.step_s == 0.02
+    assert sc.build(sc.parse_scenario(GOOD)).crowd.step_s == 0.01  # unset: the crowd's own default
+
+
+@pytest.mark.parametrize(("change", "message"), [
+    (lambda t: t.replace("seed = 5", "seed = 5\ncrowd_step_s = 0.08"), "field crowd_step_s: Input should be less than or equal to 0.05"),
+    (lambda t: t.replace("seed = 5", "seed = 5\ncrowd_step_s = 0"), "field crowd_step_s: Input should be greater than 0"),
+    # A runner at 6 m/s moves 0.3 m in 0.05 s: more than a person's 0.2 m disc.
+    (lambda t: t.replace("seed = 5", "seed = 5\ncrowd_step_s = 0.05").replace('start_s = 1.0', 'start_s = 1.0\nspeed_mps = 6.0'),
+     "event 1: a runner at 6.0 m/s moves 0.300 m per crowd step of 0.05 s"),
+    (lambda t: 'scene = "city"\ncrowd_step_s = 0.02\n', "crowd_step_s is the hall's crowd step"),
+])
+def test_a_crowd_step_that_cannot_work_is_refused(change, message):
+    with pytest.raises(sc.ScenarioError, match=message.replace("(", r"\(").replace(".", r"\.")):
+        sc.parse_scenario(change(GOOD), "s.toml")
+
+
 def test_rig_path_is_relative_to_the_scenario(tmp_path):
     (tmp_path / "s.toml").write_text(GOOD.replace('seed = 5', 'seed = 5\nrig = "cams.toml"'))
     assert sc.load_scenario(tmp_path / "s.toml").rig == str(tmp_path / "cams.toml")
