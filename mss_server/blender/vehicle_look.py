@@ -128,7 +128,16 @@ class VehicleLook:
             links.new(fresnel.outputs["Fac"], mix.inputs["Fac"])
             links.new(see.outputs["BSDF"], mix.inputs[1])
             links.new(shine.outputs["BSDF"], mix.inputs[2])
-            links.new(mix.outputs["Shader"], nodes.get("Material Output").inputs["Surface"])
+            # Reflect on the way in only. A ray leaving a pane meets its inner face from behind,
+            # where the Fresnel node takes IOR 1/1.5 and reflects totally beyond 42°: side
+            # windows seen at a slant were mirrors from inside, and a bus's cabin was black in
+            # Cycles (mean luma 3 by day) though the sun shone through its windows.
+            geometry = nodes.new("ShaderNodeNewGeometry")
+            way_out = nodes.new("ShaderNodeMixShader")
+            links.new(geometry.outputs["Backfacing"], way_out.inputs["Fac"])
+            links.new(mix.outputs["Shader"], way_out.inputs[1])
+            links.new(see.outputs["BSDF"], way_out.inputs[2])
+            links.new(way_out.outputs["Shader"], nodes.get("Material Output").inputs["Surface"])
             self._paints[key] = m
         return self._paints[key]
 

@@ -14,7 +14,7 @@ from mss_server.renderer import CameraView, RenderPass, RenderQuality
 from mss_server.world import EntityState, WorldState
 from mss_server.world.world import vehicle_joints
 from scenes import vehicles
-from scenes.spec import Box, SceneObject, SceneSpec
+from scenes.spec import Box, EntityTemplate, Lighting, SceneObject, SceneSpec
 
 W, H = 160, 120
 NAMES = ("sedan", "van", "bus", "motorbike", "bicycle")
@@ -89,3 +89,28 @@ def test_each_instance_gets_its_own_plates(renderer):
         plated = [slot.material for slot, part in zip(inst.obj.material_slots, inst.model.geometry.parts) if part.plate]
         assert len(plated) == 2 and plated[0] is plated[1] is inst.plate.material
     assert not np.array_equal(images[7], images[8])
+
+
+def test_a_window_seen_at_a_slant_lets_the_view_through_as_head_on(renderer):
+    """Cycles: a vehicle's pane against a uniform sky, head-on and at 60° incidence. Through
+    clear glass both pass about the same light (Fresnel: 96 % and 91 % per face); the pane's
+    inner face, met from behind, once reflected totally beyond 42° (the Fresnel node's IOR
+    1/1.5 there), so side windows seen at a slant were black and a bus's cabin was dark."""
+    pane = EntityTemplate(name="pane", class_name="car", parts=[vehicles.glass(Box(size_m=(0.05, 2.0, 2.0)))])
+    far = SceneObject(name="far", shape=Box(size_m=(1.0, 1.0, 1.0)), position_m=(0.0, 0.0, -500.0), class_name="other")
+    spec = SceneSpec(name="pane", description="a pane against the sky", objects=[far], templates=[pane],
+                     lighting=Lighting(sun_strength=0.0, sky_rgb=(180, 180, 180), sky_strength=1.0))
+    renderer.load_scene(spec)
+    cycles = RenderQuality(engine="cycles", samples=8)
+
+    def mean_through(incidence_deg: float, with_pane: bool = True) -> float:
+        entities = {"it": EntityState("it", 9, "car", np.eye(4), np.zeros(3), template="pane")} if with_pane else {}
+        renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities=entities))
+        a = math.radians(incidence_deg)
+        eye = (-1.5 * math.cos(a), -1.5 * math.sin(a), 0.0)
+        view = CameraView(name="v", width_px=32, height_px=24, fov_deg=10.0, world_from_camera=geometry.look_at(eye, (0.0, 0.0, 0.0)))
+        return float(renderer.render(view, frozenset({RenderPass.RGB}), cycles).rgb.mean())
+
+    sky, head_on, slant = mean_through(0.0, with_pane=False), mean_through(0.0), mean_through(60.0)
+    assert head_on < 0.9 * sky, (sky, head_on)  # the tint
+    assert slant >= 0.8 * head_on, (sky, head_on, slant)
