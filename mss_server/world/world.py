@@ -78,17 +78,22 @@ def _yaw_pose(position: np.ndarray, yaw_rad: float) -> np.ndarray:
     return np.array([[c, -s, 0.0, x], [s, c, 0.0, y], [0.0, 0.0, 1.0, z], [0.0, 0.0, 0.0, 1.0]])
 
 
-def _yaw_poses(positions_m: np.ndarray, yaws_rad: np.ndarray, speeds_mps: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Many entities' poses (N×4×4) and velocities (N×3) from positions, headings and speeds in a
-    few array operations: one 4×4 per entity cost more than the rest of the world's bookkeeping."""
-    n = len(yaws_rad)
-    c, s = np.cos(yaws_rad), np.sin(yaws_rad)
+def _yaw_poses(states: list, lifts_m: list[float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Poses (N×4×4) and velocities (N×3) of simulator states (vehicles, walkers: anything with
+    position_m, yaw_rad and speed_mps), each raised by its lift, in a few array operations: one
+    4×4 per entity cost more than the rest of the world's bookkeeping."""
+    n = len(states)
+    yaw = np.fromiter((st.yaw_rad for st in states), float, n)
+    speed = np.fromiter((st.speed_mps for st in states), float, n)
+    c, s = np.cos(yaw), np.sin(yaw)
     poses = np.zeros((n, 4, 4))
     poses[:, 0, 0], poses[:, 0, 1], poses[:, 1, 0], poses[:, 1, 1] = c, -s, s, c
     poses[:, 2, 2] = poses[:, 3, 3] = 1.0
-    poses[:, :3, 3] = positions_m
+    poses[:, :3, 3] = np.array([st.position_m for st in states], dtype=float).reshape(n, 3)
+    if lifts_m is not None:
+        poses[:, 2, 3] += np.asarray(lifts_m, dtype=float)
     velocities = np.zeros((n, 3))
-    velocities[:, 0], velocities[:, 1] = c * speeds_mps, s * speeds_mps
+    velocities[:, 0], velocities[:, 1] = c * speed, s * speed
     return poses, velocities
 
 
@@ -168,12 +173,8 @@ class World:
             traffic = self._traffic.state_at(sim_time_s)
             signals = dict(traffic.signals)
             by_name = {e.name: e for e in self.spec.entities}
-            vehicles = traffic.vehicles
-            n = len(vehicles)
-            poses, velocities = _yaw_poses(np.array([v.position_m for v in vehicles], dtype=float).reshape(n, 3),
-                                           np.fromiter((v.yaw_rad for v in vehicles), float, n),
-                                           np.fromiter((v.speed_mps for v in vehicles), float, n))
-            for v, pose, velocity in zip(vehicles, poses, velocities):
+            poses, velocities = _yaw_poses(traffic.vehicles)
+            for v, pose, velocity in zip(traffic.vehicles, poses, velocities):
                 named = self._named_vehicles.get(v.id)
                 name = named or f"vehicle.{v.id}"
                 iid = by_name[named].instance_id if named else self._ids.of(name)
@@ -201,11 +202,7 @@ class World:
         names, angles = gait.walk_many([2 * math.pi * p.walked_m / look.stride_m for (_, p, _), look in zip(walkers, looks)],
                                        [p.speed_mps for _, p, _ in walkers], [look.legs for look in looks],
                                        [look.pull_suitcase for look in looks], [look.phone for look in looks])
-        n = len(walkers)
-        positions = np.array([p.position_m for _, p, _ in walkers], dtype=float).reshape(n, 3)
-        positions[:, 2] += np.fromiter((lift for _, _, lift in walkers), float, n)
-        poses, velocity = _yaw_poses(positions, np.fromiter((p.yaw_rad for _, p, _ in walkers), float, n),
-                                     np.fromiter((p.speed_mps for _, p, _ in walkers), float, n))
+        poses, velocity = _yaw_poses([p for _, p, _ in walkers], [lift for _, _, lift in walkers])
         out = {}
         for (name, person, _), look, row, pose, v in zip(walkers, looks, angles.tolist(), poses, velocity):
             joints = dict(zip(names, row))
