@@ -24,6 +24,7 @@ import math
 
 import numpy as np
 
+from scenes.colour import srgb_decode
 from scenes.spec import Lighting
 
 MOON_RGB = (0.6, 0.7, 1.0)
@@ -120,9 +121,7 @@ def sky_irradiance(lighting: Lighting) -> np.ndarray:
     every direction gives π·L)."""
     if lighting.physical_sky:
         return physical_sky_strength(lighting) * sky_irradiance_per_strength(lighting.sun_elevation_deg)
-    c = np.asarray(lighting.sky_rgb, dtype=float) / 255.0
-    linear = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-    return math.pi * linear * lighting.sky_strength
+    return math.pi * srgb_decode(np.asarray(lighting.sky_rgb, dtype=float) / 255.0) * lighting.sky_strength
 
 
 def white_point(lighting: Lighting) -> tuple[float, float, float] | None:

@@ -16,6 +16,7 @@ from mss_server.blender import light_pools
 from mss_server.blender import studio_light as blender_studio_light
 from mss_server.blender.planar_shadows import PlanarShadows
 from scenes import daylight, textures
+from scenes.colour import srgb_decode, srgb_encode
 from scenes.meshes import mesh_for
 from scenes.spec import Lighting, SceneSpec, Shape, Sphere, Texture
 from scenes.studio_light import studio_light_for
@@ -29,16 +30,11 @@ WORKBENCH_TEXTURE_REDUCTION = 2  # Workbench's copy of an albedo has 1/2 the tex
 # What Workbench shows of a non-glowing building surface at night, in linear light (build_scene).
 NIGHT_FACADE_DIM = 0.12
 EXPOSURE_PROPERTY = engines.EXPOSURE_PROPERTY
-# The multiple-scattering sky (without its sun disc) next to a sun lamp of 2–4 W/m²: at 0.3 the
-# sky gives ~12–15 % of a sunlit surface's light, as a clear day's diffuse share; at 1.0 it gave
-# about half and sunlit surfaces looked blue-grey (measured on the texture swatches).
 
 
 def srgb_to_linear(rgb: tuple[int, int, int]) -> tuple[float, float, float]:
     """sRGB bytes → linear floats (Blender's material and world colours are linear)."""
-    c = np.asarray(rgb, dtype=float) / 255.0
-    lin = np.where(c <= 0.04045, c / 12.92, ((c + 0.055) / 1.055) ** 2.4)
-    return tuple(float(x) for x in lin)
+    return tuple(float(x) for x in srgb_decode(np.asarray(rgb, dtype=float) / 255.0))
 
 
 def label_color(instance_id: int) -> tuple[float, float, float, float]:
@@ -148,8 +144,7 @@ class Library:
             pixels = np.ones((h, w, 4), np.float32)
             pixels[..., :3] = half[::-1, :, ::-1] / 255.0  # RGB, rows from the bottom (Blender's order)
             if dim != 1.0:
-                lin = np.where(pixels[..., :3] <= 0.04045, pixels[..., :3] / 12.92, ((pixels[..., :3] + 0.055) / 1.055) ** 2.4) * dim
-                pixels[..., :3] = np.where(lin <= 0.0031308, 12.92 * lin, 1.055 * lin ** (1 / 2.4) - 0.055)
+                pixels[..., :3] = srgb_encode(srgb_decode(pixels[..., :3]) * dim)
             image = bpy.data.images.new(f"workbench_{Path(path).stem}{'_dim' if dim != 1.0 else ''}", w, h, alpha=False)
             image.pixels.foreach_set(pixels.ravel())
             image.pack()
@@ -227,6 +222,19 @@ def new_mesh_object(scene, name, shape, position, rotation_deg, rgb, roughness, 
     return bpy_obj
 
 
+def link_physical_sky(world: bpy.types.World, sun_elevation_deg: float) -> bpy.types.ShaderNode:
+    """Blender's physical sky (multiple scattering) as ``world``'s background colour; the one
+    that scenes use and that sky_probe measures (scenes/daylight.py's table)."""
+    tree = world.node_tree
+    sky = tree.nodes.new("ShaderNodeTexSky")
+    sky.sky_type = "MULTIPLE_SCATTERING"
+    sky.sun_elevation = math.radians(sun_elevation_deg)
+    # The sun is the sun lamp (its shadows, its strength): the sky's own sun disc would light the scene twice.
+    sky.sun_disc = False
+    tree.links.new(sky.outputs["Color"], tree.nodes.get("Background").inputs["Color"])
+    return sky
+
+
 def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
     light: Lighting = spec.lighting
     sky = srgb_to_linear(light.sky_rgb)
@@ -236,14 +244,9 @@ def _build_world(scene: bpy.types.Scene, spec: SceneSpec) -> None:
     background = tree.nodes.get("Background")
     background.inputs["Strength"].default_value = light.sky_strength
     if light.physical_sky:
-        sky_tex = tree.nodes.new("ShaderNodeTexSky")
-        sky_tex.sky_type = "MULTIPLE_SCATTERING"
-        sky_tex.sun_elevation = math.radians(light.sun_elevation_deg)
+        sky_tex = link_physical_sky(bpy_world, light.sun_elevation_deg)
         # Blender's sky measures the sun's rotation from -Y, clockwise; ours from +X, counter-clockwise.
         sky_tex.sun_rotation = math.radians(90.0 - light.sun_azimuth_deg)
-        # The sun is the sun lamp (its shadows, its strength): the sky's own sun disc would light the scene twice.
-        sky_tex.sun_disc = False
-        tree.links.new(sky_tex.outputs["Color"], background.inputs["Color"])
         background.inputs["Strength"].default_value = daylight.physical_sky_strength(light)  # a clear sky's share next to the sun
     else:
         background.inputs["Color"].default_value = (*sky, 1.0)

@@ -10,20 +10,14 @@ import bpy
 import cv2
 import numpy as np
 
-from mss_server.blender import readback
+from mss_server.blender import readback, scene_build
 
 
 def physical_sky_world(sun_elevation_deg: float, strength: float = 1.0) -> bpy.types.World:
     """A world of the physical sky as scene_build makes it (multiple scattering, no sun disc)."""
     world = bpy.data.worlds.new("sky_probe")
-    tree = world.node_tree
-    background = tree.nodes.get("Background")
-    background.inputs["Strength"].default_value = strength
-    sky = tree.nodes.new("ShaderNodeTexSky")
-    sky.sky_type = "MULTIPLE_SCATTERING"
-    sky.sun_elevation = math.radians(sun_elevation_deg)
-    sky.sun_disc = False
-    tree.links.new(sky.outputs["Color"], background.inputs["Color"])
+    world.node_tree.nodes.get("Background").inputs["Strength"].default_value = strength
+    scene_build.link_physical_sky(world, sun_elevation_deg)
     return world
 
 

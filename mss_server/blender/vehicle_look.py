@@ -16,6 +16,7 @@ import cv2
 import numpy as np
 
 from mss_server.blender import scene_build
+from scenes.colour import srgb_decode
 from scenes.meshes import EntityModel
 from scenes.spec import Box, EntityPart
 from scenes.vehicles import plate_text
@@ -175,7 +176,7 @@ class VehicleLook:
         if text == plate.text:
             return
         rgb = plate_image(text)[::-1].astype(np.float32) / 255.0  # Blender's rows go bottom-up
-        linear = np.where(rgb <= 0.04045, rgb / 12.92, ((rgb + 0.055) / 1.055) ** 2.4) if plate.image.colorspace_settings.name != "sRGB" else rgb
+        linear = srgb_decode(rgb) if plate.image.colorspace_settings.name != "sRGB" else rgb
         rgba = np.concatenate([linear, np.ones((*linear.shape[:2], 1), np.float32)], axis=2)
         plate.image.pixels.foreach_set(rgba.ravel())
         plate.image.update()
