@@ -68,7 +68,7 @@ def cost(renderer: BlenderRenderer, reps: int) -> list[dict]:
                 both.append(ms)
                 gt._state_key = None  # the posed models are computed once per tick: count them in every frame
                 cpu0 = time.process_time()
-                ms, objects = _ms(lambda: gt.objects(view, state, out.instance))
+                ms, objects = _ms(lambda: gt.objects(view, state, out.instance, out.coarse_ids))
                 truth_cpu.append((time.process_time() - cpu0) * 1e3)
                 truth.append(ms)
             row = {"scene": scene, "camera": name, "entities": len(state.entities), "objects": len(objects),

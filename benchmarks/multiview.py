@@ -89,7 +89,7 @@ def measure_scene(name: str, counts: list[int], w: int, h: int, repeats: int) ->
             def batch_gt():
                 outs = renderer.render_many([(v, RGB_GT, QUALITY) for v in views])
                 for v, o in zip(views, outs):
-                    gt.objects(v, state, o.instance)
+                    gt.objects(v, state, o.instance, o.coarse_ids)
 
             variants = {
                 "bare": lambda: [renderer.bare_render_ms(v, QUALITY) for v in views],
@@ -150,7 +150,7 @@ def profile_instant(renderer, world, gt, spec, w: int, h: int, repeats: int, n: 
         outs = renderer.render_many([(v, RGB_GT, QUALITY) for v in views])
         t3 = time.perf_counter()
         for v, o in zip(views, outs):
-            gt.objects(v, state, o.instance)
+            gt.objects(v, state, o.instance, o.coarse_ids)
         t4 = time.perf_counter()
         for o in outs:
             cv2.imencode(".jpg", o.rgb[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY, 90])

@@ -184,7 +184,7 @@ def scene_frames(renderer, name: str, quality: RenderQuality, instants_s, width_
             views += walker_views(state, walker_views_per_instant, width_px, height_px, seed=int(t * 10))
             for view in views:
                 r = renderer.render(view, frozenset({RenderPass.RGB, RenderPass.INSTANCE}), quality)
-                truths = [o for o in gt.objects(view, state, r.instance) if o.class_name == "person" and o.box_px]
+                truths = [o for o in gt.objects(view, state, r.instance, r.coarse_ids) if o.class_name == "person" and o.box_px]
                 eligible = [o.box_px for o in truths if o.box_px[3] - o.box_px[1] >= min_height_px and o.visible_fraction >= MIN_VISIBLE and o.truncation == 0]
                 ignored = [o.box_px for o in truths if o.box_px not in eligible]
                 out.append((r.rgb, eligible, ignored))

@@ -66,14 +66,15 @@ def measure(reps: int = 5) -> dict:
             t0 = time.perf_counter()
             renderer.set_world_state(later)  # every person re-posed
             pose_ms = (time.perf_counter() - t0) * 1e3
-            instance = renderer.render(view, frozenset({RenderPass.INSTANCE}), quality).instance
+            labels = renderer.render(view, frozenset({RenderPass.INSTANCE}), quality)
+            instance, coarse = labels.instance, labels.coarse_ids
             gt_ms = {}
             for kind in ("boxes", "people"):
                 gt = GroundTruth(spec)
                 s = _variant(later, kind)
-                gt.objects(view, s, instance)
+                gt.objects(view, s, instance, coarse)
                 t0 = time.perf_counter()
-                gt.objects(view, WorldState(s.tick + 1, s.sim_time_s, s.entities, s.signals), instance)
+                gt.objects(view, WorldState(s.tick + 1, s.sim_time_s, s.entities, s.signals), instance, coarse)
                 gt_ms[kind] = (time.perf_counter() - t0) * 1e3
             med = {k: statistics.median(v) for k, v in times.items()}
             row = {"scene": scene, "camera": camera, "people": sum(e.class_name == "person" for e in state.entities.values()),

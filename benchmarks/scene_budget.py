@@ -4,9 +4,9 @@
 
 Budget (issue 13): a hall frame ≤ 60 ms and a city frame ≤ 120 ms with Workbench (the fast
 preset, no anti-aliasing), Cycles ≤ 20× that. Prints a Markdown table. ``--compare`` also
-times each frame with every entity given to Blender at full detail (no frustum culling: the
-code before it) and with far people drawn coarse (PeoplePool.level_of_detail), interleaved
-with the normal call, so the three share the machine's load.
+times each frame with every entity given to Blender at full detail (no frustum culling, no
+level of detail: the code before both) and culled but with far people at full detail (no
+PeoplePool.level_of_detail), interleaved with the normal call, so the three share the load.
 """
 
 from __future__ import annotations
@@ -52,8 +52,8 @@ def measure(cycles: bool = False, reps: int = 5, dense: bool = False, compare: b
             quality = RenderQuality(engine="workbench", samples=1)
             renderer.bare_render_ms(view, quality)
             row = {"scene": name, "camera": camera, "people": sum(e.class_name == "person" for e in state.entities.values()), "objects": renderer.visible_mesh_objects(), "budget_ms": budget}
-            if compare:  # every entity at full detail / culled (the default) / culled and far people coarse
-                variants = {"full_detail_ms": (False, False), "workbench_ms": (True, False), "lod_ms": (True, True)}
+            if compare:  # every entity at full detail / culled / culled and far people coarse (the default)
+                variants = {"full_detail_ms": (False, False), "culled_ms": (True, False), "workbench_ms": (True, True)}
                 times = {k: [] for k in variants}
                 for key, (on, lod) in variants.items():
                     renderer.set_culling(on, lod)
@@ -79,7 +79,7 @@ def measure(cycles: bool = False, reps: int = 5, dense: bool = False, compare: b
 
 COLUMNS = [("scene", "scene", ""), ("camera", "camera", ""), ("people", "people", "d"), ("objects", "objects", "d"), ("Workbench RGB (ms)", "workbench_ms", ".0f"),
            ("label pass (ms)", "labels_ms", ".0f"), ("budget (ms)", "budget_ms", "d")]
-COMPARE_COLUMNS = [("every entity, full detail (ms)", "full_detail_ms", ".0f"), ("+ far people coarse (ms)", "lod_ms", ".0f")]
+COMPARE_COLUMNS = [("every entity, full detail (ms)", "full_detail_ms", ".0f"), ("culled, far people at full detail (ms)", "culled_ms", ".0f")]
 CYCLES_COLUMNS = [("Cycles 4 spp (ms)", "cycles_4spp_ms", ".0f"), ("Cycles 1 spp + denoise (ms)", "cycles_1spp_denoise_ms", ".0f"),
                   ("Cycles budget (ms)", "cycles_budget_ms", "d")]
 

@@ -263,13 +263,21 @@ class GroundTruth:
         self._rest_boxes = {name: (m.vertices.min(axis=0).astype(float), m.vertices.max(axis=0).astype(float))
                             for name, m in self.models.items() if not m.joints}
         self._state_key: tuple | None = None
-        self._posed: dict[str, tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # per state: vertices, lo, hi
+        self._posed: dict[tuple[str, bool], tuple[np.ndarray, np.ndarray, np.ndarray]] = {}  # per state: vertices, lo, hi
         self._missing: set[str] = set()
+        # The people the frame being measured drew by their far stand-in (RenderOutput.coarse_ids).
+        self._coarse: frozenset[int] = frozenset()
 
-    def _shape_of(self, template: str) -> _Shape:
-        shape = self._shapes.get(template)
+    def _drawn(self, entity: EntityState) -> tuple[str, bool]:
+        """(template, whether the frame drew the entity's far stand-in instead of its model)."""
+        return entity.template, entity.instance_id in self._coarse and isinstance(self.models[entity.template], PersonModel)
+
+    def _shape_of(self, entity: EntityState) -> _Shape:
+        key = self._drawn(entity)
+        shape = self._shapes.get(key)
         if shape is None:
-            shape = self._shapes[template] = _split(self.models[template])
+            model = self.models[entity.template]
+            shape = self._shapes[key] = _split(model.far if key[1] else model)
         return shape
 
     # -- the posed models of one world state, shared by every camera of the tick ----------
@@ -288,12 +296,15 @@ class GroundTruth:
         return lo, hi
 
     def _posed_vertices(self, entity: EntityState) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        cached = self._posed.get(entity.name)
+        coarse = self._drawn(entity)[1]
+        cached = self._posed.get((entity.name, coarse))
         if cached is None:
             model = self.models[entity.template]
+            if coarse:
+                model = model.far
             local = model.posed(entity.joints) if entity.joints else model.vertices
             local = local.astype(float)
-            cached = self._posed[entity.name] = (local, local.min(axis=0), local.max(axis=0))
+            cached = self._posed[entity.name, coarse] = (local, local.min(axis=0), local.max(axis=0))
         return cached
 
     def _use_state(self, state: WorldState) -> None:
@@ -303,11 +314,15 @@ class GroundTruth:
             self._posed = {}
 
     # -- one frame ------------------------------------------------------------------------
-    def objects(self, view: CameraView, state: WorldState, instance: np.ndarray) -> list[ObjectTruth]:
-        """The ground truth of every entity in ``view`` (``instance``: its H×W uint32 pass)."""
+    def objects(self, view: CameraView, state: WorldState, instance: np.ndarray,
+                coarse_ids: frozenset[int] = frozenset()) -> list[ObjectTruth]:
+        """The ground truth of every entity in ``view`` (``instance``: its H×W uint32 pass;
+        ``coarse_ids``: the people that pass drew by their far stand-in, whose silhouettes and
+        boxes are then measured on it, as drawn — their keypoints and joints stay the model's)."""
         if instance.shape != (view.height_px, view.width_px):
             raise ValueError(f"instance pass is {instance.shape}, the view {view.height_px}×{view.width_px}")
         self._use_state(state)
+        self._coarse = frozenset(coarse_ids)
         W, H = view.width_px, view.height_px
         K = view.K
         fx, fy, cx, cy = K[0, 0], K[1, 1], K[0, 2], K[1, 2]
@@ -351,7 +366,7 @@ class GroundTruth:
             inside = box[0] >= -0.5 and box[1] >= -0.5 and box[2] <= W - 0.5 and box[3] <= H - 0.5
             if inside:
                 truncation = 0.0
-            elif self._shape_of(entity.template).closed_faces is not None:
+            elif self._shape_of(entity).closed_faces is not None:
                 truncation = self._raster_truncation(entity, box, K, R_wc, C, near, W, H)
             else:
                 truncation = _truncation(self._silhouette_polygons(entity, K, R_wc, C, near), W, H)
@@ -414,12 +429,14 @@ class GroundTruth:
         kp, joints = keypoints.keypoints_px(model, entity, instance, pinhole, T[:3, 3])
         return {"identity": model.identity.identity, "keypoints_px": kp, "joints_m": joints, "attributes": model.attributes()}
 
-    def silhouette(self, view: CameraView, state: WorldState, name: str) -> np.ndarray:
-        """The H×W mask of the pixels entity ``name`` would cover in ``view`` if nothing hid it."""
+    def silhouette(self, view: CameraView, state: WorldState, name: str, coarse: bool = False) -> np.ndarray:
+        """The H×W mask of the pixels entity ``name`` would cover in ``view`` if nothing hid it
+        (``coarse``: a person drawn by their far stand-in)."""
         self._use_state(state)
         entity = state.entities[name]
         if self._model_of(entity) is None:
             return np.zeros((view.height_px, view.width_px), dtype=bool)
+        self._coarse = frozenset({entity.instance_id}) if coarse else frozenset()
         T = view.world_from_camera
         (canvas,) = self._rasterise([entity], [(0, 0, view.width_px, view.height_px)], view.K, T[:3, :3], T[:3, 3], view.near_m)
         return canvas
@@ -437,7 +454,7 @@ class GroundTruth:
         out: list[np.ndarray | None] = [None] * len(entities)
         rest = []
         for k, (entity, roi) in enumerate(zip(entities, rois)):
-            shape = self._shape_of(entity.template)
+            shape = self._shape_of(entity)
             if shape.closed_faces is not None:
                 cam = self._camera_vertices(entity, R_wc, C)
                 if cam[:, 2].min() >= near:
@@ -459,7 +476,7 @@ class GroundTruth:
         segments, segment_piece, piece_item = [], [], []
         n_pieces = 0
         for i, (entity, (x0, y0, x1, y1)) in enumerate(zip(entities, rois)):
-            shape = self._shape_of(entity.template)
+            shape = self._shape_of(entity)
             piece_count = len(shape.piece_first_edge)
             piece_item.append(np.full(piece_count, i, dtype=np.intp))
             if x1 <= x0 or y1 <= y0:
@@ -495,7 +512,7 @@ class GroundTruth:
         """Convex polygons (pixel coordinates) whose union is the entity's unoccluded silhouette."""
         cam = self._camera_vertices(entity, R_wc, C)
         polygons = []
-        for vertices in self._shape_of(entity.template).piece_vertices:  # closed meshes: _raster_truncation
+        for vertices in self._shape_of(entity).piece_vertices:  # closed meshes: _raster_truncation
             piece = cam[vertices]
             if piece[:, 2].max() < near:
                 continue

@@ -114,6 +114,9 @@ class RenderOutput:
     depth: np.ndarray | None = None
     # Milliseconds per stage, e.g. {"rgb_render": 12.1, "rgb_readback": 0.6, ...}.
     timings_ms: dict[str, float] = field(default_factory=dict)
+    # Instance ids of the people the label pass drew by their far stand-in (PersonModel.far):
+    # ground truth measures the same mesh for them (GroundTruth.objects).
+    coarse_ids: frozenset[int] = frozenset()
 
     def passes(self) -> dict[RenderPass, np.ndarray]:
         return {p: a for p in RenderPass if (a := getattr(self, p.value)) is not None}

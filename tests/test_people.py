@@ -164,9 +164,42 @@ def _one_per_build_and_skin() -> list:
 
 def _body_corner_px(m) -> tuple[np.ndarray, np.ndarray]:
     """The body's faces' corner UVs in atlas pixels (x, row from the top), and their regions."""
-    base = body.base_bodies()[body.BUILD_INDEX[m.identity.build]]
+    base = (body.far_bodies() if m.is_far else body.base_bodies())[body.BUILD_INDEX[m.identity.build]]
     uv = m.corner_uv[:len(base.faces)].astype(np.float64)
     return np.stack([uv[..., 0] * model_mod.ATLAS_PX, (1.0 - uv[..., 1]) * model_mod.ATLAS_PX], axis=-1), base.face_region
+
+
+def test_every_far_body_is_one_closed_surface_of_30_percent_of_the_triangles():
+    for base, far in zip(body.base_bodies(), body.far_bodies()):
+        mesh = trimesh.Trimesh(far.vertices, far.faces, process=False)
+        assert mesh.is_watertight and mesh.euler_number == 2 and mesh.volume > 0, base.build.name
+        assert len(far.faces) == body.FAR_FACES
+        np.testing.assert_allclose(far.weight.sum(axis=1), 1.0)
+
+
+@pytest.mark.parametrize("ident", IDS[:6])
+def test_the_far_stand_in_is_the_same_person_with_a_third_of_the_triangles(ident):
+    """Closed pieces (ground truth's outline rasteriser needs them), skinned like the full
+    model (the same rest pose, and posed it stays on the posed full surface), keypoints the
+    model's own, and its texture coordinates in the same atlas rectangles."""
+    from scipy.spatial import cKDTree
+
+    m = people.person_model(ident)
+    far = m.far
+    assert far.far is far and far.is_far and not m.is_far
+    assert 0.25 * len(m.faces) <= len(far.faces) <= 0.35 * len(m.faces)
+    pose = gait.walk(0.4, 1.3, m.legs)
+    posed = far.posed(pose)
+    assert trimesh.Trimesh(posed, far.faces, process=False).is_watertight
+    surface = trimesh.sample.sample_surface(trimesh.Trimesh(m.posed(pose), m.faces, process=False), 60000, seed=1)[0]
+    gap_m = cKDTree(surface).query(posed)[0]
+    assert np.percentile(gap_m, 95) < 0.012 and gap_m.max() < 0.03, (np.percentile(gap_m, 95), gap_m.max())
+    np.testing.assert_allclose(far.coco_keypoints(pose), m.coco_keypoints(pose), atol=0.01)  # same skeleton; face points snapped to its own surface
+    corners, region = _body_corner_px(far)
+    for r, name in enumerate(body.REGIONS):
+        x0, y0, w, h = model_mod.RECTS[name]
+        c = corners[region == r]
+        assert (c[..., 0] >= x0 + 0.5 - 1e-4).all() and (c[..., 0] <= x0 + w - 0.5 + 1e-4).all(), name
 
 
 def test_every_body_face_samples_only_its_own_regions_rectangle():
@@ -327,6 +360,26 @@ def test_keypoints_in_the_silhouette_and_occluded_ones_marked_1():
     kp4, _ = keypoints_px(rider, back, instance, project, T[:3, 3])
     face = [COCO_KEYPOINTS.index(n) for n in ("nose", "left_eye", "right_eye", "left_ear", "right_ear")]
     assert all(kp4[k][2] == 1 for k in face) and sum(kp4[k][2] == 2 for k in range(17) if k not in face) >= 8
+
+
+def test_ground_truth_measures_the_far_stand_in_for_the_people_a_frame_drew_so():
+    identity = IDS[4]
+    spec, state, view = _one_person_scene(identity)
+    gt = GroundTruth(spec)
+    coarse = gt.silhouette(view, state, "p", coarse=True)
+    full = gt.silhouette(view, state, "p")
+    assert 0 < np.count_nonzero(coarse ^ full) < 0.1 * full.sum()  # the same person but for edge pixels
+    drawn = np.where(coarse, 7, 0).astype(np.uint32)  # a frame that drew the stand-in
+    (truth,) = gt.objects(view, state, drawn, frozenset({7}))
+    assert truth.visible_px == truth.silhouette_px == coarse.sum()
+    lo, hi = np.nonzero(coarse.any(axis=0))[0][[0, -1]]
+    assert truth.box_px[0] == lo and truth.box_px[2] == hi + 1
+    (measured_full,) = gt.objects(view, state, drawn)  # measured on the wrong mesh: more silhouette than pixels
+    assert measured_full.silhouette_px > measured_full.visible_px
+    assert truth.keypoints_px == measured_full.keypoints_px and truth.joints_m == measured_full.joints_m  # the model's skeleton
+    # Another camera of the same state, drawn at full detail, is measured on the full mesh.
+    (near,) = gt.objects(view, state, np.where(full, 7, 0).astype(np.uint32))
+    assert near.visible_px == near.silhouette_px == full.sum()
 
 
 def test_a_keypoint_behind_the_camera_is_0():

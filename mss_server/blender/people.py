@@ -27,13 +27,17 @@ from scenes.people.texture import atlas
 
 SPARE_OBJECTS = 256
 FABRIC_ROUGHNESS = 0.75
-# Level of detail (PeoplePool.level_of_detail, off until ground truth measures the same mesh):
-# a person whose bounding box spans fewer than FAR_BELOW_PX on screen in every view of a render
-# call is drawn by a copy of their mesh decimated to FAR_FACE_RATIO of its triangles (Blender's
-# collapse, which keeps the texture's seams). Workbench on the CPU pays per triangle; at that
-# size the coarse outline is within a pixel of the full one (tests/blender/test_render_people_lod.py).
-FAR_FACE_RATIO = 0.3
+# Level of detail (PeoplePool.level_of_detail): a person whose bounding box spans fewer than
+# FAR_BELOW_PX on screen in every view of a render call is drawn by their far stand-in
+# (scenes.people PersonModel.far, ~30 % of the triangles, same texture). Workbench on the CPU
+# pays per triangle; at that size the coarse outline is within a pixel of the full one
+# (tests/blender/test_render_people_lod.py), and ground truth measures the stand-in for exactly
+# the people a render call drew so (RenderOutput.coarse_ids).
 FAR_BELOW_PX = 120.0
+# How far the stand-in's surface may stand outside the full mesh's box (5 mm measured over 60
+# identities walking): culling pads the full mesh's box by this, so it never hides a stand-in
+# that would show.
+FAR_MARGIN_M = 0.02
 _CORNER = np.array([[i >> 2 & 1, i >> 1 & 1, i & 1] for i in range(8)])  # which of lo/hi per axis, for a box's 8 corners
 
 
@@ -110,7 +114,7 @@ class _Person:
     world_from_entity: np.ndarray | None = None
     mesh: bpy.types.Mesh | None = None  # the full mesh (obj.data unless the far one is drawn)
     pose: dict | None = None
-    far_mesh: bpy.types.Mesh | None = None  # the decimated copy (FAR_FACE_RATIO), made when first needed
+    far_mesh: bpy.types.Mesh | None = None  # the far stand-in (PersonModel.far), made when first needed
     far_pose_key: tuple | None = None
 
 
@@ -124,16 +128,13 @@ class PeoplePool:
         self._materials: dict[int, bpy.types.Material] = {}
         self.created = 0
         self.culled: list[_Person] = []  # hidden for the render call under way (cull)
-        self.far: list[_Person] = []  # drawn by their decimated mesh in the render call under way
-        self._far_rest: dict[int, tuple[np.ndarray, np.ndarray, bpy.types.Mesh]] = {}  # identity → rest vertices, skin weights, mesh
-        self._decimating: bpy.types.Scene | None = None
+        self.far: list[_Person] = []  # drawn by their far stand-in in the render call under way
         self._shadow_object: bpy.types.Object | None = None  # every person's planar shadow (_cast_shadows)
         self._shadow_layout: tuple = ()
         self._contact_blob = contact_blob()  # under overhead lamps (planar_shadows.CONTACT_RINGS)
-        # Off by default: ground truth (mss_server/ground_truth.py) measures the full mesh, so a
-        # far copy's silhouette would miss the labels' exact agreement by edge pixels. On, it
-        # saves a fifth of a 200-person hall frame (docs/people.md).
-        self.level_of_detail = False
+        # On: far people drawn by their stand-in (FAR_BELOW_PX); ground truth measures the same
+        # (coarse_ids). Off draws everyone at full detail (benchmarks compare the two).
+        self.level_of_detail = True
 
     # -- the look of an identity ---------------------------------------------------------------
     def _material(self, identity: int) -> bpy.types.Material:
@@ -159,13 +160,20 @@ class PeoplePool:
         self._materials[identity] = mat
         return mat
 
-    def _new_person(self, identity: int) -> _Person:
-        model = people.person_model(identity)
-        mesh = scene_build.mesh_from_arrays(f"person_{identity}", model.vertices.astype(np.float32), model.faces,
+    @staticmethod
+    def _mesh_of(name: str, model: PersonModel) -> bpy.types.Mesh:
+        """A Blender mesh of ``model`` at rest, with its texture coordinates (one material slot,
+        linked to the object, so the far stand-in swapped in wears the same material)."""
+        mesh = scene_build.mesh_from_arrays(name, model.vertices.astype(np.float32), model.faces,
                                             np.zeros(len(model.faces), np.int32), 1)
         uv = mesh.uv_layers.new(name="UVMap")
         uv.data.foreach_set("uv", model.corner_uv.ravel())
         mesh.shade_smooth()
+        return mesh
+
+    def _new_person(self, identity: int) -> _Person:
+        model = people.person_model(identity)
+        mesh = self._mesh_of(f"person_{identity}", model)
         obj = bpy.data.objects.new(f"person_{identity}#{self.created}", mesh)
         self.created += 1
         self.scene.collection.objects.link(obj)
@@ -206,9 +214,6 @@ class PeoplePool:
             if old.far_mesh is not None:
                 bpy.data.meshes.remove(old.far_mesh)
             if not any(p.identity == identity for p in self.active.values()) and identity not in self.spare:
-                far = self._far_rest.pop(identity, None)
-                if far is not None:
-                    bpy.data.meshes.remove(far[2])
                 mat = self._materials.pop(identity)
                 image = mat.node_tree.nodes["Image Texture"].image
                 bpy.data.materials.remove(mat)
@@ -300,7 +305,8 @@ class PeoplePool:
         if not persons:
             return
         worlds = np.stack([p.world_from_entity for p in persons])
-        corners = box_corners(np.stack([p.bounds for p in persons]), worlds)
+        pad = FAR_MARGIN_M if self.level_of_detail else 0.0
+        corners = box_corners(np.stack([p.bounds for p in persons]) + [[-pad], [pad]], worlds)
         seen = in_any_view(corners, views)
         small = screen_size_px(corners, views) < FAR_BELOW_PX if self.level_of_detail else np.zeros(len(persons), bool)
         for person, visible, far in zip(persons, seen, small):
@@ -311,6 +317,10 @@ class PeoplePool:
                 person.obj.data = self._posed_far_mesh(person)
                 self.far.append(person)
 
+    def coarse_ids(self) -> frozenset[int]:
+        """The instance ids of the people drawn by their far stand-in in the call under way."""
+        return frozenset(p.obj.pass_index for p in self.far)
+
     def uncull(self) -> None:
         for person in self.culled:
             person.obj.hide_render = False
@@ -320,39 +330,13 @@ class PeoplePool:
         self.far = []
 
     # -- level of detail -----------------------------------------------------------------------
-    def _far_rest_of(self, person: _Person) -> tuple[np.ndarray, np.ndarray, bpy.types.Mesh]:
-        """The identity's decimated mesh at rest (made once): vertices, dense skin weights
-        (each vertex weighted as the full mesh's nearest vertex, as the shadow proxy is) and
-        the Blender mesh with its texture coordinates."""
-        far = self._far_rest.get(person.identity)
-        if far is None:
-            if self._decimating is None:  # a scene of its own: evaluating it touches nothing else
-                self._decimating = bpy.data.scenes.new("mss_decimating")
-            scratch = bpy.data.objects.new("decimating", person.mesh.copy())
-            self._decimating.collection.objects.link(scratch)
-            scene_build.set_positions(scratch.data, person.model.vertices)
-            decimate = scratch.modifiers.new("decimate", "DECIMATE")
-            decimate.ratio = FAR_FACE_RATIO
-            decimate.use_collapse_triangulate = True
-            with bpy.context.temp_override(scene=self._decimating, view_layer=self._decimating.view_layers[0]):
-                depsgraph = bpy.context.evaluated_depsgraph_get()
-            mesh = bpy.data.meshes.new_from_object(scratch.evaluated_get(depsgraph))
-            mesh.name = f"person_{person.identity}_far"
-            scratch_mesh = scratch.data
-            bpy.data.objects.remove(scratch)
-            bpy.data.meshes.remove(scratch_mesh)
-            v = np.empty(len(mesh.vertices) * 3, np.float32)
-            mesh.vertices.foreach_get("co", v)
-            v = v.reshape(-1, 3).astype(np.float64)
-            far = self._far_rest[person.identity] = (v, person.model.weights_for(v), mesh)
-        return far
-
     def _posed_far_mesh(self, person: _Person) -> bpy.types.Mesh:
+        """The person's far stand-in (PersonModel.far) in their current pose."""
+        far = person.model.far
         if person.far_mesh is None:
-            person.far_mesh = self._far_rest_of(person)[2].copy()
+            person.far_mesh = self._mesh_of(f"person_{person.identity}_far", far)
         if person.far_pose_key != person.pose_key:
-            v, weight, _ = self._far_rest_of(person)
-            scene_build.set_positions(person.far_mesh, person.model.skinned(v, weight, person.pose))
+            scene_build.set_positions(person.far_mesh, far.posed(person.pose))
             person.far_mesh.update()
             person.far_pose_key = person.pose_key
         return person.far_mesh

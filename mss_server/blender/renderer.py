@@ -190,20 +190,21 @@ class BlenderRenderer:
         scene = bpy.context.scene
         scene.camera = self._camera_for(scene, view)
         out = RenderOutput(view=view)
-        with self._drawn_for([view]):
+        with self._drawn_for([view]) as coarse:
             if RenderPass.RGB in passes:
                 self._render_rgb(scene, quality, out)
             if passes & LABEL_PASSES:
                 self._render_labels(scene, passes, out)
+                out.coarse_ids = coarse
         return out
 
     @contextmanager
     def _drawn_for(self, views: list[CameraView]):
         """Blender is given only the entities that one of ``views`` can see (EntityPool.cull)
-        while the block runs."""
+        while the block runs, far people by their stand-in; yields those people's ids."""
         self._pool.cull(views)
         try:
-            yield
+            yield self._pool.people.coarse_ids()
         finally:
             self._pool.uncull()
 
@@ -347,12 +348,12 @@ class BlenderRenderer:
             if len(ks) < MIN_BATCH_VIEWS:
                 scene.camera = self._camera_for(scene, jobs[ks[0]][0])
                 paths = [(self._scratch.file(f"{kind}.tga"), self._scratch.file("label_depth.exr"))]
-                with self._drawn_for([jobs[ks[0]][0]]):
+                with self._drawn_for([jobs[ks[0]][0]]) as coarse:
                     render_call(scene, paths[0][0])
             else:
                 self._multiview_on(scene, [jobs[k][0] for k in ks])
                 try:
-                    with self._drawn_for([jobs[k][0] for k in ks]):
+                    with self._drawn_for([jobs[k][0] for k in ks]) as coarse:
                         render_call(scene, self._scratch.file(f"{kind}.tga"))
                 finally:
                     self._multiview_off(scene)
@@ -370,6 +371,8 @@ class BlenderRenderer:
             except Exception as exc:
                 outs[k] = exc
                 continue
+            if kind == "label":  # what ground truth must measure for this frame's labels
+                outs[k].coarse_ids = coarse
             outs[k].timings_ms[f"{kind}_render"] = per_view_ms
             outs[k].timings_ms[f"{kind}_readback"] = (time.perf_counter() - t2) * 1e3
 
@@ -435,10 +438,10 @@ class BlenderRenderer:
             bpy.data.objects.remove(bpy_obj)
             bpy.data.cameras.remove(bpy_cam)
 
-    def set_culling(self, on: bool, level_of_detail: bool = False) -> None:
+    def set_culling(self, on: bool, level_of_detail: bool = True) -> None:
         """Off: every entity is given to Blender at full detail in every call (benchmarks measure
-        what culling saves). ``level_of_detail``: far people drawn coarse too (off by default:
-        ground truth measures the full mesh; see PeoplePool.level_of_detail)."""
+        what culling saves). ``level_of_detail``: far people drawn by their stand-in (the
+        default; PeoplePool.level_of_detail)."""
         self._pool.culling = on
         self._pool.people.level_of_detail = level_of_detail
 

@@ -149,7 +149,7 @@ class SensorStage:
     def objects(self, gt, view: CameraView, params, state: WorldState, out: RenderOutput):
         if isinstance(out, lens_mod.LensOutput):
             return lens_mod.lens_objects(gt, lens_view(view, params), out, state)
-        return gt.objects(view, state, out.instance)
+        return gt.objects(view, state, out.instance, out.coarse_ids)
 
     def header_fields(self, camera: str, params, view: CameraView) -> dict:
         """K, dist_coeffs and lens_model (and the exposure, for a camera with a sensor; the

@@ -312,7 +312,7 @@ def lens_objects(gt, view_lens: LensView, out: LensOutput, state) -> list[Object
     pixels (the part of the silhouette whose source pixels land outside the output image)."""
     plan, sources = out.plan, out.sources
     source_views = plan.source_views(view_lens.view)
-    per_face = [gt.objects(v, state, s.instance) for v, s in zip(source_views, sources)]
+    per_face = [gt.objects(v, state, s.instance, s.coarse_ids) for v, s in zip(source_views, sources)]
     first: dict[int, ObjectTruth] = {}
     for truths in per_face:
         for t in truths:

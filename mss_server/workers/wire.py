@@ -144,14 +144,16 @@ def result_message(batch: int, out: RenderOutput) -> list:
         array = np.ascontiguousarray(array)
         arrays.append({"pass": name.value, "dtype": str(array.dtype), "shape": list(array.shape)})
         buffers.append(memoryview(array).cast("B"))
-    return message("result", buffers, batch=batch, camera=out.view.name, arrays=arrays, timings_ms=out.timings_ms)
+    return message("result", buffers, batch=batch, camera=out.view.name, arrays=arrays, timings_ms=out.timings_ms,
+                   coarse_ids=sorted(out.coarse_ids))
 
 
 def decode_result(header: dict, buffers: list, view: CameraView) -> RenderOutput:
     arrays = header["arrays"]
     if len(arrays) != len(buffers):
         raise WireError(f"result names {len(arrays)} passes but carries {len(buffers)} buffers")
-    out = RenderOutput(view=view, timings_ms={k: float(v) for k, v in header["timings_ms"].items()})
+    out = RenderOutput(view=view, timings_ms={k: float(v) for k, v in header["timings_ms"].items()},
+                       coarse_ids=frozenset(int(i) for i in header.get("coarse_ids", ())))
     for info, frame in zip(arrays, buffers):
         name, dtype, shape = RenderPass(info["pass"]), np.dtype(info["dtype"]), tuple(int(s) for s in info["shape"])
         array = np.frombuffer(_buffer(frame), dtype=dtype)

@@ -33,6 +33,10 @@ log = logging.getLogger(__name__)
 BODY_VERSION = 4
 ASSET_DIR = Path(__file__).resolve().parents[2] / "assets" / "people"
 TARGET_FACES = 1100
+# The far stand-in's body (:func:`far_bodies`): 30 % of the triangles, for people a few dozen
+# pixels tall, where the full mesh's extra triangles change no pixel but cost a CPU render.
+FAR_FACES = 330
+FAR_AGGRESSION = 5  # fast-simplification's; at 5 every base body stays one closed surface
 VOXEL_M = 0.011
 BLEND_M = 0.022  # smooth-union radius of the primitives
 WEIGHT_SIGMA_M = 0.03
@@ -297,15 +301,37 @@ def _weights(vertices: np.ndarray, prims: list[_Primitive]) -> tuple[np.ndarray,
 def build_base(build: Build) -> BaseBody:
     vertices, faces, prims, pivots = _surface(build)
     bone, weight = _weights(vertices, prims)
+    return BaseBody(build, vertices, faces, bone, weight, _face_regions(faces, bone, weight), pivots)
+
+
+def _face_regions(faces: np.ndarray, bone: np.ndarray, weight: np.ndarray) -> np.ndarray:
+    """A face's region: the one holding most of its vertices' weight (UVs are per face corner,
+    so a face never straddles two texture regions)."""
     region_of_bone = np.array([REGIONS.index(REGION_OF_BONE[b]) for b in BONE_NAMES])
-    # A face's region: the one holding most of its vertices' weight (UVs are per face corner,
-    # so a face never straddles two texture regions).
     score = np.zeros((len(faces), len(REGIONS)))
     for c in range(3):
         for k in range(MAX_INFLUENCES):
             np.add.at(score, (np.arange(len(faces)), region_of_bone[bone[faces[:, c], k]]), weight[faces[:, c], k])
-    face_region = score.argmax(axis=1).astype(np.int8)
-    return BaseBody(build, vertices, faces, bone, weight, face_region, pivots)
+    return score.argmax(axis=1).astype(np.int8)
+
+
+def far_body(base: BaseBody) -> BaseBody:
+    """``base`` decimated to FAR_FACES triangles (quadric collapse, deterministic), each new
+    vertex skinned as the base's nearest vertex, regions by the same rule: the body of a
+    person's far stand-in (scenes.people.model.PersonModel.far)."""
+    import fast_simplification
+    import trimesh
+    from scipy.spatial import cKDTree
+
+    v, f = fast_simplification.simplify(base.vertices, base.faces.astype(np.int64), target_count=FAR_FACES, agg=FAR_AGGRESSION)
+    mesh = trimesh.Trimesh(v, f, process=False)
+    mesh.remove_unreferenced_vertices()
+    if not (mesh.is_watertight and mesh.is_winding_consistent and mesh.volume > 0):
+        raise ValueError(f"the far body of {base.build.name} is not one closed, outward surface")
+    v, f = np.asarray(mesh.vertices, dtype=np.float64), np.asarray(mesh.faces, dtype=np.int32)
+    nearest = cKDTree(base.vertices).query(v)[1]
+    bone, weight = base.weight_bone[nearest], base.weight[nearest]
+    return BaseBody(base.build, v, f, bone, weight, _face_regions(f, bone, weight), base.pivots)
 
 
 def _cache_key() -> str:
@@ -361,3 +387,9 @@ def base_bodies() -> tuple[BaseBody, ...]:
                                (lambda w: w / w.sum(axis=1, keepdims=True))(b.weight.astype(np.float32).astype(np.float64)),
                                b.face_region, b.pivots) for b in built]
     return tuple(bodies)
+
+
+@lru_cache(maxsize=1)
+def far_bodies() -> tuple[BaseBody, ...]:
+    """:func:`far_body` of every base shape (milliseconds: made at load, not cached on disk)."""
+    return tuple(far_body(b) for b in base_bodies())

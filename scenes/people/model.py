@@ -167,9 +167,9 @@ def _box(centre, size, yaw_deg=0.0, pitch_deg=0.0) -> trimesh.Trimesh:
     return m
 
 
-def _capsule(a, b, radius) -> trimesh.Trimesh:
+def _capsule(a, b, radius, count: int = 10) -> trimesh.Trimesh:
     a, b = np.asarray(a, float), np.asarray(b, float)
-    m = trimesh.creation.capsule(height=float(np.linalg.norm(b - a)), radius=radius, count=[10, 10])
+    m = trimesh.creation.capsule(height=float(np.linalg.norm(b - a)), radius=radius, count=[count, count])
     # trimesh's capsule runs along +Z from its base at the origin.
     T = trimesh.geometry.align_vectors([0, 0, 1.0], (b - a) / np.linalg.norm(b - a))
     T[:3, 3] = a
@@ -177,9 +177,8 @@ def _capsule(a, b, radius) -> trimesh.Trimesh:
     return m
 
 
-def _skirt(z_top, z_bottom, top_half, bottom_half, cx, sections=20) -> tuple[trimesh.Trimesh, np.ndarray]:
+def _skirt(z_top, z_bottom, top_half, bottom_half, cx, sections=20, rings=4) -> tuple[trimesh.Trimesh, np.ndarray]:
     """A closed elliptic frustum; returns the mesh and each vertex's height fraction (0 top, 1 hem)."""
-    rings = 4
     verts = []
     for i in range(rings + 1):
         t = i / rings
@@ -235,9 +234,10 @@ class PersonModel:
 
     closed_mesh = True  # every piece is a closed surface: ground truth may skip back faces
 
-    def __init__(self, ident: Identity) -> None:
+    def __init__(self, ident: Identity, far: bool = False) -> None:
         self.identity = ident
-        base = body_mod.base_bodies()[body_mod.BUILD_INDEX[ident.build]]
+        self.is_far = far  # the far stand-in (:attr:`far`): coarser body and pieces
+        base = (body_mod.far_bodies() if far else body_mod.base_bodies())[body_mod.BUILD_INDEX[ident.build]]
         scale = ident.height_m / base.build.height_m
         H = ident.height_m
         self.height_m = H
@@ -310,6 +310,20 @@ class PersonModel:
         self._bones_pose: tuple | None = None
         self._bones: np.ndarray | None = None
         self._last_vertices: np.ndarray | None = None
+        self._skeleton_of: PersonModel | None = None  # the full model whose bone transforms a far stand-in uses
+
+    @cached_property
+    def far(self) -> PersonModel:
+        """The same person for a camera that sees them a few dozen pixels tall: the body
+        decimated to body.FAR_FACES triangles, hair and accessories from coarser primitives,
+        the same skeleton, skinning, texture map and atlas — about 30 % of the triangles. The
+        renderer draws it for people far from every camera of a render call and ground truth
+        measures it for them (mss_server/blender/people.py, mss_server/ground_truth.py)."""
+        if self.is_far:
+            return self
+        far = PersonModel(self.identity, far=True)
+        far._skeleton_of = self  # the same bones: posed once for both meshes
+        return far
 
     # -- hair, garments and accessories -------------------------------------------------------
     @staticmethod
@@ -352,23 +366,31 @@ class PersonModel:
         def hr(*radii):
             return np.asarray(radii) * hs * H
 
+        far = self.is_far  # the far stand-in: each icosphere a subdivision coarser (¼ the triangles)
+
+        def ellipsoid(centre, radii, subdivisions=2):
+            return _ellipsoid(centre, radii, subdivisions - far)
+
+        def capsule(a, b, radius):
+            return _capsule(a, b, radius, count=6 if far else 10)
+
         pieces: list[_Piece] = []
         style = ident.hair_style
         if style in ("medium", "long", "ponytail"):
             shell = 0.97 if style == "ponytail" else 1.0
-            pieces.append(_rigid_piece(_ellipsoid(hp(-0.016, 0, 0.956), hr(0.062, 0.0515, 0.056) * shell), "head", "hair", head_origin))
+            pieces.append(_rigid_piece(ellipsoid(hp(-0.016, 0, 0.956), hr(0.062, 0.0515, 0.056) * shell), "head", "hair", head_origin))
         if style == "long":
-            pieces.append(_rigid_piece(_ellipsoid(hp(-0.052, 0, 0.875), hr(0.026, 0.048, 0.085)), "head", "hair", head_origin))
+            pieces.append(_rigid_piece(ellipsoid(hp(-0.052, 0, 0.875), hr(0.026, 0.048, 0.085)), "head", "hair", head_origin))
         if style == "ponytail":
-            pieces.append(_rigid_piece(_capsule(hp(-0.066, 0, 0.935), hp(-0.085, 0, 0.862), 0.017 * hs * H), "head", "hair", head_origin))
+            pieces.append(_rigid_piece(capsule(hp(-0.066, 0, 0.935), hp(-0.085, 0, 0.862), 0.017 * hs * H), "head", "hair", head_origin))
         if style == "bun" and "helmet" not in ident.accessories:  # (under a helmet the bun is let down)
-            pieces.append(_rigid_piece(_ellipsoid(hp(-0.064, 0, 0.968), hr(0.026, 0.026, 0.024)), "head", "hair", head_origin))
+            pieces.append(_rigid_piece(ellipsoid(hp(-0.064, 0, 0.968), hr(0.026, 0.026, 0.024)), "head", "hair", head_origin))
         if "helmet" in ident.accessories:  # a full-face shell over head and hair, its visor painted on (texture.py)
-            pieces.append(_rigid_piece(_ellipsoid(*self.helmet_shell(), subdivisions=3), "head", "hat", head_origin))
+            pieces.append(_rigid_piece(ellipsoid(*self.helmet_shell(), subdivisions=3), "head", "hat", head_origin))
         if "cycling_helmet" in ident.accessories:  # a shell over the top of the head, its vents painted on (texture.py)
-            pieces.append(_rigid_piece(_ellipsoid(hp(-0.01, 0, 0.968), hr(0.078, 0.064, 0.052), subdivisions=3), "head", "hat", head_origin))
+            pieces.append(_rigid_piece(ellipsoid(hp(-0.01, 0, 0.968), hr(0.078, 0.064, 0.052), subdivisions=3), "head", "hat", head_origin))
         if "hat" in ident.accessories:
-            pieces.append(_rigid_piece(_ellipsoid(hp(-0.004, 0, 0.962), hr(0.063, 0.052, 0.042)), "head", "hat", head_origin))
+            pieces.append(_rigid_piece(ellipsoid(hp(-0.004, 0, 0.962), hr(0.063, 0.052, 0.042)), "head", "hat", head_origin))
             pieces.append(_rigid_piece(_box(hp(0.066, 0, 0.958), hr(0.05, 0.085, 0.006), pitch_deg=-8), "head", "hat", head_origin))
         if "backpack" in ident.accessories:
             pieces.append(_rigid_piece(_box(np.array([-0.112, 0, 0.69]) * H, np.array([0.07, 0.16, 0.2]) * H), "chest", "bag", head_origin))
@@ -381,13 +403,14 @@ class PersonModel:
             pieces.append(_rigid_piece(_box(case_c, np.array([0.13, 0.21, 0.3]) * H, pitch_deg=-25), "pelvis", "case", head_origin))
             hand = self.pull_hand_position()
             top = case_c + np.array([0.06, 0.0, 0.14]) * H
-            pieces.append(_rigid_piece(_capsule(top, hand, 0.008 * H), "pelvis", "case", head_origin))
+            pieces.append(_rigid_piece(capsule(top, hand, 0.008 * H), "pelvis", "case", head_origin))
         skirt = ident.bottom == "skirt" or ident.top in ("dress", "coat")
         if skirt:
             g = 1.0 + 0.15 * (ident.build.endswith("heavy"))
             z_top = (0.6 if ident.top != "coat" else 0.58) * H
             z_bot = (0.33 if ident.top == "coat" else 0.36 if ident.top == "dress" else 0.4) * H
-            mesh, frac = _skirt(z_top, z_bot, np.array([0.07, 0.092]) * H * g, np.array([0.105, 0.125]) * H * g, -0.01 * H)
+            mesh, frac = _skirt(z_top, z_bot, np.array([0.07, 0.092]) * H * g, np.array([0.105, 0.125]) * H * g, -0.01 * H,
+                                **({"sections": 10, "rings": 2} if far else {}))
             v = np.asarray(mesh.vertices)
             wb = np.zeros((len(v), 4), np.int32)
             w = np.zeros((len(v), 4))
@@ -456,15 +479,10 @@ class PersonModel:
 
     def weights_for(self, vertices: np.ndarray) -> np.ndarray:
         """Dense skin weights (N×B, rows sum to 1) for a stand-in's rest vertices: each as the
-        full mesh's nearest vertex (the shadow proxy, the renderer's decimated far copy)."""
+        full mesh's nearest vertex (the shadow proxy)."""
         from scipy.spatial import cKDTree
 
         return self._dense_weight[cKDTree(self.vertices).query(vertices)[1]]
-
-    def skinned(self, vertices: np.ndarray, dense_weight: np.ndarray, pose: dict[str, float]) -> np.ndarray:
-        """Any stand-in's vertices (rest, person frame) with their dense skin weights in ``pose``,
-        by the skinning of :meth:`posed` (the renderer's decimated far copy)."""
-        return _skinned(vertices, dense_weight, self._posed_bones(pose))
 
     def _grounded(self, T: np.ndarray) -> np.ndarray:
         """Bone transforms lifted or lowered so the lowest heel or toe touches the floor."""
@@ -480,6 +498,8 @@ class PersonModel:
         return T
 
     def _posed_bones(self, pose: dict[str, float]) -> np.ndarray:
+        if self._skeleton_of is not None:
+            return self._skeleton_of._posed_bones(pose)
         key = tuple(sorted(pose.items()))
         if key != self._bones_pose:
             self._bones_pose, self._bones = key, self._grounded(self.bone_transforms(pose))

@@ -54,16 +54,19 @@ def test_a_person_is_textured_in_every_engine(renderer, quality):
     assert pixels.std(axis=0).mean() > 12  # skin, clothes and hair: not one flat colour
 
 
-def test_ground_truth_silhouette_is_the_rendered_mask_and_keypoints_lie_on_it(renderer):
+@pytest.mark.parametrize("level_of_detail", [True, False], ids=["far_stand_in", "full_mesh"])
+def test_ground_truth_silhouette_is_the_rendered_mask_and_keypoints_lie_on_it(renderer, level_of_detail):
     spec = _scene()
     state = _state()
     renderer.load_scene(spec)
+    renderer.set_culling(True, level_of_detail)
     renderer.set_world_state(state)
     out = renderer.render(VIEW, frozenset({RenderPass.INSTANCE}), RenderQuality())
+    assert out.coarse_ids == ({40} if level_of_detail else set())  # the walker is ~70 px tall
     gt = GroundTruth(spec)
-    (truth,) = gt.objects(VIEW, state, out.instance)
+    (truth,) = gt.objects(VIEW, state, out.instance, out.coarse_ids)
     mask = out.instance == 40
-    np.testing.assert_array_equal(gt.silhouette(VIEW, state, "walker"), mask)
+    np.testing.assert_array_equal(gt.silhouette(VIEW, state, "walker", coarse=level_of_detail), mask)
     assert truth.visible_fraction == 1.0 and truth.box_px is not None
     kp = np.array(truth.keypoints_px)
     visible = kp[kp[:, 2] == 2]

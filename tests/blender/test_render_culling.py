@@ -76,6 +76,7 @@ def test_culling_changes_no_pixel_and_keeps_a_shadow_that_falls_into_view(render
                "shadow_only": _walker("shadow_only", 13, (0.0, 4.0), ids[2])}
     state = WorldState(tick=0, sim_time_s=0.0, entities=walkers)
     renderer.load_scene(spec)
+    renderer.set_culling(True, level_of_detail=False)  # culling alone (the level of detail: test_render_people_lod.py)
     renderer.set_world_state(state)
     pool = renderer._pool
     pool.cull([VIEW])

@@ -1,7 +1,7 @@
-"""With the level of detail on (PeoplePool.level_of_detail), people far from every camera of a
-render call are drawn by a decimated copy of their mesh: skinned like the full one, textured,
-the same silhouette within a pixel, and the full mesh again after the call and for near cameras.
-Off (the default), everyone is drawn by the full mesh that ground truth measures."""
+"""With the level of detail on (PeoplePool.level_of_detail, the default), people far from every
+camera of a render call are drawn by their far stand-in (PersonModel.far): textured, the same
+silhouette within a pixel, the full mesh again after the call and for near cameras; and the
+frame says whom it drew so (RenderOutput.coarse_ids), so ground truth measures exactly that mesh."""
 
 from __future__ import annotations
 
@@ -54,7 +54,7 @@ def test_a_far_person_is_drawn_coarse_within_a_pixel_of_the_full_mesh(renderer):
     renderer._pool.cull([far])
     assert pool.far == [person] and person.obj.data is person.far_mesh
     faces_far, faces_full = len(person.far_mesh.polygons), len(person.mesh.polygons)
-    assert faces_far <= 0.35 * faces_full
+    assert faces_far <= 0.35 * faces_full and "UVMap" in person.far_mesh.uv_layers
     renderer._pool.uncull()
     assert person.obj.data is person.mesh
     coarse, full = _render(renderer, far, True), _render(renderer, far, False)
@@ -71,26 +71,6 @@ def test_a_far_person_is_drawn_coarse_within_a_pixel_of_the_full_mesh(renderer):
     assert coarse.rgb[inside].std(axis=0).mean() > 12
 
 
-def test_the_far_copy_is_skinned_like_the_full_mesh(renderer):
-    _load(renderer)
-    pool = renderer._pool.people
-    person = pool.active["walker"]
-    v, weight, mesh = pool._far_rest_of(person)
-    assert np.allclose(weight.sum(axis=1), 1.0)
-    model = person.model
-    assert np.allclose(model.skinned(v, weight, {}), v, atol=1e-9)  # the rest pose is the decimated bind mesh
-    # Posed, the coarse vertices stay on the full posed body (within the decimation's error).
-    import trimesh
-    from scipy.spatial import cKDTree
-
-    pose = gait.walk(0.4, 1.3, model.legs)
-    body = trimesh.Trimesh(model.posed(pose), model.faces, process=False)
-    surface = trimesh.sample.sample_surface(body, 60000, seed=1)[0]  # points ~5 mm apart
-    gap_m = cKDTree(surface).query(model.skinned(v, weight, pose))[0]
-    assert np.percentile(gap_m, 95) < 0.012 and gap_m.max() < 0.04, (np.percentile(gap_m, 95), gap_m.max())
-    assert "UVMap" in mesh.uv_layers
-
-
 def test_a_near_camera_or_any_near_camera_of_a_batch_gets_the_full_mesh(renderer):
     _load(renderer)
     pool = renderer._pool.people
@@ -105,10 +85,26 @@ def test_a_near_camera_or_any_near_camera_of_a_batch_gets_the_full_mesh(renderer
     renderer._pool.uncull()
 
 
-def test_by_default_a_far_person_is_drawn_by_the_mesh_ground_truth_measures(renderer):
+def test_ground_truth_measures_the_mesh_each_frame_drew(renderer):
     spec, state = _load(renderer)
     renderer.load_scene(spec)  # a fresh pool: the default
     renderer.set_world_state(state)
-    far = _view(12.0, 64, 80)
-    out = renderer.render(far, frozenset({RenderPass.INSTANCE}), RenderQuality(engine="workbench"))
-    np.testing.assert_array_equal(GroundTruth(spec).silhouette(far, state, "walker"), out.instance == 40)
+    far, near = _view(12.0, 128, 160), _view(6.0, 128, 160)  # the walker ~70 px tall (drawn coarse), ~140 px
+    gt = GroundTruth(spec)
+    labels = frozenset({RenderPass.INSTANCE})
+    out = renderer.render(far, labels, RenderQuality(engine="workbench"))
+    assert out.coarse_ids == {40}
+    mask = out.instance == 40
+    # Two pixel centres lie within 0.001 px of the stand-in's outline, closer than the GPU's
+    # 1/256-px vertex snapping decides: they are the only difference.
+    off_coarse = np.count_nonzero(gt.silhouette(far, state, "walker", coarse=True) ^ mask)
+    off_full = np.count_nonzero(gt.silhouette(far, state, "walker") ^ mask)
+    assert off_coarse <= 2 and off_full >= 20, (off_coarse, off_full)
+    (truth,) = gt.objects(far, state, out.instance, out.coarse_ids)
+    assert truth.visible_px == mask.sum() and truth.silhouette_px - truth.visible_px <= off_coarse  # nothing hides the walker
+    # One multi-view call with a near camera draws the full mesh for both, and says so.
+    outs = renderer.render_many([(far, labels, RenderQuality()), (near, labels, RenderQuality())])
+    assert [o.coarse_ids for o in outs] == [frozenset(), frozenset()]
+    np.testing.assert_array_equal(gt.silhouette(far, state, "walker"), outs[0].instance == 40)
+    (truth,) = gt.objects(near, state, outs[1].instance, outs[1].coarse_ids)
+    assert truth.visible_px == truth.silhouette_px
