@@ -16,9 +16,11 @@ for every edge of every object of the frame in one vectorised pass, and a pixel 
 the silhouette when its centre lies in a span — the renderer's rule (OpenCV's
 ``fillConvexPoly`` also paints pixels its edges merely touch: 13 % more pixels than the
 centre rule over random triangles at 80×60). A piece cut by the near plane is clipped
-there first (it stays convex). Truncation compares the area of the pieces' union inside
-the image with its whole area (shapely, exact), so a silhouette far beyond the image
-costs no canvas.
+there first (it stays convex). Truncation compares the area of the silhouette inside the
+image with its whole area, the silhouette rasterised over its whole amodal box at the scale
+that gives _TRUNCATION_PX pixels (up for a small one, down for a huge one): within 0.3 % of
+the exact area of the pieces' union (shapely's, measured on 65 truncated city vehicles) at
+a third of its cost, and a silhouette far beyond the image costs no more canvas.
 """
 
 from __future__ import annotations
@@ -43,7 +45,7 @@ log = logging.getLogger(__name__)
 
 # The 12 edges of a box whose corners are numbered by bits (x, y, z) = (i & 1, i >> 1 & 1, i >> 2 & 1).
 _BOX_EDGES = np.array([(a, a | bit) for a in range(8) for bit in (1, 2, 4) if not a & bit])
-_TRUNCATION_PX = 2**20  # the most pixels a closed mesh's truncation is measured on
+_TRUNCATION_PX = 2**16  # the pixels a truncation is measured on (benchmarks/ground_truth_cost.py)
 _BATCH_PX = 2**22  # pixels of regions of interest rasterised in one pass (bounds the memory)
 _CORNER_BITS = np.array([[(i >> k) & 1 for k in range(3)] for i in range(8)], dtype=bool)
 
@@ -364,12 +366,7 @@ class GroundTruth:
                 rows, cols = np.nonzero(mask.any(axis=1))[0], np.nonzero(mask.any(axis=0))[0]
                 tight = (x0 + int(cols[0]), y0 + int(rows[0]), x0 + int(cols[-1]) + 1, y0 + int(rows[-1]) + 1)
             inside = box[0] >= -0.5 and box[1] >= -0.5 and box[2] <= W - 0.5 and box[3] <= H - 0.5
-            if inside:
-                truncation = 0.0
-            elif self._shape_of(entity).closed_faces is not None:
-                truncation = self._raster_truncation(entity, box, K, R_wc, C, near, W, H)
-            else:
-                truncation = _truncation(self._silhouette_polygons(entity, K, R_wc, C, near), W, H)
+            truncation = 0.0 if inside else self._raster_truncation(entity, box, K, R_wc, C, near, W, H)
             if (corners_cam[k][:, 2] < near).any():  # crossing the camera's plane: its part in the view frustum
                 box = _amodal_box(corners_cam[k], K, near, (W, H))
             lo, hi = corners_local[k][0], corners_local[k][7]
@@ -389,11 +386,10 @@ class GroundTruth:
         return truths
 
     def _raster_truncation(self, entity, box, K, R_wc, C, near: float, W: int, H: int) -> float:
-        """Truncation of a closed mesh (thousands of triangles, too many to union as polygons):
-        its silhouette rasterised over its whole amodal box — at a reduced scale when that box
-        is huge, so at most _TRUNCATION_PX pixels — and the share of it inside the image."""
+        """Truncation: the silhouette rasterised over its whole amodal box, scaled to
+        _TRUNCATION_PX pixels, and the share of it outside the image."""
         area = max(1.0, (box[2] - box[0] + 2) * (box[3] - box[1] + 2))
-        s = min(1.0, math.sqrt(_TRUNCATION_PX / area))
+        s = math.sqrt(_TRUNCATION_PX / area)
         Ks = K.astype(float).copy()
         Ks[0, 0] *= s
         Ks[1, 1] *= s
@@ -508,19 +504,6 @@ class GroundTruth:
                                 np.concatenate(segment_piece) if segment_piece else np.zeros(0, np.intp),
                                 np.concatenate(piece_item) if piece_item else np.zeros(0, np.intp), rois)
 
-    def _silhouette_polygons(self, entity: EntityState, K, R_wc, C, near: float) -> list[np.ndarray]:
-        """Convex polygons (pixel coordinates) whose union is the entity's unoccluded silhouette."""
-        cam = self._camera_vertices(entity, R_wc, C)
-        polygons = []
-        for vertices in self._shape_of(entity).piece_vertices:  # closed meshes: _raster_truncation
-            piece = cam[vertices]
-            if piece[:, 2].max() < near:
-                continue
-            hull = _clipped_hull(piece, near, K)
-            if len(hull) >= 3:
-                polygons.append(hull)
-        return polygons
-
 
 def _clipped_hull(piece_cam: np.ndarray, near: float, K: np.ndarray) -> np.ndarray:
     """The outline (k×2 pixels) of a convex piece's projection, cut at the near plane."""
@@ -554,21 +537,3 @@ def _amodal_box(corners_cam: np.ndarray, K: np.ndarray, near: float,
             return tuple(float(a) for a in seen.bounds)
     lo, hi = uv.min(axis=0), uv.max(axis=0)
     return float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1])
-
-
-def _truncation(polygons: list[np.ndarray], width_px: int, height_px: int) -> float:
-    """The fraction of the union of ``polygons`` outside the image (0 when all of it is in)."""
-    if not polygons:
-        return 0.0
-    points = np.concatenate(polygons)
-    lo, hi = points.min(axis=0), points.max(axis=0)
-    if lo[0] >= -0.5 and lo[1] >= -0.5 and hi[0] <= width_px - 0.5 and hi[1] <= height_px - 0.5:
-        return 0.0
-    import shapely
-
-    union = shapely.union_all([shapely.Polygon(p) for p in polygons])
-    total = union.area
-    if total <= 0:
-        return 0.0
-    inside = union.intersection(shapely.box(-0.5, -0.5, width_px - 0.5, height_px - 0.5)).area
-    return float(min(1.0, max(0.0, 1.0 - inside / total)))

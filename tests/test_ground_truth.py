@@ -222,6 +222,39 @@ def test_truncation_at_the_image_edge_matches_a_wider_camera():
     assert truth.truncation == pytest.approx(expected, abs=0.05)
 
 
+def test_truncation_is_within_half_a_percent_of_the_exact_area_small_or_large():
+    """Against the exact area (shapely) of the box's projection, a convex polygon: boxes a few
+    pixels to hundreds across the image's edges (measured on a raster scaled to
+    _TRUNCATION_PX, up for the small ones, whose own pixels would be too coarse)."""
+    import shapely
+
+    gt = GroundTruth(_spec())
+    view = _view()
+    image = shapely.box(-0.5, -0.5, W - 0.5, H - 0.5)
+    rng = np.random.default_rng(3)
+    checked = 0
+    for _ in range(100):
+        d = rng.uniform(3.0, 80.0)
+        bearing = rng.choice([-1, 1]) * rng.uniform(30.0, 60.0)  # about the image's side edges (±45°)
+        centre = (d * math.cos(math.radians(bearing)), d * math.sin(math.radians(bearing)), rng.uniform(-2.0, 1.0))
+        state = _state({"box": (centre, rng.uniform(0, 360))})
+        truths = gt.objects(view, state, _instance_of(gt, view, state, ["box"]))
+        if not truths:
+            continue
+        pose = state.entities["box"].world_from_entity
+        lo, hi = np.array([-SIZE[0] / 2, -SIZE[1] / 2, 0.0]), np.array([SIZE[0] / 2, SIZE[1] / 2, SIZE[2]])
+        corners = np.array([[hi[k] if i >> k & 1 else lo[k] for k in range(3)] for i in range(8)])
+        cam = (corners @ pose[:3, :3].T + pose[:3, 3] - view.world_from_camera[:3, 3]) @ view.world_from_camera[:3, :3]
+        if cam[:, 2].min() < view.near_m:
+            continue
+        uv = (cam @ view.K.T)[:, :2] / cam[:, 2:]
+        hull = shapely.MultiPoint(uv).convex_hull
+        exact = 1.0 - hull.intersection(image).area / hull.area
+        assert truths[0].truncation == pytest.approx(exact, abs=0.005), (centre, hull.bounds)
+        checked += exact > 0.0
+    assert checked >= 15
+
+
 def test_a_fully_occluded_object_is_listed_with_no_box():
     gt = GroundTruth(_spec())
     state = _state({"box": ((10.0, 0.0, 0.0), 0.0), "walker": ((4.0, 0.0, 0.0), 0.0)})
