@@ -19,6 +19,7 @@ import scenes
 from benchmarks import tables
 from benchmarks.machine import describe
 from mss_server.cameras import scene_camera_view
+from mss_server.sensor.noise import SensorState
 from mss_server.renderer import PRESETS, RenderPass
 from mss_server.world import state_at_once
 
@@ -47,6 +48,8 @@ def measure(scene_names: list[str], quality: str, width_px: int, height_px: int)
             for cam in spec.cameras:
                 view = scene_camera_view(spec, cam, state, width_px, height_px)
                 rgb = renderer.render(view, frozenset({RenderPass.RGB}), PRESETS[quality]).rgb
+                if cam.sensor is not None:  # a camera with its own sensor is served through it
+                    rgb, _ = SensorState(cam.sensor).develop(rgb, cam.name, state.tick, state.sim_time_s)
                 mean, clipped = luminance_stats(rgb)
                 night = spec.lighting.night
                 rows.append({"scene": name, "camera": cam.name, "exposure_ev": spec.lighting.exposure_ev, "mean_luma": mean,

@@ -117,7 +117,7 @@ class Camera:
         spec = CameraSpec(
             name=sc.name, type=sc.type, position_m=sc.position_m, pan_deg=sc.pan_tilt_deg()[0], tilt_deg=sc.pan_tilt_deg()[1],
             parent=sc.parent, mount=sc.mount, width_px=sc.width_px, height_px=sc.height_px, fov_deg=sc.fov_deg, fps=sc.fps,
-            streaming=False,
+            near_m=sc.near_m, far_m=sc.far_m, sensor=sc.sensor, streaming=False,
         )
         return cls.from_spec(spec, "scene", None, scene, now_s)[0]
 

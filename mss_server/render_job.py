@@ -19,6 +19,7 @@ from mss_client.semantics import classes_json
 import scenes
 from mss_server.cameras import scene_camera_view
 from mss_server.renderer import RenderOutput, RenderPass, RenderQuality
+from mss_server.sensor.noise import SensorState
 from mss_server.world import state_at_once
 
 log = logging.getLogger(__name__)
@@ -69,6 +70,8 @@ def run(job: RenderJob) -> list[RenderOutput]:
         for cam in cameras:
             view = scene_camera_view(spec, cam, state, job.width_px, job.height_px)
             out = renderer.render(view, job.passes, job.quality)
+            if cam.sensor is not None and out.rgb is not None:  # the camera's own sensor, as the server serves it
+                out.rgb, _ = SensorState(cam.sensor).develop(out.rgb, cam.name, state.tick, state.sim_time_s)
             paths = write_passes(out, job.out_dir, job.depth_format)
             timings = "  ".join(f"{k} {v:7.1f} ms" for k, v in out.timings_ms.items())
             print(f"{cam.name:>12}  {view.width_px}×{view.height_px}  {timings}  → {', '.join(p.name for p in paths)}")

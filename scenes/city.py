@@ -12,6 +12,7 @@ import numpy as np
 from shapely.geometry import LineString, Polygon, box as rect
 from shapely.ops import unary_union
 
+from mss_client.protocol import SensorModel
 from scenes import procedural as pg
 from scenes import templates, textures
 from scenes.spec import (
@@ -377,7 +378,11 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
         SceneCamera(name="street_level", position_m=(j(1, 1)[0] + b / 2, j(1, 1)[1] - walk_y, 1.8), look_at_m=(j(2, 1)[0] + 10, j(2, 1)[1] - 3, 1.2), fov_deg=70.0),
         SceneCamera(name="avenue", type="ptz", position_m=(j(0, 2)[0] - 9, j(0, 2)[1] + 9, 9.0), look_at_m=(j(3, 2)[0], j(3, 2)[1], 0.0), fov_deg=45.0),
         SceneCamera(name="bus_front", parent="bus_line", mount="front", fov_deg=90.0),
-        SceneCamera(name="bus_inside", parent="bus_line", mount="inside", fov_deg=100.0),
+        # A cabin camera exposes for the cabin, as a real one does: 2 EV over the scene's
+        # exposure to start (the seats were black against the street, mean luma 24), then
+        # auto exposure as the bus drives between sun and shade.
+        SceneCamera(name="bus_inside", parent="bus_line", mount="inside", fov_deg=100.0,
+                    sensor=SensorModel(auto_exposure=True, exposure_s=1 / 30, iso=120.0, target_level=0.12)),
         SceneCamera(name="drone_down", parent="drone_1", mount="belly", fov_deg=80.0),
         SceneCamera(name="helicopter_nose", parent="helicopter", mount="nose", fov_deg=60.0),
     ]

@@ -15,6 +15,7 @@ import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from mss_client import geometry
+from mss_client.protocol import SensorModel
 from mss_client.semantics import CLASS_BY_NAME
 
 MAX_INSTANCE_ID = 2**24 - 1  # the label render encodes ids in 24-bit colour
@@ -283,12 +284,15 @@ class SceneCamera(StrictModel):
     width_px: Annotated[int, Field(ge=16, le=3840)] = 640
     height_px: Annotated[int, Field(ge=16, le=2160)] = 480
     fov_deg: Annotated[float, Field(ge=1, le=170)] = 60.0
-    near_m: PositiveFloat = 0.05
-    far_m: PositiveFloat = 2000.0
+    near_m: PositiveFloat | None = None  # the clip planes; None: a client camera's defaults (scenes.extent)
+    far_m: PositiveFloat | None = None
+    # The camera as a sensor (exposure, noise, auto exposure: docs/sensor.md); None renders the
+    # scene's own exposure. A camera inside a vehicle wants auto exposure, as a real one has.
+    sensor: SensorModel | None = None
 
     @model_validator(mode="after")
     def _clip_order(self) -> "SceneCamera":
-        if self.far_m <= self.near_m:
+        if self.near_m is not None and self.far_m is not None and self.far_m <= self.near_m:
             raise ValueError(f"camera {self.name!r}: far_m ({self.far_m}) must exceed near_m ({self.near_m})")
         if self.look_at_m is not None and np.allclose(self.look_at_m, self.position_m):
             raise ValueError(f"camera {self.name!r}: look_at_m equals position_m")

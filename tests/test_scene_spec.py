@@ -232,3 +232,23 @@ def test_upper_floor_windows_each_show_one_room_of_many_chosen_by_where_they_are
             used.add(cell)
         assert night[name].shape == o.shape  # the same windows, the same rooms
     assert len(used) == textures.ROOM_VARIANTS
+
+
+def test_a_scene_cameras_clip_planes_and_sensor_reach_the_camera_it_serves():
+    """They were declared and validated, then dropped: a .blend camera's clip_start 0.01 m
+    (blend_import) was clipped at the default 0.05."""
+    from mss_client.protocol import SensorModel
+    from mss_server.cameras import Camera
+    from scenes import extent
+
+    spec = scenes.load("test")
+    sensor = SensorModel(auto_exposure=True, exposure_s=1 / 30)
+    close = SceneCamera(name="close", position_m=(0.0, 0.0, 2.0), near_m=0.01, far_m=80.0, sensor=sensor)
+    cam = Camera.from_scene_camera(close, spec, 0.0)
+    assert cam.clip_m() == (0.01, 80.0) and cam.params.sensor == sensor
+    plain = Camera.from_scene_camera(SceneCamera(name="plain", position_m=(0.0, 0.0, 2.0)), spec, 0.0)
+    assert plain.clip_m() == (extent.DEFAULT_NEAR_M, extent.default_far_m(spec)) and plain.params.sensor is None
+    with pytest.raises(ValidationError, match="must exceed near_m"):
+        SceneCamera(name="bad", near_m=5.0, far_m=1.0)
+    bus = scenes.load("city_day").camera("bus_inside")
+    assert bus.sensor is not None and bus.sensor.auto_exposure  # a cabin camera exposes for the cabin

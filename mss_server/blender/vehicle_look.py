@@ -26,7 +26,11 @@ LAMP_LIT_STRENGTH = 4.0  # lit by day too; stronger washes the red out to white 
 PLATE_PX = (56, 256)  # height, width: ≈ 2 px per mm of a 520 mm plate
 SHARP_ANGLE_DEG = 50.0  # sharper edges stay sharp: the bodies' 45° bevels shade round, a box stays a box
 WORKBENCH_METALLIC = 0.4
-GLASS_TINT = (0.55, 0.6, 0.62, 1.0)  # linear: a grey-green tint, ~40 % of the light through a pane  # edges sharper than this stay sharp on smooth-shaded bodies
+GLASS_TINT = (0.55, 0.6, 0.62, 1.0)  # linear: a grey-green tint, ~40 % of the light through a pane
+# Workbench draws a material whose colour has alpha < 1 translucent (in its RGB pass only: the
+# label pass draws object colours, opaque). A pane is a closed shell, so a view through it
+# crosses two faces: each lets 1 - alpha through, 40 % in all, as GLASS_TINT does in Cycles.
+WORKBENCH_GLASS_ALPHA = 1.0 - 0.4 ** 0.5
 
 
 @dataclass
@@ -113,7 +117,7 @@ class VehicleLook:
         key = ("glass", tuple(rgb))
         if key not in self._paints:
             m = bpy.data.materials.new(f"glass_{len(self._paints)}")
-            m.diffuse_color = (*scene_build.srgb_to_linear(rgb), 1.0)
+            m.diffuse_color = (*scene_build.srgb_to_linear(rgb), WORKBENCH_GLASS_ALPHA)
             m.roughness = 0.05
             # Thin tinted glass: straight through (a pane, not a lens: the hulls are solid), with a
             # Fresnel reflection, so light gets into the cabins and a camera sees in.

@@ -114,3 +114,26 @@ def test_a_window_seen_at_a_slant_lets_the_view_through_as_head_on(renderer):
     sky, head_on, slant = mean_through(0.0, with_pane=False), mean_through(0.0), mean_through(60.0)
     assert head_on < 0.9 * sky, (sky, head_on)  # the tint
     assert slant >= 0.8 * head_on, (sky, head_on, slant)
+
+
+def test_workbench_sees_through_a_pane_but_labels_and_depth_stop_at_it(renderer):
+    """Workbench draws vehicle glass translucent in its RGB pass (a camera in a bus sees the
+    street), while the label pass draws it opaque: the pane's pixels are the vehicle's, at
+    the pane's depth, as before."""
+    pane = EntityTemplate(name="pane", class_name="car", parts=[vehicles.glass(Box(size_m=(0.05, 2.0, 2.0)))])
+    wall = SceneObject(name="wall", shape=Box(size_m=(0.2, 20.0, 20.0)), position_m=(6.0, 0.0, 0.0), class_name="building",
+                       color_rgb=(220, 40, 40))
+    spec = SceneSpec(name="pane_wb", description="a pane before a red wall", objects=[wall], templates=[pane],
+                     lighting=Lighting(sun_elevation_deg=45.0))
+    renderer.load_scene(spec)
+    view = CameraView(name="v", width_px=32, height_px=24, fov_deg=10.0, world_from_camera=geometry.look_at((-1.5, 0.0, 0.0), (0.0, 0.0, 0.0)))
+    passes = frozenset({RenderPass.RGB, RenderPass.INSTANCE, RenderPass.DEPTH})
+    workbench = RenderQuality(engine="workbench")
+    renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={}))
+    bare = renderer.render(view, passes, workbench)
+    renderer.set_world_state(WorldState(tick=0, sim_time_s=0.0, entities={"it": EntityState("it", 9, "car", np.eye(4), np.zeros(3), template="pane")}))
+    glazed = renderer.render(view, passes, workbench)
+    assert (glazed.instance == 9).all() and np.allclose(glazed.depth, 1.5 - 0.025, atol=0.01)  # the pane fills the view
+    r, g, b = glazed.rgb.reshape(-1, 3).mean(axis=0)
+    r0 = bare.rgb[..., 0].mean()
+    assert 0.3 * r0 < r < 0.9 * r0 and r > 1.5 * max(g, b), (r0, r, g, b)  # the red wall through tinted glass
