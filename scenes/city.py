@@ -89,6 +89,7 @@ def _facade_bays(footprint: Polygon, out_m: float):
 
 
 SIGN_HEIGHT_M = 0.55
+SIGNAL_ARM_HEIGHT_M = 5.8  # the mast arm that holds an inner lane's signal head over its lane (heads hang 0.6 m under it)
 
 
 def _sign_uv(row: int, bay: int, bays: int, bay_m: float, reads_along_yaw: bool) -> np.ndarray:
@@ -244,20 +245,37 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
             if k % 3 == 1:
                 bins.append(pg.cylinder(0.25, 0.9, (*(base - out * 0.3 + np.array([math.cos(heading), math.sin(heading)]) * 2.0), SIDEWALK_HEIGHT_M), 10))
     seen, lamps, housings = set(), [], []
+    pole_tops: dict[tuple, float] = {}  # each kerb's pole: its height
     for head in signals:
         key = (round(float(head.position_m[0]), 1), round(float(head.position_m[1]), 1))
         if key in seen:
             continue  # one head per stop-line position: the lanes there share a state
         seen.add(key)
         side = np.array([math.sin(head.heading_rad), -math.cos(head.heading_rad)])
-        base = np.asarray(head.position_m) + side * 1.0
-        poles.append(pg.cylinder(0.1, 3.2, (*base, 0.0), 8))
-        centre = (float(base[0]), float(base[1]), 3.7)
+        # The pole stands on the sidewalk, 1 m beyond the kerb, whichever lane the head controls
+        # (it stood 1 m right of its own lane's edge: in the next lane, for an inner lane's head);
+        # a crossing's, 1 m back from where the crossing leaves the kerb (it stood on the kerb line).
+        forward = np.array([math.cos(head.heading_rad), math.sin(head.heading_rad)])
+        base = np.asarray(head.kerb_m) + (-forward if head.pedestrian else side) * 1.0
+        pole = (round(float(base[0]), 1), round(float(base[1]), 1))
+        over_lane = float(np.linalg.norm(np.asarray(head.position_m) - head.kerb_m)) > 0.3
+        if over_lane:  # an inner lane's head hangs over its lane's centre from a mast arm
+            centre_xy = np.asarray(head.position_m) - side * (head.lane_width_m / 2)
+            centre = (float(centre_xy[0]), float(centre_xy[1]), SIGNAL_ARM_HEIGHT_M - 0.6)
+            reach = float(np.linalg.norm(centre_xy - base))
+            mid = (base + centre_xy) / 2
+            poles.append(pg.box((reach, 0.12, 0.12), (float(mid[0]), float(mid[1]), SIGNAL_ARM_HEIGHT_M), head.heading_rad + math.pi / 2))
+            pole_tops[pole] = max(pole_tops.get(pole, 0.0), SIGNAL_ARM_HEIGHT_M + 0.1)
+        else:
+            centre = (float(base[0]), float(base[1]), 3.7)
+            pole_tops[pole] = max(pole_tops.get(pole, 0.0), 3.2)
         # The housing faces the oncoming traffic (its back to the direction of travel).
         housings.append(pg.box((0.25, 0.35, 1.0), centre, head.heading_rad))
         lamps.append(SignalLamp(signal_id=head.tl_id, link_index=head.link_index,
                                 position_m=(centre[0] - 0.14 * math.cos(head.heading_rad), centre[1] - 0.14 * math.sin(head.heading_rad), centre[2]),
                                 yaw_deg=math.degrees(head.heading_rad)))
+    for (x, y), top in pole_tops.items():
+        poles.append(pg.cylinder(0.1, top, (x, y, 0.0), 8))
     objects = [
         pg.merged_object("poles", poles, "pole_sign", casts_shadow=True, color_rgb=(110, 114, 118), roughness=0.4, texture="metal"),
         pg.merged_object("signal_housings", housings, "pole_sign", casts_shadow=True, color_rgb=(30, 30, 30), roughness=0.4),

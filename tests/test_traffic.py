@@ -117,6 +117,25 @@ def test_geometry_has_two_lane_roads_sidewalks_crossings_junctions_and_signals(c
         assert any(np.linalg.norm(head.position_m - p) < 1e-9 and abs(head.heading_rad - h) < 1e-9 for p, h in anchors), head
 
 
+def test_every_signal_heads_pole_stands_off_the_road_beyond_its_kerb(cache_dir):
+    """Poles stood 1 m right of their own lane's edge: for the inner lane of an approach, in
+    the outer lane, where the traffic drove through them (and the bus's camera met one)."""
+    import shapely
+    from shapely.geometry import LineString
+
+    geo = read_network(build_network(SMALL, cache_dir))
+    road = shapely.union_all([LineString(lane.shape_m).buffer(lane.width_m / 2, cap_style="flat") for lane in geo.lanes if lane.kind == "road"])
+    heads = [h for h in geo.signals if not np.array_equal(h.kerb_m, h.position_m)]
+    assert heads  # the inner lanes' heads
+    for head in geo.signals:
+        side = np.array([math.sin(head.heading_rad), -math.cos(head.heading_rad)])
+        assert np.isclose(np.linalg.norm(head.kerb_m - head.position_m) % 3.2, 0.0, atol=0.05) or np.array_equal(head.kerb_m, head.position_m)
+        forward = np.array([math.cos(head.heading_rad), math.sin(head.heading_rad)])
+        pole = head.kerb_m + (-forward if head.pedestrian else side) * 1.0  # scenes/city.py's pole: 1 m beyond the kerb
+        assert road.distance(shapely.Point(pole)) > 0.5, head
+        assert road.distance(shapely.Point(head.kerb_m)) < 0.05, head  # the kerb is the road's edge
+
+
 def test_the_default_city_covers_about_65000_square_metres(cache_dir):
     xmin, ymin, xmax, ymax = read_network(build_network(TrafficSpec(), cache_dir)).bounds_m
     assert (xmax - xmin) * (ymax - ymin) == pytest.approx(65_000, rel=0.3)

@@ -163,6 +163,12 @@ class SignalHead:
     link_index: int
     position_m: np.ndarray  # (2,) where the stop line of the incoming lane meets its right edge
     heading_rad: float  # the direction of travel of the incoming lane at its end
+    # (2,) where that stop line meets the road's right edge (the kerb): the head's pole stands
+    # beyond it, off the carriageway, whichever lane the head controls. The crossing's start
+    # for a pedestrian link.
+    kerb_m: np.ndarray
+    lane_width_m: float  # of the incoming lane (the crossing, for a pedestrian link)
+    pedestrian: bool = False  # a crossing's light (heading: across the road)
 
 
 @dataclass(frozen=True)
@@ -194,13 +200,22 @@ def _signal_head(tl_id: str, index: int, in_lane, out_lane) -> SignalHead:
     if in_lane.getEdge().getFunction() == "walkingarea":
         # Pedestrians wait on a walking area, which has no stop line: use the crossing's start.
         shape, width, at_end = _frozen_array(out_lane.getShape()), out_lane.getWidth(), False
+        kerb_lane = None
     else:
         shape, width, at_end = _frozen_array(in_lane.getShape()), in_lane.getWidth(), True
+        # The rightmost lane that is road (a sidewalk, lane 0 where there is one, is not).
+        kerb_lane = min((lane for lane in in_lane.getEdge().getLanes() if lane.allows("passenger")), key=lambda lane: lane.getIndex(),
+                        default=in_lane)
     u = _direction(shape, at_end)
     right = np.array([u[1], -u[0]])
     position = (shape[-1] if at_end else shape[0]) + right * (width / 2)
     position.setflags(write=False)
-    return SignalHead(tl_id, int(index), position, math.atan2(u[1], u[0]))
+    kerb = position
+    if kerb_lane is not None and kerb_lane is not in_lane:
+        kerb_shape = _frozen_array(kerb_lane.getShape())
+        kerb = kerb_shape[-1] + right * (kerb_lane.getWidth() / 2)
+        kerb.setflags(write=False)
+    return SignalHead(tl_id, int(index), position, math.atan2(u[1], u[0]), kerb, float(width), pedestrian=kerb_lane is None)
 
 
 def read_network(net_path: Path) -> NetworkGeometry:
