@@ -437,6 +437,15 @@ class GroundTruth:
         (canvas,) = self._rasterise([entity], [(0, 0, view.width_px, view.height_px)], view.K, T[:3, :3], T[:3, 3], view.near_m)
         return canvas
 
+    def silhouettes(self, view: CameraView, state: WorldState, entities: list[EntityState], rois,
+                    coarse_ids: frozenset[int] = frozenset()) -> list[np.ndarray]:
+        """The unoccluded silhouettes of ``entities`` in ``view``, each over its region of
+        interest (x0, y0, x1, y1); ``coarse_ids`` as for :meth:`objects`."""
+        self._use_state(state)
+        self._coarse = frozenset(coarse_ids)
+        T = view.world_from_camera
+        return self._rasterise(entities, rois, view.K, T[:3, :3], T[:3, 3], view.near_m)
+
     def _camera_vertices(self, entity: EntityState, R_wc, C) -> np.ndarray:
         local, _, _ = self._posed_vertices(entity)
         pose = entity.world_from_entity

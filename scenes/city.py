@@ -228,7 +228,6 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
 def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
     poles, heads, trunks, crowns, bins, lights = [], [], [], [], [], []
     for lane in sidewalks:
-        normal = _left_normals(lane.shape_m)
         for k, (p, heading) in enumerate(pg.along(lane.shape_m, 28.0, 8.0)):
             # Sidewalk lanes run along the right of the road: outward is the lane's right.
             out = np.array([math.sin(heading), -math.cos(heading)])

@@ -323,7 +323,7 @@ def lens_objects(gt, view_lens: LensView, out: LensOutput, state) -> list[Object
     silhouette = dict.fromkeys(first, 0)
     area_in = dict.fromkeys(first, 0.0)
     area_all = dict.fromkeys(first, 0.0)
-    for face, v, truths in zip(plan.faces, source_views, per_face):
+    for face, v, truths, source in zip(plan.faces, source_views, per_face, sources):
         entities, rois = [], []
         for t in truths:
             x0, y0, x1, y1 = t.amodal_box_px
@@ -333,8 +333,7 @@ def lens_objects(gt, view_lens: LensView, out: LensOutput, state) -> list[Object
             rois.append((x0, y0, max(x0, x1), max(y0, y1)))
         if not entities:
             continue
-        T = v.world_from_camera
-        canvases = gt._rasterise(entities, rois, v.K, T[:3, :3], T[:3, 3], v.near_m)  # the unoccluded silhouettes
+        canvases = gt.silhouettes(v, state, entities, rois, source.coarse_ids)  # unoccluded, on the meshes this view drew
         for t, (x0, y0, x1, y1), canvas in zip(truths, rois, canvases):
             i = t.instance_id
             silhouette[i] += int(face.weight[y0:y1, x0:x1][canvas].sum())
