@@ -157,7 +157,7 @@ class EntityPool:
             self._light(inst, state.lamps)
 
     # -- what a render call draws ------------------------------------------------------------
-    def cull(self, views: list[CameraView]) -> None:
+    def cull(self, views: list[CameraView], size_views: list[CameraView] | None = None) -> None:
         """Hide every person and vehicle that ``views`` cannot see, nor its ground shadow,
         until :meth:`uncull`: Workbench on the CPU pays for each object it is given, in view or
         not (its depsgraph copy and GPU batches), and a hidden one is neither drawn nor labelled,
@@ -166,7 +166,7 @@ class EntityPool:
         self.uncull()
         if not self.culling:
             return
-        self.people.cull(views)
+        self.people.cull(views, size_views)  # far people by their stand-in (PeoplePool.cull)
         insts = [i for i in self.active.values() if i.bounds is not None]
         if not insts:
             return

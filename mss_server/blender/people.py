@@ -28,7 +28,7 @@ from scenes.people.texture import atlas
 SPARE_OBJECTS = 256
 FABRIC_ROUGHNESS = 0.75
 # Level of detail (PeoplePool.level_of_detail): a person whose bounding box spans fewer than
-# FAR_BELOW_PX on screen in every view of a render call is drawn by their far stand-in
+# FAR_BELOW_PX on screen in every view of an instant is drawn by their far stand-in
 # (scenes.people PersonModel.far, ~30 % of the triangles, same texture). Workbench on the CPU
 # pays per triangle; at that size the coarse outline is within a pixel of the full one
 # (tests/blender/test_render_people_lod.py), and ground truth measures the stand-in for exactly
@@ -297,9 +297,11 @@ class PeoplePool:
         obj.hide_render = False
 
     # -- what a render call draws ------------------------------------------------------------
-    def cull(self, views: list[CameraView]) -> None:
+    def cull(self, views: list[CameraView], size_views: list[CameraView] | None = None) -> None:
         """Hide the people whom none of ``views`` can see (EntityPool.cull); their shadows stay
-        (one object for all, _cast_shadows)."""
+        (one object for all, _cast_shadows). Draw by their stand-in those small in every one
+        of ``size_views`` (default ``views``): all the views of an instant, so a camera's RGB
+        and label calls draw the same mesh whatever else shares each call."""
         self.uncull()
         persons = [p for p in self.active.values() if p.bounds is not None]
         if not persons:
@@ -308,7 +310,8 @@ class PeoplePool:
         pad = FAR_MARGIN_M if self.level_of_detail else 0.0
         corners = box_corners(np.stack([p.bounds for p in persons]) + [[-pad], [pad]], worlds)
         seen = in_any_view(corners, views)
-        small = screen_size_px(corners, views) < FAR_BELOW_PX if self.level_of_detail else np.zeros(len(persons), bool)
+        small = (screen_size_px(corners, size_views or views) < FAR_BELOW_PX if self.level_of_detail
+                 else np.zeros(len(persons), bool))
         for person, visible, far in zip(persons, seen, small):
             if not visible:
                 person.obj.hide_render = True

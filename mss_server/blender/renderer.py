@@ -199,10 +199,11 @@ class BlenderRenderer:
         return out
 
     @contextmanager
-    def _drawn_for(self, views: list[CameraView]):
+    def _drawn_for(self, views: list[CameraView], instant_views: list[CameraView] | None = None):
         """Blender is given only the entities that one of ``views`` can see (EntityPool.cull)
-        while the block runs, far people by their stand-in; yields those people's ids."""
-        self._pool.cull(views)
+        while the block runs, and the people far from all ``instant_views`` (default ``views``)
+        by their stand-in; yields those people's ids."""
+        self._pool.cull(views, instant_views)
         try:
             yield self._pool.people.coarse_ids()
         finally:
@@ -339,21 +340,24 @@ class BlenderRenderer:
         return outs
 
     def _group(self, scene, jobs, ks: list[int], outs: list, kind: str, render_call, read, want_depth: bool = False) -> None:
-        """Render the jobs ``ks`` (one size) in one call and read each view's files into its output."""
+        """Render the jobs ``ks`` (one size) in one call and read each view's files into its
+        output. Which people are drawn coarse is decided over every job's view, so a camera's
+        RGB and labels show the same mesh though other cameras share each call."""
         ks = [k for k in ks if not isinstance(outs[k], Exception)]
         if not ks:
             return
+        instant_views = [view for view, _, _ in jobs]
         t0 = time.perf_counter()
         try:
             if len(ks) < MIN_BATCH_VIEWS:
                 scene.camera = self._camera_for(scene, jobs[ks[0]][0])
                 paths = [(self._scratch.file(f"{kind}.tga"), self._scratch.file("label_depth.exr"))]
-                with self._drawn_for([jobs[ks[0]][0]]) as coarse:
+                with self._drawn_for([jobs[ks[0]][0]], instant_views) as coarse:
                     render_call(scene, paths[0][0])
             else:
                 self._multiview_on(scene, [jobs[k][0] for k in ks])
                 try:
-                    with self._drawn_for([jobs[k][0] for k in ks]) as coarse:
+                    with self._drawn_for([jobs[k][0] for k in ks], instant_views) as coarse:
                         render_call(scene, self._scratch.file(f"{kind}.tga"))
                 finally:
                     self._multiview_off(scene)

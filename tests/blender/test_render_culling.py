@@ -90,7 +90,7 @@ def test_culling_changes_no_pixel_and_keeps_a_shadow_that_falls_into_view(render
     assert not any(p.obj.hide_render for p in pool.people.active.values())  # shown again after the call
     real_cull = pool.cull
     try:
-        pool.cull = lambda views: None
+        pool.cull = lambda views, size_views=None: None
         drawn_all = renderer.render(VIEW, passes, quality)
     finally:
         pool.cull = real_cull

@@ -108,3 +108,24 @@ def test_ground_truth_measures_the_mesh_each_frame_drew(renderer):
     np.testing.assert_array_equal(gt.silhouette(far, state, "walker"), outs[0].instance == 40)
     (truth,) = gt.objects(near, state, outs[1].instance, outs[1].coarse_ids)
     assert truth.visible_px == truth.silhouette_px
+
+
+def test_a_cameras_rgb_and_labels_draw_the_same_mesh_whatever_shares_their_calls(renderer):
+    """The far camera's RGB renders alone (no other RGB job) while its labels share a call
+    with a near camera's: the stand-in is chosen over all the instant's views, so both of
+    its passes draw the full mesh, as the near camera needs it."""
+    spec, state = _load(renderer)
+    renderer.load_scene(spec)
+    renderer.set_world_state(state)
+    far, near = _view(12.0, 128, 160), _view(6.0, 128, 160)
+    rgb_labels, labels = frozenset({RenderPass.RGB, RenderPass.INSTANCE}), frozenset({RenderPass.INSTANCE})
+    q = RenderQuality(engine="workbench")
+    out_far, out_near = renderer.render_many([(far, rgb_labels, q), (near, labels, q)])
+    assert out_far.coarse_ids == out_near.coarse_ids == frozenset()
+    renderer._pool.people.level_of_detail = False
+    full = renderer.render(far, rgb_labels, q)
+    np.testing.assert_array_equal(out_far.rgb, full.rgb)  # the full mesh in the RGB pass too
+    np.testing.assert_array_equal(out_far.instance, full.instance)
+    renderer._pool.people.level_of_detail = True
+    (alone,) = renderer.render_many([(far, rgb_labels, q)])  # alone, the far camera's people are drawn coarse
+    assert alone.coarse_ids == {40} and not np.array_equal(alone.rgb, full.rgb)
