@@ -19,7 +19,7 @@ import scenes
 from benchmarks import tables
 from benchmarks.machine import describe
 from mss_server.cameras import scene_camera_view
-from mss_server.sensor.noise import SensorState
+from mss_server.render_job import through_sensor
 from mss_server.renderer import PRESETS, RenderPass
 from mss_server.world import state_at_once
 
@@ -47,9 +47,7 @@ def measure(scene_names: list[str], quality: str, width_px: int, height_px: int)
             renderer.set_world_state(state)
             for cam in spec.cameras:
                 view = scene_camera_view(spec, cam, state, width_px, height_px)
-                rgb = renderer.render(view, frozenset({RenderPass.RGB}), PRESETS[quality]).rgb
-                if cam.sensor is not None:  # a camera with its own sensor is served through it
-                    rgb, _ = SensorState(cam.sensor).develop(rgb, cam.name, state.tick, state.sim_time_s)
+                rgb = through_sensor(cam, renderer.render(view, frozenset({RenderPass.RGB}), PRESETS[quality]).rgb, state)
                 mean, clipped = luminance_stats(rgb)
                 night = spec.lighting.night
                 rows.append({"scene": name, "camera": cam.name, "exposure_ev": spec.lighting.exposure_ev, "mean_luma": mean,

@@ -428,13 +428,11 @@ class GroundTruth:
     def silhouette(self, view: CameraView, state: WorldState, name: str, coarse: bool = False) -> np.ndarray:
         """The H×W mask of the pixels entity ``name`` would cover in ``view`` if nothing hid it
         (``coarse``: a person drawn by their far stand-in)."""
-        self._use_state(state)
         entity = state.entities[name]
         if self._model_of(entity) is None:
             return np.zeros((view.height_px, view.width_px), dtype=bool)
-        self._coarse = frozenset({entity.instance_id}) if coarse else frozenset()
-        T = view.world_from_camera
-        (canvas,) = self._rasterise([entity], [(0, 0, view.width_px, view.height_px)], view.K, T[:3, :3], T[:3, 3], view.near_m)
+        (canvas,) = self.silhouettes(view, state, [entity], [(0, 0, view.width_px, view.height_px)],
+                                     frozenset({entity.instance_id}) if coarse else frozenset())
         return canvas
 
     def silhouettes(self, view: CameraView, state: WorldState, entities: list[EntityState], rois,

@@ -46,6 +46,14 @@ def write_passes(out: RenderOutput, out_dir: Path, depth_format: str) -> list[Pa
     return written
 
 
+def through_sensor(cam, rgb, state):
+    """A scene camera's one RGB frame as the server serves it: developed through the camera's
+    own sensor where it has one (``SceneCamera.sensor``; auto exposure starts where it says)."""
+    if cam.sensor is None or rgb is None:
+        return rgb
+    return SensorState(cam.sensor).develop(rgb, cam.name, state.tick, state.sim_time_s)[0]
+
+
 def load_scene_or_blend(name: str):
     """A scene by name, or a user's .blend file by path (read with Blender)."""
     if name.endswith(".blend"):
@@ -70,8 +78,7 @@ def run(job: RenderJob) -> list[RenderOutput]:
         for cam in cameras:
             view = scene_camera_view(spec, cam, state, job.width_px, job.height_px)
             out = renderer.render(view, job.passes, job.quality)
-            if cam.sensor is not None and out.rgb is not None:  # the camera's own sensor, as the server serves it
-                out.rgb, _ = SensorState(cam.sensor).develop(out.rgb, cam.name, state.tick, state.sim_time_s)
+            out.rgb = through_sensor(cam, out.rgb, state)
             paths = write_passes(out, job.out_dir, job.depth_format)
             timings = "  ".join(f"{k} {v:7.1f} ms" for k, v in out.timings_ms.items())
             print(f"{cam.name:>12}  {view.width_px}×{view.height_px}  {timings}  → {', '.join(p.name for p in paths)}")

@@ -244,7 +244,7 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
             if k % 3 == 1:
                 bins.append(pg.cylinder(0.25, 0.9, (*(base - out * 0.3 + np.array([math.cos(heading), math.sin(heading)]) * 2.0), SIDEWALK_HEIGHT_M), 10))
     seen, lamps, housings = set(), [], []
-    pole_tops: dict[tuple, float] = {}  # each kerb's pole: its height
+    pole_tops: dict[tuple, tuple[np.ndarray, float]] = {}  # each kerb's pole (by its base to 0.1 m): base, height
     for head in signals:
         key = (round(float(head.position_m[0]), 1), round(float(head.position_m[1]), 1))
         if key in seen:
@@ -264,17 +264,19 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
             reach = float(np.linalg.norm(centre_xy - base))
             mid = (base + centre_xy) / 2
             poles.append(pg.box((reach, 0.12, 0.12), (float(mid[0]), float(mid[1]), SIGNAL_ARM_HEIGHT_M), head.heading_rad + math.pi / 2))
-            pole_tops[pole] = max(pole_tops.get(pole, 0.0), SIGNAL_ARM_HEIGHT_M + 0.1)
+            height = SIGNAL_ARM_HEIGHT_M + 0.1
         else:
             centre = (float(base[0]), float(base[1]), 3.7)
-            pole_tops[pole] = max(pole_tops.get(pole, 0.0), 3.2)
+            height = 3.2
+        pole_base, top = pole_tops.get(pole, (base, 0.0))
+        pole_tops[pole] = (pole_base, max(top, height))
         # The housing faces the oncoming traffic (its back to the direction of travel).
         housings.append(pg.box((0.25, 0.35, 1.0), centre, head.heading_rad))
         lamps.append(SignalLamp(signal_id=head.tl_id, link_index=head.link_index,
                                 position_m=(centre[0] - 0.14 * math.cos(head.heading_rad), centre[1] - 0.14 * math.sin(head.heading_rad), centre[2]),
                                 yaw_deg=math.degrees(head.heading_rad)))
-    for (x, y), top in pole_tops.items():
-        poles.append(pg.cylinder(0.1, top, (x, y, 0.0), 8))
+    for base, top in pole_tops.values():
+        poles.append(pg.cylinder(0.1, top, (float(base[0]), float(base[1]), 0.0), 8))
     objects = [
         pg.merged_object("poles", poles, "pole_sign", casts_shadow=True, color_rgb=(110, 114, 118), roughness=0.4, texture="metal"),
         pg.merged_object("signal_housings", housings, "pole_sign", casts_shadow=True, color_rgb=(30, 30, 30), roughness=0.4),

@@ -391,5 +391,5 @@ def base_bodies() -> tuple[BaseBody, ...]:
 
 @lru_cache(maxsize=1)
 def far_bodies() -> tuple[BaseBody, ...]:
-    """:func:`far_body` of every base shape (milliseconds: made at load, not cached on disk)."""
+    """:func:`far_body` of every base shape (milliseconds each: made when first needed, not cached on disk)."""
     return tuple(far_body(b) for b in base_bodies())

@@ -317,7 +317,7 @@ class PersonModel:
         """The same person for a camera that sees them a few dozen pixels tall: the body
         decimated to body.FAR_FACES triangles, hair and accessories from coarser primitives,
         the same skeleton, skinning, texture map and atlas — about 30 % of the triangles. The
-        renderer draws it for people far from every camera of a render call and ground truth
+        renderer draws it for people far from every camera of an instant and ground truth
         measures it for them (mss_server/blender/people.py, mss_server/ground_truth.py)."""
         if self.is_far:
             return self
