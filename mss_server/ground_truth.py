@@ -75,6 +75,8 @@ def _split(model: EntityModel) -> _Shape:
     pieces = []  # (vertex indices, triangles)
     convex = []  # (part, vertex indices, triangles) of the closed convex parts
     for k, part in enumerate(model.parts):
+        if part.interior:
+            continue
         faces = model.faces[model.face_part == k]
         if isinstance(part.shape, MeshShape) and not part.shape.convex:
             pieces += [(tri, tri[None]) for tri in faces]

@@ -142,6 +142,9 @@ class EntityPart(StrictModel):
     lamp: Literal["brake", "indicator_left", "indicator_right"] | None = None
     plate: bool = False  # a licence plate: its own random registration per instance, facing the part's +x
     glass: bool = False  # a window: seen through in Cycles and EEVEE (its colour tints it; Workbench shows the colour)
+    # Inside the entity's closed shell (a bus's seats and lining): seen only through its windows
+    # or from within, it never widens the entity's silhouette, so ground truth skips it.
+    interior: bool = False
 
 
 class Joint(StrictModel):

@@ -322,35 +322,69 @@ def car() -> EntityTemplate:
 # --------------------------------------------------------------------------- bus and truck
 
 
+# The cabin, as city buses are lined: light plastic panels, moquette on cushioned seats,
+# yellow grab poles (seen by a camera inside, and through the windows).
+CABIN_LINING = (196, 194, 186)
+CABIN_FLOOR = (78, 82, 88)  # grey vinyl
+SEAT_SHELL = (70, 72, 78)
+MOQUETTE = ((38, 52, 104), (104, 34, 44), (44, 46, 54), (30, 86, 92))
+HANDRAIL = (232, 184, 22)
+CEILING_LAMP = (250, 248, 236)
+
+
+def _bus_seat(x: float, y: float, floor_top: float, k: int) -> list[EntityPart]:
+    """A double seat facing forward at (x, y): a cushion and a raked backrest in moquette on a
+    plastic shell, a leg on the aisle side."""
+    w = 0.86
+    cushion_top = floor_top + 0.45
+    back = [(x - 0.2 + dx - dz * 0.2, y + dy * w / 2, cushion_top + dz * 0.62) for dz in (0.0, 1.0) for dx in (0.0, -0.07) for dy in (-1, 1)]
+    aisle = y - math.copysign(w / 2 - 0.06, y)
+    inside = dict(interior=True)
+    return [
+        EntityPart(shape=Box(size_m=(0.44, w, 0.09)), offset_m=(x, y, cushion_top - 0.045), color_choices=MOQUETTE, roughness=0.9, **inside),
+        EntityPart(shape=hull(f"bus_seat_back_{k}", back), color_choices=MOQUETTE, roughness=0.9, **inside),
+        part(Box(size_m=(0.42, w - 0.02, 0.05)), SEAT_SHELL, (x - 0.01, y, cushion_top - 0.115), roughness=0.6, **inside),
+        part(Box(size_m=(0.06, 0.06, 0.38)), SEAT_SHELL, (x, aisle, floor_top + 0.19), roughness=0.4, metallic=0.5, **inside),
+    ]
+
+
 def bus(length_m: float = 12.0, width_m: float = 2.55) -> EntityTemplate:
     L, hw = length_m / 2, width_m / 2
     wall = 0.08
     floor_z = 0.55
+    floor_top = floor_z + 0.075
+    ceiling_z = 2.92
+    inner = hw - wall  # the walls' inside face
     r_w = 0.5
     joints, wheel_parts = wheels((L - 2.5,), (-L + 3.2,), hw - 0.14, r_w, 0.3)
     bp = dict(choices=BUS_PAINT, metallic=0.15)
-    # Hollow, so a camera inside sees seats, windows and the wheel housings over the wheels.
+    housings = (L - 2.5, -L + 3.2)
+    doors = (L - 1.1, -0.6)  # on the kerb side (right, y < 0)
+    # The shell is closed (its pieces overlap), so nothing inside it ever widens the bus's
+    # silhouette: ground truth skips the parts marked interior (tests/test_vehicles.py).
     parts = [
-        part(Box(size_m=(length_m - 0.2, width_m - 0.1, 0.15)), (70, 70, 72), (0.0, 0.0, floor_z)),
+        part(Box(size_m=(length_m - 0.2, width_m - 0.1, 0.15)), CABIN_FLOOR, (0.0, 0.0, floor_z), roughness=0.8),
         paint(loft("bus_roof", [(L - 0.05, hw - 0.02, hw - 0.2, 2.95, 3.2, 0.2), (-L + 0.05, hw - 0.02, hw - 0.2, 2.95, 3.2, 0.2)]), **bp),
         *[paint(Box(size_m=(length_m - 0.1, wall, 1.35)), (0.0, y * (hw - wall / 2), 1.05), **bp) for y in (1.0, -1.0)],
-        *[glass(Box(size_m=(length_m - 0.5, wall * 0.6, 1.18)), (0.0, y * (hw - wall / 2), 2.33)) for y in (1.0, -1.0)],
+        # The windows' rubber seal along the sill, over the waist panels' top.
+        *[part(Box(size_m=(length_m - 0.1, wall + 0.04, 0.03)), TRIM, (0.0, y * (hw - wall / 2 - 0.01), 1.73), roughness=0.7) for y in (1.0, -1.0)],
+        # Rain gutters along the roof's edges, closing the cabin under the roof's rounded corners.
+        *[paint(Box(size_m=(length_m - 0.1, wall, 0.2)), (0.0, y * (hw - wall / 2), 3.0), **bp) for y in (1.0, -1.0)],
+        # The side windows, from the waist panels' top into the roof, back into the rear wall.
+        *[glass(Box(size_m=(length_m - 0.2, wall * 0.6, 1.24)), (0.0, y * (hw - wall / 2), 2.34)) for y in (1.0, -1.0)],
         # Window posts between the panes.
-        *[part(Box(size_m=(0.1, wall + 0.02, 1.18)), TRIM, (x, y * (hw - wall / 2), 2.33)) for x in np.linspace(-L + 1.2, L - 1.6, 8) for y in (1.0, -1.0)],
-        # The front: a raked windscreen over a rounded panel, the destination display above it.
+        *[part(Box(size_m=(0.1, wall + 0.02, 1.22)), TRIM, (x, y * (hw - wall / 2), 2.34)) for x in np.linspace(-L + 1.2, L - 1.6, 8) for y in (1.0, -1.0)],
+        # The front: a raked windscreen over a rounded panel, a header over it carrying the destination display.
         paint(loft("bus_front", [(L, hw - 0.1, hw - 0.08, 0.35, 1.7, 0.12), (L - 0.25, hw, hw, 0.3, 1.75, 0.1)]), **bp),
-        glass(loft("bus_screen", [(L - 0.02, hw - 0.1, hw - 0.12, 1.72, 1.78, 0.02), (L - 0.16, hw - 0.1, hw - 0.12, 2.6, 2.66, 0.02),
-                                  (L - 0.26, hw - 0.1, hw - 0.12, 1.72, 2.66, 0.02)])),
+        glass(loft("bus_screen", [(L - 0.02, hw - 0.04, hw - 0.06, 1.72, 1.78, 0.02), (L - 0.16, hw - 0.04, hw - 0.06, 2.6, 2.66, 0.02),
+                                  (L - 0.26, hw - 0.04, hw - 0.06, 1.72, 2.66, 0.02)])),
+        paint(Box(size_m=(0.25, width_m - 0.05, 0.37)), (L - 0.375, 0.0, 2.785), **bp),
         part(Box(size_m=(0.2, width_m - 0.3, 0.26)), (255, 150, 20), (L - 0.2, 0.0, 2.8), roughness=0.2, emissive=True),
         paint(Box(size_m=(0.12, width_m - 0.05, 2.6)), (-L + 0.06, 0.0, 1.65), **bp),
         glass(Box(size_m=(0.03, width_m * 0.7, 0.8)), (-L - 0.005, 0.0, 2.3)),
-        *[part(Box(size_m=(0.45, 0.9, 0.5)), (40, 60, 120), (x, y, floor_z + 0.32)) for x in (-4.5, -3.0, -1.5, 0.0, 1.5, 3.0) for y in (-0.7, 0.7)],
         # Doors on the kerb side (right): glass leaves in dark frames.
-        *[glass(Box(size_m=(1.1, 0.03, 1.9)), (x, -hw - 0.01, 1.5)) for x in (L - 1.1, -0.6)],
-        *[part(Box(size_m=(1.2, 0.02, 0.08)), TRIM, (x, -hw - 0.025, 2.47)) for x in (L - 1.1, -0.6)],
-        # Wheel housings inside the cabin, over each wheel.
-        *[part(Box(size_m=(1.35, 0.45, 0.55)), (60, 60, 62), (x, y * (hw - wall - 0.22), floor_z + 0.3))
-          for x in (L - 2.5, -L + 3.2) for y in (1.0, -1.0)],
+        *[glass(Box(size_m=(1.1, 0.03, 1.9)), (x, -hw - 0.01, 1.5)) for x in doors],
+        *[part(Box(size_m=(1.2, 0.02, 0.08)), TRIM, (x, -hw - 0.025, 2.47)) for x in doors],
         part(Box(size_m=(0.14, width_m - 0.2, 0.22)), TRIM, (L + 0.01, 0.0, 0.42), roughness=0.6),
         part(Box(size_m=(0.14, width_m - 0.2, 0.22)), TRIM, (-L - 0.01, 0.0, 0.42), roughness=0.6),
         *mirrors("bus", L - 0.1, hw, 2.3, BUS_PAINT),
@@ -358,6 +392,32 @@ def bus(length_m: float = 12.0, width_m: float = 2.55) -> EntityTemplate:
         *lamps(L + 0.01, -L - 0.01, hw - 0.35, 0.7, 0.8, size=(0.05, 0.32, 0.16)),
         *plates(L + 0.08, -L - 0.02, 0.6, 0.95),
     ]
+    inside = dict(interior=True)
+    # The lining: a ceiling, coves over the windows with the lamp strips, waist panels, the rear wall.
+    parts += [
+        part(Box(size_m=(length_m - 0.45, 2 * inner - 0.02, 0.03)), CABIN_LINING, (-0.1, 0.0, ceiling_z), roughness=0.6, **inside),
+        *[part(Box(size_m=(length_m - 0.6, 0.22, 0.1)), CABIN_LINING, (-0.15, y * (inner - 0.12), ceiling_z - 0.07), roughness=0.6, **inside)
+          for y in (1.0, -1.0)],
+        *[part(Box(size_m=(length_m - 1.4, 0.1, 0.015)), CEILING_LAMP, (-0.3, y * (inner - 0.18), ceiling_z - 0.1275), roughness=0.2, emissive=True, **inside)
+          for y in (1.0, -1.0)],
+        *[part(Box(size_m=(length_m - 0.4, 0.02, 1.08)), CABIN_LINING, (-0.05, y * (inner - 0.011), floor_top + 0.55), roughness=0.6, **inside)
+          for y in (1.0, -1.0)],
+        part(Box(size_m=(0.02, 2 * inner - 0.02, ceiling_z - floor_top - 0.02)), CABIN_LINING, (-L + 0.131, 0.0, (ceiling_z + floor_top) / 2), roughness=0.6, **inside),
+    ]
+    # Wheel housings over each wheel.
+    parts += [part(Box(size_m=(1.35, 0.45, 0.55)), SEAT_SHELL, (x, y * (inner - 0.225), floor_z + 0.3), roughness=0.7, **inside)
+              for x in housings for y in (1.0, -1.0)]
+    # Seats in rows 0.8 m apart, none over the wheel housings nor in the middle door's way, the driver's place left free.
+    seats = [(x, y * 0.72) for x in np.arange(-L + 0.7, L - 3.0, 0.8) for y in (1.0, -1.0)
+             if all(abs(x - h) > 0.85 for h in housings) and not (y < 0 and abs(x - doors[1]) < 1.0)]
+    for k, (x, y) in enumerate(seats):
+        parts += _bus_seat(float(x), y, floor_top, k)
+    # Yellow grab poles on the aisle, floor to ceiling, at every other row and beside the doors; two rails under the ceiling.
+    poles = [(x + 0.4, math.copysign(0.25, y)) for x, y in seats[::4]] + [(x + dx, -inner + 0.12) for x in doors for dx in (-0.65, 0.65)]
+    parts += [part(rod(f"bus_pole_{k}", (x, y, floor_top), (x, y, ceiling_z - 0.015), 0.018), HANDRAIL, roughness=0.3, metallic=0.6, **inside)
+              for k, (x, y) in enumerate(poles)]
+    parts += [part(rod(f"bus_rail_{y:+.0f}", (-L + 0.5, y * 0.42, 2.5), (L - 1.0, y * 0.42, 2.5), 0.016), HANDRAIL, roughness=0.3, metallic=0.6, **inside)
+              for y in (1.0, -1.0)]
     return EntityTemplate(
         name="bus", class_name="bus_truck", joints=joints, parts=parts,
         # Just ahead of the windscreen looking forward, and a CCTV camera inside at the front looking back.

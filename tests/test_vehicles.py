@@ -243,3 +243,47 @@ def test_riders_sit_on_their_two_wheelers_hands_on_the_bar_and_pedal():
     finally:
         world.close()
     assert any(max(v) - min(v) > 0.5 for v in knees.values())  # pedalling: the knee swings by over 30°
+
+
+def test_a_bus_cabin_never_shows_outside_its_closed_shell_so_ground_truth_may_skip_it():
+    """Ground truth skips a bus's interior (seats, lining, poles: ``EntityPart.interior``). That
+    is exact only while the shell around it is closed: from all round the bus, low and high,
+    near and far, and from the camera inside it, the silhouette with the interior measured is
+    the one without, pixel for pixel."""
+    from mss_client import geometry
+    from mss_server.ground_truth import GroundTruth, _split
+    from mss_server.renderer import CameraView
+    from mss_server.world import EntityState, WorldState
+    from scenes.spec import SceneEntity, SceneSpec
+
+    bus = TEMPLATES["bus"]
+    assert sum(p.interior for p in bus.parts) >= 40
+    measured = bus.model_copy(update={"name": "bus_measured", "parts": [p.model_copy(update={"interior": False}) for p in bus.parts]})
+    assert len(_split(_model(bus)).piece_vertices) < len(_split(_model(measured)).piece_vertices) - 40
+    spec = SceneSpec(name="bus", description="a bus, its interior skipped or measured", objects=[], templates=[bus, measured],
+                     entities=[SceneEntity(name=t.name, class_name="bus_truck", template=t.name, instance_id=k + 1)
+                               for k, t in enumerate((bus, measured))])
+    gt = GroundTruth(spec)
+    pose = geometry.pose(np.eye(3), (0.0, 0.0, 0.0))
+    state = WorldState(tick=1, sim_time_s=0.0, entities={t.name: EntityState(t.name, k + 1, "bus_truck", pose, np.zeros(3), template=t.name)
+                                                          for k, t in enumerate((bus, measured))})
+    rng = np.random.default_rng(3)
+    views = []
+    for _ in range(60):
+        distance, azimuth, height = rng.uniform(4.0, 30.0), rng.uniform(-math.pi, math.pi), rng.uniform(0.2, 15.0)
+        eye = np.array([distance * math.cos(azimuth), distance * math.sin(azimuth), height])
+        target = rng.uniform([-6.0, -1.3, 0.3], [6.0, 1.3, 3.2])
+        d = target - eye
+        pan, tilt = math.degrees(math.atan2(d[1], d[0])), math.degrees(math.atan2(d[2], math.hypot(d[0], d[1])))
+        views.append((eye, pan, tilt, float(rng.uniform(20.0, 70.0))))
+    inside = next(m for m in bus.mounts if m.name == "inside")
+    views.append((np.asarray(inside.offset_m), inside.pan_deg, inside.tilt_deg, 100.0))
+    covered = 0
+    for eye, pan, tilt, fov in views:
+        view = CameraView(name="cam", width_px=160, height_px=120, fov_deg=fov,
+                          world_from_camera=geometry.pose(geometry.rotation_from_pan_tilt_roll(pan, tilt), eye))
+        skipped, full = gt.silhouette(view, state, bus.name), gt.silhouette(view, state, measured.name)
+        assert np.array_equal(skipped, full), (eye, pan, tilt)
+        covered += full.any()
+    assert covered == len(views)
+    assert gt.silhouette(view, state, bus.name).all()  # the inside camera sees nothing but its bus
