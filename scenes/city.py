@@ -292,6 +292,11 @@ def _street_furniture(sidewalks, signals, night: bool, rng: random.Random):
 DAY_EXPOSURE_EV = 0.5
 NIGHT_EXPOSURE_EV = 0.5
 OUTER_RINGS = 2  # blocks of static surroundings beyond the simulated grid, each side
+# Beyond them, to the skyline, low-rise city: one building per block, a few parks (the
+# overview, rooftop and helicopter cameras saw a lawn to the horizon).
+FAR_RINGS = 10
+FAR_HEIGHTS_M = [6.4, 9.6, 9.6, 12.8, 16.0, 22.4]
+FAR_PARK_FRACTION = 0.12
 SKYLINE_M = (650.0, 1150.0)  # distance of the skyline's towers from the centre
 GROUND_M = 1800.0  # the ground reaches this far from the grid (within the cameras' far plane, the scene's extent)
 OUTER_FACADES = [((92, 98, 110), "glass_facade"), ((150, 140, 122), "glass_facade"), ((110, 120, 118), "glass_facade")]
@@ -300,39 +305,67 @@ OUTER_FACADES = [((92, 98, 110), "glass_facade"), ((150, 140, 122), "glass_facad
 def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list) -> list[SceneObject]:
     """Static and cheap: the street grid continues ``OUTER_RINGS`` blocks beyond the simulated
     one (asphalt, paved blocks, buildings without separate windows: their facade texture has
-    them), and a skyline of towers on the horizon."""
+    them), then ``FAR_RINGS`` of lower blocks with parks among them, and a skyline of towers on
+    the horizon."""
     b, g = spec.block_m, spec.grid_x
     road_w = 2 * spec.lanes_per_direction * spec.lane_width_m
     inset = road_w / 2 + spec.sidewalk_width_m + 1.5
     x0, y0, x1, y1 = bounds
-    lo, hi = -OUTER_RINGS * b, (g - 1 + OUTER_RINGS) * b
-    lines = [rect(k * b - road_w / 2, lo - b / 2, k * b + road_w / 2, hi + b / 2) for k in range(-OUTER_RINGS, g + OUTER_RINGS)]
-    lines += [rect(lo - b / 2, k * b - road_w / 2, hi + b / 2, k * b + road_w / 2) for k in range(-OUTER_RINGS, spec.grid_y + OUTER_RINGS)]
+    rings = OUTER_RINGS + FAR_RINGS
+    lo, hi = -rings * b, (g - 1 + rings) * b
+    lines = [rect(k * b - road_w / 2, lo - b / 2, k * b + road_w / 2, hi + b / 2) for k in range(-rings, g + rings)]
+    lines += [rect(lo - b / 2, k * b - road_w / 2, hi + b / 2, k * b + road_w / 2) for k in range(-rings, spec.grid_y + rings)]
     inner = rect(x0, y0, x1, y1)
     roads = unary_union(lines).difference(inner)
-    cells = [(i * b + inset, j * b + inset, (i + 1) * b - inset, (j + 1) * b - inset)
-             for i in range(-OUTER_RINGS, g - 1 + OUTER_RINGS) for j in range(-OUTER_RINGS, spec.grid_y - 1 + OUTER_RINGS)
-             if not (0 <= i < g - 1 and 0 <= j < spec.grid_y - 1)]
-    grow = inset - road_w / 2  # paved up to the road's edge
-    paved = [rect(c[0] - grow, c[1] - grow, c[2] + grow, c[3] + grow) for c in cells]
-    plazas = [pg.flat(p, 0.02) for p in paved]
-    holes += [roads, *paved]
+
+    def ring(i: int, j: int) -> int:  # 0: the simulated grid, 1: the first outer ring, …
+        return max(-i, i - (g - 2), -j, j - (spec.grid_y - 2), 0)
+
+    cells = {(i, j): (i * b + inset, j * b + inset, (i + 1) * b - inset, (j + 1) * b - inset)
+             for i in range(-rings, g - 1 + rings) for j in range(-rings, spec.grid_y - 1 + rings) if ring(i, j) > 0}
+    near = [c for ij, c in cells.items() if ring(*ij) <= OUTER_RINGS]
     facades: dict[int, list] = {}
-    for footprint, height in pg.city_blocks(rng, cells, [12.8, 16.0, 22.4, 28.8, 38.4, 48.0]):
+    for footprint, height in pg.city_blocks(rng, near, [12.8, 16.0, 22.4, 28.8, 38.4, 48.0]):
         facades.setdefault(rng.randrange(len(OUTER_FACADES)), []).append(pg.prism(footprint, 0.0, height))
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
-    for k in range(28):  # the skyline
+    towers = set()
+    for k in range(28):  # the skyline: a tower within the far rings takes the block it stands in
         angle = 2 * math.pi * (k + rng.uniform(-0.3, 0.3)) / 28
         r = rng.uniform(*SKYLINE_M)
         w, d = rng.uniform(25, 45), rng.uniform(25, 45)
         px, py = cx + r * math.cos(angle), cy + r * math.sin(angle)
+        ij = (math.floor(px / b), math.floor(py / b))
+        if ij in cells:
+            towers.add(ij)
+            px, py = (ij[0] + 0.5) * b, (ij[1] + 0.5) * b
         facades.setdefault(rng.randrange(len(OUTER_FACADES)), []).append(pg.prism(rect(px - w / 2, py - d / 2, px + w / 2, py + d / 2), 0.0, rng.uniform(40, 140)))
+    far = [c for ij, c in cells.items() if ring(*ij) > OUTER_RINGS and rng.random() >= FAR_PARK_FRACTION and ij not in towers]
+    paved_towers = [cells[ij] for ij in sorted(towers)]
+    far_boxes: dict[int, list] = {}  # facade → (footprint bounds, height) of the far blocks' buildings
+    for footprint, height in pg.city_blocks(rng, far, FAR_HEIGHTS_M, split=False):
+        far_boxes.setdefault(rng.randrange(len(OUTER_FACADES)), []).append((*footprint.bounds, height))
+    grow = inset - road_w / 2  # paved up to the road's edge
+    def grown(cs):  # paved up to the roads' edges
+        return np.array([(c[0] - grow, c[1] - grow, c[2] + grow, c[3] + grow) for c in cs]).reshape(-1, 4)
+
+    paved_bounds = grown([*near, *far, *paved_towers])
+    plazas = [pg.boxes_top_and_sides(paved_bounds, np.full(len(paved_bounds), 0.02))[0]]
+    # What the ground leaves out: the near blocks one by one; the far rings in one piece, less
+    # their parks (a hole per far block made the ground's boolean 15× slower).
+    built = set(map(tuple, paved_bounds[len(near):]))
+    parks = [rect(*p) for p in grown([c for ij, c in cells.items() if ring(*ij) > OUTER_RINGS]) if tuple(p) not in built]
+    near_box = rect(-OUTER_RINGS * b, -OUTER_RINGS * b, (g - 1 + OUTER_RINGS) * b, (spec.grid_y - 1 + OUTER_RINGS) * b)
+    far_zone = rect(lo - road_w / 2, lo - road_w / 2, hi + road_w / 2, (spec.grid_y - 1 + rings) * b + road_w / 2)
+    holes += [roads, *[rect(*p) for p in paved_bounds[:len(near)]], far_zone.difference(near_box).difference(unary_union(parks))]
     objects = [
         pg.merged_object("outer_roads", [pg.flat(p, 0.0) for p in getattr(roads, "geoms", [roads]) if p.area > 1.0], "road",
                          color_rgb=(62, 62, 66), roughness=0.8, texture="asphalt", texture_seed=1),
         pg.merged_object("outer_plazas", plazas, "sidewalk", color_rgb=(178, 172, 162), roughness=0.8, texture="paving", texture_seed=2),
     ]
     split = {c: [pg.split_top(m) for m in meshes] for c, meshes in facades.items()}
+    for c, rows in far_boxes.items():
+        a = np.array(rows)
+        split.setdefault(c, []).append(pg.boxes_top_and_sides(a[:, :4], a[:, 4]))
     objects += [pg.merged_object(f"outer_buildings_{c}", [sides for _, sides in parts], "building", casts_shadow=True, color_rgb=OUTER_FACADES[c][0],
                                  roughness=0.6, texture=OUTER_FACADES[c][1], texture_seed=10 + c) for c, parts in sorted(split.items())]
     objects.append(pg.merged_object("outer_roofs", [top for parts in split.values() for top, _ in parts], "building", casts_shadow=True,

@@ -100,3 +100,34 @@ def test_same_seed_same_world_other_seed_other_world():
 
     assert positions(hall.build(False, seed=1)) == positions(hall.build(False, seed=1))
     assert positions(hall.build(False, seed=1)) != positions(hall.build(False, seed=2))
+
+
+def test_the_city_goes_on_to_the_skyline_built_up_with_parks_and_no_building_on_a_road(city):
+    """Past the two outer rings the street grid goes on, built up: grass there is parks only,
+    and no building (far block or skyline tower) stands on a road."""
+    from shapely import contains_xy
+    from shapely.geometry import MultiPolygon, Polygon
+    from shapely.ops import unary_union
+
+    from scenes.city import FAR_PARK_FRACTION, FAR_RINGS, OUTER_RINGS
+
+    def area_of(obj, polygon: Polygon) -> float:
+        v, f = np.asarray(obj.shape.vertices_m), np.asarray(obj.shape.faces)
+        triangles = MultiPolygon([Polygon(t) for t in v[f][:, :, :2]])
+        return triangles.intersection(polygon).area
+
+    objects = {o.name: o for o in city.objects}
+    b, rings = city.traffic.block_m, OUTER_RINGS + FAR_RINGS
+    g = city.traffic.grid_x
+    far_ring = Polygon([(-rings * b, -rings * b), ((g - 1 + rings) * b, -rings * b), ((g - 1 + rings) * b, (g - 1 + rings) * b),
+                        (-rings * b, (g - 1 + rings) * b)]).difference(
+        Polygon([(-OUTER_RINGS * b, -OUTER_RINGS * b), ((g + OUTER_RINGS) * b, -OUTER_RINGS * b),
+                 ((g + OUTER_RINGS) * b, (g + OUTER_RINGS) * b), (-OUTER_RINGS * b, (g + OUTER_RINGS) * b)]))
+    grass = area_of(objects["ground"], far_ring) / far_ring.area
+    paved = area_of(objects["outer_plazas"], far_ring) / far_ring.area
+    assert 0.3 * FAR_PARK_FRACTION < grass < 2 * FAR_PARK_FRACTION and paved > 0.4, (grass, paved)
+    v, f = np.asarray(objects["outer_roads"].shape.vertices_m), np.asarray(objects["outer_roads"].shape.faces)
+    roads = unary_union([Polygon(t) for t in v[f][:, :, :2]]).buffer(-0.01)
+    for name in [n for n in objects if n.startswith("outer_buildings_")]:
+        corners = np.asarray(objects[name].shape.vertices_m)[:, :2]
+        assert not contains_xy(roads, corners[:, 0], corners[:, 1]).any(), name
