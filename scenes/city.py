@@ -164,6 +164,51 @@ def _building(rng: random.Random, footprint: Polygon, height: float, facades: di
                 shops["lit_room_uv" if lit else "dark_room_uv"].append(_room_uv(px, py, f))
 
 
+PARAPET_M = (0.9, 0.3)  # a flat roof's parapet: height, thickness
+
+
+def _roof_details(name: str, roofs) -> list[SceneObject]:
+    """What stands on flat roofs (x0, y0, x1, y1, height): a parapet round the edge, and a
+    stair housing and a few air-conditioning units back from it, laid out from each roof's
+    place (not from the city's random stream, so its layout stays as it was)."""
+    ph, pt = PARAPET_M
+    parapets, housings, units = [], [], []  # (x0, y0, x1, y1, base, top) of each box
+    for x0, y0, x1, y1, h in roofs:
+        w, d = x1 - x0, y1 - y0
+        if min(w, d) < 8.0:
+            continue
+        parapets += [(x0, y0, x1, y0 + pt, h, h + ph), (x0, y1 - pt, x1, y1, h, h + ph),
+                     (x0, y0 + pt, x0 + pt, y1 - pt, h, h + ph), (x1 - pt, y0 + pt, x1, y1 - pt, h, h + ph)]
+        r = random.Random(zlib.crc32(f"roof {x0:.2f},{y0:.2f},{h:.1f}".encode()))
+        taken = []
+
+        def place(sx: float, sy: float):
+            for _ in range(12):  # 3 m clear of the edges (a rooftop camera stands there) and of each other
+                cx, cy = r.uniform(x0 + 3 + sx / 2, x1 - 3 - sx / 2), r.uniform(y0 + 3 + sy / 2, y1 - 3 - sy / 2)
+                if all(abs(cx - ox) > (sx + ow) / 2 + 1 or abs(cy - oy) > (sy + od) / 2 + 1 for ox, oy, ow, od in taken):
+                    taken.append((cx, cy, sx, sy))
+                    return cx - sx / 2, cy - sy / 2, cx + sx / 2, cy + sy / 2
+            return None
+
+        if r.random() < 0.7 and min(w, d) > 12 and (at := place(4.0, 3.2)):
+            housings.append((*at, h, h + 2.8))
+        for _ in range(r.randint(1, 4)):
+            sx, sy, sz = r.uniform(1.2, 2.6), r.uniform(1.0, 2.0), r.uniform(1.0, 1.6)
+            if at := place(sx, sy):
+                units.append((*at, h, h + sz))
+
+    def mesh(rows) -> list:
+        a = np.array(rows, float).reshape(-1, 6)
+        return [pg.boxes(a[:, :4], a[:, 5], a[:, 4])] if len(a) else []
+
+    objects = [pg.merged_object(f"{name}_parapets", mesh(parapets), "building", casts_shadow=True, color_rgb=(150, 146, 138), roughness=0.9,
+                                texture="concrete", texture_seed=7),
+               pg.merged_object(f"{name}_housings", mesh(housings), "building", casts_shadow=True, color_rgb=(138, 134, 126), roughness=0.9,
+                                texture="concrete", texture_seed=8),
+               pg.merged_object(f"{name}_units", mesh(units), "building", casts_shadow=True, color_rgb=(176, 179, 182), roughness=0.4, texture="metal")]
+    return [o for o in objects if o is not None]
+
+
 def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
     inset = spec.lanes_per_direction * spec.lane_width_m + spec.sidewalk_width_m + 1.5
     facades: dict[int, list] = {}
@@ -218,6 +263,7 @@ def _blocks(spec: TrafficSpec, rng: random.Random, night: bool, holes: list):
         pg.merged_object("park_crowns", crowns, "vegetation", casts_shadow=True, color_rgb=(60, 115, 50), roughness=0.8, texture="foliage", texture_scale_m=1.5),
         pg.merged_object("benches", furniture, "furniture", casts_shadow=True, color_rgb=(120, 85, 55), texture="wood"),
     ]
+    objects += _roof_details("roof", [(x - w / 2, y - d / 2, x + w / 2, y + d / 2, h) for x, y, h, w, d in roofs])
     # Shop signs, one object per colour; lit at night.
     objects += [pg.merged_object(f"shop_signs_{k}", shops[f"sign_{k}"], "building", uv=shops[f"sign_uv_{k}"], color_rgb=rgb,
                                  roughness=0.4, emissive=True, texture="shop_signs")
@@ -325,8 +371,10 @@ def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list) ->
              for i in range(-rings, g - 1 + rings) for j in range(-rings, spec.grid_y - 1 + rings) if ring(i, j) > 0}
     near = [c for ij, c in cells.items() if ring(*ij) <= OUTER_RINGS]
     facades: dict[int, list] = {}
+    near_roofs = []
     for footprint, height in pg.city_blocks(rng, near, [12.8, 16.0, 22.4, 28.8, 38.4, 48.0]):
         facades.setdefault(rng.randrange(len(OUTER_FACADES)), []).append(pg.prism(footprint, 0.0, height))
+        near_roofs.append((*footprint.bounds, height))
     cx, cy = (x0 + x1) / 2, (y0 + y1) / 2
     towers = set()
     for k in range(28):  # the skyline: a tower within the far rings takes the block it stands in
@@ -370,6 +418,7 @@ def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list) ->
                                  roughness=0.6, texture=OUTER_FACADES[c][1], texture_seed=10 + c) for c, parts in sorted(split.items())]
     objects.append(pg.merged_object("outer_roofs", [top for parts in split.values() for top, _ in parts], "building", casts_shadow=True,
                                     color_rgb=(120, 118, 112), roughness=0.9, texture="concrete", texture_seed=6))
+    objects += _roof_details("outer_roof", near_roofs)
     return [o for o in objects if o is not None]
 
 
@@ -421,10 +470,12 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
         for n, ((px, py), (dx, dy)) in enumerate([(j(1, 1), (-8, -8)), (j(2, 1), (8, -8)), (j(1, 2), (-8, 8)), (j(2, 2), (8, 8))])
     ]
     tall = max(roofs, key=lambda r: r[2]) if roofs else (cx, cy, 30.0, 0.0, 0.0)
-    # On the roof's corner nearest the city centre, so the roof itself does not fill the view.
-    edge = (tall[0] + math.copysign(tall[3] / 2 - 0.5, cx - tall[0]), tall[1] + math.copysign(tall[4] / 2 - 0.5, cy - tall[1]))
+    # On the parapet at the roof's corner nearest the city centre, so neither the roof nor the
+    # parapet fills the view.
+    inset = PARAPET_M[1] / 2
+    edge = (tall[0] + math.copysign(tall[3] / 2 - inset, cx - tall[0]), tall[1] + math.copysign(tall[4] / 2 - inset, cy - tall[1]))
     cameras += [
-        SceneCamera(name="rooftop_ptz", type="ptz", position_m=(edge[0], edge[1], tall[2] + 1.5), look_at_m=(cx, cy, 0.0), fov_deg=50.0),
+        SceneCamera(name="rooftop_ptz", type="ptz", position_m=(edge[0], edge[1], tall[2] + PARAPET_M[0] + 1.2), look_at_m=(cx, cy, 0.0), fov_deg=50.0),
         SceneCamera(name="overview", type="mobile", position_m=(x0 - 60, y0 - 60, 150.0), look_at_m=(cx, cy, 0.0), fov_deg=60.0),
         # On the sidewalk (outside the road's lanes, on the kerb), looking down the street.
         SceneCamera(name="street_level", position_m=(j(1, 1)[0] + b / 2, j(1, 1)[1] - walk_y, 1.8), look_at_m=(j(2, 1)[0] + 10, j(2, 1)[1] - 3, 1.2), fov_deg=70.0),

@@ -133,10 +133,11 @@ def prism_top_and_sides(polygon: Polygon, z0: float, z1: float) -> tuple[trimesh
     return split_top(prism(polygon, z0, z1))
 
 
-def boxes_top_and_sides(rects: np.ndarray, heights_m: np.ndarray) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
-    """Axis-aligned boxes standing on z = 0 — footprints (x0, y0, x1, y1) per row, heights —
-    as one mesh of their tops and one of their sides (outward, each face its own vertices),
-    in a few array operations: prism + split_top cost 4 ms a building."""
+def boxes_top_and_sides(rects: np.ndarray, heights_m: np.ndarray, bases_m=0.0) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:
+    """Axis-aligned boxes — footprints (x0, y0, x1, y1) per row, tops at ``heights_m``, bottoms
+    at ``bases_m`` — as one mesh of their tops and one of their sides (outward, each face its
+    own vertices; no bottoms), in a few array operations: prism + split_top cost 4 ms a
+    building, a trimesh box 0.5 ms."""
     r, h = np.asarray(rects, float).reshape(-1, 4), np.asarray(heights_m, float).reshape(-1)
     x0, y0, x1, y1 = r.T
     corners = np.stack([np.column_stack([x0, y0]), np.column_stack([x1, y0]), np.column_stack([x1, y1]), np.column_stack([x0, y1])], axis=1)  # N×4×2, counter-clockwise
@@ -145,12 +146,19 @@ def boxes_top_and_sides(rects: np.ndarray, heights_m: np.ndarray) -> tuple[trime
     base = 4 * np.arange(n)[:, None, None]
     top_f = (base + np.array([[0, 1, 2], [0, 2, 3]])).reshape(-1, 3)
     a, b = corners, np.roll(corners, -1, axis=1)  # each wall from corner a to b, outside on its right
-    z0, z1 = np.zeros((n, 4, 1)), np.repeat(h[:, None, None], 4, axis=1)
+    z0 = np.repeat(np.broadcast_to(np.asarray(bases_m, float), (n,))[:, None, None], 4, axis=1)
+    z1 = np.repeat(h[:, None, None], 4, axis=1)
     quad = np.stack([np.concatenate([a, z0], 2), np.concatenate([b, z0], 2), np.concatenate([b, z1], 2), np.concatenate([a, z1], 2)], axis=2)  # N×4×4×3
     side_v = quad.reshape(-1, 3)
     base = 4 * np.arange(4 * n)[:, None, None]
     side_f = (base + np.array([[0, 1, 2], [0, 2, 3]])).reshape(-1, 3)
     return trimesh.Trimesh(top_v, top_f, process=False), trimesh.Trimesh(side_v, side_f, process=False)
+
+
+def boxes(rects: np.ndarray, heights_m: np.ndarray, bases_m=0.0) -> trimesh.Trimesh:
+    """:func:`boxes_top_and_sides` as one mesh."""
+    top, sides = boxes_top_and_sides(rects, heights_m, bases_m)
+    return trimesh.util.concatenate([top, sides])
 
 
 def split_top(mesh: trimesh.Trimesh) -> tuple[trimesh.Trimesh, trimesh.Trimesh]:

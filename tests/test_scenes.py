@@ -131,3 +131,26 @@ def test_the_city_goes_on_to_the_skyline_built_up_with_parks_and_no_building_on_
     for name in [n for n in objects if n.startswith("outer_buildings_")]:
         corners = np.asarray(objects[name].shape.vertices_m)[:, :2]
         assert not contains_xy(roads, corners[:, 0], corners[:, 1]).any(), name
+
+
+def test_roof_details_stand_on_their_roofs_clear_of_the_edges_and_of_each_other():
+    from scenes.city import PARAPET_M, _roof_details
+
+    roofs = [(0.0, 0.0, 30.0, 24.0, 16.0), (40.0, 0.0, 70.0, 40.0, 38.4), (80.0, 0.0, 86.0, 6.0, 9.6)]  # the last too small
+    objects = {o.name.split("_", 1)[1]: o for o in _roof_details("t", roofs)}
+    assert set(objects) == {"parapets", "housings", "units"} or set(objects) == {"parapets", "units"}
+    parapet = np.asarray(objects["parapets"].shape.vertices_m)
+    assert parapet[:, 0].max() <= 70.0 and set(np.round(parapet[:, 2], 3)) <= {16.0, 16.0 + PARAPET_M[0], 38.4, 38.4 + PARAPET_M[0]}
+    boxes = []
+    for key in ("housings", "units"):
+        if key in objects:
+            v = np.asarray(objects[key].shape.vertices_m)
+            n = len(v) // 20  # a box: its top's 4 vertices (all tops first), then its sides' 16
+            tops, sides = v[:4 * n].reshape(n, 4, 3), v[4 * n:].reshape(n, 16, 3)
+            boxes += [(t[:, 0].min(), t[:, 1].min(), t[:, 0].max(), t[:, 1].max(), s[:, 2].min()) for t, s in zip(tops, sides)]
+    assert len(boxes) >= 2
+    for k, (x0, y0, x1, y1, z) in enumerate(boxes):
+        roof = next(r for r in roofs if r[0] <= x0 and x1 <= r[2])
+        assert z == pytest.approx(roof[4]) and x0 >= roof[0] + 3 - 1e-9 and x1 <= roof[2] - 3 + 1e-9 and y0 >= roof[1] + 3 - 1e-9 and y1 <= roof[3] - 3 + 1e-9
+        for a0, b0, a1, b1, _ in boxes[k + 1:]:
+            assert a1 <= x0 or x1 <= a0 or b1 <= y0 or y1 <= b0  # no two overlap
