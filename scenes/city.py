@@ -348,11 +348,12 @@ GROUND_M = 1800.0  # the ground reaches this far from the grid (within the camer
 OUTER_FACADES = [((92, 98, 110), "glass_facade"), ((150, 140, 122), "glass_facade"), ((110, 120, 118), "glass_facade")]
 
 
-def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list) -> list[SceneObject]:
+def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list, night: bool = False) -> list[SceneObject]:
     """Static and cheap: the street grid continues ``OUTER_RINGS`` blocks beyond the simulated
     one (asphalt, paved blocks, buildings without separate windows: their facade texture has
     them), then ``FAR_RINGS`` of lower blocks with parks among them, and a skyline of towers on
-    the horizon."""
+    the horizon. At ``night`` their facades show lit and dark windows (``night_facade``,
+    glowing), as the simulated blocks' own windows do."""
     b, g = spec.block_m, spec.grid_x
     road_w = 2 * spec.lanes_per_direction * spec.lane_width_m
     inset = road_w / 2 + spec.sidewalk_width_m + 1.5
@@ -415,7 +416,8 @@ def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list) ->
         a = np.array(rows)
         split.setdefault(c, []).append(pg.boxes_top_and_sides(a[:, :4], a[:, 4]))
     objects += [pg.merged_object(f"outer_buildings_{c}", [sides for _, sides in parts], "building", casts_shadow=True, color_rgb=OUTER_FACADES[c][0],
-                                 roughness=0.6, texture=OUTER_FACADES[c][1], texture_seed=10 + c) for c, parts in sorted(split.items())]
+                                 roughness=0.6, texture="night_facade" if night else OUTER_FACADES[c][1], emissive=night, texture_seed=10 + c)
+                for c, parts in sorted(split.items())]
     objects.append(pg.merged_object("outer_roofs", [top for parts in split.values() for top, _ in parts], "building", casts_shadow=True,
                                     color_rgb=(120, 118, 112), roughness=0.9, texture="concrete", texture_seed=6))
     objects += _roof_details("outer_roof", near_roofs)
@@ -445,7 +447,7 @@ def build(hour: float = 13.0, weather: Weather = Weather(), seed: int = 3, traff
     streets, sidewalks = _streets(net, holes)
     blocks, roofs = _blocks(traffic, rng, lighting.night, holes)
     furniture, lamps, lights = _street_furniture(sidewalks, net.signals, lighting.night, rng)
-    surroundings = _surroundings(traffic, net.bounds_m, random.Random(seed + 1), holes)
+    surroundings = _surroundings(traffic, net.bounds_m, random.Random(seed + 1), holes, lighting.night)
     objects = [_ground(net.bounds_m, holes), *streets, *blocks, *furniture, *surroundings]
     x0, y0, x1, y1 = net.bounds_m
     cx, cy, b = (x0 + x1) / 2, (y0 + y1) / 2, traffic.block_m

@@ -93,7 +93,7 @@ Shape = Annotated[Union[Box, Sphere, Cylinder, Plane, MeshShape], Field(discrimi
 
 # Procedural image textures (scenes/textures.py: tileable, seeded, tinted by the object's colour),
 # shown by all three engines; "none": the flat colour.
-Texture = Literal["none", "asphalt", "paving", "kerb", "brick", "concrete", "glass_facade", "grass", "bark", "foliage",
+Texture = Literal["none", "asphalt", "paving", "kerb", "brick", "concrete", "glass_facade", "night_facade", "grass", "bark", "foliage",
                   "floor_tiles", "plaster", "ceiling_tiles", "shop_signs", "shop_interior", "room_interior", "window_view", "wood", "metal"]
 
 

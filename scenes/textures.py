@@ -189,6 +189,42 @@ def _concrete(rng, tint):
     return albedo, 0.9 - 0.05 * cloud.clip(-1, 1), 0.55 - 0.3 * joint - 0.3 * np.clip(pores, 0, 1) + 0.04 * cloud
 
 
+NIGHT_FACADE_BAYS = 8  # bays across and storeys up in one image of the night facade
+NIGHT_FACADE_SIZE_PX = 512
+
+
+def _night_facade(rng, tint):
+    # A curtain wall after dark, 8 bays × 8 storeys per image so that which windows are lit
+    # does not repeat bay by bay: dark glass and frames, spandrels of the facade's colour in
+    # the dark, about a quarter of the panes lit — whole storeys busier than others — by warm
+    # lamps or cool office light, some behind half-drawn blinds.
+    n, size = NIGHT_FACADE_BAYS, NIGHT_FACADE_SIZE_PX
+    bay = size // n
+    y, x = np.mgrid[0:size, 0:size].astype(np.float64)
+    fy, fx = (y % bay) / bay, (x % bay) / bay  # where in its bay a pixel lies
+    frame = 3.0 / bay
+    mull = (fx < frame / 2) | (fx > 1 - frame / 2) | (np.abs(fx - 0.5) < frame / 2)
+    spandrel = fy > 0.72
+    transom = (np.abs(fy - 0.72) < frame / 2) | (fy < frame / 2) | (fy > 1 - frame / 2)
+    frames = (mull | transom).astype(np.float64)
+    pane_col = (x // (bay / 2)).astype(int)  # two panes per bay
+    storey = (y // bay).astype(int)
+    busy = rng.uniform(0.05, 0.55, n)  # each storey's share of lit panes
+    lit = rng.random((n, 2 * n)) < busy[:, None]
+    light = np.where((rng.random((n, 2 * n)) < 0.6)[..., None], [1.0, 0.8, 0.52], [0.82, 0.9, 1.0]) * rng.uniform(0.5, 0.95, (n, 2 * n))[..., None]
+    blind = rng.uniform(0.0, 0.6, (n, 2 * n)) * (rng.random((n, 2 * n)) < 0.35)
+    on = lit[storey, pane_col]
+    shade = np.where(fy < blind[storey, pane_col], 0.35, 1.0) * (0.85 + 0.15 * fy)  # brighter low down, as a lit room's floor is
+    dark_glass = 0.03 + 0.01 * fbm(rng, size, beta=3.0, low_cut=2.0)
+    pane = np.where(on[..., None], light[storey, pane_col] * shade[..., None], dark_glass[..., None] * np.array([0.8, 0.9, 1.0]))
+    panel = _tint(tint, np.full((size, size), 0.09))
+    albedo = np.where(spandrel[..., None], panel, pane)
+    albedo = _mix(albedo, np.broadcast_to(np.array([0.04, 0.04, 0.045]), albedo.shape), frames)
+    rough = np.where(spandrel, 0.7, 0.05) * (1 - frames) + 0.35 * frames
+    height = 0.4 + 0.4 * frames + 0.1 * spandrel
+    return albedo, rough, height
+
+
 def _glass_facade(rng, tint):
     # One bay of a curtain wall: 3.0 m wide, one 3.2 m storey; a spandrel panel, two panes.
     y, x = np.mgrid[0:SIZE_PX, 0:SIZE_PX].astype(np.float64)
@@ -583,6 +619,8 @@ KINDS: dict[str, TextureKind] = {
     "brick": TextureKind(_brick, (1.8, 2.4), (168, 90, 70), "running-bond brick 0.225 × 0.075 m with mortar"),
     "concrete": TextureKind(_concrete, (2.4, 2.4), (185, 182, 175), "board-formed concrete panels, tie holes, rain streaks"),
     "glass_facade": TextureKind(_glass_facade, (3.0, 3.2), (90, 95, 105), "curtain wall: one 3 m bay of one 3.2 m storey, spandrel, frames"),
+    "night_facade": TextureKind(_night_facade, (3.0 * NIGHT_FACADE_BAYS, 3.2 * NIGHT_FACADE_BAYS), (90, 95, 105),
+                                "curtain wall after dark: 8 × 8 bays, a quarter of the panes lit (glowing)", size_px=NIGHT_FACADE_SIZE_PX, glow=0.15),
     "grass": TextureKind(_grass, (2.0, 2.0), (80, 125, 55), "grass with dry and bare patches"),
     "bark": TextureKind(_bark, (1.0, 1.0), (95, 72, 50), "tree bark, vertical furrows"),
     "foliage": TextureKind(_foliage, (1.0, 1.0), (65, 115, 50), "leaf clumps"),

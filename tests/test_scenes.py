@@ -60,6 +60,11 @@ def test_night_lamps_exist_only_at_night(city):
     night = scenes.load("city_night")
     assert city.lights and all(l.night_only for l in city.lights)
     assert not city.lighting.night and night.lighting.night
+    # The surroundings' facades show lit windows after dark, glowing; by day the daylight curtain wall.
+    outer = lambda spec: [o for o in spec.objects if o.name.startswith("outer_buildings_")]  # noqa: E731
+    assert outer(city) and all(o.texture == "glass_facade" and not o.emissive for o in outer(city))
+    assert all(o.texture == "night_facade" and o.emissive for o in outer(night))
+    assert [o.shape for o in outer(night)] == [o.shape for o in outer(city)]
 
 
 def test_city_traffic_moves_and_the_bus_line_is_on_the_road(city):

@@ -78,3 +78,17 @@ def test_an_unknown_texture_is_refused_with_the_known_ones():
         textures.generate("marble")
     with pytest.raises(ValueError):
         SceneObject(name="x", shape=Box(size_m=(1, 1, 1)), class_name="other", texture="marble")
+
+
+def test_the_night_facade_lights_some_panes_and_its_storeys_differ():
+    n, size = textures.NIGHT_FACADE_BAYS, textures.NIGHT_FACADE_SIZE_PX
+    bay = size // n
+    for seed in range(4):
+        albedo = textures.generate("night_facade", seed=seed).albedo_rgb.astype(float) / 255
+        # Each pane's centre (two panes a bay, above the spandrel): lit or dark.
+        rows = [int((k + 0.4) * bay) for k in range(n)]
+        cols = [int(k * bay / 2 + bay / 4) for k in range(2 * n)]
+        lit = albedo[np.ix_(rows, cols)].mean(axis=2) > 0.3
+        assert 0.08 < lit.mean() < 0.5, (seed, lit.mean())
+        assert len({tuple(r) for r in lit}) > n // 2  # storeys differ: the pattern does not repeat bay by bay
+        assert albedo[~np.isin(np.arange(size), rows)].mean() < 0.2  # the rest of the wall is dark
