@@ -404,9 +404,13 @@ def bus(length_m: float = 12.0, width_m: float = 2.55) -> EntityTemplate:
           for y in (1.0, -1.0)],
         part(Box(size_m=(0.02, 2 * inner - 0.02, ceiling_z - floor_top - 0.02)), CABIN_LINING, (-L + 0.131, 0.0, (ceiling_z + floor_top) / 2), roughness=0.6, **inside),
     ]
-    # Wheel housings over each wheel.
-    parts += [part(Box(size_m=(1.35, 0.45, 0.55)), SEAT_SHELL, (x, y * (inner - 0.225), floor_z + 0.3), roughness=0.7, **inside)
+    # Over each wheel a raised platform to the aisle, boxing in the wheel housing, two double seats on it.
+    raise_m, aisle_m = 0.5, 0.28
+    parts += [part(Box(size_m=(1.35, inner - aisle_m, raise_m)), SEAT_SHELL, (x, y * (inner + aisle_m) / 2, floor_top + raise_m / 2), roughness=0.7, **inside)
               for x in housings for y in (1.0, -1.0)]
+    raised = [(x + dx, y * 0.72) for x in housings for dx in (-0.35, 0.45) for y in (1.0, -1.0)]
+    for k, (x, y) in enumerate(raised):
+        parts += _bus_seat(float(x), y, floor_top + raise_m, 100 + k)
     # Seats in rows 0.8 m apart, none over the wheel housings nor in the middle door's way, the driver's place left free.
     seats = [(x, y * 0.72) for x in np.arange(-L + 0.7, L - 3.0, 0.8) for y in (1.0, -1.0)
              if all(abs(x - h) > 0.85 for h in housings) and not (y < 0 and abs(x - doors[1]) < 1.0)]
