@@ -15,7 +15,7 @@ from pathlib import Path
 import pytest
 
 from mss_client.client import Client
-from tests.blender.test_record_cli import RIG as RECORD_RIG
+from tests.blender.test_record_cli import RIG as RECORD_RIG, ctrl_c_as_in_a_terminal
 from tests.ports import free_port_run
 
 if os.environ.get("CI"):
@@ -147,7 +147,7 @@ def test_ctrl_c_stops_mss_record_ray_and_the_same_command_resumes(local_ray, rig
     command = [sys.executable, "-m", "mss_client.cli", "record", "--ray", "--scene", "test", "--rig", str(rig), "--frames", str(frames),
                "--chunk-frames", "1", "--out", str(out)]
     env = {k: v for k, v in os.environ.items() if k != "RAY_ADDRESS"}
-    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    run = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env, preexec_fn=ctrl_c_as_in_a_terminal)
     first_frame = out / "west" / "frames.jsonl"
     try:
         deadline = time.monotonic() + 300  # bounds a failing test only: Ray's and the actors' start

@@ -106,6 +106,14 @@ def test_record_two_cameras_then_resume(served, tmp_path):
     assert [r["first_frames"] for r in manifest["runs"]] == [{"west": 0, "east": 0}, {"west": 3, "east": 3}]
 
 
+def ctrl_c_as_in_a_terminal() -> None:
+    """Popen's preexec_fn for a command the test interrupts: a suite started from a background
+    job inherits SIGINT ignored (POSIX), and Python then leaves Ctrl-C ignored in the child."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def test_ctrl_c_keeps_the_frames_so_far_and_the_same_command_resumes(served, tmp_path):
     import signal
     import time
@@ -114,7 +122,7 @@ def test_ctrl_c_keeps_the_frames_so_far_and_the_same_command_resumes(served, tmp
     rig.write_text(RIG)
     out = tmp_path / "data"
     cmd = [sys.executable, "-m", "mss_client.cli", "record", "--connect", served, "--rig", str(rig), "--frames", "400", "--out", str(out)]
-    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=ctrl_c_as_in_a_terminal)
     frames_file = out / "west" / "frames.jsonl"
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and (not frames_file.is_file() or len(frames_file.read_text().splitlines()) < 3):
