@@ -384,16 +384,19 @@ def _surroundings(spec: TrafficSpec, bounds, rng: random.Random, holes: list, ni
         w, d = rng.uniform(25, 45), rng.uniform(25, 45)
         px, py = cx + r * math.cos(angle), cy + r * math.sin(angle)
         ij = (math.floor(px / b), math.floor(py / b))
-        if ij in cells:
+        if ij in cells and ring(*ij) > OUTER_RINGS:
             towers.add(ij)
             px, py = (ij[0] + 0.5) * b, (ij[1] + 0.5) * b
+            cell_m = b - 2 * inset - 2.0  # within its block's paving, whatever the street widths
+            w, d = min(w, cell_m), min(d, cell_m)
         facades.setdefault(rng.randrange(len(OUTER_FACADES)), []).append(pg.prism(rect(px - w / 2, py - d / 2, px + w / 2, py + d / 2), 0.0, rng.uniform(40, 140)))
     far = [c for ij, c in cells.items() if ring(*ij) > OUTER_RINGS and rng.random() >= FAR_PARK_FRACTION and ij not in towers]
     paved_towers = [cells[ij] for ij in sorted(towers)]
     far_boxes: dict[int, list] = {}  # facade → (footprint bounds, height) of the far blocks' buildings
     for footprint, height in pg.city_blocks(rng, far, FAR_HEIGHTS_M, split=False):
         far_boxes.setdefault(rng.randrange(len(OUTER_FACADES)), []).append((*footprint.bounds, height))
-    grow = inset - road_w / 2  # paved up to the road's edge
+    grow = inset - road_w / 2
+
     def grown(cs):  # paved up to the roads' edges
         return np.array([(c[0] - grow, c[1] - grow, c[2] + grow, c[3] + grow) for c in cs]).reshape(-1, 4)
 

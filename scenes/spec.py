@@ -171,6 +171,8 @@ class EntityTemplate(StrictModel):
         if self.class_name not in CLASS_BY_NAME:
             raise ValueError(f"template {self.name!r}: unknown class {self.class_name!r}; valid: {', '.join(CLASS_BY_NAME)}")
         joints = {j.name for j in self.joints}
+        if all(part.interior for part in self.parts):
+            raise ValueError(f"template {self.name!r}: every part is interior; interior parts lie inside a shell of the others")
         for part in self.parts:
             if part.joint is not None and part.joint not in joints:
                 raise ValueError(f"template {self.name!r}: part on unknown joint {part.joint!r}; joints: {', '.join(sorted(joints)) or 'none'}")

@@ -109,6 +109,11 @@ def test_a_joint_on_a_joint_must_name_one_listed_before_it():
                        joints=[Joint(name="b", pivot_m=(0, 0, 0), parent="a"), Joint(name="a", pivot_m=(0, 0, 0))])
 
 
+def test_a_template_of_interior_parts_only_is_refused():
+    with pytest.raises(ValueError, match="every part is interior"):
+        EntityTemplate(name="t", class_name="car", parts=[EntityPart(shape=Box(size_m=(1, 1, 1)), interior=True)])
+
+
 def test_wheel_angles_follow_distance_and_turn():
     rig = vehicles.wheel_rig(TEMPLATES["sedan"])
     joints = vehicle_joints(rig, odometer_m=10.0, yaw_rate_rps=0.0, speed_mps=8.0)
