@@ -170,11 +170,20 @@ def test_insert_window_shows_the_map_and_a_click_places_a_camera(gui_env, server
     expected = cv2.resize(the_map["rgb"], (w, h), interpolation=cv2.INTER_NEAREST)
     proc = _gui(gui_env, "insert", "--connect", server, "--map-width", "256")
     try:
+        closest = []
+
         def shows_map(screen):
             x, y = _locate(screen, expected)
-            return _mad(screen[y:y + h, x:x + w], expected) < 10
+            closest.append(_mad(screen[y:y + h, x:x + w], expected))
+            return closest[-1] < 10
 
-        screen = _wait_for(gui_env, proc, shows_map)
+        try:
+            # 120 s bounds a failing run only; one CI run timed out at 60 s (cause unknown:
+            # the same clone passed twice after), so a failure now says how close it came.
+            screen = _wait_for(gui_env, proc, shows_map, timeout_s=120.0)
+        except BaseException:
+            print(f"closest match to the map, mean absolute difference: first {closest[:1]}, best {min(closest, default=None)}")
+            raise
         cv2.imwrite(str(tmp_path / "insert.png"), cv2.cvtColor(screen, cv2.COLOR_RGB2BGR))
         x, y = _locate(screen, expected)
         shown = screen[y:y + h, x:x + w]
