@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from mss_client.client import Client
+from mss_client.errors import ConnectionFailed
 from mss_client.images import write_pass
 from mss_client.semantics import CLASSES
 
@@ -25,7 +26,21 @@ args = parser.parse_args()
 out = Path(args.out)
 out.mkdir(parents=True, exist_ok=True)
 
-with Client(args.connect, name="demo", timeout_s=30.0) as mss:  # the first call waits for Blender to load
+
+def connect(endpoint: str, wait_s: float = 300.0) -> Client:
+    """The server once it answers: it loads its scene first (the city: tens of seconds, more on
+    a fresh machine, which makes the textures on the first load)."""
+    deadline = time.monotonic() + wait_s
+    while True:
+        try:
+            return Client(endpoint, name="demo", timeout_s=30.0)
+        except ConnectionFailed:
+            if time.monotonic() > deadline:
+                raise
+            print("waiting for the server to load its scene …", flush=True)
+
+
+with connect(args.connect) as mss:
     print(f"connected: scene {mss.server.scene!r} ({mss.server.scene_description}); protocol v{mss.server.protocol_version}")
     print(f"  scene cameras: {', '.join(mss.server.scene_cameras)}; entities: {', '.join(e.name for e in mss.server.entities)}")
     size = dict(width_px=320, height_px=240)
@@ -48,11 +63,18 @@ with Client(args.connect, name="demo", timeout_s=30.0) as mss:  # the first call
     print(f"\ncontinuous mode for {args.seconds:g} s: moving the mobile camera, panning the PTZ head …")
     mss.rotate_camera("ptz_cam", pan_deg=first.pan_deg + 45, tilt_deg=first.tilt_deg + 10)  # the head turns there at its maximum speed
     counts, last = {c: 0 for c in cameras}, {}
-    deadline = time.monotonic() + args.seconds
+    # The seconds count from the first frame: the first instant also sets Blender up (on a
+    # 2-core machine a city instant of five cameras takes seconds).
+    started, first_frame = time.monotonic(), None
+    deadline = started + 120.0
     while time.monotonic() < deadline:
         frame = sub.recv(timeout_s=1.0)
         if frame is None:
             continue
+        if first_frame is None:
+            first_frame = time.monotonic()
+            deadline = first_frame + args.seconds
+            print(f"  first frame after {first_frame - started:.1f} s")
         counts[frame.header.camera] += 1
         last[frame.header.camera] = frame
         if frame.header.camera == "mobile_cam":
