@@ -179,7 +179,7 @@ def test_insert_window_shows_the_map_and_a_click_places_a_camera(gui_env, server
 
         try:
             # 120 s bounds a failing run only; one CI run timed out at 60 s (cause unknown:
-            # the same clone passed twice after), so a failure now says how close it came.
+            # the same clone passed three times after), so a failure now says how close it came.
             screen = _wait_for(gui_env, proc, shows_map, timeout_s=120.0)
         except BaseException:
             print(f"closest match to the map, mean absolute difference: first {closest[:1]}, best {min(closest, default=None)}")
